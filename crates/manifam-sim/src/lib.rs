@@ -1,0 +1,2 @@
+//! Soft-hand simulators and their manipulation tasks.
+#![warn(missing_docs)]

@@ -1,0 +1,1 @@
+//! The pipeline of Algorithm 1 with BuildModelOnPCA (Algorithm 2).

@@ -1,0 +1,1 @@
+//! Test tasks with known answers.
