@@ -1,1 +1,186 @@
 //! The pipeline of Algorithm 1 with BuildModelOnPCA (Algorithm 2).
+//!
+//! CONTRACT (shared with the command-line crate; keep these names and meanings):
+//! - [`run`] executes the whole method deterministically from a seed.
+//! - Every batch of evaluations is identified by a [`StreamKey`] (stage, m, k, iteration, batch);
+//!   the same key always holds the same θ for the same seed and parameters.
+//! - [`RunHooks::replay`] is asked first for every batch (a store serves outcomes it already has);
+//!   otherwise the batch is evaluated and [`RunHooks::record`] is called before the outcomes are used.
+//! - [`RunHooks::event`] receives progress events.
+
+use crate::error::Result;
+use crate::evaluator::{Evaluator, Outcome};
+use crate::space::ParamSpace;
+pub use crate::rng::StreamKey;
+
+/// Stages of a run; the number is `StreamKey::stage`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Stage {
+    /// Step 1a: stratified sampling of Ω.
+    Stratified = 0,
+    /// Step 1b: sampling from relaxed Gaussians N(μ, sΣ).
+    Relaxed = 1,
+    /// Step 2: refinement by the inverse model (Algorithm 2).
+    Refine = 2,
+    /// Step 2: the binary search over the variance scale r.
+    VarianceSearch = 3,
+    /// Fresh samples from each finished candidate at its r, measuring its success rate.
+    Validate = 4,
+    /// Fresh samples from the winning model at r = 1 (before variance reduction), for figures.
+    Showcase = 5,
+}
+
+impl Stage {
+    /// The stage's name as stored and shown (`stratified`, `relaxed`, …).
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            Stage::Stratified => "stratified",
+            Stage::Relaxed => "relaxed",
+            Stage::Refine => "refine",
+            Stage::VarianceSearch => "variance_search",
+            Stage::Validate => "validate",
+            Stage::Showcase => "showcase",
+        }
+    }
+}
+
+/// Observers, stores and checkpoints attach here.
+pub trait RunHooks {
+    /// Stored outcomes for this batch, if any; they are used instead of evaluating.
+    fn replay(&mut self, key: &StreamKey, thetas: &[Vec<f64>]) -> Result<Option<Vec<Outcome>>> {
+        let _ = (key, thetas);
+        Ok(None)
+    }
+    /// Called once a batch has been evaluated, before its outcomes are used.
+    fn record(&mut self, key: &StreamKey, thetas: &[Vec<f64>], outcomes: &[Outcome]) -> Result<()> {
+        let _ = (key, thetas, outcomes);
+        Ok(())
+    }
+    /// Progress.
+    fn event(&mut self, event: &Event) {
+        let _ = event;
+    }
+}
+
+/// Hooks that do nothing.
+pub struct NoHooks;
+impl RunHooks for NoHooks {}
+
+/// A progress event. More variants may be added.
+#[derive(Debug, Clone, PartialEq)]
+#[non_exhaustive]
+pub enum Event {
+    /// A stage begins (for model stages, of candidate (m, k); 0 otherwise).
+    StageStarted {
+        /// The stage.
+        stage: Stage,
+        /// PCA dimension of the candidate, 0 outside model building.
+        m: usize,
+        /// Gaussians of the candidate, 0 outside model building.
+        k: usize,
+        /// Evaluations the stage expects to make, when known.
+        planned: Option<u64>,
+    },
+    /// A batch has been evaluated (or replayed from a store).
+    Batch {
+        /// The batch's key.
+        key: StreamKey,
+        /// Evaluations of the whole run so far.
+        evaluations: u64,
+        /// Successes of the whole run so far.
+        successes: u64,
+        /// Size of this batch.
+        batch_evaluations: usize,
+        /// Successes in this batch.
+        batch_successes: usize,
+        /// Whether the outcomes came from [`RunHooks::replay`].
+        replayed: bool,
+    },
+    /// A candidate model is finished (kept or discarded).
+    CandidateFinished {
+        /// PCA dimension.
+        m: usize,
+        /// Gaussians.
+        k: usize,
+        /// The variance scale found.
+        r: f64,
+        /// Success rate measured on fresh samples at r.
+        success_rate: f64,
+        /// Why it was discarded, if it was.
+        discarded: Option<String>,
+    },
+    /// Something the user should read in the log.
+    Message(String),
+}
+
+/// One candidate model GMM_{m,k} after refinement and variance reduction.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Candidate {
+    /// PCA dimension m.
+    pub m: usize,
+    /// Number of Gaussians k.
+    pub k: usize,
+    /// Variance scale r found by the binary search.
+    pub r: f64,
+    /// Squared distance SS to the test set (§3.5.1); `None` for discarded models.
+    pub squared_distance: Option<f64>,
+    /// Success rate of fresh samples at r.
+    pub success_rate: f64,
+    /// Why the model was discarded, `None` if kept.
+    pub discarded: Option<String>,
+    /// Evaluations spent building this candidate.
+    pub evaluations: u64,
+    /// Refinement iterations (calls of BuildModelOnPCA).
+    pub refine_iterations: usize,
+    /// The model itself.
+    pub family: crate::family::Family,
+}
+
+/// Evaluations, successes and wall time of one stage over the whole run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StageSummary {
+    /// The stage.
+    pub stage: Stage,
+    /// Evaluations made in it.
+    pub evaluations: u64,
+    /// Successes among them.
+    pub successes: u64,
+    /// Wall time (not part of any deterministic output).
+    pub seconds: f64,
+}
+
+/// What a run produces.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunResult {
+    /// Every candidate in the order built.
+    pub candidates: Vec<Candidate>,
+    /// Index of the winner in `candidates`; `None` when no candidate reached the target.
+    pub best: Option<usize>,
+    /// Evaluations of the run.
+    pub evaluations: u64,
+    /// Successes of the run.
+    pub successes: u64,
+    /// Size of the test set Θ_test.
+    pub test_set_size: usize,
+    /// Per-stage totals.
+    pub stages: Vec<StageSummary>,
+}
+
+/// Hyper-parameters (placeholder until the pipeline defines them).
+#[derive(Debug, Clone, PartialEq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PipelineParams {}
+
+/// Runs the method.
+pub fn run(
+    space: &ParamSpace,
+    evaluator: &dyn Evaluator,
+    params: &PipelineParams,
+    seed: u64,
+    task: &str,
+    hooks: &mut dyn RunHooks,
+) -> Result<RunResult> {
+    let _ = (space, evaluator, params, seed, task, hooks);
+    todo!()
+}
