@@ -1,0 +1,1 @@
+//! Plots with plotters and the shipped font.

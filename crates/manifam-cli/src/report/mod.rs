@@ -1,0 +1,1 @@
+//! `manifam report DIR`: a self-contained HTML report of a finished run.
