@@ -1,2 +1,25 @@
 //! Soft-hand simulators and their manipulation tasks.
+//!
+//! - [`hand2d`]: the planar three-finger soft hand of Sun, King and Pollard (2021), §4.1: foam
+//!   fingers as implicit pseudo-rigid-body chains, a rigid rod, Coulomb contact, fingertip drives
+//!   following cubic Bézier curves.
+//! - [`tasks`]: the rotation tasks `rotate2d-a`, `rotate2d-b`, `rotate2d-c` as [`manifam::Task`]s.
+//! - [`render`]: filmstrips and animations of rollouts.
+//!
+//! ```
+//! use manifam::Task;
+//! let tasks = manifam_sim::tasks::builtin_tasks();
+//! let a = &tasks[0];
+//! assert_eq!(a.name(), "rotate2d-a");
+//! let theta = manifam_sim::tasks::Rotate2d::rest_theta(a.space());
+//! let outcome = a.evaluate(&theta);
+//! assert!(!outcome.success); // holding still does not rotate the rod
+//! ```
 #![warn(missing_docs)]
+
+pub mod error;
+pub mod hand2d;
+pub mod render;
+pub mod tasks;
+
+pub use error::{Result, SimError};

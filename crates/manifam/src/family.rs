@@ -2,10 +2,49 @@
 //!
 //! A sample is z ~ N(μᵢ, r·Σᵢ) in PCA space, lifted as θ = pca.mean + componentsᵀ z. Each Gaussian is
 //! one strategy; its weight says how much of the family it holds.
+//!
+//! The file is plain JSON (numbers, strings, arrays, objects; no NaN), readable by any JSON
+//! library:
+//! ```text
+//! { "format": "manifam.family.v1", "dim": d, "names": [...],
+//!   "bounds": {"lower": [...], "upper": [...]},
+//!   "pca": {"mean": [d], "components": [m rows of d], "explained_variance": [m]},
+//!   "gmm": {"weights": [k], "means": [k rows of m], "covariances": [k matrices m×m]},
+//!   "variance_scale": r, "success_rate": ..., "squared_distance": ..., "seed": ..., "task": "..." }
+//! ```
+//! `covariances` are the fitted, unscaled ones. Numbers are written with the shortest
+//! representation that reads back to the same bits, so a file round-trips exactly. Samples are
+//! not clipped to Ω: a caller that needs θ ∈ Ω checks [`crate::ParamSpace::contains`].
+//!
+//! ```
+//! use manifam::family::Family;
+//! use manifam::stats::{Gaussian, Gmm};
+//! use nalgebra::{DMatrix, DVector};
+//! let g = Gaussian::new(DVector::from_vec(vec![0.0]), DMatrix::from_element(1, 1, 0.01)).unwrap();
+//! let family = Family {
+//!     names: vec!["a".into(), "b".into()],
+//!     lower: vec![0.0, 0.0],
+//!     upper: vec![1.0, 1.0],
+//!     pca_mean: DVector::from_vec(vec![0.5, 0.5]),
+//!     pca_components: DMatrix::from_row_slice(1, 2, &[1.0, 0.0]),
+//!     explained_variance: DVector::from_vec(vec![0.01]),
+//!     gmm: Gmm::new(vec![1.0], vec![g]).unwrap(),
+//!     variance_scale: 0.5,
+//!     success_rate: Some(0.97),
+//!     squared_distance: None,
+//!     seed: 1,
+//!     task: "demo".into(),
+//! };
+//! let back = Family::from_json(&family.to_json()).unwrap();
+//! assert_eq!(back.to_json(), family.to_json());
+//! let theta = family.sample(10, None, &mut manifam::rng::from_seed(3)).unwrap();
+//! assert_eq!(theta.shape(), (10, 2));
+//! ```
 
-use crate::error::Result;
-use crate::stats::Gmm;
+use crate::error::{Error, Result};
+use crate::stats::{Gaussian, Gmm};
 use nalgebra::{DMatrix, DVector};
+use serde::{Deserialize, Serialize};
 use std::path::Path;
 
 /// The `format` field of a family file.
@@ -40,6 +79,92 @@ pub struct Family {
     pub task: String,
 }
 
+#[derive(Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Bounds {
+    lower: Vec<f64>,
+    upper: Vec<f64>,
+}
+
+#[derive(Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct PcaJson {
+    mean: Vec<f64>,
+    components: Vec<Vec<f64>>,
+    explained_variance: Vec<f64>,
+}
+
+#[derive(Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct GmmJson {
+    weights: Vec<f64>,
+    means: Vec<Vec<f64>>,
+    covariances: Vec<Vec<Vec<f64>>>,
+    /// Mean log-likelihood per training sample at the end of EM (absent for hand-built mixtures).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    mean_log_likelihood: Option<f64>,
+    #[serde(default)]
+    n_iter: usize,
+    #[serde(default)]
+    converged: bool,
+}
+
+#[derive(Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct FamilyJson {
+    format: String,
+    dim: usize,
+    names: Vec<String>,
+    bounds: Bounds,
+    pca: PcaJson,
+    gmm: GmmJson,
+    variance_scale: f64,
+    success_rate: Option<f64>,
+    squared_distance: Option<f64>,
+    seed: u64,
+    task: String,
+    /// Derived, for readers: m and k.
+    #[serde(default)]
+    m: Option<usize>,
+    #[serde(default)]
+    k: Option<usize>,
+}
+
+fn rows(m: &DMatrix<f64>) -> Vec<Vec<f64>> {
+    (0..m.nrows()).map(|i| m.row(i).iter().copied().collect()).collect()
+}
+
+fn bad(msg: impl Into<String>) -> Error {
+    Error::ModelFile(msg.into())
+}
+
+/// A matrix from rows that must all have `ncols` entries.
+fn matrix(rows: &[Vec<f64>], ncols: usize, what: &str) -> Result<DMatrix<f64>> {
+    if let Some(i) = rows.iter().position(|r| r.len() != ncols) {
+        return Err(bad(format!("{what}: row {i} has {} numbers, expected {ncols}", rows[i].len())));
+    }
+    Ok(DMatrix::from_fn(rows.len(), ncols, |i, j| rows[i][j]))
+}
+
+/// Passes the weights through [`Gmm::new`] until they no longer change, so that a mixture
+/// written to a file and read back has bit-identical weights.
+pub(crate) fn canonical_gmm(gmm: &Gmm) -> Result<Gmm> {
+    let mut weights: Vec<f64> = gmm.weights().iter().copied().collect();
+    // Put the rounding into the last weight: w_k = 1 − (w₁ + … + w_{k−1}) makes the sequential
+    // sum (the one `Gmm::new` divides by) exactly 1, so renormalising leaves every weight as is.
+    let last = weights.len() - 1;
+    let head: f64 = weights[..last].iter().sum();
+    weights[last] = 1.0 - head;
+    if !(weights[last] > 0.0) || weights.iter().sum::<f64>() != 1.0 {
+        return Err(Error::numerical("family weights", "mixture weights cannot be written so that they sum to exactly 1"));
+    }
+    let mut g = Gmm::new(weights, gmm.components().to_vec())?;
+    g.mean_log_likelihood = gmm.mean_log_likelihood;
+    g.n_iter = gmm.n_iter;
+    g.converged = gmm.converged;
+    Ok(g)
+}
+
 impl Family {
     /// Dimension d of Ω.
     pub fn dim(&self) -> usize {
@@ -53,39 +178,359 @@ impl Family {
     pub fn k(&self) -> usize {
         self.gmm.k()
     }
+
+    /// Lifts rows of `z` (n × m) to Ω: θ = mean + componentsᵀ z.
+    pub fn lift(&self, z: &DMatrix<f64>) -> DMatrix<f64> {
+        let mut out = z * &self.pca_components;
+        for (j, mut col) in out.column_iter_mut().enumerate() {
+            col.add_scalar_mut(self.pca_mean[j]);
+        }
+        out
+    }
+
+    /// PCA coordinates z = components (θ − mean) of one θ.
+    pub fn project(&self, theta: &[f64]) -> DVector<f64> {
+        assert_eq!(theta.len(), self.dim(), "theta has the wrong dimension");
+        let centred = DVector::from_iterator(self.dim(), theta.iter().zip(self.pca_mean.iter()).map(|(t, m)| t - m));
+        &self.pca_components * centred
+    }
+
     /// `n` actions θ (rows, n × d), from the whole family or from one strategy.
     /// Errors if `strategy` is out of range.
     pub fn sample(&self, n: usize, strategy: Option<usize>, rng: &mut crate::rng::Rng) -> Result<DMatrix<f64>> {
-        let _ = (n, strategy, rng);
-        todo!()
+        let z = match strategy {
+            None => self.gmm.sample(n, self.variance_scale, rng).0,
+            Some(i) if i < self.k() => self.gmm.sample_component(i, n, self.variance_scale, rng),
+            Some(i) => {
+                return Err(Error::invalid(
+                    "strategy",
+                    format!("strategy {i} does not exist: the family has {} strategies, numbered 0 to {}", self.k(), self.k() - 1),
+                ))
+            }
+        };
+        Ok(self.lift(&z))
     }
+
+    /// log wᵢ + log N(z; μᵢ, rΣᵢ) for each strategy, from the unscaled component's log-pdf:
+    /// log N(z; μ, rΣ) = log N(z; μ, Σ) − ½ D²(1/r − 1) − ½ m ln r, with D² the Mahalanobis².
+    fn weighted_log_pdfs(&self, theta: &[f64]) -> Vec<f64> {
+        let z = self.project(theta);
+        let r = self.variance_scale;
+        let m = self.m() as f64;
+        self.gmm
+            .components()
+            .iter()
+            .zip(self.gmm.weights().iter())
+            .map(|(g, w)| {
+                let d2 = g.mahalanobis_sq(z.as_slice());
+                w.ln() + g.log_pdf(z.as_slice()) - 0.5 * d2 * (1.0 / r - 1.0) - 0.5 * m * r.ln()
+            })
+            .collect()
+    }
+
     /// Log-density of θ under the scaled mixture, in PCA coordinates.
     pub fn log_density(&self, theta: &[f64]) -> f64 {
-        let _ = theta;
-        todo!()
+        let lp = self.weighted_log_pdfs(theta);
+        let max = lp.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        if max == f64::NEG_INFINITY {
+            return max;
+        }
+        max + lp.iter().map(|v| (v - max).exp()).sum::<f64>().ln()
     }
+
     /// The strategy (Gaussian) θ belongs to.
     pub fn strategy_of(&self, theta: &[f64]) -> usize {
-        let _ = theta;
-        todo!()
+        let lp = self.weighted_log_pdfs(theta);
+        let mut best = 0;
+        for (i, &v) in lp.iter().enumerate() {
+            if v > lp[best] {
+                best = i;
+            }
+        }
+        best
     }
+
     /// Serialises as `manifam.family.v1` JSON (pretty, deterministic).
     pub fn to_json(&self) -> String {
-        todo!()
+        let finite = |v: f64| v.is_finite().then_some(v);
+        let doc = FamilyJson {
+            format: FORMAT.into(),
+            dim: self.dim(),
+            names: self.names.clone(),
+            bounds: Bounds { lower: self.lower.clone(), upper: self.upper.clone() },
+            pca: PcaJson {
+                mean: self.pca_mean.iter().copied().collect(),
+                components: rows(&self.pca_components),
+                explained_variance: self.explained_variance.iter().copied().collect(),
+            },
+            gmm: GmmJson {
+                weights: self.gmm.weights().iter().copied().collect(),
+                means: self.gmm.components().iter().map(|g| g.mean().iter().copied().collect()).collect(),
+                covariances: self.gmm.components().iter().map(|g| rows(g.cov())).collect(),
+                mean_log_likelihood: finite(self.gmm.mean_log_likelihood),
+                n_iter: self.gmm.n_iter,
+                converged: self.gmm.converged,
+            },
+            variance_scale: self.variance_scale,
+            success_rate: self.success_rate.and_then(finite),
+            squared_distance: self.squared_distance.and_then(finite),
+            seed: self.seed,
+            task: self.task.clone(),
+            m: Some(self.m()),
+            k: Some(self.k()),
+        };
+        let mut s = serde_json::to_string_pretty(&doc).expect("a family always serialises");
+        s.push('\n');
+        s
     }
+
     /// Parses and validates a `manifam.family.v1` document.
     pub fn from_json(text: &str) -> Result<Family> {
-        let _ = text;
-        todo!()
+        // Read the format first, so a file of another kind gets that message and not a field error.
+        let value: serde_json::Value = serde_json::from_str(text).map_err(|e| bad(format!("not valid JSON ({e}); the file may be truncated")))?;
+        match value.get("format").and_then(|f| f.as_str()) {
+            Some(FORMAT) => {}
+            Some(other) => return Err(bad(format!("format is {other:?}, expected {FORMAT:?}: this is not a family file of this version"))),
+            None => return Err(bad(format!("no \"format\" field: expected a {FORMAT:?} document"))),
+        }
+        let doc: FamilyJson = serde_json::from_value(value).map_err(|e| bad(format!("{e}")))?;
+        let d = doc.dim;
+        if d == 0 {
+            return Err(bad("dim is 0"));
+        }
+        let check_len = |what: &str, len: usize, want: usize| {
+            if len == want {
+                Ok(())
+            } else {
+                Err(bad(format!("{what} has {len} entries but dim is {want}")))
+            }
+        };
+        check_len("names", doc.names.len(), d)?;
+        check_len("bounds.lower", doc.bounds.lower.len(), d)?;
+        check_len("bounds.upper", doc.bounds.upper.len(), d)?;
+        check_len("pca.mean", doc.pca.mean.len(), d)?;
+        for (i, (lo, hi)) in doc.bounds.lower.iter().zip(&doc.bounds.upper).enumerate() {
+            if !(lo < hi) {
+                return Err(bad(format!("bounds of dimension {i}: lower {lo} is not below upper {hi}")));
+            }
+        }
+        let m = doc.pca.components.len();
+        if m == 0 || m > d {
+            return Err(bad(format!("pca.components has {m} rows: expected between 1 and dim = {d}")));
+        }
+        let components = matrix(&doc.pca.components, d, "pca.components")?;
+        for i in 0..m {
+            let norm = components.row(i).norm();
+            if (norm - 1.0).abs() > 1e-6 {
+                return Err(bad(format!("pca.components row {i} has length {norm}, expected a unit vector")));
+            }
+        }
+        if doc.pca.explained_variance.len() != m {
+            return Err(bad(format!("pca.explained_variance has {} entries for {m} components", doc.pca.explained_variance.len())));
+        }
+        let k = doc.gmm.weights.len();
+        if k == 0 {
+            return Err(bad("gmm.weights is empty: a family needs at least one strategy"));
+        }
+        if doc.gmm.means.len() != k || doc.gmm.covariances.len() != k {
+            return Err(bad(format!(
+                "gmm has {k} weights, {} means and {} covariances: they must agree",
+                doc.gmm.means.len(),
+                doc.gmm.covariances.len()
+            )));
+        }
+        let sum: f64 = doc.gmm.weights.iter().sum();
+        if doc.gmm.weights.iter().any(|w| !(*w > 0.0)) || (sum - 1.0).abs() > 1e-9 {
+            return Err(bad(format!("gmm.weights must be positive and sum to 1; they sum to {sum}")));
+        }
+        let mut gaussians = Vec::with_capacity(k);
+        for i in 0..k {
+            if doc.gmm.means[i].len() != m {
+                return Err(bad(format!("gmm.means[{i}] has {} numbers but the PCA keeps m = {m}", doc.gmm.means[i].len())));
+            }
+            if doc.gmm.covariances[i].len() != m {
+                return Err(bad(format!("gmm.covariances[{i}] has {} rows, expected m = {m}", doc.gmm.covariances[i].len())));
+            }
+            let cov = matrix(&doc.gmm.covariances[i], m, &format!("gmm.covariances[{i}]"))?;
+            let g = Gaussian::new(DVector::from_vec(doc.gmm.means[i].clone()), cov)
+                .map_err(|e| bad(format!("gmm.covariances[{i}] is not a valid covariance ({e})")))?;
+            gaussians.push(g);
+        }
+        let mut gmm = Gmm::new(doc.gmm.weights.clone(), gaussians).map_err(|e| bad(format!("gmm: {e}")))?;
+        gmm.mean_log_likelihood = doc.gmm.mean_log_likelihood.unwrap_or(f64::NAN);
+        gmm.n_iter = doc.gmm.n_iter;
+        gmm.converged = doc.gmm.converged;
+        if !(doc.variance_scale > 0.0 && doc.variance_scale.is_finite()) {
+            return Err(bad(format!("variance_scale is {}: it must be a positive number", doc.variance_scale)));
+        }
+        if doc.m.is_some_and(|v| v != m) || doc.k.is_some_and(|v| v != k) {
+            return Err(bad(format!("m and k fields disagree with the arrays (m = {m}, k = {k})")));
+        }
+        Ok(Family {
+            names: doc.names,
+            lower: doc.bounds.lower,
+            upper: doc.bounds.upper,
+            pca_mean: DVector::from_vec(doc.pca.mean),
+            pca_components: components,
+            explained_variance: DVector::from_vec(doc.pca.explained_variance),
+            gmm,
+            variance_scale: doc.variance_scale,
+            success_rate: doc.success_rate,
+            squared_distance: doc.squared_distance,
+            seed: doc.seed,
+            task: doc.task,
+        })
     }
+
     /// Writes atomically (temporary file, then rename), so a crash never leaves half a file.
     pub fn save(&self, path: &Path) -> Result<()> {
-        let _ = path;
-        todo!()
+        let name = path.file_name().ok_or_else(|| bad(format!("{} is not a file path", path.display())))?;
+        let tmp = path.with_file_name(format!(".{}.tmp{}", name.to_string_lossy(), std::process::id()));
+        let io = |e: std::io::Error| bad(format!("cannot write {}: {e}", path.display()));
+        std::fs::write(&tmp, self.to_json()).map_err(io)?;
+        std::fs::rename(&tmp, path).map_err(|e| {
+            let _ = std::fs::remove_file(&tmp);
+            io(e)
+        })
     }
+
     /// Reads and validates a family file; errors name the file and the problem.
     pub fn load(path: &Path) -> Result<Family> {
-        let _ = path;
-        todo!()
+        let text = std::fs::read_to_string(path).map_err(|e| bad(format!("cannot read {}: {e}", path.display())))?;
+        Family::from_json(&text).map_err(|e| match e {
+            Error::ModelFile(msg) => bad(format!("{}: {msg}", path.display())),
+            other => other,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::from_seed;
+    use approx::assert_relative_eq;
+
+    fn family() -> Family {
+        let g0 = Gaussian::new(DVector::from_vec(vec![0.1, -0.2]), DMatrix::from_row_slice(2, 2, &[0.04, 0.01, 0.01, 0.02])).unwrap();
+        let g1 = Gaussian::new(DVector::from_vec(vec![-0.3, 0.25]), DMatrix::from_row_slice(2, 2, &[0.01, 0.0, 0.0, 0.03])).unwrap();
+        let s = (0.5f64).sqrt();
+        let mut gmm = Gmm::new(vec![0.7, 0.3], vec![g0, g1]).unwrap();
+        gmm.mean_log_likelihood = -1.234_567_890_123_456_7;
+        Family {
+            names: vec!["x".into(), "y".into(), "z".into()],
+            lower: vec![-1.0, -1.0, 0.0],
+            upper: vec![1.0, 1.0, 2.0],
+            pca_mean: DVector::from_vec(vec![0.1, 0.2, 1.0 / 3.0]),
+            pca_components: DMatrix::from_row_slice(2, 3, &[s, s, 0.0, 0.0, 0.0, 1.0]),
+            explained_variance: DVector::from_vec(vec![0.05, 0.02]),
+            gmm,
+            variance_scale: 0.37,
+            success_rate: Some(0.971),
+            squared_distance: Some(123.456),
+            seed: u64::MAX,
+            task: "test".into(),
+        }
+    }
+
+    #[test]
+    fn round_trips_bit_for_bit() {
+        let f = family();
+        let text = f.to_json();
+        let back = Family::from_json(&text).unwrap();
+        assert_eq!(back, f);
+        assert_eq!(back.to_json(), text);
+        assert_eq!(back.pca_mean[2].to_bits(), (1.0f64 / 3.0).to_bits());
+    }
+
+    #[test]
+    fn file_is_plain_json_with_the_pinned_shape() {
+        // What Python's json module sees: plain objects, arrays and numbers.
+        let v: serde_json::Value = serde_json::from_str(&family().to_json()).unwrap();
+        assert_eq!(v["format"], FORMAT);
+        assert_eq!(v["dim"], 3);
+        assert_eq!(v["bounds"]["lower"].as_array().unwrap().len(), 3);
+        assert_eq!(v["pca"]["components"].as_array().unwrap().len(), 2);
+        assert_eq!(v["pca"]["components"][0].as_array().unwrap().len(), 3);
+        assert_eq!(v["gmm"]["weights"].as_array().unwrap().len(), 2);
+        assert_eq!(v["gmm"]["means"][1].as_array().unwrap().len(), 2);
+        assert_eq!(v["gmm"]["covariances"][0][1][0].as_f64(), Some(0.01));
+        assert_eq!(v["variance_scale"].as_f64(), Some(0.37));
+        assert!(v["seed"].is_u64());
+        let text = family().to_json();
+        assert!(!text.contains("NaN") && !text.contains("Infinity"));
+    }
+
+    fn edit(f: impl Fn(&mut serde_json::Value)) -> Result<Family> {
+        let mut v: serde_json::Value = serde_json::from_str(&family().to_json()).unwrap();
+        f(&mut v);
+        Family::from_json(&v.to_string())
+    }
+
+    fn expect_err(r: Result<Family>, needle: &str) {
+        let e = r.unwrap_err().to_string();
+        assert!(e.contains(needle), "error {e:?} should mention {needle:?}");
+    }
+
+    #[test]
+    fn rejects_corrupted_files() {
+        let text = family().to_json();
+        expect_err(Family::from_json(&text[..text.len() / 2]), "truncated");
+        expect_err(edit(|v| v["format"] = "manifam.family.v0".into()), "format");
+        expect_err(edit(|v| v["dim"] = 4.into()), "dim is 4");
+        expect_err(edit(|v| v["pca"]["mean"] = serde_json::json!([0.0, 0.0])), "pca.mean");
+        expect_err(edit(|v| v["gmm"]["weights"] = serde_json::json!([0.7, 0.4])), "sum to 1");
+        expect_err(edit(|v| v["gmm"]["covariances"][0] = serde_json::json!([[1.0, 2.0], [2.0, 1.0]])), "covariances[0]");
+        expect_err(edit(|v| v["gmm"]["means"][1] = serde_json::json!([0.0])), "gmm.means[1]");
+        expect_err(edit(|v| v["variance_scale"] = (-1.0).into()), "variance_scale");
+        expect_err(edit(|v| v["extra_unknown"] = 1.into()), "unknown field");
+        expect_err(edit(|v| v["pca"]["components"][0] = serde_json::json!([1.0, 1.0, 0.0])), "unit vector");
+    }
+
+    #[test]
+    fn samples_lift_through_the_pca_and_follow_the_scale() {
+        let f = family();
+        let n = 40_000;
+        let theta = f.sample(n, Some(1), &mut from_seed(1)).unwrap();
+        assert_eq!(theta.shape(), (n, 3));
+        // Strategy 1 has mean z = (−0.3, 0.25) and variance r·0.03 along the second component (θ₂).
+        let z2: Vec<f64> = (0..n).map(|i| theta[(i, 2)] - 1.0 / 3.0).collect();
+        let mean = z2.iter().sum::<f64>() / n as f64;
+        let var = z2.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n as f64;
+        assert_relative_eq!(mean, 0.25, epsilon = 0.005);
+        assert_relative_eq!(var, 0.37 * 0.03, max_relative = 0.03);
+        assert!(f.sample(1, Some(2), &mut from_seed(1)).is_err());
+    }
+
+    #[test]
+    fn density_and_strategy_use_the_scaled_mixture() {
+        let f = family();
+        let theta = f.lift(&DMatrix::from_row_slice(1, 2, &[-0.3, 0.25]));
+        let t: Vec<f64> = theta.row(0).iter().copied().collect();
+        assert_eq!(f.strategy_of(&t), 1);
+        let scaled = f.gmm.scaled(f.variance_scale);
+        assert_relative_eq!(f.log_density(&t), scaled.log_density(f.project(&t).as_slice()), epsilon = 1e-10);
+    }
+
+    #[test]
+    fn canonical_weights_survive_a_reload() {
+        let g = || Gaussian::new(DVector::from_vec(vec![0.0]), DMatrix::from_element(1, 1, 1.0)).unwrap();
+        let w = vec![0.1, 0.2, 0.3, 0.4 - 1e-12];
+        let gmm = Gmm::new(w, vec![g(), g(), g(), g()]).unwrap();
+        let c = canonical_gmm(&gmm).unwrap();
+        let again = Gmm::new(c.weights().iter().copied().collect(), c.components().to_vec()).unwrap();
+        assert_eq!(again.weights(), c.weights());
+    }
+
+    #[test]
+    fn save_and_load_name_the_file() {
+        let dir = std::env::temp_dir().join(format!("manifam-family-test-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("model.json");
+        family().save(&path).unwrap();
+        assert_eq!(Family::load(&path).unwrap(), family());
+        std::fs::write(&path, "{").unwrap();
+        let e = Family::load(&path).unwrap_err().to_string();
+        assert!(e.contains("model.json"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -1,14 +1,53 @@
-//! The pipeline of Algorithm 1 with BuildModelOnPCA (Algorithm 2).
+//! The pipeline of Algorithm 1 with BuildModelOnPCA (Algorithm 2), Sun, King and Pollard 2021, §3.
+//!
+//! 1. **Collect** ([`initial`]): stratified sampling of Ω, then relaxed-Gaussian sampling until
+//!    n_initial successes (§3.3).
+//! 2. **Build candidates** for each (m, k) of the search plan ([`params`], §3.5): refine
+//!    GMM_{m,k} by inverse-model sampling ([`refine`], §3.4.1–3.4.2), then binary-search the
+//!    variance scale r to reach c_succ_rate ± ε_succ ([`variance`], §3.4.3).
+//! 3. **Select** the candidate with the smallest squared distance SS to the test set Θ_test, a
+//!    downsample of every success seen ([`select`], §3.5.1).
+//!
+//! With the `line` plan, the best m of the first line (over m at k = `k_first`) is chosen with a
+//! provisional test set (a downsample of the successes seen by then); the final choice uses the
+//! test set of all successes at the end of the run, for every candidate alike.
+//!
+//! θ that a model proposes outside Ω's bounds are never sent to the evaluator: they count as
+//! evaluations that failed, labelled `out_of_bounds` (the model is charged for proposing them).
 //!
 //! CONTRACT (shared with the command-line crate; keep these names and meanings):
 //! - [`run`] executes the whole method deterministically from a seed.
 //! - Every batch of evaluations is identified by a [`StreamKey`] (stage, m, k, iteration, batch);
-//!   the same key always holds the same θ for the same seed and parameters.
+//!   the same key always holds the same θ for the same seed and parameters. Batch sizes come
+//!   from `batch_size` only; model fitting uses the stream with `batch = u64::MAX` of its stage
+//!   and iteration.
 //! - [`RunHooks::replay`] is asked first for every batch (a store serves outcomes it already has);
 //!   otherwise the batch is evaluated and [`RunHooks::record`] is called before the outcomes are used.
 //! - [`RunHooks::event`] receives progress events.
+//!
+//! ```
+//! use manifam::pipeline::{run, NoHooks, PipelineParams};
+//! use manifam::testfns::ring6;
+//! use manifam::Task;
+//! let task = ring6();
+//! let params = PipelineParams { m_set: vec![6], k_set: vec![5], n_showcase: 0, ..PipelineParams::quick() };
+//! let result = run(task.space(), &task, &params, 1, task.name(), &mut NoHooks).unwrap();
+//! let best = result.best_candidate().unwrap();
+//! assert!(best.success_rate > 0.9);
+//! ```
 
-use crate::error::Result;
+mod exec;
+pub mod initial;
+pub mod params;
+mod plan;
+pub mod refine;
+pub mod select;
+pub mod variance;
+
+pub use params::{DistanceReading, Design, PipelineParams, SearchPlan, Variant};
+pub use select::{squared_distance, squared_distance_terms};
+
+use crate::error::{Error, Result};
 use crate::evaluator::{Evaluator, Outcome};
 use crate::space::ParamSpace;
 pub use crate::rng::StreamKey;
@@ -123,8 +162,13 @@ pub struct Candidate {
     pub k: usize,
     /// Variance scale r found by the binary search.
     pub r: f64,
-    /// Squared distance SS to the test set (§3.5.1); `None` for discarded models.
+    /// Squared distance SS to the test set (§3.5.1) under the run's reading of Σ_lost; `None`
+    /// for discarded models.
     pub squared_distance: Option<f64>,
+    /// SS with Σ_lost = diag(σ̄) (standard deviations); `None` for discarded models.
+    pub squared_distance_std: Option<f64>,
+    /// SS with Σ_lost = diag(σ̄²) (variances); `None` for discarded models.
+    pub squared_distance_variance: Option<f64>,
     /// Success rate of fresh samples at r.
     pub success_rate: f64,
     /// Why the model was discarded, `None` if kept.
@@ -165,14 +209,52 @@ pub struct RunResult {
     pub test_set_size: usize,
     /// Per-stage totals.
     pub stages: Vec<StageSummary>,
+    /// Successes of step 1 (Θ_initial).
+    pub initial_successes: usize,
+    /// The test set Θ_test (rows of d).
+    pub test_set: nalgebra::DMatrix<f64>,
 }
 
-/// Hyper-parameters (placeholder until the pipeline defines them).
-#[derive(Debug, Clone, PartialEq, Default, serde::Serialize, serde::Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct PipelineParams {}
+impl RunResult {
+    /// The winning candidate, if any.
+    pub fn best_candidate(&self) -> Option<&Candidate> {
+        self.best.map(|i| &self.candidates[i])
+    }
 
-/// Runs the method.
+    /// The highest success rate any candidate reached (0 without candidates).
+    pub fn best_rate_seen(&self) -> f64 {
+        self.candidates.iter().map(|c| c.success_rate).fold(0.0, f64::max)
+    }
+
+    /// The winner, or an error that says no model reached the target, the best rate seen and
+    /// what to change.
+    pub fn require_best(&self, params: &PipelineParams) -> Result<&Candidate> {
+        self.best_candidate().ok_or_else(|| {
+            if self.candidates.is_empty() {
+                Error::NoSuccess(
+                    "no candidate model could be fitted: collect more successes (raise pipeline.n_initial) or try smaller k".into(),
+                )
+            } else {
+                Error::NoSuccess(format!(
+                    "no model reached the target success rate {:.3} ± {:.3} with r ≥ {}: the best rate seen was {:.3} over {} candidates. \
+                     Lower pipeline.c_succ_rate to at most the best rate seen, lower pipeline.r_min, or check the evaluator \
+                     (a noisy evaluator caps every model's success rate)",
+                    params.c_succ_rate,
+                    params.eps_succ,
+                    params.r_min,
+                    self.best_rate_seen(),
+                    self.candidates.len()
+                ))
+            }
+        })
+    }
+}
+
+/// Runs the method: step 1, every candidate of the plan, selection (see the module docs).
+///
+/// Errors: invalid parameters; no success in step 1 ([`Error::NoSuccess`]); a failing evaluator
+/// or hook. A run in which no candidate reaches the target is not an error: it returns
+/// `best = None` (see [`RunResult::require_best`]).
 pub fn run(
     space: &ParamSpace,
     evaluator: &dyn Evaluator,
@@ -181,6 +263,8 @@ pub fn run(
     task: &str,
     hooks: &mut dyn RunHooks,
 ) -> Result<RunResult> {
-    let _ = (space, evaluator, params, seed, task, hooks);
-    todo!()
+    params.validate(space.dim())?;
+    let mut ctx = exec::Ctx::new(space, evaluator, params, seed, task, hooks);
+    let initial = initial::collect(&mut ctx)?;
+    plan::run_plan(ctx, initial)
 }

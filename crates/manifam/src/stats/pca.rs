@@ -1,9 +1,32 @@
 //! Principal component analysis (§3.4.1): the eigen-decomposition of the (1/n) covariance of the
 //! centred data, eigenvectors sorted by decreasing eigenvalue (nalgebra's `SymmetricEigen`
 //! does not sort them), with a deterministic sign per eigenvector.
+//!
+//! With μ the mean of the rows θᵢ and C = (1/n) Σᵢ (θᵢ − μ)(θᵢ − μ)ᵀ = Q Λ Qᵀ, λ₁ ≥ … ≥ λ_d:
+//! - the reduced coordinates are f(θ) = Q_redᵀ (θ − μ), Q_red the first m columns of Q;
+//! - the lost coordinates are g(θ) = Q_lostᵀ (θ − μ), the other d − m;
+//! - the lift is θ = μ + Q_red z, so `lift(project(θ, d)) = θ`;
+//! - the explained fraction of the first m is (λ₁ + … + λ_m) / (λ₁ + … + λ_d).
+//!
+//! Each eigenvector's sign is chosen so that its coefficient of largest magnitude is positive
+//! (the first such coefficient on ties), which makes the fit independent of the eigen-solver's sign
+//! choices. Eigenvalues below zero from round-off are reported as 0. Equal eigenvalues keep
+//! the solver's order (a stable sort), their eigenvectors are any basis of the eigenspace.
+//!
+//! ```
+//! use manifam::stats::Pca;
+//! use nalgebra::DMatrix;
+//! // Points on the line y = 2x: one direction holds all the variance.
+//! let data = DMatrix::from_row_slice(3, 2, &[0.0, 0.0, 1.0, 2.0, 2.0, 4.0]);
+//! let pca = Pca::fit(&data).unwrap();
+//! assert!((pca.explained_fraction(1) - 1.0).abs() < 1e-12);
+//! let z = pca.project(&data, 1);
+//! assert!((pca.lift(&z) - &data).amax() < 1e-12);
+//! ```
 
-use crate::error::Result;
-use nalgebra::{DMatrix, DVector};
+use crate::error::{Error, Result};
+use nalgebra::{DMatrix, DVector, SymmetricEigen};
+use rayon::prelude::*;
 
 /// A fitted PCA keeping all d directions; [`Pca::reduced`] views the first m.
 #[derive(Debug, Clone, PartialEq)]
@@ -19,8 +42,51 @@ pub struct Pca {
 impl Pca {
     /// Fits to the rows of `data` (n × d, n ≥ 2).
     pub fn fit(data: &DMatrix<f64>) -> Result<Pca> {
-        let _ = data;
-        todo!()
+        let (n, d) = data.shape();
+        if n < 2 {
+            return Err(Error::invalid("data", format!("PCA needs at least 2 rows, got {n}")));
+        }
+        if d == 0 {
+            return Err(Error::invalid("data", "PCA needs at least one column"));
+        }
+        if data.iter().any(|v| !v.is_finite()) {
+            return Err(Error::invalid("data", "data has a NaN or infinite entry"));
+        }
+        let mean = DVector::from_iterator(d, data.column_iter().map(|c| crate::stats::sum(c.as_slice()) / n as f64));
+        let mut centred = data.clone();
+        for (j, mut col) in centred.column_iter_mut().enumerate() {
+            col.add_scalar_mut(-mean[j]);
+        }
+        // Column-major data: each column is contiguous, so C_ab is one dot product; the lower
+        // triangle suffices, its rows are independent.
+        let cols = centred.as_slice();
+        let rows: Vec<Vec<f64>> = (0..d)
+            .into_par_iter()
+            .map(|a| (0..=a).map(|b| crate::stats::dot(&cols[a * n..(a + 1) * n], &cols[b * n..(b + 1) * n]) / n as f64).collect())
+            .collect();
+        let cov = DMatrix::from_fn(d, d, |a, b| if b <= a { rows[a][b] } else { rows[b][a] });
+        let eig = SymmetricEigen::try_new(cov, f64::EPSILON, 0).ok_or_else(|| {
+            Error::numerical("Pca::fit", "the symmetric eigen-solver did not converge: rescale the data")
+        })?;
+        let mut order: Vec<usize> = (0..d).collect();
+        order.sort_by(|&a, &b| eig.eigenvalues[b].total_cmp(&eig.eigenvalues[a]));
+        let mut components = DMatrix::zeros(d, d);
+        let mut explained_variance = DVector::zeros(d);
+        for (row, &src) in order.iter().enumerate() {
+            let v = eig.eigenvectors.column(src);
+            let mut pivot = 0;
+            for i in 1..d {
+                if v[i].abs() > v[pivot].abs() {
+                    pivot = i;
+                }
+            }
+            let sign = if v[pivot] < 0.0 { -1.0 } else { 1.0 };
+            for i in 0..d {
+                components[(row, i)] = sign * v[i];
+            }
+            explained_variance[row] = eig.eigenvalues[src].max(0.0);
+        }
+        Ok(Pca { mean, components, explained_variance })
     }
     /// Dimension d of the original space.
     pub fn dim(&self) -> usize {
@@ -28,32 +94,155 @@ impl Pca {
     }
     /// The first m components as rows (m × d): Q_redᵀ of §3.5.1.
     pub fn reduced(&self, m: usize) -> DMatrix<f64> {
-        let _ = m;
-        todo!()
+        assert!(m <= self.dim(), "m = {m} exceeds the dimension {}", self.dim());
+        self.components.rows(0, m).into_owned()
     }
     /// The remaining d − m components as rows: Q_lostᵀ of §3.5.1.
     pub fn lost(&self, m: usize) -> DMatrix<f64> {
-        let _ = m;
-        todo!()
+        assert!(m <= self.dim(), "m = {m} exceeds the dimension {}", self.dim());
+        self.components.rows(m, self.dim() - m).into_owned()
+    }
+    fn centre(&self, data: &DMatrix<f64>) -> DMatrix<f64> {
+        assert_eq!(data.ncols(), self.dim(), "data has {} columns but the PCA has dimension {}", data.ncols(), self.dim());
+        let mut centred = data.clone();
+        for (j, mut col) in centred.column_iter_mut().enumerate() {
+            col.add_scalar_mut(-self.mean[j]);
+        }
+        centred
     }
     /// Projects rows of `data` (n × d) onto the first m components: f(θ*) = Q_redᵀ (θ − μ), n × m.
     pub fn project(&self, data: &DMatrix<f64>, m: usize) -> DMatrix<f64> {
-        let _ = (data, m);
-        todo!()
+        assert!(m <= self.dim(), "m = {m} exceeds the dimension {}", self.dim());
+        self.centre(data) * self.components.rows(0, m).transpose()
     }
     /// Projects onto the lost components: g(θ*) = Q_lostᵀ (θ − μ), n × (d − m).
     pub fn project_lost(&self, data: &DMatrix<f64>, m: usize) -> DMatrix<f64> {
-        let _ = (data, m);
-        todo!()
+        assert!(m <= self.dim(), "m = {m} exceeds the dimension {}", self.dim());
+        self.centre(data) * self.components.rows(m, self.dim() - m).transpose()
     }
     /// Lifts rows of `z` (n × m) back to Ω: θ = μ + Q_red z.
     pub fn lift(&self, z: &DMatrix<f64>) -> DMatrix<f64> {
-        let _ = z;
-        todo!()
+        let m = z.ncols();
+        assert!(m <= self.dim(), "z has {m} columns, more than the dimension {}", self.dim());
+        let mut out = z * self.components.rows(0, m);
+        for (j, mut col) in out.column_iter_mut().enumerate() {
+            col.add_scalar_mut(self.mean[j]);
+        }
+        out
     }
     /// Fraction of the total variance held by the first m components.
+    /// Data with zero variance hold all of it in any m ≥ 0 components: the result is then 1.
     pub fn explained_fraction(&self, m: usize) -> f64 {
-        let _ = m;
-        todo!()
+        assert!(m <= self.dim(), "m = {m} exceeds the dimension {}", self.dim());
+        let total = self.explained_variance.sum();
+        if total <= 0.0 {
+            return 1.0;
+        }
+        (self.explained_variance.rows(0, m).sum() / total).min(1.0)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::stats::Gaussian;
+    use approx::assert_relative_eq;
+
+    /// A rotation of ℝ³ by an angle about a fixed axis (Rodrigues' formula).
+    fn rotation() -> DMatrix<f64> {
+        let (c, s) = (0.7f64.cos(), 0.7f64.sin());
+        let k = [1.0 / 3f64.sqrt(); 3];
+        let kx = DMatrix::from_row_slice(3, 3, &[0.0, -k[2], k[1], k[2], 0.0, -k[0], -k[1], k[0], 0.0]);
+        DMatrix::identity(3, 3) + &kx * s + &kx * &kx * (1.0 - c)
+    }
+
+    #[test]
+    fn recovers_a_known_spectrum() {
+        // Population covariance R diag(9, 4, 1) Rᵀ: eigenvalues 9, 4, 1 and eigenvectors R's columns.
+        let r = rotation();
+        let cov = &r * DMatrix::from_diagonal(&DVector::from_vec(vec![9.0, 4.0, 1.0])) * r.transpose();
+        let cov = (&cov + cov.transpose()) * 0.5;
+        let g = Gaussian::new(DVector::from_vec(vec![1.0, 2.0, 3.0]), cov).unwrap();
+        let n = 100_000;
+        let data = g.sample_n(n, 1.0, &mut crate::rng::from_seed(5));
+        let pca = Pca::fit(&data).unwrap();
+        // Sample eigenvalues have relative standard error sqrt(2/n) ≈ 0.0045.
+        for (i, want) in [9.0, 4.0, 1.0].into_iter().enumerate() {
+            assert_relative_eq!(pca.explained_variance[i], want, max_relative = 0.03);
+            let v = pca.components.row(i).transpose();
+            let cos = (v.dot(&r.column(i))).abs();
+            assert_relative_eq!(cos, 1.0, epsilon = 0.01);
+        }
+        assert_relative_eq!(pca.explained_fraction(1), 9.0 / 14.0, epsilon = 0.01);
+        assert_relative_eq!(pca.explained_fraction(3), 1.0, epsilon = 1e-12);
+        assert_relative_eq!(pca.explained_fraction(0), 0.0);
+    }
+
+    #[test]
+    fn eigenvalues_match_the_sample_covariance_exactly() {
+        let data = DMatrix::from_fn(50, 4, |i, j| ((i * 7 + j * 3) % 11) as f64 + 0.1 * (i as f64).sin() * j as f64);
+        let pca = Pca::fit(&data).unwrap();
+        let sample = Gaussian::fit(&data, 0.0).unwrap();
+        // Q Λ Qᵀ reproduces the covariance; components are orthonormal.
+        let q = pca.components.transpose();
+        let rebuilt = &q * DMatrix::from_diagonal(&pca.explained_variance) * q.transpose();
+        assert_relative_eq!(rebuilt, sample.cov().clone(), epsilon = 1e-10);
+        assert_relative_eq!(&pca.components * &q, DMatrix::identity(4, 4), epsilon = 1e-12);
+        for i in 1..4 {
+            assert!(pca.explained_variance[i - 1] >= pca.explained_variance[i]);
+        }
+        for i in 0..4 {
+            let row = pca.components.row(i);
+            let big = row.iter().copied().fold(0.0f64, |a, v| if v.abs() > a.abs() { v } else { a });
+            assert!(big > 0.0, "row {i}'s largest coefficient should be positive");
+        }
+    }
+
+    #[test]
+    fn sign_is_deterministic_under_data_negation() {
+        // Negating the data keeps the covariance, so the fitted components must be identical.
+        let data = DMatrix::from_fn(40, 3, |i, j| ((i * (j + 2)) % 13) as f64 * (1.0 + j as f64));
+        let a = Pca::fit(&data).unwrap();
+        let b = Pca::fit(&(-&data)).unwrap();
+        assert_relative_eq!(a.components, b.components, epsilon = 1e-10);
+    }
+
+    #[test]
+    fn project_lift_and_lost_are_consistent() {
+        let data = DMatrix::from_fn(30, 4, |i, j| ((i * 5 + j * j) % 7) as f64 - 0.3 * j as f64 + (i as f64 * 0.1).cos());
+        let pca = Pca::fit(&data).unwrap();
+        let full = pca.project(&data, 4);
+        assert_relative_eq!(pca.lift(&full), data.clone(), epsilon = 1e-10);
+        let z = pca.project(&data, 2);
+        let g = pca.project_lost(&data, 2);
+        assert_eq!(z.shape(), (30, 2));
+        assert_eq!(g.shape(), (30, 2));
+        // Reduced and lost coordinates together give the full rotation.
+        assert_relative_eq!(z.columns(0, 2).into_owned(), full.columns(0, 2).into_owned(), epsilon = 1e-12);
+        assert_relative_eq!(g, full.columns(2, 2).into_owned(), epsilon = 1e-12);
+        // Projected coordinates are centred, uncorrelated, with the eigenvalues as variances.
+        let cov = Gaussian::fit(&full, 0.0).unwrap();
+        for i in 0..4 {
+            assert_relative_eq!(cov.mean()[i], 0.0, epsilon = 1e-10);
+            assert_relative_eq!(cov.cov()[(i, i)], pca.explained_variance[i], epsilon = 1e-10);
+        }
+        assert_relative_eq!(cov.cov()[(0, 1)], 0.0, epsilon = 1e-10);
+        assert_eq!(pca.reduced(3).shape(), (3, 4));
+        assert_eq!(pca.lost(3).shape(), (1, 4));
+    }
+
+    #[test]
+    fn rejects_too_few_rows_and_nan() {
+        assert!(Pca::fit(&DMatrix::zeros(1, 3)).is_err());
+        let mut data = DMatrix::zeros(3, 2);
+        data[(1, 1)] = f64::NAN;
+        assert!(Pca::fit(&data).is_err());
+    }
+
+    #[test]
+    fn constant_data_explains_everything() {
+        let pca = Pca::fit(&DMatrix::from_element(5, 2, 3.0)).unwrap();
+        assert_relative_eq!(pca.explained_fraction(0), 1.0);
+        assert_relative_eq!(pca.explained_variance.amax(), 0.0);
     }
 }

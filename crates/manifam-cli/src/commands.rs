@@ -1,0 +1,347 @@
+//! The subcommands. Each takes its parsed arguments and returns `anyhow::Result`; bad input is
+//! marked with [`crate::error::BadInput`] (exit code 2).
+
+use crate::cli::{Cli, Cmd, EvalArgs, ReportArgs, RenderArgs, ResumeArgs, RunArgs, SampleArgs, Threads};
+use crate::config::{self, EvaluatorSpec, RunConfig};
+use crate::error::bad_input;
+use crate::external::{ExternalConfig, ExternalEvaluator};
+use crate::log::Log;
+use crate::output::{self, RunInfo};
+use crate::progress::Progress;
+use crate::store::{RunMeta, Store};
+use crate::tasks;
+use anyhow::{Context, Result};
+use manifam::evaluator::labels;
+use manifam::family::Family;
+use manifam::pipeline::{self, Event, RunHooks, StreamKey};
+use manifam::{Evaluator, Outcome};
+use rand::seq::SliceRandom;
+use rand::Rng as _;
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::io::Write;
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+/// Environment variable, a testing aid: abort the process (as a crash would) right after the
+/// N-th batch recorded by this process.
+pub const ABORT_ENV: &str = "MANIFAM_TEST_ABORT_AFTER_BATCHES";
+
+/// Runs the parsed command line.
+pub fn dispatch(cli: Cli) -> Result<()> {
+    match cli.command {
+        Cmd::Tasks => {
+            print!("{}", tasks::listing());
+            Ok(())
+        }
+        Cmd::Run(a) => run(a),
+        Cmd::Resume(a) => resume(a),
+        Cmd::Sample(a) => sample(a),
+        Cmd::Eval(a) => eval(a),
+        Cmd::Render(a) => render(a),
+        Cmd::Report(a) => report(a),
+    }
+}
+
+/// A rayon pool of `threads` threads (default: rayon's choice, one per core).
+pub fn build_pool(threads: &Threads) -> Result<rayon::ThreadPool> {
+    let mut b = rayon::ThreadPoolBuilder::new();
+    if let Some(n) = threads.threads {
+        b = b.num_threads(n as usize);
+    }
+    b.build().context("starting the thread pool")
+}
+
+/// The evaluator a configuration names; external commands are started here.
+pub fn build_evaluator(spec: &EvaluatorSpec, log: &Log) -> Result<Box<dyn Evaluator + Send>> {
+    Ok(match spec {
+        EvaluatorSpec::Builtin { name } => Box::new(tasks::find(name)?),
+        EvaluatorSpec::Command { command, workers, timeout_s, retries } => {
+            let cfg = ExternalConfig {
+                command: command.clone(),
+                workers: *workers,
+                timeout: Duration::from_secs_f64(*timeout_s),
+                retries: *retries,
+            };
+            Box::new(ExternalEvaluator::start(cfg, log.clone())?)
+        }
+    })
+}
+
+/// [`RunHooks`] over the run store: replays stored batches, records new ones, forwards progress.
+pub struct StoreHooks<'a> {
+    store: &'a mut Store,
+    progress: &'a mut Progress,
+    abort_after: Option<u64>,
+    recorded_batches: u64,
+    /// Evaluations served from the store.
+    pub replayed: u64,
+    /// Evaluations made (and recorded) by this process.
+    pub evaluated: u64,
+}
+
+impl<'a> StoreHooks<'a> {
+    /// Hooks over `store`; aborts the process after `abort_after` recorded batches, if given.
+    pub fn new(store: &'a mut Store, progress: &'a mut Progress, abort_after: Option<u64>) -> Self {
+        StoreHooks { store, progress, abort_after, recorded_batches: 0, replayed: 0, evaluated: 0 }
+    }
+}
+
+fn hook_error(e: anyhow::Error) -> manifam::Error {
+    manifam::Error::Hook(format!("run store: {e:#}"))
+}
+
+impl RunHooks for StoreHooks<'_> {
+    fn replay(&mut self, key: &StreamKey, thetas: &[Vec<f64>]) -> manifam::Result<Option<Vec<Outcome>>> {
+        let Some(stored) = self.store.batch(key).map_err(hook_error)? else { return Ok(None) };
+        let same = stored.len() == thetas.len()
+            && stored.iter().zip(thetas).all(|((s, _), t)| s.len() == t.len() && s.iter().zip(t).all(|(a, b)| a.to_bits() == b.to_bits()));
+        if !same {
+            return Err(manifam::Error::Hook(format!(
+                "the run store holds other θ for batch {key:?} than this run draws: the store belongs to another run; start a new run with another --out or --force"
+            )));
+        }
+        self.replayed += stored.len() as u64;
+        Ok(Some(stored.into_iter().map(|(_, o)| o).collect()))
+    }
+
+    fn record(&mut self, key: &StreamKey, thetas: &[Vec<f64>], outcomes: &[Outcome]) -> manifam::Result<()> {
+        self.store.insert_batch(key, thetas, outcomes).map_err(hook_error)?;
+        self.evaluated += thetas.len() as u64;
+        self.recorded_batches += 1;
+        if self.abort_after == Some(self.recorded_batches) {
+            eprintln!("{ABORT_ENV}: aborting after {} recorded batches", self.recorded_batches);
+            std::process::abort();
+        }
+        Ok(())
+    }
+
+    fn event(&mut self, event: &Event) {
+        self.progress.event(event);
+    }
+}
+
+fn abort_after_from_env() -> Result<Option<u64>> {
+    match std::env::var(ABORT_ENV) {
+        Err(_) => Ok(None),
+        Ok(v) => v.trim().parse::<u64>().map(Some).map_err(|_| bad_input(format!("{ABORT_ENV}={v:?}: give a whole number of batches"))),
+    }
+}
+
+/// Removes a previous run's store and outputs from `dir` (for `--force`).
+fn clear_run(dir: &Path) -> Result<()> {
+    for name in [crate::store::STORE_FILE, "run.sqlite-wal", "run.sqlite-shm", output::MODEL_FILE, output::SUMMARY_FILE, output::SAMPLES_FILE, output::LOG_FILE] {
+        let p = dir.join(name);
+        if p.exists() {
+            std::fs::remove_file(&p).with_context(|| format!("removing {}", p.display()))?;
+        }
+    }
+    let c = dir.join(output::CANDIDATES_DIR);
+    if c.exists() {
+        std::fs::remove_dir_all(&c).with_context(|| format!("removing {}", c.display()))?;
+    }
+    Ok(())
+}
+
+/// `manifam run`.
+pub fn run(args: RunArgs) -> Result<()> {
+    let resolved = config::resolve(&args.target, args.quick)?;
+    let seed = args.seed.or(resolved.seed).unwrap_or(0);
+    let config = resolved.config;
+    let meta = RunMeta::current(seed, serde_json::to_string(&config)?);
+    let dir = args.out.as_path();
+    let store_path = Store::path_in(dir);
+    let mut continuing = false;
+    if store_path.exists() {
+        if args.force {
+            clear_run(dir)?;
+        } else {
+            if Store::is_finished_read_only(&store_path)? {
+                return Err(bad_input(format!(
+                    "{} already holds a finished run: choose another --out, or pass --force to replace it",
+                    dir.display()
+                )));
+            }
+            Store::open(&store_path)?.check_belongs_to(&meta)?;
+            continuing = true;
+        }
+    }
+    std::fs::create_dir_all(dir).with_context(|| format!("creating output directory {}", dir.display()))?;
+    let store = if continuing { Store::open(&store_path)? } else { Store::create(&store_path, &meta)? };
+    execute(dir, store, &config, seed, &args.threads, args.quiet, continuing)
+}
+
+/// `manifam resume`.
+pub fn resume(args: ResumeArgs) -> Result<()> {
+    let dir = args.dir.as_path();
+    let store = Store::open(&Store::path_in(dir))?;
+    let stored = store.meta()?;
+    store.check_belongs_to(&RunMeta::current(stored.seed, stored.config_json.clone()))?;
+    let config: RunConfig = serde_json::from_str(&stored.config_json)
+        .map_err(|e| bad_input(format!("run store in {} holds a configuration this manifam cannot read: {e}", dir.display())))?;
+    execute(dir, store, &config, stored.seed, &args.threads, args.quiet, true)
+}
+
+fn execute(dir: &Path, mut store: Store, config: &RunConfig, seed: u64, threads: &Threads, quiet: bool, continuing: bool) -> Result<()> {
+    let abort_after = abort_after_from_env()?;
+    let log = Log::open(&dir.join(output::LOG_FILE)).with_context(|| format!("opening the log in {}", dir.display()))?;
+    let stored = store.evaluation_count()?;
+    log.line(&format!(
+        "manifam {}: {} task {} with seed {seed} in {} ({stored} evaluations in the store)",
+        env!("CARGO_PKG_VERSION"),
+        if continuing { "continuing" } else { "starting" },
+        config.task,
+        dir.display()
+    ));
+    let evaluator = build_evaluator(&config.evaluator, &log)?;
+    let pool = build_pool(threads)?;
+    let mut progress = Progress::new(log.clone(), quiet);
+    let start = Instant::now();
+    let (result, replayed, evaluated) = {
+        let mut hooks = StoreHooks::new(&mut store, &mut progress, abort_after);
+        let result = pool.install(|| pipeline::run(&config.space, &*evaluator, &config.pipeline, seed, &config.task, &mut hooks));
+        (result, hooks.replayed, hooks.evaluated)
+    };
+    progress.finish();
+    let seconds = start.elapsed().as_secs_f64();
+    log.line(&format!("{replayed} evaluations served from the store, {evaluated} evaluated, {seconds:.1} s"));
+    let result = result.with_context(|| format!("the run stopped; `manifam resume {}` continues it", dir.display()))?;
+    let info = RunInfo { config, seed, seconds, threads: pool.current_num_threads() };
+    output::write_outputs(dir, &result, &info, &store)?;
+    store.mark_finished()?;
+    drop(store);
+    print!("{}", output::table(&result));
+    if result.best.is_none() {
+        anyhow::bail!("no candidate reached the target success rate: see {}", dir.join(output::SUMMARY_FILE).display());
+    }
+    println!("model: {}", dir.join(output::MODEL_FILE).display());
+    Ok(())
+}
+
+/// `manifam sample`.
+pub fn sample(args: SampleArgs) -> Result<()> {
+    let family = Family::load(&args.model).map_err(|e| bad_input(e.to_string()))?;
+    let mut rng = manifam::rng::from_seed(args.seed);
+    let x = family.sample(args.n, args.strategy, &mut rng).map_err(|e| bad_input(e.to_string()))?;
+    let stdout = std::io::stdout();
+    let mut w = csv::Writer::from_writer(stdout.lock());
+    w.write_record(&family.names)?;
+    for row in x.row_iter() {
+        w.write_record(row.iter().map(|v| format!("{v:?}")))?;
+    }
+    w.flush()?;
+    Ok(())
+}
+
+#[derive(Serialize)]
+struct RandomEval {
+    task: String,
+    evaluations: usize,
+    successes: usize,
+    success_fraction: f64,
+    labels: BTreeMap<String, usize>,
+    seconds: f64,
+    rollouts_per_second: f64,
+}
+
+/// `n` points of a Latin hypercube in Ω: each dimension's n strata hit once, jittered uniformly.
+pub fn latin_hypercube(space: &manifam::ParamSpace, n: usize, rng: &mut manifam::rng::Rng) -> Vec<Vec<f64>> {
+    let d = space.dim();
+    let mut u = vec![vec![0.0; d]; n];
+    for j in 0..d {
+        let mut perm: Vec<usize> = (0..n).collect();
+        perm.shuffle(rng);
+        for (i, p) in perm.into_iter().enumerate() {
+            u[i][j] = (p as f64 + rng.random::<f64>()) / n as f64;
+        }
+    }
+    u.iter().map(|p| space.from_unit(p)).collect()
+}
+
+/// `manifam eval`.
+pub fn eval(args: EvalArgs) -> Result<()> {
+    let config = config::resolve(&args.target, true)?.config;
+    let log = Log::stderr();
+    let evaluator = build_evaluator(&config.evaluator, &log)?;
+    let pool = build_pool(&args.threads)?;
+    let mut out = std::io::stdout().lock();
+    if let Some(theta) = args.theta {
+        let d = config.space.dim();
+        if theta.len() != d {
+            return Err(bad_input(format!("--theta has {} values, task {} has {d} dimensions ({})", theta.len(), config.task, config.space.names().join(", "))));
+        }
+        let outcome = if config.space.contains(&theta) {
+            pool.install(|| evaluator.evaluate_batch(std::slice::from_ref(&theta)))?.remove(0).sanitized()
+        } else {
+            Outcome::failure(labels::OUT_OF_BOUNDS)
+        };
+        writeln!(out, "{}", serde_json::to_string(&outcome)?)?;
+        return Ok(());
+    }
+    let n = args.random.expect("clap requires --theta or --random");
+    let thetas = latin_hypercube(&config.space, n, &mut manifam::rng::from_seed(args.seed));
+    let start = Instant::now();
+    let outcomes = pool.install(|| evaluator.evaluate_batch(&thetas))?;
+    let seconds = start.elapsed().as_secs_f64();
+    let mut label_counts = BTreeMap::new();
+    let mut successes = 0;
+    for o in outcomes.into_iter().map(Outcome::sanitized) {
+        successes += o.success as usize;
+        *label_counts.entry(o.display_label().to_string()).or_insert(0) += 1;
+    }
+    let summary = RandomEval {
+        task: config.task,
+        evaluations: n,
+        successes,
+        success_fraction: if n == 0 { 0.0 } else { successes as f64 / n as f64 },
+        labels: label_counts,
+        seconds,
+        rollouts_per_second: if seconds > 0.0 { n as f64 / seconds } else { 0.0 },
+    };
+    writeln!(out, "{}", serde_json::to_string(&summary)?)?;
+    Ok(())
+}
+
+/// `manifam render`.
+pub fn render(args: RenderArgs) -> Result<()> {
+    use manifam::Task as _;
+    let ext = args.out.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase);
+    if !matches!(ext.as_deref(), Some("png" | "gif")) {
+        return Err(bad_input(format!("--out {}: give a .png (filmstrip) or .gif (animation) file", args.out.display())));
+    }
+    let known = tasks::find(&args.task)?;
+    let Some(task) = manifam_sim::tasks::Rotate2d::paper_tasks(manifam_sim::tasks::default_hand())
+        .into_iter()
+        .find(|t| t.name() == args.task)
+    else {
+        return Err(bad_input(format!("task {} cannot render: only the soft-hand tasks (rotate2d-a, -b, -c) have pictures", known.name())));
+    };
+    let d = task.space().dim();
+    if args.theta.len() != d {
+        return Err(bad_input(format!("--theta has {} values, task {} has {d} dimensions", args.theta.len(), task.name())));
+    }
+    if !task.space().contains(&args.theta) {
+        return Err(bad_input(format!("--theta lies outside Ω of task {}", task.name())));
+    }
+    let (outcome, rollout) = task.record(&args.theta);
+    let traj = rollout.trajectory.context("the simulator recorded no trajectory")?;
+    manifam_sim::render::render(&traj, &args.out).with_context(|| format!("rendering {}", args.out.display()))?;
+    println!("{}", serde_json::to_string(&outcome)?);
+    Ok(())
+}
+
+/// `manifam report`.
+pub fn report(args: ReportArgs) -> Result<()> {
+    let slice = match args.slice.as_deref() {
+        None => None,
+        Some(&[i, j]) => Some((i, j)),
+        Some(other) => return Err(bad_input(format!("--slice takes two dimensions I,J, not {} values", other.len()))),
+    };
+    if !args.dir.join(output::SUMMARY_FILE).is_file() {
+        return Err(bad_input(format!("{} holds no finished run (no {})", args.dir.display(), output::SUMMARY_FILE)));
+    }
+    let opts = crate::report::ReportOptions { slice, ..Default::default() };
+    let page = crate::report::write_report(&args.dir, &opts)?;
+    println!("{}", page.display());
+    Ok(())
+}

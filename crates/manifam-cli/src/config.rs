@@ -1,0 +1,338 @@
+//! Run configuration: a built-in task name or a TOML file, resolved into one [`RunConfig`].
+//!
+//! ```toml
+//! task = "my-task"          # optional: the name shown in outputs
+//! seed = 7                  # optional: the run seed (`--seed` wins)
+//! [space]                   # optional with `builtin` (the task's Ω is used)
+//! lower = [0.0, 0.0]
+//! upper = [1.0, 1.0]
+//! names = ["a", "b"]        # optional
+//! [evaluator]
+//! builtin = "ring6"         # or:
+//! command = ["python3", "my_sim.py"]
+//! workers = 4               # processes started for an external command (default 1)
+//! timeout_s = 60            # seconds allowed per batch (default 60)
+//! retries = 2               # retries of a failed batch (default 2)
+//! [pipeline]                # every hyper-parameter of the core, under the paper's names
+//! c_succ_rate = 0.97
+//! ```
+//!
+//! Unknown keys, missing required keys, wrong types and out-of-range values are refused with one
+//! message naming the key, the value and what is allowed ([`crate::error::BadInput`], exit code 2).
+
+use crate::error::bad_input;
+use crate::tasks;
+use anyhow::Result;
+use manifam::pipeline::PipelineParams;
+use manifam::ParamSpace;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// Default number of external worker processes.
+pub const DEFAULT_WORKERS: usize = 1;
+/// Default time allowed for one batch of an external worker, in seconds.
+pub const DEFAULT_TIMEOUT_S: f64 = 60.0;
+/// Default number of retries of a failed external batch.
+pub const DEFAULT_RETRIES: u32 = 2;
+
+/// Where outcomes come from.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
+pub enum EvaluatorSpec {
+    /// A built-in task, by name (`manifam tasks` lists them).
+    Builtin {
+        /// The task's name.
+        name: String,
+    },
+    /// An external command speaking the JSON Lines protocol (see [`crate::external`]).
+    Command {
+        /// Program and arguments.
+        command: Vec<String>,
+        /// Processes started.
+        workers: usize,
+        /// Seconds allowed per batch.
+        timeout_s: f64,
+        /// Retries of a failed batch before its θ are recorded as `evaluator_error`.
+        retries: u32,
+    },
+}
+
+/// A fully resolved run configuration: stored with the run and written to `summary.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunConfig {
+    /// The task's name, shown in outputs and stored in model files.
+    pub task: String,
+    /// The parameter space Ω.
+    pub space: ParamSpace,
+    /// The evaluator.
+    pub evaluator: EvaluatorSpec,
+    /// The pipeline's hyper-parameters.
+    pub pipeline: PipelineParams,
+    /// The two θ dimensions to plot.
+    pub slice_dims: (usize, usize),
+}
+
+/// A config together with the seed it names, if any.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Resolved {
+    /// The configuration.
+    pub config: RunConfig,
+    /// `seed` from the file, if given.
+    pub seed: Option<u64>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawConfig {
+    task: Option<String>,
+    seed: Option<u64>,
+    space: Option<RawSpace>,
+    evaluator: RawEvaluator,
+    pipeline: Option<toml::Table>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawSpace {
+    lower: Vec<f64>,
+    upper: Vec<f64>,
+    names: Option<Vec<String>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawEvaluator {
+    builtin: Option<String>,
+    command: Option<Vec<String>>,
+    workers: Option<i64>,
+    timeout_s: Option<f64>,
+    retries: Option<i64>,
+}
+
+/// The pipeline parameters for a run: [`PipelineParams::quick`] or the default, with `overrides`
+/// (the `[pipeline]` table) on top, then validated for dimension `d`.
+pub fn pipeline_params(overrides: Option<&toml::Table>, quick: bool, d: usize) -> Result<PipelineParams> {
+    let base = if quick { PipelineParams::quick() } else { PipelineParams::default() };
+    let params = match overrides {
+        None => base,
+        Some(table) => {
+            let mut value = serde_json::to_value(&base)?;
+            let object = value.as_object_mut().expect("PipelineParams serialises as an object");
+            for (key, v) in table {
+                object.insert(key.clone(), serde_json::to_value(v)?);
+            }
+            serde_path_to_error::deserialize::<_, PipelineParams>(value).map_err(|e| {
+                let path = e.path().to_string();
+                let path = if path == "." { String::new() } else { format!(".{path}") };
+                bad_input(format!("config key pipeline{path}: {}", e.inner()))
+            })?
+        }
+    };
+    params.validate(d).map_err(|e| bad_input(format!("config section [pipeline]: {e}")))?;
+    Ok(params)
+}
+
+/// The configuration for a built-in task run with default (or quick) parameters.
+pub fn for_builtin(name: &str, quick: bool) -> Result<RunConfig> {
+    let task = tasks::find(name)?;
+    let space = task.space().clone();
+    let pipeline = pipeline_params(None, quick, space.dim())?;
+    Ok(RunConfig {
+        task: name.to_string(),
+        slice_dims: task.slice_dims(),
+        space,
+        evaluator: EvaluatorSpec::Builtin { name: name.to_string() },
+        pipeline,
+    })
+}
+
+/// Reads and resolves a TOML config file. Every mistake is a [`crate::error::BadInput`].
+pub fn load(path: &Path, quick: bool) -> Result<Resolved> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| bad_input(format!("cannot read config file {}: {e}", path.display())))?;
+    let stem = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "config".into());
+    parse(&text, &stem, quick).map_err(|e| {
+        let msg = format!("config file {}: {e}", path.display());
+        bad_input(msg)
+    })
+}
+
+/// Resolves the text of a config file; `default_task` names the task when the file does not.
+pub fn parse(text: &str, default_task: &str, quick: bool) -> Result<Resolved> {
+    let de = toml::Deserializer::parse(text).map_err(|e| bad_input(e.to_string().trim_end().to_string()))?;
+    let raw: RawConfig = serde_path_to_error::deserialize(de).map_err(|e| {
+        let path = e.path().to_string();
+        let inner = e.into_inner();
+        let message = inner.message().to_string();
+        let at = if path == "." { String::new() } else { format!("config key {path}: ") };
+        bad_input(format!("{at}{message}"))
+    })?;
+
+    let ev = raw.evaluator;
+    let (evaluator, builtin_task) = match (ev.builtin, ev.command) {
+        (Some(_), Some(_)) => {
+            return Err(bad_input("config section [evaluator]: give either `builtin` or `command`, not both"))
+        }
+        (None, None) => {
+            return Err(bad_input(
+                "config section [evaluator]: missing key: give `builtin = \"name\"` or `command = [\"program\", ...]`",
+            ))
+        }
+        (Some(name), None) => {
+            for (key, given) in [("workers", ev.workers.is_some()), ("timeout_s", ev.timeout_s.is_some()), ("retries", ev.retries.is_some())] {
+                if given {
+                    return Err(bad_input(format!(
+                        "config key evaluator.{key}: applies to an external `command` only, not to `builtin = {name:?}`"
+                    )));
+                }
+            }
+            let task = tasks::find(&name)?;
+            (EvaluatorSpec::Builtin { name }, Some(task))
+        }
+        (None, Some(command)) => {
+            if command.is_empty() || command[0].is_empty() {
+                return Err(bad_input("config key evaluator.command = []: give the program and its arguments, e.g. [\"python3\", \"sim.py\"]"));
+            }
+            let workers = match ev.workers {
+                None => DEFAULT_WORKERS,
+                Some(w) if (1..=1024).contains(&w) => w as usize,
+                Some(w) => return Err(bad_input(format!("config key evaluator.workers = {w}: allowed are whole numbers from 1 to 1024"))),
+            };
+            let timeout_s = match ev.timeout_s {
+                None => DEFAULT_TIMEOUT_S,
+                Some(t) if t.is_finite() && t > 0.0 => t,
+                Some(t) => return Err(bad_input(format!("config key evaluator.timeout_s = {t}: allowed are positive finite seconds"))),
+            };
+            let retries = match ev.retries {
+                None => DEFAULT_RETRIES,
+                Some(r) if (0..=100).contains(&r) => r as u32,
+                Some(r) => return Err(bad_input(format!("config key evaluator.retries = {r}: allowed are whole numbers from 0 to 100"))),
+            };
+            (EvaluatorSpec::Command { command, workers, timeout_s, retries }, None)
+        }
+    };
+
+    let space = match (raw.space, &builtin_task) {
+        (Some(s), task) => {
+            let space = ParamSpace::new(s.lower, s.upper, s.names).map_err(|e| bad_input(format!("config section [space]: {e}")))?;
+            if let Some(task) = task {
+                if task.space().dim() != space.dim() {
+                    return Err(bad_input(format!(
+                        "config section [space]: {} dimensions, but task {} has {}: give one bound per dimension of the task or omit [space]",
+                        space.dim(),
+                        task.name(),
+                        task.space().dim()
+                    )));
+                }
+            }
+            space
+        }
+        (None, Some(task)) => task.space().clone(),
+        (None, None) => {
+            return Err(bad_input("config section [space]: missing: an external command needs `lower` and `upper` bounds"))
+        }
+    };
+
+    let slice_dims = match &builtin_task {
+        Some(t) => t.slice_dims(),
+        None => (0, 1.min(space.dim() - 1)),
+    };
+    let task = match (raw.task, &builtin_task) {
+        (Some(t), _) if t.trim().is_empty() => return Err(bad_input("config key task = \"\": give a non-empty name")),
+        (Some(t), _) => t,
+        (None, Some(b)) => b.name().to_string(),
+        (None, None) => default_task.to_string(),
+    };
+    let pipeline = pipeline_params(raw.pipeline.as_ref(), quick, space.dim())?;
+    Ok(Resolved { config: RunConfig { task, space, evaluator, pipeline, slice_dims }, seed: raw.seed })
+}
+
+/// Whether a TASK_OR_CONFIG argument names a config file rather than a built-in task.
+pub fn is_config_path(arg: &str) -> bool {
+    arg.ends_with(".toml") || Path::new(arg).is_file()
+}
+
+/// Resolves a TASK_OR_CONFIG argument.
+pub fn resolve(arg: &str, quick: bool) -> Result<Resolved> {
+    if is_config_path(arg) {
+        load(Path::new(arg), quick)
+    } else {
+        Ok(Resolved { config: for_builtin(arg, quick)?, seed: None })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::error::{exit_code, EXIT_BAD_INPUT};
+
+    const EXTERNAL: &str = "[space]\nlower = [0.0, -1.0]\nupper = [1.0, 1.0]\n[evaluator]\ncommand = [\"python3\", \"sim.py\"]\n";
+
+    fn err(text: &str) -> String {
+        let e = parse(text, "t", true).unwrap_err();
+        assert_eq!(exit_code(&e), EXIT_BAD_INPUT);
+        e.to_string()
+    }
+
+    #[test]
+    fn external_config_gets_defaults() {
+        let r = parse(EXTERNAL, "mysim", true).unwrap();
+        assert_eq!(r.config.task, "mysim");
+        assert_eq!(r.seed, None);
+        assert_eq!(r.config.space.dim(), 2);
+        assert_eq!(
+            r.config.evaluator,
+            EvaluatorSpec::Command { command: vec!["python3".into(), "sim.py".into()], workers: 1, timeout_s: 60.0, retries: 2 }
+        );
+        assert_eq!(r.config.pipeline, PipelineParams::quick());
+    }
+
+    #[test]
+    fn unknown_keys_are_named() {
+        let e = err(&format!("{EXTERNAL}workerz = 3\n"));
+        assert!(e.contains("evaluator") && e.contains("workerz"), "{e}");
+        let e = err(&format!("colour = 1\n{EXTERNAL}"));
+        assert!(e.contains("colour"), "{e}");
+        let e = err(&format!("{EXTERNAL}[pipeline]\nno_such_param = 1\n"));
+        assert!(e.contains("no_such_param"), "{e}");
+    }
+
+    #[test]
+    fn wrong_types_are_named() {
+        let e = err("[space]\nlower = [0.0, \"a\"]\nupper = [1.0, 1.0]\n[evaluator]\ncommand = [\"x\"]\n");
+        assert!(e.contains("space.lower"), "{e}");
+        let e = err(&format!("seed = \"seven\"\n{EXTERNAL}"));
+        assert!(e.contains("seed") && e.contains("seven"), "{e}");
+    }
+
+    #[test]
+    fn missing_required_keys_are_named() {
+        let e = err("[evaluator]\ncommand = [\"x\"]\n");
+        assert!(e.contains("[space]"), "{e}");
+        let e = err("[space]\nlower = [0.0]\n[evaluator]\ncommand = [\"x\"]\n");
+        assert!(e.contains("upper"), "{e}");
+        let e = err("[space]\nlower = [0.0]\nupper = [1.0]\n");
+        assert!(e.contains("evaluator"), "{e}");
+        let e = err("[space]\nlower = [0.0]\nupper = [1.0]\n[evaluator]\n");
+        assert!(e.contains("builtin") && e.contains("command"), "{e}");
+    }
+
+    #[test]
+    fn out_of_range_values_are_named() {
+        let e = err(&format!("{EXTERNAL}workers = 0\n"));
+        assert!(e.contains("evaluator.workers = 0") && e.contains("1 to 1024"), "{e}");
+        let e = err(&format!("{EXTERNAL}timeout_s = -1.0\n"));
+        assert!(e.contains("timeout_s = -1"), "{e}");
+        let e = err(&format!("{EXTERNAL}retries = -2\n"));
+        assert!(e.contains("retries = -2"), "{e}");
+        let e = err("[space]\nlower = [1.0]\nupper = [0.0]\n[evaluator]\ncommand = [\"x\"]\n");
+        assert!(e.contains("[space]") && e.contains("lower bound 1"), "{e}");
+    }
+
+    #[test]
+    fn syntax_errors_are_refused() {
+        let e = err("[space\nlower = ");
+        assert!(e.contains("line 1"), "{e}");
+    }
+}

@@ -1,0 +1,208 @@
+//! The files of a run directory, written atomically (temporary file, then rename):
+//! `model.json`, `candidates/m{m}_k{k}.json`, `summary.json`, `samples.csv`.
+
+use crate::config::RunConfig;
+use crate::store::Store;
+use anyhow::{Context, Result};
+use manifam::pipeline::{Candidate, RunResult};
+use serde::Serialize;
+use std::path::{Path, PathBuf};
+
+/// The winning family.
+pub const MODEL_FILE: &str = "model.json";
+/// The run's summary.
+pub const SUMMARY_FILE: &str = "summary.json";
+/// Every evaluation of the run.
+pub const SAMPLES_FILE: &str = "samples.csv";
+/// Directory of the candidate models.
+pub const CANDIDATES_DIR: &str = "candidates";
+/// The run log.
+pub const LOG_FILE: &str = "run.log";
+
+/// Writes `bytes` to `path` through a temporary file in the same directory and a rename, so
+/// readers (and a resumed run) never see half a file.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let name = path.file_name().context("output path has no file name")?.to_string_lossy();
+    let tmp = dir.join(format!(".{name}.tmp{}", std::process::id()));
+    std::fs::write(&tmp, bytes).with_context(|| format!("writing {}", tmp.display()))?;
+    std::fs::rename(&tmp, path).with_context(|| format!("renaming {} to {}", tmp.display(), path.display()))?;
+    Ok(())
+}
+
+/// Path of candidate (m, k) inside run directory `dir`.
+pub fn candidate_path(dir: &Path, m: usize, k: usize) -> PathBuf {
+    dir.join(CANDIDATES_DIR).join(format!("m{m}_k{k}.json"))
+}
+
+/// The candidate's family file; a discarded one carries `"discarded": reason` as its first field.
+pub fn candidate_json(c: &Candidate) -> String {
+    let json = c.family.to_json();
+    match (&c.discarded, json.strip_prefix('{')) {
+        (Some(reason), Some(rest)) => {
+            let reason = serde_json::to_string(reason).expect("a string serialises");
+            let sep = if rest.trim_start().starts_with('}') { "" } else { "," };
+            format!("{{\n  \"discarded\": {reason}{sep}{rest}")
+        }
+        _ => json,
+    }
+}
+
+#[derive(Serialize)]
+struct Best {
+    m: usize,
+    k: usize,
+    r: f64,
+    squared_distance: Option<f64>,
+    success_rate: f64,
+}
+
+#[derive(Serialize)]
+struct CandidateRow {
+    m: usize,
+    k: usize,
+    r: f64,
+    squared_distance: Option<f64>,
+    success_rate: f64,
+    discarded: Option<String>,
+    evaluations: u64,
+}
+
+#[derive(Serialize)]
+struct StageRow {
+    stage: &'static str,
+    evaluations: u64,
+    successes: u64,
+    seconds: f64,
+}
+
+#[derive(Serialize)]
+struct Summary<'a> {
+    task: &'a str,
+    seed: u64,
+    best: Option<Best>,
+    candidates: Vec<CandidateRow>,
+    evaluations: u64,
+    successes: u64,
+    seconds: f64,
+    test_set_size: usize,
+    stages: Vec<StageRow>,
+    config: &'a RunConfig,
+    slice_dims: [usize; 2],
+    manifam_version: &'static str,
+    threads: usize,
+}
+
+/// What the summary needs besides the pipeline's result.
+pub struct RunInfo<'a> {
+    /// The resolved configuration.
+    pub config: &'a RunConfig,
+    /// The run seed.
+    pub seed: u64,
+    /// Wall time of the pipeline in this process.
+    pub seconds: f64,
+    /// Threads of the pool it ran on.
+    pub threads: usize,
+}
+
+/// `summary.json`'s text.
+pub fn summary_json(result: &RunResult, info: &RunInfo<'_>) -> String {
+    let best = result.best.map(|i| {
+        let c = &result.candidates[i];
+        Best { m: c.m, k: c.k, r: c.r, squared_distance: c.squared_distance, success_rate: c.success_rate }
+    });
+    let summary = Summary {
+        task: &info.config.task,
+        seed: info.seed,
+        best,
+        candidates: result
+            .candidates
+            .iter()
+            .map(|c| CandidateRow {
+                m: c.m,
+                k: c.k,
+                r: c.r,
+                squared_distance: c.squared_distance,
+                success_rate: c.success_rate,
+                discarded: c.discarded.clone(),
+                evaluations: c.evaluations,
+            })
+            .collect(),
+        evaluations: result.evaluations,
+        successes: result.successes,
+        seconds: info.seconds,
+        test_set_size: result.test_set_size,
+        stages: result
+            .stages
+            .iter()
+            .map(|s| StageRow { stage: s.stage.as_str(), evaluations: s.evaluations, successes: s.successes, seconds: s.seconds })
+            .collect(),
+        config: info.config,
+        slice_dims: [info.config.slice_dims.0, info.config.slice_dims.1],
+        manifam_version: env!("CARGO_PKG_VERSION"),
+        threads: info.threads,
+    };
+    let mut s = serde_json::to_string_pretty(&summary).expect("summary serialises");
+    s.push('\n');
+    s
+}
+
+/// Writes every output of a finished run into `dir`.
+pub fn write_outputs(dir: &Path, result: &RunResult, info: &RunInfo<'_>, store: &Store) -> Result<()> {
+    std::fs::create_dir_all(dir.join(CANDIDATES_DIR))?;
+    for c in &result.candidates {
+        write_atomic(&candidate_path(dir, c.m, c.k), candidate_json(c).as_bytes())?;
+    }
+    if let Some(i) = result.best {
+        write_atomic(&dir.join(MODEL_FILE), result.candidates[i].family.to_json().as_bytes())?;
+    }
+    let mut csv = Vec::new();
+    store.write_samples_csv(info.config.space.names(), &mut csv)?;
+    write_atomic(&dir.join(SAMPLES_FILE), &csv)?;
+    write_atomic(&dir.join(SUMMARY_FILE), summary_json(result, info).as_bytes())?;
+    Ok(())
+}
+
+/// The paper's Table 2 for this run, plus success rate and evaluations per candidate, and the winner.
+pub fn table(result: &RunResult) -> String {
+    let mut out = String::from("    m     k        r   squared distance   success rate   evaluations   \n");
+    for (i, c) in result.candidates.iter().enumerate() {
+        let sd = c.squared_distance.map(|x| format!("{x:.1}")).unwrap_or_else(|| "-".into());
+        let note = match (&c.discarded, result.best == Some(i)) {
+            (_, true) => "  <- best".to_string(),
+            (Some(reason), _) => format!("  discarded: {reason}"),
+            _ => String::new(),
+        };
+        out.push_str(&format!(
+            "{:5} {:5} {:8.3} {:>18} {:14.3} {:13}{note}\n",
+            c.m, c.k, c.r, sd, c.success_rate, c.evaluations
+        ));
+    }
+    match result.best {
+        Some(i) => {
+            let c = &result.candidates[i];
+            out.push_str(&format!(
+                "winner: m = {}, k = {}, r = {:.3}, success rate {:.3}\n",
+                c.m, c.k, c.r, c.success_rate
+            ));
+        }
+        None => out.push_str("no candidate reached the target success rate\n"),
+    }
+    out.push_str(&format!("{} evaluations, {} successes\n", result.evaluations, result.successes));
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn atomic_write_replaces_whole_file() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("a.json");
+        write_atomic(&p, b"first").unwrap();
+        write_atomic(&p, b"second").unwrap();
+        assert_eq!(std::fs::read(&p).unwrap(), b"second");
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1, "no temporary file left");
+    }
+}

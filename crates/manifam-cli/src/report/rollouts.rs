@@ -1,0 +1,68 @@
+//! Rollout pictures of one strategy: a filmstrip of a successful rollout (Figure 5 of the paper)
+//! and an animation overlaying several sampled rollouts (the paper's supplementary videos).
+//!
+//! Only the built-in simulated hands (`manifam_sim::tasks`) can replay θ; every other task (test
+//! functions, external evaluators) gets the reason instead, which the report prints beside the
+//! strategy's scatter. Rollouts are replayed in parallel, one θ each, so the pictures do not depend
+//! on the thread count.
+
+use anyhow::{Context, Result};
+use manifam::Task as _;
+use manifam_sim::tasks::{default_hand, Rotate2d};
+use rayon::prelude::*;
+use std::path::{Path, PathBuf};
+
+/// Pictures of one strategy, or why there are none.
+#[derive(Debug, Clone, PartialEq)]
+pub enum RolloutMedia {
+    /// Files written in the caller's directory.
+    Pictures {
+        /// PNG filmstrip of the successful rollout.
+        filmstrip: PathBuf,
+        /// Animated GIF overlaying the sampled rollouts.
+        overlay: PathBuf,
+    },
+    /// Why there are no pictures.
+    Unavailable(String),
+}
+
+/// Frames in a filmstrip.
+const FILMSTRIP_FRAMES: usize = 6;
+
+/// The simulated task called `simulator`, when there is one.
+fn simulated_task(simulator: Option<&str>) -> Option<Rotate2d> {
+    let name = simulator?;
+    Rotate2d::paper_tasks(default_hand()).into_iter().find(|t| t.name() == name)
+}
+
+/// Draws the rollout pictures of one strategy into `dir` as `<stem>-filmstrip.png` and
+/// `<stem>-overlay.gif`. `simulator` is the built-in evaluator the run used (`None` for external
+/// evaluators), `success` a successful θ of the strategy, `sampled` several fresh θ of it.
+pub fn rollout_media(simulator: Option<&str>, success: Option<&[f64]>, sampled: &[Vec<f64>], dir: &Path, stem: &str) -> Result<RolloutMedia> {
+    let Some(task) = simulated_task(simulator) else {
+        let what = match simulator {
+            Some(name) => format!("the evaluator “{name}” is not a simulated hand"),
+            None => "the run used an external evaluator".to_string(),
+        };
+        return Ok(RolloutMedia::Unavailable(format!(
+            "{what}, so its rollouts cannot be replayed here; the scatter shows where the strategy's fresh samples lie instead"
+        )));
+    };
+    let Some(success) = success else {
+        return Ok(RolloutMedia::Unavailable("none of this strategy's fresh samples succeeded, so there is no successful rollout to show".into()));
+    };
+    let dim = task.space().dim();
+    if success.len() != dim || sampled.iter().any(|t| t.len() != dim) {
+        return Ok(RolloutMedia::Unavailable(format!("θ does not have the {dim} values of “{}”, so it cannot be replayed", task.name())));
+    }
+    let record = |theta: &[f64]| task.record(theta).1.trajectory.context("the simulator returned no recorded trajectory");
+    let filmstrip = dir.join(format!("{stem}-filmstrip.png"));
+    let overlay = dir.join(format!("{stem}-overlay.gif"));
+    manifam_sim::render::filmstrip_png(&record(success)?, &filmstrip, FILMSTRIP_FRAMES)?;
+    let trajectories = sampled.par_iter().map(|t| record(t)).collect::<Result<Vec<_>>>()?;
+    if trajectories.is_empty() {
+        return Ok(RolloutMedia::Unavailable("the strategy has no fresh samples to animate".into()));
+    }
+    manifam_sim::render::overlay_gif(&trajectories, &overlay)?;
+    Ok(RolloutMedia::Pictures { filmstrip, overlay })
+}

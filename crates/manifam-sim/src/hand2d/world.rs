@@ -1,0 +1,609 @@
+//! The planar contact world: soft finger chains, one rigid rod, a palm plane, and a projected
+//! Gauss–Seidel solver for contacts, Coulomb friction and fingertip drives.
+//!
+//! # Constraint rows
+//! Every interaction is one row with Jacobian J (relative velocity Ċ = J v), solved for an
+//! impulse λ per step. Soft rows follow the implicit spring–damper of stiffness k and damping c
+//! (Catto's "soft constraints", the same idea as MuJoCo's soft constraints and ODE's ERP/CFM):
+//!
+//! Ċ⁺ + (β/h) C + γ λ = 0,  γ = 1 / (h (c + h k)),  β = h k / (c + h k),
+//!
+//! so a row is exactly an implicitly stepped spring–damper acting on the constraint error C.
+//! - contact normal (finger capsule vs rod capsule, finger vs palm): C = gap, λ ≥ 0, soft foam
+//!   contact; while the gap is still open the row is speculative (Ċ⁺ ≥ −C/h, no force);
+//! - friction: tangent velocity → 0, |λ_t| ≤ μ λ_n (Coulomb cone, which is a box in 2-D);
+//! - drive: the tip point tracks its target u(t) per axis, |λ| ≤ F_max h (a saturating servo).
+//!
+//! Each row's response W = A⁻¹ Jᵀ uses the finger's factored implicit matrix A = M + hD + h²K
+//! (see [`super::chain`]), so springs, contacts and drives are consistent within one step. The
+//! solver runs a fixed number of sweeps in a fixed row order (alternating direction), warm-started from the last step's
+//! impulses, so a rollout is bitwise reproducible.
+
+use super::chain::{cross, Chain};
+use super::geom::closest_segment_segment;
+use nalgebra::{Vector2, Vector3};
+
+/// Largest number of joints per finger the solver's fixed-size rows hold.
+pub const MAX_SEGMENTS: usize = 24;
+const NONE: usize = usize::MAX;
+
+/// A rigid capsule: centre, angle, velocities, mass properties and shape.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Rod {
+    /// Centre of mass (m).
+    pub pos: Vector2<f64>,
+    /// Angle β of the long axis from +x (rad, counter-clockwise positive, not wrapped).
+    pub angle: f64,
+    /// Velocity of the centre (m/s).
+    pub vel: Vector2<f64>,
+    /// Angular velocity (rad/s).
+    pub omega: f64,
+    /// Mass (kg).
+    pub mass: f64,
+    /// Moment of inertia about the centre (kg·m²).
+    pub inertia: f64,
+    /// Half length of the centre segment (m); the capsule reaches half_length + radius.
+    pub half_length: f64,
+    /// Radius (m).
+    pub radius: f64,
+}
+
+impl Rod {
+    /// End points of the centre segment.
+    pub fn segment(&self) -> (Vector2<f64>, Vector2<f64>) {
+        let e = Vector2::new(self.angle.cos(), self.angle.sin()) * self.half_length;
+        (self.pos - e, self.pos + e)
+    }
+    /// Kinetic energy (J).
+    pub fn kinetic_energy(&self) -> f64 {
+        0.5 * self.mass * self.vel.norm_squared() + 0.5 * self.inertia * self.omega * self.omega
+    }
+}
+
+/// A fingertip servo: the tip is pulled to `target` by a saturating spring–damper.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Drive {
+    /// Target point u(t) (m).
+    pub target: Vector2<f64>,
+    /// Target velocity u̇(t) (m/s), so the damper acts on the tracking error only.
+    pub target_vel: Vector2<f64>,
+    /// Stiffness (N/m).
+    pub stiffness: f64,
+    /// Damping (N·s/m).
+    pub damping: f64,
+    /// Largest force per axis (N).
+    pub max_force: f64,
+}
+
+/// Contact material and solver settings of a world.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Contact {
+    /// Normal contact stiffness (N/m).
+    pub stiffness: f64,
+    /// Normal contact damping (N·s/m).
+    pub damping: f64,
+    /// Coulomb friction coefficient μ between fingers and rod (and palm).
+    pub friction: f64,
+    /// Gap below which a contact row is created (m).
+    pub margin: f64,
+}
+
+#[derive(Clone)]
+struct Row {
+    finger: usize,
+    nf: usize,
+    jf: [f64; MAX_SEGMENTS],
+    wf: [f64; MAX_SEGMENTS],
+    rod: bool,
+    jr: [f64; 3],
+    wr: [f64; 3],
+    bias: f64,
+    gamma: f64,
+    inv_m: f64,
+    lo: f64,
+    hi: f64,
+    lambda: f64,
+    normal_row: usize,
+    slot: usize,
+}
+
+impl Row {
+    fn empty() -> Self {
+        Row {
+            finger: NONE,
+            nf: 0,
+            jf: [0.0; MAX_SEGMENTS],
+            wf: [0.0; MAX_SEGMENTS],
+            rod: false,
+            jr: [0.0; 3],
+            wr: [0.0; 3],
+            bias: 0.0,
+            gamma: 0.0,
+            inv_m: 0.0,
+            lo: 0.0,
+            hi: 0.0,
+            lambda: 0.0,
+            normal_row: NONE,
+            slot: 0,
+        }
+    }
+}
+
+/// One contact point found in the last step, for drawing and inspection.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ContactPoint {
+    /// Finger index.
+    pub finger: usize,
+    /// Point on the finger surface (m).
+    pub point: Vector2<f64>,
+    /// Normal impulse of the last step divided by h: the mean normal force (N).
+    pub force: f64,
+    /// Whether the contact is with the rod (else with the palm).
+    pub with_rod: bool,
+}
+
+/// A planar world: fingers, their optional drives, a rod, gravity and an optional palm plane.
+#[derive(Clone)]
+pub struct World {
+    /// The finger chains.
+    pub fingers: Vec<Chain>,
+    /// Finger radii (m), one per finger: each link is a capsule of this radius.
+    pub radii: Vec<f64>,
+    /// Drives, one per finger (`None` for a passive finger).
+    pub drives: Vec<Option<Drive>>,
+    /// The rod.
+    pub rod: Rod,
+    /// Gravity (m/s²).
+    pub gravity: Vector2<f64>,
+    /// Height of the palm plane y = palm (m), or `None` for no palm.
+    pub palm: Option<f64>,
+    /// Contact material.
+    pub contact: Contact,
+    /// Time step h (s).
+    pub h: f64,
+    /// Gauss–Seidel sweeps per step.
+    pub sweeps: usize,
+    /// Time (s).
+    pub time: f64,
+    rows: Vec<Row>,
+    n_rows: usize,
+    cache: Vec<f64>,
+    slot_base: Vec<usize>,
+}
+
+// Warm-start slots per finger: 4 per piece (rod normal, rod tangent, palm normal, palm tangent)
+// for the stub and N links, then 2 for the drive.
+fn slots_for(n: usize) -> usize {
+    4 * (n + 1) + 2
+}
+
+impl World {
+    /// A world from its parts; allocates every buffer the steps use.
+    pub fn new(
+        fingers: Vec<Chain>,
+        radii: Vec<f64>,
+        drives: Vec<Option<Drive>>,
+        rod: Rod,
+        gravity: Vector2<f64>,
+        palm: Option<f64>,
+        contact: Contact,
+        h: f64,
+        sweeps: usize,
+    ) -> Self {
+        assert_eq!(fingers.len(), radii.len(), "one radius per finger");
+        assert_eq!(fingers.len(), drives.len(), "one drive slot per finger");
+        assert!(fingers.iter().all(|f| f.segments() <= MAX_SEGMENTS), "at most {MAX_SEGMENTS} segments per finger");
+        let mut slot_base = Vec::with_capacity(fingers.len());
+        let mut total = 0;
+        for f in &fingers {
+            slot_base.push(total);
+            total += slots_for(f.segments());
+        }
+        let max_rows = total;
+        World {
+            fingers,
+            radii,
+            drives,
+            rod,
+            gravity,
+            palm,
+            contact,
+            h,
+            sweeps,
+            time: 0.0,
+            rows: vec![Row::empty(); max_rows],
+            n_rows: 0,
+            cache: vec![0.0; total],
+            slot_base,
+        }
+    }
+
+    fn soft(&self, k: f64, c: f64) -> (f64, f64) {
+        let h = self.h;
+        let d = c + h * k;
+        (1.0 / (h * d), h * k / d)
+    }
+
+    fn push_row(&mut self) -> usize {
+        let i = self.n_rows;
+        self.n_rows += 1;
+        let r = &mut self.rows[i];
+        r.finger = NONE;
+        r.nf = 0;
+        r.rod = false;
+        r.gamma = 0.0;
+        r.bias = 0.0;
+        r.normal_row = NONE;
+        i
+    }
+
+    /// Fills the finger part of row `ri` for a point on link `link` (NONE = fixed stub).
+    fn set_finger_part(&mut self, ri: usize, f: usize, link: usize, p: Vector2<f64>, dirn: Vector2<f64>, sign: f64) {
+        let row = &mut self.rows[ri];
+        row.finger = f;
+        let chain = &self.fingers[f];
+        if link == NONE {
+            row.nf = 0;
+            return;
+        }
+        let n = chain.segments();
+        row.nf = n;
+        chain.point_jacobian(link, p, dirn, &mut row.jf[..n]);
+        for j in 0..n {
+            row.jf[j] *= sign;
+        }
+        row.wf[..n].copy_from_slice(&row.jf[..n]);
+        chain.solve(&mut row.wf[..n]);
+    }
+
+    fn set_rod_part(&mut self, ri: usize, p: Vector2<f64>, dirn: Vector2<f64>) {
+        let rod = self.rod;
+        let row = &mut self.rows[ri];
+        row.rod = true;
+        row.jr = [dirn.x, dirn.y, cross(p - rod.pos, dirn)];
+        row.wr = [row.jr[0] / rod.mass, row.jr[1] / rod.mass, row.jr[2] / rod.inertia];
+    }
+
+    fn finish_row(&mut self, ri: usize) {
+        let row = &mut self.rows[ri];
+        let mut jw = 0.0;
+        for j in 0..row.nf {
+            jw += row.jf[j] * row.wf[j];
+        }
+        if row.rod {
+            jw += row.jr[0] * row.wr[0] + row.jr[1] * row.wr[1] + row.jr[2] * row.wr[2];
+        }
+        row.inv_m = 1.0 / (jw + row.gamma);
+    }
+
+    /// The pieces of finger f as capsule centre segments: the stub (link NONE), then links 0..N.
+    fn piece(&self, f: usize, i: usize) -> (Vector2<f64>, Vector2<f64>, usize) {
+        let c = &self.fingers[f];
+        if i == 0 {
+            (c.base(), c.o[0], NONE)
+        } else {
+            (c.o[i - 1], c.o[i], i - 1)
+        }
+    }
+
+    fn build_rows(&mut self) {
+        self.n_rows = 0;
+        let (kc, cc) = (self.contact.stiffness, self.contact.damping);
+        let (gamma_c, beta_c) = self.soft(kc, cc);
+        let h = self.h;
+        let (ra, rb) = self.rod.segment();
+        let rr = self.rod.radius;
+        for f in 0..self.fingers.len() {
+            let sb = self.slot_base[f];
+            let n = self.fingers[f].segments();
+            if let Some(d) = self.drives[f] {
+                let (gamma, beta) = self.soft(d.stiffness, d.damping);
+                let tip = self.fingers[f].tip();
+                for (axis, e) in [Vector2::x(), Vector2::y()].into_iter().enumerate() {
+                    let ri = self.push_row();
+                    self.set_finger_part(ri, f, n - 1, tip, e, 1.0);
+                    let row = &mut self.rows[ri];
+                    row.gamma = gamma;
+                    row.bias = beta * (tip - d.target).dot(&e) / h - d.target_vel.dot(&e);
+                    row.lo = -d.max_force * h;
+                    row.hi = d.max_force * h;
+                    row.slot = sb + 4 * (n + 1) + axis;
+                    self.finish_row(ri);
+                }
+            }
+            let rf = self.radii[f];
+            // Broadphase: the finger lies within L + r_f of its base.
+            let reach = self.fingers[f].spec().length + rf + rr + self.contact.margin;
+            let base = self.fingers[f].base();
+            if super::geom::point_segment_dist2(base, ra, rb) <= reach * reach {
+                let pad = rf + rr + self.contact.margin;
+                let (rlo, rhi) = (ra.inf(&rb).add_scalar(-pad), ra.sup(&rb).add_scalar(pad));
+                for i in 0..=n {
+                    let (p, q, link) = self.piece(f, i);
+                    let (plo, phi) = (p.inf(&q), p.sup(&q));
+                    if plo.x > rhi.x || plo.y > rhi.y || phi.x < rlo.x || phi.y < rlo.y {
+                        continue;
+                    }
+                    let (_, _, c1, c2) = closest_segment_segment(p, q, ra, rb);
+                    let dvec = c2 - c1;
+                    let dist = dvec.norm();
+                    let gap = dist - rf - rr;
+                    if gap > self.contact.margin {
+                        continue;
+                    }
+                    // Coincident centre lines: push along the rod normal, towards the link's side.
+                    let nrm = if dist > 1e-12 {
+                        dvec / dist
+                    } else {
+                        let e = Vector2::new(-self.rod.angle.sin(), self.rod.angle.cos());
+                        if e.dot(&(self.rod.pos - 0.5 * (p + q))) >= 0.0 { e } else { -e }
+                    };
+                    let pf = c1 + nrm * rf;
+                    let pr = c2 - nrm * rr;
+                    let tan = Vector2::new(-nrm.y, nrm.x);
+                    let ni = self.push_row();
+                    self.set_finger_part(ni, f, link, pf, nrm, -1.0);
+                    self.set_rod_part(ni, pr, nrm);
+                    {
+                        let row = &mut self.rows[ni];
+                        if gap > 0.0 {
+                            row.bias = gap / h;
+                        } else {
+                            row.bias = beta_c * gap / h;
+                            row.gamma = gamma_c;
+                        }
+                        row.lo = 0.0;
+                        row.hi = f64::INFINITY;
+                        row.slot = sb + 4 * i;
+                    }
+                    self.finish_row(ni);
+                    let ti = self.push_row();
+                    self.set_finger_part(ti, f, link, pf, tan, -1.0);
+                    self.set_rod_part(ti, pr, tan);
+                    {
+                        let row = &mut self.rows[ti];
+                        row.normal_row = ni;
+                        row.slot = sb + 4 * i + 1;
+                    }
+                    self.finish_row(ti);
+                }
+            }
+            if let Some(py) = self.palm {
+                // Joints from the second on (the first joints sit at the palm by construction).
+                for j in 2..=n {
+                    let p = self.fingers[f].o[j];
+                    let gap = p.y - rf - py;
+                    if gap > self.contact.margin {
+                        continue;
+                    }
+                    let pf = p - Vector2::new(0.0, rf);
+                    let ni = self.push_row();
+                    // Relative velocity palm − finger along +y.
+                    self.set_finger_part(ni, f, j - 1, pf, Vector2::y(), 1.0);
+                    {
+                        let row = &mut self.rows[ni];
+                        if gap > 0.0 {
+                            row.bias = gap / h;
+                        } else {
+                            row.bias = beta_c * gap / h;
+                            row.gamma = gamma_c;
+                        }
+                        row.lo = 0.0;
+                        row.hi = f64::INFINITY;
+                        row.slot = sb + 4 * j + 2;
+                    }
+                    self.finish_row(ni);
+                    let ti = self.push_row();
+                    self.set_finger_part(ti, f, j - 1, pf, Vector2::x(), 1.0);
+                    {
+                        let row = &mut self.rows[ti];
+                        row.normal_row = ni;
+                        row.slot = sb + 4 * j + 3;
+                    }
+                    self.finish_row(ti);
+                }
+            }
+        }
+    }
+
+    #[inline]
+    fn apply(&mut self, ri: usize, dl: f64) {
+        let row = &self.rows[ri];
+        if row.finger != NONE && row.nf > 0 {
+            let v = &mut self.fingers[row.finger].v;
+            for (vj, w) in v.iter_mut().zip(&row.wf[..row.nf]) {
+                *vj += w * dl;
+            }
+        }
+        if row.rod {
+            self.rod.vel.x += row.wr[0] * dl;
+            self.rod.vel.y += row.wr[1] * dl;
+            self.rod.omega += row.wr[2] * dl;
+        }
+    }
+
+    #[inline]
+    fn row_velocity(&self, ri: usize) -> f64 {
+        let row = &self.rows[ri];
+        let mut s = 0.0;
+        if row.finger != NONE && row.nf > 0 {
+            let v = &self.fingers[row.finger].v;
+            s = row.jf[..row.nf].iter().zip(v).map(|(j, v)| j * v).sum();
+        }
+        if row.rod {
+            s += row.jr[0] * self.rod.vel.x + row.jr[1] * self.rod.vel.y + row.jr[2] * self.rod.omega;
+        }
+        s
+    }
+
+    /// Advances the world by one step h.
+    pub fn step(&mut self) {
+        let h = self.h;
+        let g = self.gravity;
+        for c in &mut self.fingers {
+            c.prepare(h, g);
+        }
+        self.rod.vel += g * h;
+        self.build_rows();
+        // Warm start with last step's impulses (zero for new contacts).
+        for ri in 0..self.n_rows {
+            let slot = self.rows[ri].slot;
+            let l = self.cache[slot];
+            self.cache[slot] = 0.0;
+            self.rows[ri].lambda = 0.0;
+            if l != 0.0 {
+                let (lo, hi) = self.bounds(ri);
+                let l = l.clamp(lo, hi);
+                self.rows[ri].lambda = l;
+                self.apply(ri, l);
+            }
+        }
+        // Sweeps alternate direction (symmetric Gauss–Seidel), so no finger is always solved
+        // first: the mirrored scene gives the mirrored answer up to round-off.
+        for sweep in 0..self.sweeps {
+            for k in 0..self.n_rows {
+                let ri = if sweep % 2 == 0 { k } else { self.n_rows - 1 - k };
+                let (lo, hi) = self.bounds(ri);
+                let vel = self.row_velocity(ri);
+                let row = &self.rows[ri];
+                let old = row.lambda;
+                let new = (old - (vel + row.bias + row.gamma * old) * row.inv_m).clamp(lo, hi);
+                self.rows[ri].lambda = new;
+                self.apply(ri, new - old);
+            }
+        }
+        for ri in 0..self.n_rows {
+            let r = &self.rows[ri];
+            self.cache[r.slot] = r.lambda;
+        }
+        for c in &mut self.fingers {
+            c.integrate(h);
+        }
+        self.rod.pos += self.rod.vel * h;
+        self.rod.angle += self.rod.omega * h;
+        self.time += h;
+    }
+
+    #[inline]
+    fn bounds(&self, ri: usize) -> (f64, f64) {
+        let row = &self.rows[ri];
+        if row.normal_row != NONE {
+            let m = self.contact.friction * self.rows[row.normal_row].lambda;
+            (-m, m)
+        } else {
+            (row.lo, row.hi)
+        }
+    }
+
+    /// Constraint rows (drives, contact normals, friction) solved in the last step.
+    pub fn active_rows(&self) -> usize {
+        self.n_rows
+    }
+
+    /// Contacts of the last step with their mean normal forces (allocates; for drawing).
+    pub fn contact_points(&self) -> Vec<ContactPoint> {
+        let mut out = Vec::new();
+        for ri in 0..self.n_rows {
+            let r = &self.rows[ri];
+            if r.normal_row == NONE && r.lo == 0.0 && r.hi == f64::INFINITY && r.lambda > 0.0 {
+                // Recover the point from the slot layout: cheap enough for drawing.
+                let f = r.finger;
+                let local = r.slot - self.slot_base[f];
+                let piece = local / 4;
+                let with_rod = local % 4 == 0;
+                let point = if with_rod {
+                    let (p, q, _) = self.piece(f, piece);
+                    let (ra, rb) = self.rod.segment();
+                    let (_, _, c1, c2) = closest_segment_segment(p, q, ra, rb);
+                    let d = c2 - c1;
+                    c1 + d * (self.radii[f] / d.norm().max(1e-12))
+                } else {
+                    self.fingers[f].o[piece] - Vector2::new(0.0, self.radii[f])
+                };
+                out.push(ContactPoint { finger: f, point, force: r.lambda / self.h, with_rod });
+            }
+        }
+        out
+    }
+
+    /// Smallest gap (m) between finger f and the rod (negative when overlapping).
+    pub fn finger_rod_gap(&self, f: usize) -> f64 {
+        let (ra, rb) = self.rod.segment();
+        let mut best = f64::INFINITY;
+        for i in 0..=self.fingers[f].segments() {
+            let (p, q, _) = self.piece(f, i);
+            let (_, _, c1, c2) = closest_segment_segment(p, q, ra, rb);
+            best = best.min((c2 - c1).norm());
+        }
+        best - self.radii[f] - self.rod.radius
+    }
+
+    /// Whether fingers a and b touch (their capsules overlap or are closer than `tol`).
+    pub fn fingers_touch(&self, a: usize, b: usize, tol: f64) -> bool {
+        let (fa, fb) = (&self.fingers[a], &self.fingers[b]);
+        let reach = self.radii[a] + self.radii[b] + tol;
+        // Broadphase on axis-aligned boxes of the centre lines.
+        let bbox = |c: &Chain| {
+            let mut lo = c.base();
+            let mut hi = c.base();
+            for p in c.o.iter() {
+                lo = lo.inf(p);
+                hi = hi.sup(p);
+            }
+            (lo, hi)
+        };
+        let (la, ha) = bbox(fa);
+        let (lb, hb) = bbox(fb);
+        if la.x > hb.x + reach || lb.x > ha.x + reach || la.y > hb.y + reach || lb.y > ha.y + reach {
+            return false;
+        }
+        let r2 = reach * reach;
+        for i in 0..=fa.segments() {
+            let (p, q, _) = self.piece(a, i);
+            for j in 0..=fb.segments() {
+                let (s, t, _) = self.piece(b, j);
+                let (_, _, c1, c2) = closest_segment_segment(p, q, s, t);
+                if (c2 - c1).norm_squared() < r2 {
+                    return true;
+                }
+            }
+        }
+        false
+    }
+
+    /// Whether the rod touches the palm plane.
+    pub fn rod_on_palm(&self) -> bool {
+        match self.palm {
+            Some(py) => {
+                let (a, b) = self.rod.segment();
+                a.y.min(b.y) - self.rod.radius <= py
+            }
+            None => false,
+        }
+    }
+
+    /// Total mechanical energy (J): kinetic, elastic and gravitational, fingers and rod.
+    /// Drive and contact springs are not included.
+    pub fn energy(&self) -> f64 {
+        let mut e = self.rod.kinetic_energy() - self.rod.mass * self.gravity.dot(&self.rod.pos);
+        for c in &self.fingers {
+            e += c.kinetic_energy() + c.elastic_energy() + c.potential_energy(self.gravity);
+        }
+        e
+    }
+
+    /// Whether every state variable is finite and speeds are physical (< 1e3 rad/s, 50 m/s).
+    pub fn is_sane(&self) -> bool {
+        let rod_ok = self.rod.pos.iter().all(|x| x.is_finite())
+            && self.rod.angle.is_finite()
+            && self.rod.vel.norm() < 50.0
+            && self.rod.omega.abs() < 1e3;
+        rod_ok && self.fingers.iter().all(|c| c.max_speed() < 1e3 && c.q.iter().all(|q| q.is_finite()))
+    }
+
+    /// Generalised rod momentum [p_x, p_y, L_z about the origin] (for tests).
+    pub fn rod_momentum(&self) -> Vector3<f64> {
+        let p = self.rod.vel * self.rod.mass;
+        Vector3::new(p.x, p.y, self.rod.inertia * self.rod.omega + cross(self.rod.pos, p))
+    }
+}

@@ -1,0 +1,238 @@
+//! The rotation tasks of §4.1: rotate the rod counter-clockwise into a range of angles
+//! (A: 18–54°, B: 36–72°, C: 72–108°), with all three fingers on the rod at the end and no
+//! finger–finger contact during the action.
+//!
+//! Ω is a box of tip target positions: every control point of the left tip ranges over
+//! [`Workspace::left`], the right tip's over its mirror image. It covers where each tip can act
+//! on the rod: from beside its own finger's base across to beyond the middle of the hand, from
+//! low in the palm to above its own straight length (unreachable targets stretch the finger).
+
+use crate::hand2d::{Hand2d, HandParams, Rollout};
+use crate::{Result, SimError};
+use manifam::{Evaluator, Outcome, ParamSpace, Task};
+use std::sync::Arc;
+
+/// The tip-target box of the left tip (m); the right tip's is its mirror image about x = 0.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Workspace {
+    /// [x_min, x_max, y_min, y_max] of the left tip's control points (m).
+    pub left: [f64; 4],
+}
+
+impl Workspace {
+    /// The default workspace for a hand: x from 0.4 L outside the left base to 0.45 s past the
+    /// centre line; y from the palm to 1.1 L (s finger spacing, L side finger length).
+    pub fn for_hand(p: &HandParams) -> Self {
+        let (s, l) = (p.finger_spacing, p.side_finger_length);
+        Workspace { left: [-s - 0.4 * l, 0.45 * s, 0.0, 1.1 * l] }
+    }
+
+    /// Ω as a [`ParamSpace`] with names `pl1x, pl1y, …, pr4y`.
+    pub fn space(&self) -> ParamSpace {
+        let [x0, x1, y0, y1] = self.left;
+        let mut lo = Vec::with_capacity(16);
+        let mut hi = Vec::with_capacity(16);
+        let mut names = Vec::with_capacity(16);
+        for (side, mirror) in [("l", false), ("r", true)] {
+            for k in 1..=4 {
+                if mirror {
+                    lo.extend([-x1, y0]);
+                    hi.extend([-x0, y1]);
+                } else {
+                    lo.extend([x0, y0]);
+                    hi.extend([x1, y1]);
+                }
+                names.push(format!("p{side}{k}x"));
+                names.push(format!("p{side}{k}y"));
+            }
+        }
+        ParamSpace::new(lo, hi, Some(names)).expect("the workspace box is valid by construction")
+    }
+}
+
+/// A rotation task on the 2-D hand.
+#[derive(Clone)]
+pub struct Rotate2d {
+    name: String,
+    description: String,
+    space: ParamSpace,
+    hand: Arc<Hand2d>,
+    range_deg: (f64, f64),
+}
+
+impl Rotate2d {
+    /// A task accepting final angles in `range_deg` (degrees, counter-clockwise).
+    pub fn new(name: &str, hand: Arc<Hand2d>, range_deg: (f64, f64)) -> Result<Self> {
+        let ws = Workspace::for_hand(hand.params());
+        Rotate2d::with_workspace(name, hand, range_deg, ws)
+    }
+
+    /// A task with a custom tip-target box Ω.
+    pub fn with_workspace(name: &str, hand: Arc<Hand2d>, range_deg: (f64, f64), workspace: Workspace) -> Result<Self> {
+        let [x0, x1, y0, y1] = workspace.left;
+        if !(x0 < x1 && y0 < y1 && workspace.left.iter().all(|v| v.is_finite())) {
+            return Err(SimError::InvalidParam { field: "workspace", message: format!("{:?} must be [x_min, x_max, y_min, y_max] with min < max", workspace.left) });
+        }
+        if !(range_deg.0.is_finite() && range_deg.1.is_finite() && range_deg.0 < range_deg.1) {
+            return Err(SimError::InvalidParam { field: "range_deg", message: format!("{range_deg:?} must be an increasing pair of finite angles") });
+        }
+        let space = workspace.space();
+        Ok(Rotate2d {
+            name: name.to_string(),
+            description: format!(
+                "2-D soft hand: rotate the rod {}–{}° counter-clockwise, all three fingers on it at the end, no finger collision",
+                range_deg.0, range_deg.1
+            ),
+            space,
+            hand,
+            range_deg,
+        })
+    }
+
+    /// The three tasks of the paper on one shared hand.
+    pub fn paper_tasks(hand: Arc<Hand2d>) -> Vec<Rotate2d> {
+        [("rotate2d-a", (18.0, 54.0)), ("rotate2d-b", (36.0, 72.0)), ("rotate2d-c", (72.0, 108.0))]
+            .into_iter()
+            .map(|(n, r)| Rotate2d::new(n, hand.clone(), r).expect("paper ranges are valid"))
+            .collect()
+    }
+
+    /// The hand this task runs on.
+    pub fn hand(&self) -> &Hand2d {
+        &self.hand
+    }
+    /// Accepted final angle range (degrees).
+    pub fn range_deg(&self) -> (f64, f64) {
+        self.range_deg
+    }
+
+    /// A θ inside Ω whose eight control points all sit at the rest tip positions (clamped to Ω).
+    pub fn rest_theta(space: &ParamSpace) -> Vec<f64> {
+        let hand = default_hand();
+        let [l, r] = hand.rest_tips();
+        let mut t = Vec::with_capacity(16);
+        for p in [l, r] {
+            for _ in 0..4 {
+                t.extend(p);
+            }
+        }
+        t.iter().enumerate().map(|(i, &x)| x.clamp(space.lower()[i], space.upper()[i])).collect()
+    }
+
+    /// Runs θ and returns the outcome with its recorded trajectory (labelled by this task).
+    pub fn record(&self, theta: &[f64]) -> (Outcome, Rollout) {
+        let mut r = self.hand.rollout(theta, true);
+        let o = r.outcome(self.range_deg);
+        if let Some(t) = r.trajectory.as_mut() {
+            t.label = o.display_label().to_string();
+        }
+        (o, r)
+    }
+}
+
+impl Evaluator for Rotate2d {
+    fn evaluate(&self, theta: &[f64]) -> Outcome {
+        if theta.len() != 16 || theta.iter().any(|x| !x.is_finite()) {
+            return Outcome::failure(manifam::evaluator::labels::EVALUATOR_ERROR);
+        }
+        if !self.space.contains(theta) {
+            return Outcome::failure(manifam::evaluator::labels::OUT_OF_BOUNDS);
+        }
+        self.hand.rollout(theta, false).outcome(self.range_deg)
+    }
+}
+
+impl Task for Rotate2d {
+    fn name(&self) -> &str {
+        &self.name
+    }
+    fn description(&self) -> &str {
+        &self.description
+    }
+    fn space(&self) -> &ParamSpace {
+        &self.space
+    }
+    /// θ[6], θ[7] = p_l4: the left tip's end point (the paper's "dimensions 7 and 8").
+    fn slice_dims(&self) -> (usize, usize) {
+        (6, 7)
+    }
+}
+
+/// The default hand, settled once per process and shared.
+pub fn default_hand() -> Arc<Hand2d> {
+    static HAND: std::sync::OnceLock<Arc<Hand2d>> = std::sync::OnceLock::new();
+    HAND.get_or_init(|| Arc::new(Hand2d::new(HandParams::default()).expect("the default hand settles"))).clone()
+}
+
+/// The built-in tasks `rotate2d-a`, `rotate2d-b`, `rotate2d-c` on the default hand.
+pub fn builtin_tasks() -> Vec<Box<dyn Task>> {
+    Rotate2d::paper_tasks(default_hand()).into_iter().map(|t| Box::new(t) as Box<dyn Task>).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn builtin_tasks_have_the_paper_names_and_slice() {
+        let tasks = builtin_tasks();
+        let names: Vec<&str> = tasks.iter().map(|t| t.name()).collect();
+        assert_eq!(names, ["rotate2d-a", "rotate2d-b", "rotate2d-c"]);
+        for t in &tasks {
+            assert_eq!(t.space().dim(), 16);
+            assert_eq!(t.slice_dims(), (6, 7));
+            assert_eq!(t.space().names()[6], "pl4x");
+            assert_eq!(t.space().names()[7], "pl4y");
+        }
+    }
+
+    #[test]
+    fn omega_is_mirror_symmetric_and_contains_the_rest_grasp() {
+        let space = Workspace::for_hand(&HandParams::default()).space();
+        for k in (0..8).step_by(2) {
+            assert_eq!(space.lower()[k], -space.upper()[8 + k]);
+            assert_eq!(space.upper()[k], -space.lower()[8 + k]);
+            assert_eq!(space.lower()[k + 1], space.lower()[8 + k + 1]);
+            assert_eq!(space.upper()[k + 1], space.upper()[8 + k + 1]);
+        }
+        let rest = Rotate2d::rest_theta(&space);
+        let tips = default_hand().rest_tips();
+        assert_eq!(rest[6], tips[0][0]);
+        assert_eq!(rest[7], tips[0][1]);
+        assert!(space.contains(&rest));
+    }
+
+    #[test]
+    fn out_of_bounds_and_malformed_theta_are_labelled_not_simulated() {
+        let t = &builtin_tasks()[0];
+        let mut theta = Rotate2d::rest_theta(t.space());
+        theta[0] = 1.0;
+        assert_eq!(t.evaluate(&theta).label.as_deref(), Some(manifam::evaluator::labels::OUT_OF_BOUNDS));
+        assert_eq!(t.evaluate(&[0.0; 3]).label.as_deref(), Some(manifam::evaluator::labels::EVALUATOR_ERROR));
+    }
+
+    #[test]
+    fn rejects_an_empty_angle_range_and_workspace() {
+        let hand = default_hand();
+        assert!(Rotate2d::new("x", hand.clone(), (30.0, 30.0)).is_err());
+        assert!(Rotate2d::with_workspace("x", hand, (10.0, 30.0), Workspace { left: [0.0, -0.1, 0.0, 0.1] }).is_err());
+    }
+
+    #[test]
+    fn range_decides_success_of_a_held_rod() {
+        let r = crate::hand2d::Rollout {
+            label: crate::hand2d::labels::HELD,
+            final_angle_deg: Some(40.0),
+            all_touching: true,
+            steps: 1,
+            final_state: [0.0; 9],
+            trajectory: None,
+        };
+        assert!(r.outcome((18.0, 54.0)).success);
+        assert!(r.outcome((36.0, 72.0)).success);
+        let c = r.outcome((72.0, 108.0));
+        assert!(!c.success);
+        assert_eq!(c.label.as_deref(), Some("angle_out_of_range"));
+        assert_eq!(c.score, Some(-50.0));
+    }
+}

@@ -1,0 +1,332 @@
+//! Step 1 (§3.3): stratified sampling over Ω, then relaxed-Gaussian sampling until n_initial
+//! successes.
+//!
+//! - Stratified rounds of `n_stratified` θ (Latin hypercube per batch, or one scrambled Sobol
+//!   sequence over all rounds). More rounds run, up to `max_stratified`, while fewer than two
+//!   successes are known; for the `manifam` variant a second round always runs and further ones
+//!   while the last round found a success that no relaxed proposal built from the earlier
+//!   successes explains (Mahalanobis² above the χ²_d 0.999 quantile under every proposal
+//!   Gaussian): stratified exploration continues while new regions keep appearing.
+//! - `paper`: each iteration fits one Gaussian N(μ, Σ) to all successes so far and draws
+//!   n_sample θ from N(μ, sΣ) (Algorithm 1).
+//! - `manifam`: random-walk Metropolis chains whose target is the uniform distribution on the
+//!   success set. n_sample/4 chains start from the stratified successes (in turn); each
+//!   iteration moves every chain once, θ' = θ + N(0, λΣ₀), and keeps θ' iff it succeeds. Σ₀ is
+//!   the diagonal of the pooled within-cell variances of the successes, cells being the Voronoi
+//!   cells of clamp(n/4, 1, `relaxed_centres`) farthest-point centres (Ω-scaled coordinates); λ
+//!   starts at s·2.38²/d and is adapted (×0.6 below 15 % acceptance, ×1.6 above 40 %). Because
+//!   the stratified successes are close to uniform on the success set and the chains leave that
+//!   distribution invariant, each region keeps about its volume share of the successes. One
+//!   Gaussian refitted to all successes instead drifts onto the largest region (its successes
+//!   dominate each refit; measured in docs/method.md). A single Gaussian over all successes drifts onto the largest region
+//!   (its successes dominate each refit); centres spread by farthest-point selection keep
+//!   proposing in every region found, whatever its share of the successes.
+
+use super::exec::{matrix_of, Ctx};
+use super::params::{Design, Variant};
+use super::{Event, Stage};
+use crate::error::{Error, Result};
+use crate::rng::{stream, Rng};
+use crate::stats::{Downsampler, Gaussian};
+use nalgebra::{DMatrix, DVector};
+use rand::Rng as _;
+use std::time::Instant;
+
+/// Upper χ²_d quantile at 0.999 by the Wilson–Hilferty approximation.
+fn chi2_999(d: usize) -> f64 {
+    let d = d as f64;
+    let z = 3.090_232_306;
+    let a = 2.0 / (9.0 * d);
+    d * (1.0 - a + z * a.sqrt()).powi(3)
+}
+
+/// One Latin hypercube of `n` points in [0, 1)ᵈ.
+fn lhs(n: usize, d: usize, rng: &mut Rng) -> Vec<Vec<f64>> {
+    let mut out = vec![vec![0.0; d]; n];
+    let mut perm: Vec<usize> = (0..n).collect();
+    for j in 0..d {
+        for i in (1..n).rev() {
+            let r = rng.random_range(0..=i);
+            perm.swap(i, r);
+        }
+        for i in 0..n {
+            out[i][j] = (perm[i] as f64 + rng.random::<f64>()) / n as f64;
+        }
+    }
+    out
+}
+
+/// Scrambled Sobol points `first..first + n` in [0, 1)ᵈ; the f32 points get a uniform jitter
+/// within their 2⁻²⁴ cell so that θ are not restricted to the f32 grid.
+fn sobol(first: usize, n: usize, d: usize, scramble: u32, rng: &mut Rng) -> Vec<Vec<f64>> {
+    (first..first + n)
+        .map(|i| {
+            (0..d)
+                .map(|j| {
+                    let u = sobol_burley::sample(i as u32, j as u32, scramble) as f64 + rng.random::<f64>() * 2f64.powi(-24);
+                    u.min(1.0 - f64::EPSILON)
+                })
+                .collect()
+        })
+        .collect()
+}
+
+/// The relaxed proposal of the `manifam` variant: Gaussians around spread-out centres.
+struct Proposal {
+    gaussians: Vec<Gaussian>,
+    /// Σ₀: the pooled within-cell variances (diagonal).
+    prior: DMatrix<f64>,
+}
+
+impl Proposal {
+    fn build(successes: &DMatrix<f64>, ctx: &Ctx, reg: f64) -> Result<Proposal> {
+        let (n, d) = successes.shape();
+        let nc = (n / 4).clamp(1, ctx.params.relaxed_centres);
+        let centres = Downsampler::FarthestPoint.select(successes, nc);
+        let widths: Vec<f64> = ctx.space.lower().iter().zip(ctx.space.upper()).map(|(l, u)| u - l).collect();
+        // Voronoi cells of the centres in Ω-scaled coordinates (ties to the first centre).
+        let mut cells: Vec<Vec<usize>> = vec![Vec::new(); centres.len()];
+        for i in 0..n {
+            let mut best = (f64::INFINITY, 0);
+            for (c, &ci) in centres.iter().enumerate() {
+                let dist: f64 = (0..d).map(|j| ((successes[(i, j)] - successes[(ci, j)]) / widths[j]).powi(2)).sum();
+                if dist < best.0 {
+                    best = (dist, c);
+                }
+            }
+            cells[best.1].push(i);
+        }
+        let stats: Vec<(nalgebra::RowDVector<f64>, DMatrix<f64>)> = cells
+            .iter()
+            .map(|cell| {
+                let pts = successes.select_rows(cell);
+                (pts.row_mean(), covariance(&pts, 0.0))
+            })
+            .collect();
+        // Pooled within-cell variances: the prior each cell's covariance shrinks toward.
+        let mut prior = DMatrix::zeros(d, d);
+        for (cell, (_, cov)) in cells.iter().zip(&stats) {
+            for j in 0..d {
+                prior[(j, j)] += cell.len() as f64 * cov[(j, j)] / n as f64;
+            }
+        }
+        for j in 0..d {
+            prior[(j, j)] += reg;
+        }
+        let nu = (d + 1) as f64;
+        let mut gaussians = Vec::with_capacity(cells.len());
+        for (cell, (mean, cov)) in cells.iter().zip(stats) {
+            let nc = cell.len() as f64;
+            let shrunk = (cov * nc + &prior * nu) / (nc + nu);
+            gaussians.push(regularised(mean.transpose(), shrunk, reg)?);
+        }
+        Ok(Proposal { gaussians, prior })
+    }
+
+    /// Whether θ is explained by one of the proposal's Gaussians at scale s.
+    fn explains(&self, theta: &[f64], s: f64, threshold: f64) -> bool {
+        self.gaussians.iter().any(|g| g.mahalanobis_sq(theta) / s <= threshold)
+    }
+}
+
+/// ML covariance of the rows, with `reg` on the diagonal (a single row gives reg·I).
+fn covariance(data: &DMatrix<f64>, reg: f64) -> DMatrix<f64> {
+    let (n, d) = data.shape();
+    let mean = data.row_mean();
+    let mut c = DMatrix::zeros(d, d);
+    if n >= 2 {
+        let mut centred = data.clone();
+        for i in 0..n {
+            let mut row = centred.row_mut(i);
+            row -= &mean;
+        }
+        c = centred.tr_mul(&centred) / n as f64;
+    }
+    for i in 0..d {
+        c[(i, i)] += reg;
+    }
+    c
+}
+
+/// N(mean, cov), raising the diagonal regulariser tenfold until the Cholesky factor exists.
+fn regularised(mean: DVector<f64>, cov: DMatrix<f64>, reg: f64) -> Result<Gaussian> {
+    let cov = (&cov + cov.transpose()) * 0.5;
+    let mut extra = 0.0;
+    let mut step = reg.max(1e-300);
+    for _ in 0..40 {
+        let mut c = cov.clone();
+        for i in 0..c.nrows() {
+            c[(i, i)] += extra;
+        }
+        if let Ok(g) = Gaussian::new(mean.clone(), c) {
+            return Ok(g);
+        }
+        extra = step;
+        step *= 10.0;
+    }
+    Err(Error::numerical("relaxed Gaussian", "the successes' covariance cannot be made positive definite"))
+}
+
+/// Runs step 1; returns Θ_initial (every success of step 1, in order).
+pub(crate) fn collect(ctx: &mut Ctx) -> Result<Vec<Vec<f64>>> {
+    let p = ctx.params;
+    let d = ctx.d();
+    let widths: Vec<f64> = ctx.space.lower().iter().zip(ctx.space.upper()).map(|(l, u)| u - l).collect();
+    let mean_w2 = widths.iter().map(|w| w * w).sum::<f64>() / d as f64;
+    let reg = p.reg_covar * mean_w2;
+    let start = Instant::now();
+
+    // Stratified rounds.
+    let scramble: u32 = stream(ctx.seed, super::exec::key(Stage::Stratified, 0, 0, 0, super::exec::FIT_STREAM)).random();
+    let mut initial: Vec<Vec<f64>> = Vec::new();
+    let mut done = 0usize;
+    let mut round = 0usize;
+    loop {
+        let n = p.n_stratified.min(p.max_stratified - done);
+        ctx.event(Event::StageStarted { stage: Stage::Stratified, m: 0, k: 0, planned: Some(n as u64) });
+        let space = ctx.space;
+        let design = p.design;
+        let offset = done;
+        let mut gen = |rng: &mut Rng, first: usize, size: usize| {
+            let u = match design {
+                Design::Lhs => lhs(size, d, rng),
+                Design::Sobol => sobol(offset + first, size, d, scramble, rng),
+            };
+            u.iter().map(|u| space.from_unit(u)).collect()
+        };
+        let known = initial.len();
+        let (thetas, outcomes) = ctx.run(Stage::Stratified, 0, 0, round, n, &mut gen)?;
+        let new: Vec<Vec<f64>> = thetas.into_iter().zip(outcomes).filter(|(_, o)| o.success).map(|(t, _)| t).collect();
+        done += n;
+        let novel = if p.variant == Variant::Manifam && known >= 2 && !new.is_empty() {
+            let proposal = Proposal::build(&matrix_of(&initial, d), ctx, reg)?;
+            let thr = chi2_999(d);
+            new.iter().filter(|t| !proposal.explains(t, p.s, thr)).count()
+        } else {
+            new.len()
+        };
+        initial.extend(new);
+        round += 1;
+        let more = if initial.len() < 2 {
+            true
+        } else {
+            p.variant == Variant::Manifam && (round == 1 || novel > 0)
+        };
+        if round > 1 && novel > 0 && p.variant == Variant::Manifam {
+            ctx.message(format!("stratified round {round} found {novel} successes in new regions"));
+        }
+        if !more || done >= p.max_stratified || ctx.evaluations >= p.max_initial_evaluations {
+            break;
+        }
+    }
+    ctx.add_seconds(Stage::Stratified, start.elapsed().as_secs_f64());
+    if initial.is_empty() {
+        return Err(Error::NoSuccess(format!(
+            "no successful sample in {done} stratified evaluations: widen the parameter space, relax the success criteria, \
+             or raise pipeline.max_stratified (now {})",
+            p.max_stratified
+        )));
+    }
+    if initial.len() < 2 {
+        return Err(Error::NoSuccess(format!(
+            "only 1 successful sample in {done} stratified evaluations: at least 2 are needed to fit a relaxed Gaussian; \
+             raise pipeline.max_stratified (now {}) or relax the success criteria",
+            p.max_stratified
+        )));
+    }
+
+    // Relaxed-Gaussian iterations.
+    let start = Instant::now();
+    let mut iteration = 0usize;
+    let n_chains = (p.n_sample / 4).max(1);
+    let mut chains: Vec<Vec<f64>> = Vec::new();
+    let mut lambda = p.s * 2.38 * 2.38 / d as f64;
+    while initial.len() < p.n_initial {
+        if ctx.evaluations >= p.max_initial_evaluations {
+            ctx.message(format!(
+                "step 1 budget of {} evaluations spent with {} of n_initial = {} successes: continuing with those \
+                 (raise pipeline.max_initial_evaluations to collect more)",
+                p.max_initial_evaluations,
+                initial.len(),
+                p.n_initial
+            ));
+            break;
+        }
+        let n = p.n_sample.min((p.max_initial_evaluations - ctx.evaluations) as usize);
+        ctx.event(Event::StageStarted { stage: Stage::Relaxed, m: 0, k: 0, planned: Some(n as u64) });
+        let data = matrix_of(&initial, d);
+        let s = p.s;
+        let (thetas, outcomes) = match p.variant {
+            Variant::Paper => {
+                let g = regularised(data.row_mean().transpose(), covariance(&data, reg), reg)?;
+                let mut gen = |rng: &mut Rng, _first: usize, size: usize| super::exec::rows_of(&g.sample_n(size, s, rng));
+                ctx.run(Stage::Relaxed, 0, 0, iteration, n, &mut gen)?
+            }
+            Variant::Manifam => {
+                // One Metropolis step of every chain: θ' = θ + N(0, λΣ₀), kept iff it succeeds.
+                let proposal = Proposal::build(&data, ctx, reg)?;
+                let step = regularised(DVector::zeros(d), proposal.prior.clone() * lambda, reg)?;
+                if chains.is_empty() {
+                    chains = (0..n_chains).map(|j| initial[j % initial.len()].clone()).collect();
+                }
+                let states = chains.clone();
+                let n = n.min(states.len());
+                let mut gen = |rng: &mut Rng, first: usize, size: usize| {
+                    (first..first + size).map(|j| {
+                        let dz = step.sample(1.0, rng);
+                        states[j].iter().zip(dz.iter()).map(|(a, b)| a + b).collect()
+                    }).collect()
+                };
+                let (thetas, outcomes) = ctx.run(Stage::Relaxed, 0, 0, iteration, n, &mut gen)?;
+                let accepted = outcomes.iter().filter(|o| o.success).count() as f64 / n as f64;
+                for (j, (t, o)) in thetas.iter().zip(&outcomes).enumerate() {
+                    if o.success {
+                        chains[j] = t.clone();
+                    }
+                }
+                // Keep the acceptance rate near the random-walk optimum of about 1/4.
+                lambda *= if accepted < 0.15 { 0.6 } else if accepted > 0.4 { 1.6 } else { 1.0 };
+                (thetas, outcomes)
+            }
+        };
+        initial.extend(thetas.into_iter().zip(outcomes).filter(|(_, o)| o.success).map(|(t, _)| t));
+        iteration += 1;
+    }
+    ctx.add_seconds(Stage::Relaxed, start.elapsed().as_secs_f64());
+    Ok(initial)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::from_seed;
+
+    #[test]
+    fn lhs_puts_one_point_in_each_stratum() {
+        let pts = lhs(50, 3, &mut from_seed(1));
+        for j in 0..3 {
+            let mut cells: Vec<usize> = pts.iter().map(|p| (p[j] * 50.0) as usize).collect();
+            cells.sort();
+            assert_eq!(cells, (0..50).collect::<Vec<_>>());
+        }
+    }
+
+    #[test]
+    fn sobol_points_are_balanced() {
+        let pts = sobol(0, 64, 4, 7, &mut from_seed(2));
+        for j in 0..4 {
+            // 64 scrambled Sobol points put 8 in each eighth of every dimension.
+            let mut counts = [0usize; 8];
+            for p in &pts {
+                counts[(p[j] * 8.0) as usize] += 1;
+            }
+            assert_eq!(counts, [8; 8]);
+        }
+    }
+
+    #[test]
+    fn chi2_quantile_is_close() {
+        // χ²₁₆ upper 0.999 quantile is 39.252.
+        assert!((chi2_999(16) - 39.252).abs() < 0.3);
+    }
+}

@@ -1,0 +1,550 @@
+//! Hyper-parameters of the pipeline, with the paper's names (Algorithm 1's inputs) and one place
+//! that validates them ([`PipelineParams::validate`]).
+//!
+//! The CLI's TOML `[pipeline]` table deserialises straight into [`PipelineParams`]; every field
+//! is optional there and unknown keys are rejected.
+//!
+//! ## The (m, k) plan when `m_set` / `k_set` are empty
+//! - M(d): for d ≥ 10, the odd values 3, 5, 7, … up to d − 3; for d < 10, every m from
+//!   max(1, d − 5) to d. If that gives more than `max_m_values` values, that many are kept, evenly
+//!   spaced and including both ends. For d = 16 this is {3, 5, 7, 9, 11, 13}, the paper's line.
+//!   Every m satisfies 1 ≤ m ≤ d.
+//! - K = {5, 7, 9, 11}; the line search over m uses `k_first` (default 7 when K holds it, else the
+//!   middle of K), then searches K at the best m (§3.5). For d = 16 this is the paper's plan of
+//!   Table 2, 2D simulation A: nine candidates.
+
+use crate::error::{Error, Result};
+use crate::stats::Downsampler;
+use serde::{Deserialize, Serialize};
+
+/// Which algorithm runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Variant {
+    /// manifam's default: relaxed proposals spread over the successes found (one local Gaussian
+    /// per farthest-point centre instead of one Gaussian over all), stratified exploration that
+    /// continues while new regions keep appearing, farthest-point downsampling.
+    #[default]
+    Manifam,
+    /// Algorithms 1 and 2 as the paper writes them (one relaxed Gaussian, max-std downsampling,
+    /// the literal standard-deviation reading of Σ_lost).
+    Paper,
+}
+
+/// How candidates (m, k) are chosen (§3.5).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum SearchPlan {
+    /// The paper's line search: over m at k = `k_first`, then over k at the best m.
+    #[default]
+    Line,
+    /// Every (m, k) in M × K.
+    Grid,
+}
+
+/// Stratified design of step 1.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Design {
+    /// Latin hypercube: each batch is one Latin hypercube of its size.
+    #[default]
+    Lhs,
+    /// Owen-scrambled Sobol points (Burley's hash-based scrambling), one sequence over the whole
+    /// stratified stage; d ≤ 256.
+    Sobol,
+}
+
+/// How Σ_lost of the out-of-model term of SS (§3.5.1) is read.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DistanceReading {
+    /// Σ_lost = diag(σ̄), σ̄ the standard deviations, as printed: a point's out-of-model term is
+    /// Σⱼ (gⱼ − μ̄ⱼ)² / σ̄ⱼ, so losing a wide direction costs more.
+    Std,
+    /// Σ_lost = diag(σ̄²), a true Mahalanobis distance: the out-of-model term sums to exactly
+    /// n_test·(d − m) over the test set, whatever the data.
+    Variance,
+}
+
+/// Hyper-parameters of [`super::run`]. Defaults are in each field's documentation; counts are
+/// numbers of θ (evaluations) unless said otherwise.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PipelineParams {
+    /// `manifam` (default) or `paper`.
+    pub variant: Variant,
+    /// Stratified design: `lhs` (default) or `sobol`.
+    pub design: Design,
+    /// Stratified samples of step 1's first round. Default 10 000.
+    pub n_stratified: usize,
+    /// Cap on stratified samples over all rounds (more rounds run while fewer than 2 successes
+    /// are known, and, for `manifam`, while a round finds a new region). Default 50 000.
+    pub max_stratified: usize,
+    /// n_initial: successes to collect in step 1 before building models. Default 1 000.
+    pub n_initial: usize,
+    /// n_sample: samples per relaxed-Gaussian iteration. Default 1 000.
+    pub n_sample: usize,
+    /// s: covariance scale of the relaxed Gaussians N(μ, sΣ) (§3.3). Default 2.
+    pub s: f64,
+    /// Budget of step 1 (stratified plus relaxed evaluations). If it runs out before n_initial
+    /// successes, the run goes on with what it has (and says so). Default 300 000.
+    pub max_initial_evaluations: u64,
+    /// `manifam` only: cap on the relaxed proposal's centres per iteration. Default 64.
+    pub relaxed_centres: usize,
+    /// M: PCA dimensions to try; empty (default) adapts to d (module docs).
+    pub m_set: Vec<usize>,
+    /// K: numbers of Gaussians to try; empty (default) means {5, 7, 9, 11}.
+    pub k_set: Vec<usize>,
+    /// k of the line search over m; default 7 if K holds it, else the middle value of K.
+    pub k_first: Option<usize>,
+    /// How many m values the adaptive M keeps at most. Default 6.
+    pub max_m_values: usize,
+    /// Search plan: `line` (default, §3.5) or `grid`.
+    pub search: SearchPlan,
+    /// n_sub: size of each downsample in BuildModelOnPCA (Algorithm 2). Default 1 000.
+    pub n_sub: usize,
+    /// Cap on the points PCA and EM see; a larger Θ is downsampled to it first. Default 4 000.
+    pub max_fit_points: usize,
+    /// Samples drawn from each inverse model (one refinement iteration). Default 1 000.
+    pub n_refine: usize,
+    /// Cap on refinement iterations (calls of BuildModelOnPCA) per candidate. Default 4.
+    pub max_refine_iterations: usize,
+    /// ε_w_std: refinement stops when max |wᵢ − 1/k| < ε_w_std. Default 0.02.
+    pub eps_w_std: f64,
+    /// ε_w_diff: refinement stops when the sorted weights moved less than this in total
+    /// (Σ |sort(w_old)ᵢ − sort(w_new)ᵢ|). Default 0.01.
+    pub eps_w_diff: f64,
+    /// c_succ_rate: target success rate of the final models. Default 0.97 (the paper's 2-D runs).
+    pub c_succ_rate: f64,
+    /// ε_succ: tolerance on the success rate. Default 0.02.
+    pub eps_succ: f64,
+    /// Smallest variance scale r tried; a model that misses the target at r_min is discarded
+    /// (§3.4.3). Default 0.2.
+    pub r_min: f64,
+    /// Largest variance scale r (the fitted covariances). Default 1.
+    pub r_max: f64,
+    /// Samples per probe of the binary search over r. Default 400.
+    pub n_probe: usize,
+    /// Probes per binary search, counting the ones at r_max and r_min. Default 8.
+    pub max_probes: usize,
+    /// Fresh samples at the chosen r that measure each candidate's success rate. Default 1 000.
+    pub n_validate: usize,
+    /// |Θ_test|: size of the downsampled test set of step 3. Default 1 000.
+    pub n_test: usize,
+    /// Downsampling rule; default by variant: `farthest_point` for manifam (measured, see
+    /// docs/method.md), `max_std` for paper.
+    pub downsampler: Option<Downsampler>,
+    /// Reading of Σ_lost in SS; default by variant (`std`, the literal formula, for both; see
+    /// docs/method.md for the measurement).
+    pub distance: Option<DistanceReading>,
+    /// Evaluations per batch (the unit of replay and record). Default 1 000.
+    pub batch_size: usize,
+    /// Samples from the winner at r = 1, for figures (stage `showcase`); 0 skips. Default 1 000.
+    pub n_showcase: usize,
+    /// Budget on all evaluations; no new candidate starts once it is spent. 0 (default): none.
+    pub max_evaluations: u64,
+    /// EM iteration cap per fit. Default 100.
+    pub gmm_max_iter: usize,
+    /// EM restarts per fit. Default 1.
+    pub gmm_n_init: usize,
+    /// Regulariser added to every EM covariance diagonal, in units of the squared mean width of
+    /// Ω. Default 1e-6.
+    pub reg_covar: f64,
+}
+
+impl Default for PipelineParams {
+    fn default() -> Self {
+        PipelineParams {
+            variant: Variant::Manifam,
+            design: Design::Lhs,
+            n_stratified: 10_000,
+            max_stratified: 50_000,
+            n_initial: 1_000,
+            n_sample: 1_000,
+            s: 2.0,
+            max_initial_evaluations: 300_000,
+            relaxed_centres: 64,
+            m_set: Vec::new(),
+            k_set: Vec::new(),
+            k_first: None,
+            max_m_values: 6,
+            search: SearchPlan::Line,
+            n_sub: 1_000,
+            max_fit_points: 4_000,
+            n_refine: 1_000,
+            max_refine_iterations: 4,
+            eps_w_std: 0.02,
+            eps_w_diff: 0.01,
+            c_succ_rate: 0.97,
+            eps_succ: 0.02,
+            r_min: 0.2,
+            r_max: 1.0,
+            n_probe: 400,
+            max_probes: 8,
+            n_validate: 1_000,
+            n_test: 1_000,
+            downsampler: None,
+            distance: None,
+            batch_size: 1_000,
+            n_showcase: 1_000,
+            max_evaluations: 0,
+            gmm_max_iter: 100,
+            gmm_n_init: 1,
+            reg_covar: 1e-6,
+        }
+    }
+}
+
+fn invalid(key: &str, msg: String) -> Error {
+    Error::invalid(format!("pipeline.{key}"), msg)
+}
+
+impl PipelineParams {
+    /// The paper's algorithm with the other defaults.
+    pub fn paper() -> Self {
+        PipelineParams { variant: Variant::Paper, ..Default::default() }
+    }
+
+    /// A small, fast configuration for smoke tests: two m values, k = 5, fewer samples
+    /// everywhere (about 15 000 evaluations on a 16-D task).
+    pub fn quick() -> Self {
+        PipelineParams {
+            n_stratified: 3_000,
+            max_stratified: 12_000,
+            n_initial: 300,
+            n_sample: 500,
+            max_initial_evaluations: 30_000,
+            k_set: vec![5],
+            max_m_values: 2,
+            n_sub: 300,
+            max_fit_points: 1_500,
+            n_refine: 500,
+            max_refine_iterations: 3,
+            n_probe: 200,
+            max_probes: 6,
+            n_validate: 400,
+            n_test: 300,
+            batch_size: 500,
+            n_showcase: 200,
+            ..Default::default()
+        }
+    }
+
+    /// The downsampler in use.
+    pub fn downsampler(&self) -> Downsampler {
+        self.downsampler.unwrap_or(match self.variant {
+            Variant::Manifam => Downsampler::FarthestPoint,
+            Variant::Paper => Downsampler::MaxStd,
+        })
+    }
+
+    /// The reading of Σ_lost in use.
+    pub fn distance(&self) -> DistanceReading {
+        self.distance.unwrap_or(DistanceReading::Std)
+    }
+
+    /// M for dimension d (module docs).
+    pub fn m_values(&self, d: usize) -> Vec<usize> {
+        if !self.m_set.is_empty() {
+            return self.m_set.clone();
+        }
+        let all: Vec<usize> = if d >= 10 { (3..=d - 3).step_by(2).collect() } else { (d.saturating_sub(5).max(1)..=d).collect() };
+        let n = self.max_m_values.max(1);
+        if all.len() <= n {
+            return all;
+        }
+        if n == 1 {
+            return vec![all[all.len() / 2]];
+        }
+        let mut out: Vec<usize> = (0..n).map(|i| all[(i * (all.len() - 1) + (n - 1) / 2) / (n - 1)]).collect();
+        out.dedup();
+        out
+    }
+
+    /// K.
+    pub fn k_values(&self) -> Vec<usize> {
+        if self.k_set.is_empty() {
+            vec![5, 7, 9, 11]
+        } else {
+            self.k_set.clone()
+        }
+    }
+
+    /// k of the line search over m.
+    pub fn first_k(&self) -> usize {
+        let ks = self.k_values();
+        self.k_first.unwrap_or(if ks.contains(&7) { 7 } else { ks[(ks.len() - 1) / 2] })
+    }
+
+    /// Checks every field for a space of dimension `d`; each rejected value gives an
+    /// [`Error::Invalid`] naming the key, the value and what is allowed.
+    pub fn validate(&self, d: usize) -> Result<()> {
+        let at_least = |key: &str, v: u64, min: u64| {
+            if v < min {
+                Err(invalid(key, format!("{key} = {v}: must be at least {min}")))
+            } else {
+                Ok(())
+            }
+        };
+        at_least("n_stratified", self.n_stratified as u64, 1)?;
+        if self.max_stratified < self.n_stratified {
+            return Err(invalid(
+                "max_stratified",
+                format!("max_stratified = {} is below n_stratified = {}: raise it to at least n_stratified", self.max_stratified, self.n_stratified),
+            ));
+        }
+        if self.max_stratified > u32::MAX as usize {
+            return Err(invalid("max_stratified", format!("max_stratified = {}: at most {}", self.max_stratified, u32::MAX)));
+        }
+        at_least("n_initial", self.n_initial as u64, 2)?;
+        at_least("n_sample", self.n_sample as u64, 1)?;
+        if !(self.s.is_finite() && self.s >= 1.0) {
+            return Err(invalid("s", format!("s = {}: the relaxation must be a number ≥ 1 (the paper uses 2)", self.s)));
+        }
+        if self.max_initial_evaluations < self.n_stratified as u64 {
+            return Err(invalid(
+                "max_initial_evaluations",
+                format!("max_initial_evaluations = {} is below n_stratified = {}", self.max_initial_evaluations, self.n_stratified),
+            ));
+        }
+        at_least("relaxed_centres", self.relaxed_centres as u64, 1)?;
+        for &m in &self.m_set {
+            if m == 0 || m > d {
+                return Err(invalid("m_set", format!("m_set holds {m}: every m must lie in 1..={d} (the dimension of Ω)")));
+            }
+        }
+        for &k in &self.k_set {
+            if k == 0 {
+                return Err(invalid("k_set", "k_set holds 0: every k must be at least 1".into()));
+            }
+        }
+        for (key, set) in [("m_set", &self.m_set), ("k_set", &self.k_set)] {
+            for (i, v) in set.iter().enumerate() {
+                if set[..i].contains(v) {
+                    return Err(invalid(key, format!("{key} holds {v} twice: list each value once")));
+                }
+            }
+        }
+        if let Some(k) = self.k_first {
+            if k == 0 {
+                return Err(invalid("k_first", "k_first = 0: must be at least 1".into()));
+            }
+        }
+        at_least("max_m_values", self.max_m_values as u64, 1)?;
+        at_least("n_sub", self.n_sub as u64, 2)?;
+        if self.max_fit_points < self.n_sub {
+            return Err(invalid(
+                "max_fit_points",
+                format!("max_fit_points = {} is below n_sub = {}: raise it to at least n_sub", self.max_fit_points, self.n_sub),
+            ));
+        }
+        at_least("n_refine", self.n_refine as u64, 1)?;
+        at_least("max_refine_iterations", self.max_refine_iterations as u64, 1)?;
+        if !(self.eps_w_std > 0.0 && self.eps_w_std < 1.0) {
+            return Err(invalid("eps_w_std", format!("eps_w_std = {}: must lie in (0, 1)", self.eps_w_std)));
+        }
+        if !(self.eps_w_diff >= 0.0 && self.eps_w_diff < 2.0) {
+            return Err(invalid("eps_w_diff", format!("eps_w_diff = {}: must lie in [0, 2)", self.eps_w_diff)));
+        }
+        if !(self.c_succ_rate > 0.0 && self.c_succ_rate <= 1.0) {
+            return Err(invalid("c_succ_rate", format!("c_succ_rate = {}: must lie in (0, 1]", self.c_succ_rate)));
+        }
+        if !(self.eps_succ > 0.0 && self.eps_succ < self.c_succ_rate) {
+            return Err(invalid("eps_succ", format!("eps_succ = {}: must lie in (0, c_succ_rate = {})", self.eps_succ, self.c_succ_rate)));
+        }
+        if !(self.r_max.is_finite() && self.r_max > 0.0) {
+            return Err(invalid("r_max", format!("r_max = {}: must be a positive number", self.r_max)));
+        }
+        if !(self.r_min > 0.0 && self.r_min <= self.r_max) {
+            return Err(invalid("r_min", format!("r_min = {}: must lie in (0, r_max = {}]", self.r_min, self.r_max)));
+        }
+        at_least("n_probe", self.n_probe as u64, 1)?;
+        at_least("max_probes", self.max_probes as u64, 2)?;
+        at_least("n_validate", self.n_validate as u64, 1)?;
+        at_least("n_test", self.n_test as u64, 1)?;
+        at_least("batch_size", self.batch_size as u64, 1)?;
+        at_least("gmm_max_iter", self.gmm_max_iter as u64, 1)?;
+        at_least("gmm_n_init", self.gmm_n_init as u64, 1)?;
+        if !(self.reg_covar >= 0.0 && self.reg_covar.is_finite()) {
+            return Err(invalid("reg_covar", format!("reg_covar = {}: must be a finite number ≥ 0", self.reg_covar)));
+        }
+        if self.design == Design::Sobol && d > 256 {
+            return Err(invalid("design", format!("design = \"sobol\" supports d ≤ 256, Ω has d = {d}: use \"lhs\"")));
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_give_the_papers_plan_for_d16() {
+        let p = PipelineParams::default();
+        assert_eq!(p.m_values(16), vec![3, 5, 7, 9, 11, 13]);
+        assert_eq!(p.first_k(), 7);
+        assert_eq!(p.k_values(), vec![5, 7, 9, 11]);
+        assert!(p.validate(16).is_ok());
+    }
+
+    #[test]
+    fn adaptive_m_never_exceeds_d() {
+        let p = PipelineParams::default();
+        for d in 1..40 {
+            let ms = p.m_values(d);
+            assert!(!ms.is_empty() && ms.len() <= 6, "d = {d}: {ms:?}");
+            assert!(ms.iter().all(|&m| m >= 1 && m <= d), "d = {d}: {ms:?}");
+            assert!(ms.windows(2).all(|w| w[0] < w[1]), "d = {d}: {ms:?}");
+        }
+        assert_eq!(p.m_values(6), vec![1, 2, 3, 4, 5, 6]);
+        assert_eq!(PipelineParams::quick().m_values(16), vec![3, 13]);
+    }
+
+    #[test]
+    fn toml_style_tables_deserialise_and_reject_unknown_keys() {
+        let p: PipelineParams = serde_json::from_str(r#"{"variant": "paper", "m_set": [3, 5], "downsampler": "farthest_point"}"#).unwrap();
+        assert_eq!(p.variant, Variant::Paper);
+        assert_eq!(p.downsampler(), Downsampler::FarthestPoint);
+        assert_eq!(p.n_initial, 1_000);
+        assert!(serde_json::from_str::<PipelineParams>(r#"{"n_intial": 5}"#).is_err());
+        let back: PipelineParams = serde_json::from_str(&serde_json::to_string(&PipelineParams::quick()).unwrap()).unwrap();
+        assert_eq!(back, PipelineParams::quick());
+    }
+
+    fn rejects(key: &str, f: impl Fn(&mut PipelineParams)) {
+        let mut p = PipelineParams::default();
+        f(&mut p);
+        let e = p.validate(16).unwrap_err();
+        let text = e.to_string();
+        assert!(matches!(e, Error::Invalid { .. }), "{text}");
+        assert!(text.contains(&format!("pipeline.{key}")), "{key}: {text}");
+    }
+
+    #[test]
+    fn rejects_n_stratified() {
+        rejects("n_stratified", |p| p.n_stratified = 0);
+    }
+    #[test]
+    fn rejects_max_stratified() {
+        rejects("max_stratified", |p| p.max_stratified = 10);
+    }
+    #[test]
+    fn rejects_n_initial() {
+        rejects("n_initial", |p| p.n_initial = 1);
+    }
+    #[test]
+    fn rejects_n_sample() {
+        rejects("n_sample", |p| p.n_sample = 0);
+    }
+    #[test]
+    fn rejects_s() {
+        rejects("s", |p| p.s = 0.5);
+        rejects("s", |p| p.s = f64::NAN);
+    }
+    #[test]
+    fn rejects_max_initial_evaluations() {
+        rejects("max_initial_evaluations", |p| p.max_initial_evaluations = 5);
+    }
+    #[test]
+    fn rejects_relaxed_centres() {
+        rejects("relaxed_centres", |p| p.relaxed_centres = 0);
+    }
+    #[test]
+    fn rejects_m_set() {
+        rejects("m_set", |p| p.m_set = vec![17]);
+        rejects("m_set", |p| p.m_set = vec![0]);
+        rejects("m_set", |p| p.m_set = vec![3, 3]);
+    }
+    #[test]
+    fn rejects_k_set() {
+        rejects("k_set", |p| p.k_set = vec![0]);
+        rejects("k_set", |p| p.k_set = vec![2, 2]);
+    }
+    #[test]
+    fn rejects_k_first() {
+        rejects("k_first", |p| p.k_first = Some(0));
+    }
+    #[test]
+    fn rejects_max_m_values() {
+        rejects("max_m_values", |p| p.max_m_values = 0);
+    }
+    #[test]
+    fn rejects_n_sub() {
+        rejects("n_sub", |p| p.n_sub = 1);
+    }
+    #[test]
+    fn rejects_max_fit_points() {
+        rejects("max_fit_points", |p| p.max_fit_points = 10);
+    }
+    #[test]
+    fn rejects_n_refine() {
+        rejects("n_refine", |p| p.n_refine = 0);
+    }
+    #[test]
+    fn rejects_max_refine_iterations() {
+        rejects("max_refine_iterations", |p| p.max_refine_iterations = 0);
+    }
+    #[test]
+    fn rejects_eps_w_std() {
+        rejects("eps_w_std", |p| p.eps_w_std = 0.0);
+    }
+    #[test]
+    fn rejects_eps_w_diff() {
+        rejects("eps_w_diff", |p| p.eps_w_diff = -0.1);
+    }
+    #[test]
+    fn rejects_c_succ_rate() {
+        rejects("c_succ_rate", |p| p.c_succ_rate = 1.5);
+    }
+    #[test]
+    fn rejects_eps_succ() {
+        rejects("eps_succ", |p| p.eps_succ = 0.0);
+    }
+    #[test]
+    fn rejects_r_max() {
+        rejects("r_max", |p| p.r_max = -1.0);
+    }
+    #[test]
+    fn rejects_r_min() {
+        rejects("r_min", |p| p.r_min = 2.0);
+    }
+    #[test]
+    fn rejects_n_probe() {
+        rejects("n_probe", |p| p.n_probe = 0);
+    }
+    #[test]
+    fn rejects_max_probes() {
+        rejects("max_probes", |p| p.max_probes = 1);
+    }
+    #[test]
+    fn rejects_n_validate() {
+        rejects("n_validate", |p| p.n_validate = 0);
+    }
+    #[test]
+    fn rejects_n_test() {
+        rejects("n_test", |p| p.n_test = 0);
+    }
+    #[test]
+    fn rejects_batch_size() {
+        rejects("batch_size", |p| p.batch_size = 0);
+    }
+    #[test]
+    fn rejects_gmm_max_iter() {
+        rejects("gmm_max_iter", |p| p.gmm_max_iter = 0);
+    }
+    #[test]
+    fn rejects_gmm_n_init() {
+        rejects("gmm_n_init", |p| p.gmm_n_init = 0);
+    }
+    #[test]
+    fn rejects_reg_covar() {
+        rejects("reg_covar", |p| p.reg_covar = -1.0);
+    }
+    #[test]
+    fn rejects_design() {
+        let p = PipelineParams { design: Design::Sobol, ..Default::default() };
+        let e = p.validate(300).unwrap_err().to_string();
+        assert!(e.contains("pipeline.design"), "{e}");
+    }
+}

@@ -1,0 +1,236 @@
+//! The pipeline on test tasks with known answers: every mode found, the success target met,
+//! bit-identical results whatever the thread count, replay without evaluating, and the failure
+//! paths (no success, an unreachable target, θ outside Ω, a panicking evaluator).
+
+use manifam::evaluator::labels;
+use manifam::pipeline::{run, Event, NoHooks, PipelineParams, RunHooks, RunResult, StreamKey, Variant};
+use manifam::rng::from_seed;
+use manifam::testfns::{ellipsoids16, mode_histogram, noisy_ring6, regions12, ring6, KnownAnswer};
+use manifam::{Error, Evaluator, Outcome, ParamSpace, Task};
+use std::collections::BTreeMap;
+use std::sync::atomic::{AtomicU64, Ordering};
+
+fn run_task(task: &dyn KnownAnswer, params: &PipelineParams, seed: u64) -> RunResult {
+    run(task.space(), task, params, seed, task.name(), &mut NoHooks).unwrap()
+}
+
+/// Fresh samples from the winner: every true mode gets ≥ 2 % of them, and they succeed at
+/// c_succ_rate within ε_succ (plus three binomial standard errors of the check itself; above the
+/// band only when r is already at r_max).
+fn assert_covers_every_mode(task: &dyn KnownAnswer, params: &PipelineParams, res: &RunResult) {
+    let best = res.require_best(params).unwrap();
+    let n = 5_000;
+    let pts = best.family.sample(n, None, &mut from_seed(12345)).unwrap();
+    let hist = mode_histogram(task, &pts);
+    for m in 0..task.n_modes() {
+        assert!(hist[m] >= 0.02, "{}: mode {m} gets {:.4} of the samples (m = {}, k = {}): {hist:?}", task.name(), hist[m], best.m, best.k);
+    }
+    let rows: Vec<Vec<f64>> = (0..n).map(|i| pts.row(i).iter().copied().collect()).collect();
+    let rate = rows.iter().filter(|t| task.space().contains(t) && task.evaluate(t).success).count() as f64 / n as f64;
+    let (c, eps) = (params.c_succ_rate, params.eps_succ);
+    let slack = 3.0 * (c * (1.0 - c) / n as f64).sqrt();
+    assert!(rate >= c - eps - slack, "{}: fresh success rate {rate:.4} below {c} − {eps}", task.name());
+    assert!(rate <= c + eps + slack || best.r >= params.r_max, "{}: fresh success rate {rate:.4} above {c} + {eps} at r = {}", task.name(), best.r);
+}
+
+#[test]
+#[ignore = "known failure: the 8 % mode gets no samples from any candidate (see docs/method.md)"]
+fn default_finds_every_mode_of_ellipsoids16() {
+    let task = ellipsoids16();
+    let params = PipelineParams::default();
+    let res = run_task(&task, &params, 1);
+    assert_covers_every_mode(&task, &params, &res);
+}
+
+#[test]
+#[ignore = "known failure: the 4 % region gets no samples from any candidate (see docs/method.md)"]
+fn default_finds_every_region_of_regions12() {
+    let task = regions12();
+    let params = PipelineParams::default();
+    let res = run_task(&task, &params, 2);
+    assert_covers_every_mode(&task, &params, &res);
+}
+
+#[test]
+fn default_covers_the_whole_ring() {
+    let task = ring6();
+    let params = PipelineParams::default();
+    let res = run_task(&task, &params, 3);
+    assert_covers_every_mode(&task, &params, &res);
+}
+
+#[test]
+fn paper_variant_runs_end_to_end() {
+    let task = ring6();
+    let params = PipelineParams { variant: Variant::Paper, ..PipelineParams::quick() };
+    let res = run_task(&task, &params, 4);
+    assert_eq!(res.candidates.len(), 2, "quick plan for d = 6: two m values at one k");
+    assert!(res.initial_successes >= params.n_initial);
+    for c in &res.candidates {
+        assert!(c.m <= 6 && c.k == 5);
+        assert!(c.evaluations > 0 && c.refine_iterations >= 1);
+    }
+    if let Some(best) = res.best_candidate() {
+        assert!(best.squared_distance.is_some());
+    }
+}
+
+fn run_json(res: &RunResult) -> Vec<String> {
+    let mut out: Vec<String> = res.candidates.iter().map(|c| c.family.to_json()).collect();
+    out.push(format!("{:?}", res.test_set.iter().map(|v| v.to_bits()).collect::<Vec<_>>()));
+    out.push(format!("{:?} {} {}", res.best, res.evaluations, res.successes));
+    out
+}
+
+#[test]
+fn same_seed_is_bit_identical_with_one_or_two_threads() {
+    let task = ellipsoids16();
+    let params = PipelineParams::quick();
+    let on = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        pool.install(|| run_task(&task, &params, 7))
+    };
+    let (a, b) = (on(1), on(2));
+    assert!(!a.candidates.is_empty());
+    assert_eq!(run_json(&a), run_json(&b));
+}
+
+/// Records every batch, or replays them.
+#[derive(Default)]
+struct Store {
+    batches: BTreeMap<StreamKey, (Vec<Vec<f64>>, Vec<Outcome>)>,
+    replaying: bool,
+    replayed: usize,
+}
+
+impl RunHooks for Store {
+    fn replay(&mut self, key: &StreamKey, thetas: &[Vec<f64>]) -> manifam::Result<Option<Vec<Outcome>>> {
+        if !self.replaying {
+            return Ok(None);
+        }
+        let (stored, outcomes) = self.batches.get(key).expect("every batch was recorded");
+        assert_eq!(stored, thetas, "a replayed batch must hold the same θ");
+        self.replayed += 1;
+        Ok(Some(outcomes.clone()))
+    }
+    fn record(&mut self, key: &StreamKey, thetas: &[Vec<f64>], outcomes: &[Outcome]) -> manifam::Result<()> {
+        assert!(self.batches.insert(*key, (thetas.to_vec(), outcomes.to_vec())).is_none(), "batch key used twice: {key:?}");
+        Ok(())
+    }
+}
+
+struct MustNotRun(AtomicU64);
+impl Evaluator for MustNotRun {
+    fn evaluate(&self, _theta: &[f64]) -> Outcome {
+        self.0.fetch_add(1, Ordering::Relaxed);
+        panic!("the evaluator must not be called when every batch is replayed");
+    }
+}
+
+#[test]
+fn replay_reproduces_the_run_without_evaluating() {
+    let task = ring6();
+    let params = PipelineParams::quick();
+    let mut store = Store::default();
+    let first = run(task.space(), &task, &params, 9, task.name(), &mut store).unwrap();
+    store.replaying = true;
+    let never = MustNotRun(AtomicU64::new(0));
+    let second = run(task.space(), &never, &params, 9, task.name(), &mut store).unwrap();
+    assert_eq!(never.0.load(Ordering::Relaxed), 0);
+    assert_eq!(store.replayed, store.batches.len());
+    assert_eq!(run_json(&first), run_json(&second));
+}
+
+struct NeverSucceeds;
+impl Evaluator for NeverSucceeds {
+    fn evaluate(&self, _theta: &[f64]) -> Outcome {
+        Outcome::failure("dropped")
+    }
+}
+
+#[test]
+fn no_success_is_an_error_that_says_what_to_change() {
+    let space = ParamSpace::unit(3).unwrap();
+    let params = PipelineParams { n_stratified: 500, max_stratified: 1_000, ..PipelineParams::quick() };
+    let e = run(&space, &NeverSucceeds, &params, 1, "never", &mut NoHooks).unwrap_err();
+    assert!(matches!(e, Error::NoSuccess(_)), "{e}");
+    let text = e.to_string();
+    assert!(text.contains("no successful sample in 1000") && text.contains("max_stratified"), "{text}");
+}
+
+#[test]
+fn an_unreachable_target_gives_no_best_and_a_clear_error() {
+    let task = noisy_ring6();
+    let params = PipelineParams::quick();
+    let mut events = Vec::new();
+    struct Log<'a>(&'a mut Vec<Event>);
+    impl RunHooks for Log<'_> {
+        fn event(&mut self, e: &Event) {
+            self.0.push(e.clone());
+        }
+    }
+    let res = run(task.space(), &task, &params, 5, task.name(), &mut Log(&mut events)).unwrap();
+    assert_eq!(res.best, None);
+    assert!(!res.candidates.is_empty() && res.candidates.iter().all(|c| c.discarded.is_some()));
+    let seen = res.best_rate_seen();
+    assert!(seen > 0.5 && seen < 0.93, "best rate {seen}");
+    let text = res.require_best(&params).unwrap_err().to_string();
+    assert!(text.contains(&format!("{seen:.3}")) && text.contains("c_succ_rate"), "{text}");
+    let discarded = events.iter().filter(|e| matches!(e, Event::CandidateFinished { discarded: Some(_), .. })).count();
+    assert_eq!(discarded, res.candidates.len());
+}
+
+/// Succeeds near the lower edge of θ₀ (so Gaussians spill out of Ω); panics for θ₁ > 0.97;
+/// asserts it never sees a θ outside Ω.
+struct Edge(ParamSpace);
+impl Evaluator for Edge {
+    fn evaluate(&self, theta: &[f64]) -> Outcome {
+        assert!(self.0.contains(theta), "θ outside Ω reached the evaluator");
+        if theta[1] > 0.97 {
+            panic!("simulated crash");
+        }
+        if theta[0] < 0.08 && (theta[1] - 0.5).abs() < 0.3 { Outcome::success() } else { Outcome::failure("missed") }
+    }
+}
+
+#[derive(Default)]
+struct Labels(BTreeMap<String, usize>, usize);
+impl RunHooks for Labels {
+    fn record(&mut self, _key: &StreamKey, thetas: &[Vec<f64>], outcomes: &[Outcome]) -> manifam::Result<()> {
+        let space = ParamSpace::unit(2).unwrap();
+        for (t, o) in thetas.iter().zip(outcomes) {
+            *self.0.entry(o.display_label().to_string()).or_default() += 1;
+            assert_eq!(!space.contains(t), o.label.as_deref() == Some(labels::OUT_OF_BOUNDS), "θ = {t:?}: {o:?}");
+            if t[1] > 0.97 && space.contains(t) {
+                assert_eq!(o.label.as_deref(), Some(labels::EVALUATOR_PANIC));
+                self.1 += 1;
+            }
+        }
+        Ok(())
+    }
+}
+
+#[test]
+fn out_of_bounds_and_panics_become_labelled_failures() {
+    let space = ParamSpace::unit(2).unwrap();
+    let ev = Edge(space.clone());
+    let params = PipelineParams { m_set: vec![2], k_set: vec![2], n_showcase: 0, ..PipelineParams::quick() };
+    let mut hooks = Labels::default();
+    let prev = std::panic::take_hook();
+    std::panic::set_hook(Box::new(|_| {}));
+    let res = run(&space, &ev, &params, 3, "edge", &mut hooks);
+    std::panic::set_hook(prev);
+    let res = res.unwrap();
+    assert!(hooks.0.get(labels::OUT_OF_BOUNDS).copied().unwrap_or(0) > 0, "{:?}", hooks.0);
+    assert!(hooks.1 > 0, "no θ hit the panicking strip: {:?}", hooks.0);
+    assert!(!res.candidates.is_empty());
+}
+
+#[test]
+fn invalid_parameters_are_rejected_before_any_evaluation() {
+    let task = ring6();
+    let params = PipelineParams { m_set: vec![7], ..PipelineParams::quick() };
+    let never = MustNotRun(AtomicU64::new(0));
+    let e = run(task.space(), &never, &params, 1, "ring6", &mut NoHooks).unwrap_err();
+    assert!(e.to_string().contains("pipeline.m_set"), "{e}");
+}

@@ -1,0 +1,98 @@
+//! Measurements behind the defaults (downsampler, reading of Σ_lost), run on demand:
+//! `cargo test -p manifam --release --test pipeline_measure -- --ignored --nocapture`.
+
+use manifam::pipeline::{run, PipelineParams, Variant};
+use manifam::rng::from_seed;
+use manifam::testfns::{ellipsoids16, mode_histogram, regions12, ring6, KnownAnswer};
+use std::time::Instant;
+
+fn report(task: &dyn KnownAnswer, params: &PipelineParams, seed: u64) {
+    let t = Instant::now();
+    struct Print;
+    impl manifam::pipeline::RunHooks for Print {
+        fn event(&mut self, e: &manifam::pipeline::Event) {
+            if let manifam::pipeline::Event::Message(m) = e {
+                println!("   > {m}");
+            }
+        }
+    }
+    let res = run(task.space(), task, params, seed, task.name(), &mut Print).unwrap();
+    println!(
+        "{} seed {seed} variant {:?}: {} evals, {} initial successes, {:.1}s",
+        task.name(),
+        params.variant,
+        res.evaluations,
+        res.initial_successes,
+        t.elapsed().as_secs_f64()
+    );
+    for s in &res.stages {
+        println!("   stage {:?}: {} evals, {} succ, {:.2}s", s.stage, s.evaluations, s.successes, s.seconds);
+    }
+    for (i, c) in res.candidates.iter().enumerate() {
+        let pts = c.family.sample(4000, None, &mut from_seed(99)).unwrap();
+        let h = mode_histogram(task, &pts);
+        println!(
+            "  {} m {:2} k {:2} r {:.3} rate {:.3} SS_std {:?} SS_var {:?} iters {} evals {} modes {:?} {:?}",
+            if res.best == Some(i) { "*" } else { " " },
+            c.m,
+            c.k,
+            c.r,
+            c.success_rate,
+            c.squared_distance_std.map(|v| v.round()),
+            c.squared_distance_variance.map(|v| v.round()),
+            c.refine_iterations,
+            c.evaluations,
+            h.iter().map(|v| (v * 1000.0).round() / 1000.0).collect::<Vec<_>>(),
+            c.discarded
+        );
+        let tm: Vec<usize> = (0..res.test_set.nrows()).filter_map(|i| task.true_mode(&res.test_set.row(i).iter().copied().collect::<Vec<_>>())).collect();
+        let mut counts = vec![0; task.n_modes()];
+        for m in tm { counts[m] += 1; }
+        println!("      weights {:?} test-set modes {:?}", c.family.gmm.weights().iter().map(|w| (w * 1000.0).round() / 1000.0).collect::<Vec<_>>(), counts);
+    }
+}
+
+#[test]
+#[ignore]
+fn explore() {
+    let seed: u64 = std::env::var("SEED").ok().and_then(|s| s.parse().ok()).unwrap_or(1);
+    let variant = if std::env::var("PAPER").is_ok() { Variant::Paper } else { Variant::Manifam };
+    let n_init: usize = std::env::var("N_INIT").ok().and_then(|s| s.parse().ok()).unwrap_or(1);
+    let p = PipelineParams { variant, gmm_n_init: n_init, ..PipelineParams::default() };
+    for task in [Box::new(ellipsoids16()) as Box<dyn KnownAnswer>, Box::new(regions12()), Box::new(ring6())] {
+        report(task.as_ref(), &p, seed);
+    }
+}
+
+struct Collect(Vec<(u64, Vec<f64>)>);
+impl manifam::pipeline::RunHooks for Collect {
+    fn record(&mut self, key: &manifam::pipeline::StreamKey, thetas: &[Vec<f64>], outcomes: &[manifam::Outcome]) -> manifam::Result<()> {
+        for (t, o) in thetas.iter().zip(outcomes) {
+            if o.success {
+                self.0.push((key.stage, t.clone()));
+            }
+        }
+        Ok(())
+    }
+}
+
+#[test]
+#[ignore]
+fn initial_shares() {
+    for variant in [Variant::Paper, Variant::Manifam] {
+        for task in [Box::new(ellipsoids16()) as Box<dyn KnownAnswer>, Box::new(regions12()), Box::new(ring6())] {
+            for seed in 1..=3 {
+                let p = PipelineParams { variant, m_set: vec![3], k_set: vec![3], n_showcase: 0, ..PipelineParams::default() };
+                let mut hooks = Collect(Vec::new());
+                let res = run(task.space(), task.as_ref(), &p, seed, task.name(), &mut hooks).unwrap();
+                for stage in [0u64, 1] {
+                    let rows: Vec<&Vec<f64>> = hooks.0.iter().filter(|(s, _)| *s == stage).map(|(_, t)| t).collect();
+                    let m = nalgebra::DMatrix::from_fn(rows.len(), task.space().dim(), |i, j| rows[i][j]);
+                    let h = mode_histogram(task.as_ref(), &m);
+                    println!("{:?} {} seed {seed} stage {stage}: {} successes, shares {:?}", variant, task.name(), rows.len(), h.iter().map(|v| (v * 1000.0).round() / 1000.0).collect::<Vec<_>>());
+                }
+                println!("   step-1 evaluations {}", res.stages[0].evaluations + res.stages[1].evaluations);
+            }
+        }
+    }
+}
