@@ -132,6 +132,13 @@ impl Store {
         Ok(Store { conn: Store::connect(path)?, path: path.to_path_buf() })
     }
 
+    /// Switches `synchronous` to FULL (fsync at every commit, surviving power loss) or back to
+    /// NORMAL (the default: survives a crash of the process). For measuring the difference.
+    pub fn set_synchronous_full(&self, full: bool) -> Result<()> {
+        self.conn.pragma_update(None, "synchronous", if full { "FULL" } else { "NORMAL" })?;
+        Ok(())
+    }
+
     /// Opens an existing store; refuses one of another store format.
     pub fn open(path: &Path) -> Result<Store> {
         if !path.is_file() {

@@ -483,3 +483,25 @@ fn python_example_evaluator_runs_the_whole_pipeline() {
         .count();
     assert!(inside as f64 / 400.0 > 0.8, "{inside} of 400 samples succeed");
 }
+
+#[test]
+fn render_writes_png_and_gif_for_the_hand_and_refuses_other_tasks() {
+    use manifam::Task as _;
+    let tmp = tempfile::tempdir().unwrap();
+    let task = manifam_sim::tasks::Rotate2d::paper_tasks(manifam_sim::tasks::default_hand()).remove(0);
+    let theta = manifam_sim::tasks::Rotate2d::rest_theta(task.space());
+    let theta: Vec<String> = theta.iter().map(|x| format!("{x:?}")).collect();
+    let theta = theta.join(",");
+    for (file, magic) in [("strip.png", &b"\x89PNG"[..]), ("anim.gif", &b"GIF8"[..])] {
+        let out = tmp.path().join(file);
+        let res = run_ok(manifam().args(["render", task.name(), "--theta", &theta, "--out"]).arg(&out));
+        let o: serde_json::Value = serde_json::from_slice(&res.stdout).unwrap();
+        assert!(o["success"].is_boolean());
+        assert!(std::fs::read(&out).unwrap().starts_with(magic), "{file}");
+    }
+    let out = manifam().args(["render", "ring6", "--theta", "0,0,0,0,0,0", "--out"]).arg(tmp.path().join("x.png")).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(text(&out.stderr).contains("cannot render"));
+    let out = manifam().args(["render", task.name(), "--theta", &theta, "--out"]).arg(tmp.path().join("x.bmp")).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+}

@@ -186,3 +186,37 @@ fn samples_are_assigned_to_the_gaussian_that_produced_them() {
     // Halfway between, the heavier and wider Gaussian 0 wins.
     assert_eq!(st.assign(&[0.05, 0.05, 0.1, -0.2]), 0);
 }
+
+#[test]
+fn tasks_without_a_simulator_say_why_there_is_no_animation() {
+    use manifam_cli::report::rollouts::{rollout_media, RolloutMedia};
+    let dir = tempfile::tempdir().unwrap();
+    let theta = vec![0.0; 6];
+    match rollout_media(Some("ring6"), Some(&theta), std::slice::from_ref(&theta), dir.path(), "s").unwrap() {
+        RolloutMedia::Unavailable(why) => assert!(why.contains("“ring6” is not a simulated hand"), "{why}"),
+        other => panic!("{other:?}"),
+    }
+    match rollout_media(None, Some(&theta), std::slice::from_ref(&theta), dir.path(), "s").unwrap() {
+        RolloutMedia::Unavailable(why) => assert!(why.contains("external evaluator"), "{why}"),
+        other => panic!("{other:?}"),
+    }
+    assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0, "nothing is drawn for them");
+}
+
+#[test]
+fn the_simulated_hand_gets_a_filmstrip_and_an_animation() {
+    use image::AnimationDecoder as _;
+    use manifam_cli::report::rollouts::{rollout_media, RolloutMedia};
+    let tasks = manifam_sim::tasks::builtin_tasks();
+    let rest = manifam_sim::tasks::Rotate2d::rest_theta(tasks[0].space());
+    let mut nudged = rest.clone();
+    nudged[6] += 0.004;
+    let dir = tempfile::tempdir().unwrap();
+    let media = rollout_media(Some("rotate2d-a"), Some(&rest), &[rest.clone(), nudged], dir.path(), "strategy-1").unwrap();
+    let RolloutMedia::Pictures { filmstrip, overlay } = media else { panic!("{media:?}") };
+    assert_eq!(filmstrip, dir.path().join("strategy-1-filmstrip.png"));
+    let strip = image::open(&filmstrip).unwrap();
+    assert!(strip.width() > 4 * strip.height(), "a filmstrip is a row of frames: {}×{}", strip.width(), strip.height());
+    let gif = image::codecs::gif::GifDecoder::new(std::io::BufReader::new(std::fs::File::open(&overlay).unwrap())).unwrap();
+    assert!(gif.into_frames().count() > 10, "the overlay is an animation");
+}

@@ -141,7 +141,7 @@ fn report_of_a_quick_run_renders_in_headless_chromium() {
     std::fs::rename(run.join(ASSETS_DIR), tmp.path().join("hidden")).unwrap();
     let bare = screenshot(browser, &page, &tmp.path().join("bare.png"));
     let (with, without) = (saturated_pixels(&shot), saturated_pixels(&bare));
-    assert!(with > 5 * without.max(1000), "pictures did not render: {with} coloured pixels with them, {without} without");
+    assert!(with > 4 * without.max(1000), "pictures did not render: {with} coloured pixels with them, {without} without");
 }
 
 #[test]

@@ -164,6 +164,20 @@ pub fn default_hand() -> Arc<Hand2d> {
     HAND.get_or_init(|| Arc::new(Hand2d::new(HandParams::default()).expect("the default hand settles"))).clone()
 }
 
+/// Records one rollout of the built-in task `name` (`rotate2d-a`, `-b` or `-c`) for drawing:
+/// the outcome and the trajectory, labelled by the task. For `manifam render`.
+pub fn record(name: &str, theta: &[f64]) -> Result<(Outcome, crate::hand2d::Trajectory)> {
+    let task = Rotate2d::paper_tasks(default_hand())
+        .into_iter()
+        .find(|t| t.name() == name)
+        .ok_or_else(|| SimError::InvalidParam { field: "task", message: format!("{name:?} is not a 2-D hand task: use rotate2d-a, rotate2d-b or rotate2d-c") })?;
+    if theta.len() != 16 || theta.iter().any(|x| !x.is_finite()) {
+        return Err(SimError::InvalidTheta(format!("expected 16 finite numbers, got {} values", theta.len())));
+    }
+    let (o, r) = task.record(theta);
+    Ok((o, r.trajectory.expect("record asks for the trajectory")))
+}
+
 /// The built-in tasks `rotate2d-a`, `rotate2d-b`, `rotate2d-c` on the default hand.
 pub fn builtin_tasks() -> Vec<Box<dyn Task>> {
     Rotate2d::paper_tasks(default_hand()).into_iter().map(|t| Box::new(t) as Box<dyn Task>).collect()
@@ -216,6 +230,16 @@ mod tests {
         let hand = default_hand();
         assert!(Rotate2d::new("x", hand.clone(), (30.0, 30.0)).is_err());
         assert!(Rotate2d::with_workspace("x", hand, (10.0, 30.0), Workspace { left: [0.0, -0.1, 0.0, 0.1] }).is_err());
+    }
+
+    #[test]
+    fn record_finds_tasks_by_name_and_checks_theta() {
+        let theta = Rotate2d::rest_theta(builtin_tasks()[0].space());
+        let (o, tr) = record("rotate2d-b", &theta).unwrap();
+        assert_eq!(tr.label, o.display_label());
+        assert!(!tr.states.is_empty());
+        assert!(record("rotate3d", &theta).is_err());
+        assert!(record("rotate2d-a", &theta[..4]).is_err());
     }
 
     #[test]

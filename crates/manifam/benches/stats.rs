@@ -78,7 +78,13 @@ fn print_iterations() {
             continue;
         }
         v.sort();
-        eprintln!("{name}: n_iter = {} (median of {} fits, range {}..={})", v[v.len() / 2], v.len(), v[0], v[v.len() - 1]);
+        eprintln!(
+            "{name}: n_iter = {} (median of {} fits, range {}..={})",
+            v[v.len() / 2],
+            v.len(),
+            v[0],
+            v[v.len() - 1]
+        );
     }
 }
 

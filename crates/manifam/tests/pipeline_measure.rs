@@ -4,6 +4,7 @@
 use manifam::pipeline::{run, PipelineParams, Variant};
 use manifam::rng::from_seed;
 use manifam::testfns::{ellipsoids16, mode_histogram, regions12, ring6, KnownAnswer};
+use manifam::Task;
 use std::time::Instant;
 
 fn report(task: &dyn KnownAnswer, params: &PipelineParams, seed: u64) {
@@ -96,3 +97,43 @@ fn initial_shares() {
         }
     }
 }
+
+/// 1 − total-variation distance between the model's mode shares (among its in-region samples)
+/// and the true volume shares, and the number of modes receiving ≥ 2 % of all samples.
+fn coverage(task: &dyn KnownAnswer, family: &manifam::family::Family) -> (f64, usize) {
+    let pts = family.sample(4000, None, &mut from_seed(99)).unwrap();
+    let h = mode_histogram(task, &pts);
+    let inside: f64 = h[..task.n_modes()].iter().sum();
+    let tv: f64 = task.mode_shares().iter().zip(&h).map(|(p, q)| (p - q / inside.max(1e-12)).abs()).sum::<f64>() / 2.0;
+    (1.0 - tv, h[..task.n_modes()].iter().filter(|&&v| v >= 0.02).count())
+}
+
+/// Downsampler and Σ_lost reading, compared on the test tasks (docs/method.md).
+#[test]
+#[ignore]
+fn compare_choices() {
+    use manifam::stats::Downsampler;
+    println!("| task | seed | downsampler | kept | pick (std) m,k | coverage (std) | modes (std) | pick (variance) m,k | coverage (variance) | modes (variance) |");
+    println!("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |");
+    for task in [Box::new(ellipsoids16()) as Box<dyn KnownAnswer>, Box::new(regions12()), Box::new(ring6())] {
+        for seed in 1..=3u64 {
+            for ds in [Downsampler::FarthestPoint, Downsampler::MaxStd] {
+                let p = PipelineParams { downsampler: Some(ds), search: manifam::pipeline::SearchPlan::Grid, k_set: vec![5, 7, 9], n_showcase: 0, ..PipelineParams::default() };
+                let res = run(task.space(), task.as_ref(), &p, seed, task.name(), &mut manifam::pipeline::NoHooks).unwrap();
+                let kept: Vec<&manifam::pipeline::Candidate> = res.candidates.iter().filter(|c| c.discarded.is_none()).collect();
+                let pick = |f: &dyn Fn(&manifam::pipeline::Candidate) -> f64| kept.iter().copied().min_by(|a, b| f(a).total_cmp(&f(b)));
+                let a = pick(&|c| c.squared_distance_std.unwrap());
+                let b = pick(&|c| c.squared_distance_variance.unwrap());
+                let cell = |c: Option<&manifam::pipeline::Candidate>| match c {
+                    Some(c) => {
+                        let (cov, modes) = coverage(task.as_ref(), &c.family);
+                        format!("{},{} | {cov:.3} | {modes}/{}", c.m, c.k, task.n_modes())
+                    }
+                    None => "none | – | 0".into(),
+                };
+                println!("| {} | {seed} | {ds:?} | {}/{} | {} | {} |", task.name(), kept.len(), res.candidates.len(), cell(a), cell(b));
+            }
+        }
+    }
+}
+

@@ -75,7 +75,14 @@ fn params(case: &Case) -> GmmParams {
             covariances: p.covariances.iter().map(|c| matrix(c)).collect(),
         },
     };
-    GmmParams { k: case.k, max_iter: case.max_iter, tol: case.tol, reg_covar: case.reg_covar, n_init: case.n_init, init }
+    GmmParams {
+        k: case.k,
+        max_iter: case.max_iter,
+        tol: case.tol,
+        reg_covar: case.reg_covar,
+        n_init: case.n_init,
+        init,
+    }
 }
 
 /// Asserts that component `ours[perm[i]]` equals scikit-learn's component i.
@@ -87,7 +94,11 @@ fn assert_params(fit: &Gmm, sk: &Params, perm: &[usize], tol: f64, name: &str) {
             assert!((a - b).abs() <= tol, "{name}: component {i} mean {a} vs scikit-learn {b}");
         }
         let cov = matrix(&sk.covariances[i]);
-        assert!((g.cov() - &cov).amax() <= tol, "{name}: component {i} covariance differs by {}", (g.cov() - &cov).amax());
+        assert!(
+            (g.cov() - &cov).amax() <= tol,
+            "{name}: component {i} covariance differs by {}",
+            (g.cov() - &cov).amax()
+        );
     }
 }
 
@@ -99,7 +110,8 @@ fn permutation(fit: &Gmm, sk: &Params) -> Option<Vec<usize>> {
         .map(|m| {
             (0..fit.k())
                 .min_by(|&a, &b| {
-                    let d = |j: usize| fit.components()[j].mean().iter().zip(m).map(|(x, y)| (x - y).powi(2)).sum::<f64>();
+                    let d =
+                        |j: usize| fit.components()[j].mean().iter().zip(m).map(|(x, y)| (x - y).powi(2)).sum::<f64>();
                     d(a).total_cmp(&d(b))
                 })
                 .unwrap()
@@ -183,7 +195,6 @@ fn default_start_reaches_scikit_learns_likelihood() {
     assert_eq!(checked, 3);
 }
 
-
 #[test]
 fn one_start_finds_the_optimum_as_often_as_scikit_learn() {
     let f = fixture();
@@ -199,6 +210,10 @@ fn one_start_finds_the_optimum_as_often_as_scikit_learn() {
         let theirs = case.single_init_scores.iter().filter(|&&s| s >= best - 1e-4).count();
         // Counts out of 20 at a success rate near 0.8 have a standard deviation near 1.8 each, so
         // a shortfall of more than 6 would signal a worse initialisation, not chance.
-        assert!(ours + 6 >= theirs, "{}: {ours}/20 single starts reach the optimum, scikit-learn {theirs}/20", case.name);
+        assert!(
+            ours + 6 >= theirs,
+            "{}: {ours}/20 single starts reach the optimum, scikit-learn {theirs}/20",
+            case.name
+        );
     }
 }

@@ -140,13 +140,15 @@ figcaption { font-size: 12.5px; color: var(--muted); margin-top: 4px; }
 .cards.wide .media { grid-template-columns: 1fr 1fr; }
 .cards.wide .media figure.strip { grid-column: 1 / span 2; }
 .panel-note { font-size: 13px; }
-.panel-note table { width: 100%; }
+.panel-note table { width: 100%; font-size: 12.5px; }
+.panel-note th, .panel-note td { padding: 4px 6px; white-space: nowrap; }
 .card { border: 1px solid var(--line); border-radius: 8px; padding: 14px 16px; }
 .card .media { display: grid; grid-template-columns: 1fr; gap: 10px; margin-top: 10px; }
 .card .media img { width: 100%; border: 1px solid var(--line); border-radius: 4px; }
 .note { font-size: 12.5px; color: var(--muted); background: #f6f7f9; border-left: 3px solid var(--line); padding: 6px 10px; margin: 8px 0 0; }
 .warn { font-size: 14px; background: #fff6e0; border-left: 3px solid #e0a000; padding: 8px 12px; }
 pre { background: #f6f7f9; border: 1px solid var(--line); border-radius: 6px; padding: 10px 14px; font-size: 12.5px; overflow-x: auto; }
+pre.config { column-count: 2; column-gap: 36px; column-rule: 1px solid var(--line); }
 code { font-family: "DejaVu Sans Mono", Menlo, Consolas, monospace; font-size: 12.5px; }
 footer { margin-top: 40px; color: var(--muted); font-size: 12px; }
 "#;
@@ -613,8 +615,42 @@ impl Context_<'_> {
         let mut p = String::new();
         let _ = write!(p, "Seed <b>{}</b>; task “{}”. The configuration as the run recorded it:", s.seed, escape(&s.task));
         page.raw("<p>").raw(&p).raw("</p>");
-        let text = serde_json::to_string_pretty(&s.config).unwrap_or_default();
-        page.raw("<pre><code>").text(&text).raw("</code></pre>");
+        let mut text = String::new();
+        readable_json(&s.config, 0, &mut text);
+        // Long configurations flow into two columns; short ones stay in one.
+        page.raw(if text.lines().count() > 40 { "<pre class=\"config\"><code>" } else { "<pre><code>" }).text(&text).raw("</code></pre>");
+    }
+}
+
+/// Pretty JSON with arrays of plain values on one line (bounds, name lists), so a configuration
+/// reads as a page rather than a column of numbers.
+fn readable_json(v: &serde_json::Value, indent: usize, out: &mut String) {
+    use serde_json::Value;
+    let pad = |n: usize| "  ".repeat(n);
+    match v {
+        Value::Object(map) if !map.is_empty() => {
+            out.push_str("{\n");
+            for (i, (k, v)) in map.iter().enumerate() {
+                let _ = write!(out, "{}{}: ", pad(indent + 1), Value::String(k.clone()));
+                readable_json(v, indent + 1, out);
+                out.push_str(if i + 1 < map.len() { ",\n" } else { "\n" });
+            }
+            let _ = write!(out, "{}}}", pad(indent));
+        }
+        Value::Array(items) if items.iter().any(|x| x.is_object() || x.is_array()) => {
+            out.push_str("[\n");
+            for (i, x) in items.iter().enumerate() {
+                out.push_str(&pad(indent + 1));
+                readable_json(x, indent + 1, out);
+                out.push_str(if i + 1 < items.len() { ",\n" } else { "\n" });
+            }
+            let _ = write!(out, "{}]", pad(indent));
+        }
+        Value::Array(items) => {
+            let parts: Vec<String> = items.iter().map(|x| x.to_string()).collect();
+            let _ = write!(out, "[{}]", parts.join(", "));
+        }
+        other => out.push_str(&other.to_string()),
     }
 }
 
@@ -626,4 +662,26 @@ fn legend(page: &mut Page, colours: &LabelColours) {
     }
     page.raw(&format!("<span><span class=\"swatch\" style=\"background:{}\"></span>earlier stages</span>", plot::hex(plot::CARRIED)));
     page.raw("</div>");
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn readable_json_keeps_plain_arrays_on_one_line_and_stays_valid() {
+        let v = serde_json::json!({"a": [1, 2.5, "x"], "b": {"c": [[1, 2], [3]], "d": null}, "e": {}, "f": []});
+        let mut text = String::new();
+        readable_json(&v, 0, &mut text);
+        assert!(text.contains("\"a\": [1, 2.5, \"x\"]"), "{text}");
+        assert!(text.contains("\n      [1, 2],\n      [3]\n    ],"), "{text}");
+        let back: serde_json::Value = serde_json::from_str(&text).unwrap();
+        assert_eq!(back, v);
+    }
+
+    #[test]
+    fn counts_are_grouped_by_thousands() {
+        assert_eq!(fmt_count(7), "7");
+        assert_eq!(fmt_count(1234567), "1\u{2009}234\u{2009}567");
+    }
 }

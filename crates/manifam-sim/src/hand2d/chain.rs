@@ -288,8 +288,8 @@ impl Chain {
 
     /// Row Jacobian of n·ṗ for a point p fixed to link `link`: J_j = (p − o_j) × n for j ≤ link.
     pub(crate) fn point_jacobian(&self, link: usize, p: Vector2<f64>, nrm: Vector2<f64>, out: &mut [f64]) {
-        for j in 0..self.n {
-            out[j] = if j <= link { cross(p - self.o[j], nrm) } else { 0.0 };
+        for (j, o) in out[..self.n].iter_mut().enumerate() {
+            *o = if j <= link { cross(p - self.o[j], nrm) } else { 0.0 };
         }
     }
 

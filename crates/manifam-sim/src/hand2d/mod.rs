@@ -92,7 +92,7 @@ pub struct HandParams {
     pub contact_stiffness: f64,
     /// Normal contact damping (N·s/m). Default 1.0.
     pub contact_damping: f64,
-    /// Gap below which contact rows are created (m). Default 0.002.
+    /// Gap below which contact rows are created (m). Default 0.001.
     pub contact_margin: f64,
     /// Gap up to which a finger counts as touching the rod at the end (m). Default 0.001.
     pub touch_tolerance: f64,
@@ -106,7 +106,7 @@ pub struct HandParams {
     pub pinch_depth: f64,
     /// Gravitational acceleration (m/s²), acting along −y. Default 9.81.
     pub gravity: f64,
-    /// Time step h (s). Default 0.001.
+    /// Time step h (s). Default 0.002.
     pub time_step: f64,
     /// Gauss–Seidel sweeps per step. Default 8.
     pub solver_sweeps: usize,
@@ -116,7 +116,7 @@ pub struct HandParams {
     pub action_time: f64,
     /// Hold at the final targets after the action T_hold (s). Default 0.5.
     pub hold_time: f64,
-    /// Steps between recorded drawing frames. Default 20.
+    /// Steps between recorded drawing frames. Default 10 (20 ms).
     pub frame_interval: usize,
 }
 

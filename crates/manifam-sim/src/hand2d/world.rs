@@ -179,6 +179,8 @@ fn slots_for(n: usize) -> usize {
 
 impl World {
     /// A world from its parts; allocates every buffer the steps use.
+    // Every part is required and independent; a builder would only rename the arguments.
+    #[allow(clippy::too_many_arguments)]
     pub fn new(
         fingers: Vec<Chain>,
         radii: Vec<f64>,
@@ -464,9 +466,14 @@ impl World {
             for k in 0..self.n_rows {
                 let ri = if sweep % 2 == 0 { k } else { self.n_rows - 1 - k };
                 let (lo, hi) = self.bounds(ri);
-                let vel = self.row_velocity(ri);
                 let row = &self.rows[ri];
                 let old = row.lambda;
+                // A friction row whose contact carries no load can only stay at zero.
+                if lo == 0.0 && hi == 0.0 && old == 0.0 {
+                    continue;
+                }
+                let vel = self.row_velocity(ri);
+                let row = &self.rows[ri];
                 let new = (old - (vel + row.bias + row.gamma * old) * row.inv_m).clamp(lo, hi);
                 self.rows[ri].lambda = new;
                 self.apply(ri, new - old);

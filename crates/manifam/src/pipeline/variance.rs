@@ -42,13 +42,8 @@ pub(crate) fn search(ctx: &mut Ctx, model: &Model) -> Result<Scaled> {
     };
     // (lo, hi): the largest r known to reach c − ε, and the smallest known to miss it.
     let at_max = next(ctx, &mut probe, p.r_max)?;
-    let (mut lo, mut hi, mut r);
-    if at_max >= c - eps {
-        lo = p.r_max;
-        hi = p.r_max;
-        r = p.r_max;
-        let _ = hi;
-    } else {
+    let (mut lo, mut hi, mut r) = (p.r_max, p.r_max, p.r_max);
+    if at_max < c - eps {
         let at_min = next(ctx, &mut probe, p.r_min)?;
         if at_min < c - eps {
             return Ok(Scaled {
@@ -62,7 +57,6 @@ pub(crate) fn search(ctx: &mut Ctx, model: &Model) -> Result<Scaled> {
             });
         }
         lo = p.r_min;
-        hi = p.r_max;
         r = p.r_min;
         let mut within = (at_min - c).abs() < eps;
         while !within && probe < p.max_probes {

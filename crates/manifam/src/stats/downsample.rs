@@ -120,21 +120,23 @@ fn max_std(data: &DMatrix<f64>, n_sub: usize, first: usize) -> Vec<usize> {
         let inv = 1.0 / (c + 1.0);
         score.par_chunks_mut(CHUNK).enumerate().for_each(|(ci, chunk)| {
             let (start, len) = (ci * CHUNK, chunk.len());
-            chunk.fill(0.0);
-            // Column-major data: each dimension's values are contiguous, so this loop vectorises.
-            for j in 0..d {
-                let col = &all[j * n + start..j * n + start + len];
-                let (mj, m2j) = (mean[j], m2[j]);
-                for (s, &x) in chunk.iter_mut().zip(col) {
-                    let dx = x - mj;
-                    *s += ((m2j + w * dx * dx) * inv).sqrt();
+            crate::stats::vectorised(#[inline(always)] || {
+                chunk.fill(0.0);
+                // Column-major data: each dimension's values are contiguous, so this loop vectorises.
+                for j in 0..d {
+                    let col = &all[j * n + start..j * n + start + len];
+                    let (mj, m2j) = (mean[j], m2[j]);
+                    for (s, &x) in chunk.iter_mut().zip(col) {
+                        let dx = x - mj;
+                        *s += ((m2j + w * dx * dx) * inv).sqrt();
+                    }
                 }
-            }
-            for (s, &t) in chunk.iter_mut().zip(&taken[start..start + len]) {
-                if t {
-                    *s = f64::NEG_INFINITY;
+                for (s, &t) in chunk.iter_mut().zip(&taken[start..start + len]) {
+                    if t {
+                        *s = f64::NEG_INFINITY;
+                    }
                 }
-            }
+            });
         });
         let p = par_argmax(&score);
         for j in 0..d {
@@ -165,19 +167,21 @@ fn farthest_point(data: &DMatrix<f64>, n_sub: usize, first: usize) -> Vec<usize>
         min_dist[p] = f64::NEG_INFINITY;
         min_dist.par_chunks_mut(CHUNK).enumerate().for_each(|(ci, chunk)| {
             let (start, len) = (ci * CHUNK, chunk.len());
-            let mut dist = vec![0.0; len];
-            for (j, &cj) in centre.iter().enumerate() {
-                let col = &all[j * n + start..j * n + start + len];
-                for (s, &x) in dist.iter_mut().zip(col) {
-                    *s += (x - cj) * (x - cj);
+            crate::stats::vectorised(#[inline(always)] || {
+                let mut dist = vec![0.0; len];
+                for (j, &cj) in centre.iter().enumerate() {
+                    let col = &all[j * n + start..j * n + start + len];
+                    for (s, &x) in dist.iter_mut().zip(col) {
+                        *s += (x - cj) * (x - cj);
+                    }
                 }
-            }
-            // Kept points hold −∞ and stay there.
-            for (m, &s) in chunk.iter_mut().zip(&dist) {
-                if s < *m {
-                    *m = s;
+                // Kept points hold −∞ and stay there.
+                for (m, &s) in chunk.iter_mut().zip(&dist) {
+                    if s < *m {
+                        *m = s;
+                    }
                 }
-            }
+            });
         });
         p = par_argmax(&min_dist);
     }
@@ -293,8 +297,10 @@ mod tests {
     fn independent_of_thread_count() {
         let data = cloud(9000, 5, 6);
         for rule in [Downsampler::MaxStd, Downsampler::FarthestPoint] {
-            let one = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap().install(|| rule.select(&data, 80));
-            let three = rayon::ThreadPoolBuilder::new().num_threads(3).build().unwrap().install(|| rule.select(&data, 80));
+            let one =
+                rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap().install(|| rule.select(&data, 80));
+            let three =
+                rayon::ThreadPoolBuilder::new().num_threads(3).build().unwrap().install(|| rule.select(&data, 80));
             assert_eq!(one, three);
         }
     }

@@ -31,7 +31,9 @@
 //! once, row by row of L⁻¹, and the M-step's sums are dot products over points; every inner loop
 //! runs over points and vectorises. k-means uses one sample per column. Work is split into fixed
 //! chunks of points and every sum is reduced chunk by chunk in order, so results are
-//! bit-identical whatever the number of rayon threads.
+//! bit-identical whatever the number of rayon threads. The hot loops are compiled a second time
+//! for AVX2 and chosen at run time; they use no fused multiply-add, so the wider vectors do not
+//! change a bit of the result either.
 //!
 //! # Inverse model and sampling
 //! The inverse model D′ of §3.4.2 keeps the Gaussians and sets w′ᵢ = (1/wᵢ) / Σⱼ (1/wⱼ).
@@ -123,7 +125,8 @@ impl GmmParams {
         }
         if let GmmInit::Given { weights, means, covariances } = &self.init {
             let k = self.k;
-            for (name, len) in [("weights", weights.len()), ("means", means.len()), ("covariances", covariances.len())] {
+            for (name, len) in [("weights", weights.len()), ("means", means.len()), ("covariances", covariances.len())]
+            {
                 if len != k {
                     return Err(Error::invalid(format!("init.{name}"), format!("{len} given for k = {k} components")));
                 }
@@ -133,7 +136,10 @@ impl GmmParams {
                 return Err(Error::invalid("init.means", "means must have at least one coordinate"));
             }
             if let Some(i) = means.iter().position(|mu| mu.len() != m) {
-                return Err(Error::invalid("init.means", format!("mean {i} has length {} but mean 0 has {m}", means[i].len())));
+                return Err(Error::invalid(
+                    "init.means",
+                    format!("mean {i} has length {} but mean 0 has {m}", means[i].len()),
+                ));
             }
             if let Some(i) = covariances.iter().position(|c| c.shape() != (m, m)) {
                 let (r, c) = covariances[i].shape();
@@ -231,7 +237,13 @@ impl GmmParams {
             }
         }
         let ll = em::mean_log_likelihood(&em::e_step(x, &state.weights, &state.comps));
-        Ok(Gmm { weights: DVector::from_vec(state.weights), components: state.comps, mean_log_likelihood: ll, n_iter, converged })
+        Ok(Gmm {
+            weights: DVector::from_vec(state.weights),
+            components: state.comps,
+            mean_log_likelihood: ll,
+            n_iter,
+            converged,
+        })
     }
 }
 
@@ -368,11 +380,15 @@ fn kmeans(xt: &DMatrix<f64>, k: usize, rng: &mut Rng) -> Vec<usize> {
     let (d, n) = xt.shape();
     let mut centres = kmeans_plus_plus(xt, k, rng);
     // scikit-learn's tolerance: 1e-4 times the mean per-dimension variance.
-    let tol = 1e-4 * (0..d).map(|i| {
-        let row = xt.row(i);
-        let m = row.mean();
-        row.iter().map(|v| (v - m) * (v - m)).sum::<f64>() / n as f64
-    }).sum::<f64>() / d as f64;
+    let tol = 1e-4
+        * (0..d)
+            .map(|i| {
+                let row = xt.row(i);
+                let m = row.mean();
+                row.iter().map(|v| (v - m) * (v - m)).sum::<f64>() / n as f64
+            })
+            .sum::<f64>()
+        / d as f64;
     let mut prev: Option<Vec<usize>> = None;
     for _ in 0..300 {
         let (mut labels, mut dist) = assign(xt, &centres);
@@ -480,7 +496,13 @@ impl Gmm {
         max + lp.iter().map(|v| (v - max).exp()).sum::<f64>().ln()
     }
     fn check_cols(&self, data: &DMatrix<f64>) {
-        assert_eq!(data.ncols(), self.dim(), "data has {} columns but the mixture has dimension {}", data.ncols(), self.dim());
+        assert_eq!(
+            data.ncols(),
+            self.dim(),
+            "data has {} columns but the mixture has dimension {}",
+            data.ncols(),
+            self.dim()
+        );
     }
     /// log p(x) for every row of `data`.
     pub fn log_density_rows(&self, data: &DMatrix<f64>) -> DVector<f64> {

@@ -60,7 +60,11 @@ impl Gaussian {
         if cov.shape() != (d, d) {
             return Err(Error::invalid(
                 "cov",
-                format!("covariance is {}×{} but the mean has length {d}: pass a {d}×{d} matrix", cov.nrows(), cov.ncols()),
+                format!(
+                    "covariance is {}×{} but the mean has length {d}: pass a {d}×{d} matrix",
+                    cov.nrows(),
+                    cov.ncols()
+                ),
             ));
         }
         if mean.iter().any(|v| !v.is_finite()) {

@@ -62,7 +62,15 @@ impl Pca {
         let cols = centred.as_slice();
         let rows: Vec<Vec<f64>> = (0..d)
             .into_par_iter()
-            .map(|a| (0..=a).map(|b| crate::stats::dot(&cols[a * n..(a + 1) * n], &cols[b * n..(b + 1) * n]) / n as f64).collect())
+            .map(|a| {
+                let mut row = vec![0.0; a + 1];
+                crate::stats::vectorised(#[inline(always)] || {
+                    for (b, v) in row.iter_mut().enumerate() {
+                        *v = crate::stats::dot(&cols[a * n..(a + 1) * n], &cols[b * n..(b + 1) * n]) / n as f64;
+                    }
+                });
+                row
+            })
             .collect();
         let cov = DMatrix::from_fn(d, d, |a, b| if b <= a { rows[a][b] } else { rows[b][a] });
         let eig = SymmetricEigen::try_new(cov, f64::EPSILON, 0).ok_or_else(|| {
@@ -103,7 +111,13 @@ impl Pca {
         self.components.rows(m, self.dim() - m).into_owned()
     }
     fn centre(&self, data: &DMatrix<f64>) -> DMatrix<f64> {
-        assert_eq!(data.ncols(), self.dim(), "data has {} columns but the PCA has dimension {}", data.ncols(), self.dim());
+        assert_eq!(
+            data.ncols(),
+            self.dim(),
+            "data has {} columns but the PCA has dimension {}",
+            data.ncols(),
+            self.dim()
+        );
         let mut centred = data.clone();
         for (j, mut col) in centred.column_iter_mut().enumerate() {
             col.add_scalar_mut(-self.mean[j]);
@@ -209,7 +223,8 @@ mod tests {
 
     #[test]
     fn project_lift_and_lost_are_consistent() {
-        let data = DMatrix::from_fn(30, 4, |i, j| ((i * 5 + j * j) % 7) as f64 - 0.3 * j as f64 + (i as f64 * 0.1).cos());
+        let data =
+            DMatrix::from_fn(30, 4, |i, j| ((i * 5 + j * j) % 7) as f64 - 0.3 * j as f64 + (i as f64 * 0.1).cos());
         let pca = Pca::fit(&data).unwrap();
         let full = pca.project(&data, 4);
         assert_relative_eq!(pca.lift(&full), data.clone(), epsilon = 1e-10);

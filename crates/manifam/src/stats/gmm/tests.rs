@@ -83,7 +83,10 @@ fn rejects_n_init_zero() {
 #[test]
 fn rejects_given_weights_of_wrong_length() {
     let GmmInit::Given { means, covariances, .. } = given(2, 2) else { unreachable!() };
-    rejects(GmmParams { init: GmmInit::Given { weights: vec![1.0], means, covariances }, ..GmmParams::new(2) }, "init.weights");
+    rejects(
+        GmmParams { init: GmmInit::Given { weights: vec![1.0], means, covariances }, ..GmmParams::new(2) },
+        "init.weights",
+    );
 }
 #[test]
 fn rejects_given_means_of_wrong_count() {
@@ -101,23 +104,35 @@ fn rejects_given_means_of_unequal_length() {
 fn rejects_given_covariances_of_wrong_count() {
     let GmmInit::Given { weights, means, .. } = given(2, 2) else { unreachable!() };
     let covariances = vec![DMatrix::identity(2, 2)];
-    rejects(GmmParams { init: GmmInit::Given { weights, means, covariances }, ..GmmParams::new(2) }, "init.covariances");
+    rejects(
+        GmmParams { init: GmmInit::Given { weights, means, covariances }, ..GmmParams::new(2) },
+        "init.covariances",
+    );
 }
 #[test]
 fn rejects_given_covariance_of_wrong_shape() {
     let GmmInit::Given { weights, means, .. } = given(2, 2) else { unreachable!() };
     let covariances = vec![DMatrix::identity(2, 2), DMatrix::identity(3, 3)];
-    rejects(GmmParams { init: GmmInit::Given { weights, means, covariances }, ..GmmParams::new(2) }, "init.covariances");
+    rejects(
+        GmmParams { init: GmmInit::Given { weights, means, covariances }, ..GmmParams::new(2) },
+        "init.covariances",
+    );
 }
 #[test]
 fn rejects_given_nonpositive_weight() {
     let GmmInit::Given { means, covariances, .. } = given(2, 2) else { unreachable!() };
-    rejects(GmmParams { init: GmmInit::Given { weights: vec![1.0, 0.0], means, covariances }, ..GmmParams::new(2) }, "init.weights");
+    rejects(
+        GmmParams { init: GmmInit::Given { weights: vec![1.0, 0.0], means, covariances }, ..GmmParams::new(2) },
+        "init.weights",
+    );
 }
 #[test]
 fn rejects_given_weights_not_summing_to_one() {
     let GmmInit::Given { means, covariances, .. } = given(2, 2) else { unreachable!() };
-    rejects(GmmParams { init: GmmInit::Given { weights: vec![0.5, 0.6], means, covariances }, ..GmmParams::new(2) }, "init.weights");
+    rejects(
+        GmmParams { init: GmmInit::Given { weights: vec![0.5, 0.6], means, covariances }, ..GmmParams::new(2) },
+        "init.weights",
+    );
 }
 
 #[test]
@@ -358,4 +373,3 @@ fn kmeans_plus_plus_separates_clusters() {
         assert_eq!(ls.len(), 1, "true cluster {j} split over k-means labels {ls:?}");
     }
 }
-
