@@ -84,6 +84,24 @@ def max_std_downsample(x, n_sub):
     return np.array(chosen)
 
 
+class FullPca:
+    """PCA keeping all d directions (scikit-learn's full-rank fit), used through the first m;
+    the others are the lost directions of SS."""
+
+    def __init__(self, theta, m):
+        full = PCA().fit(theta)
+        self.mean_, self.components_, self.m = full.mean_, full.components_, m
+
+    def transform(self, x):
+        return (x - self.mean_) @ self.components_[: self.m].T
+
+    def lost(self, x):
+        return (x - self.mean_) @ self.components_[self.m:].T
+
+    def inverse_transform(self, z):
+        return z @ self.components_[: self.m] + self.mean_
+
+
 def sample_gmm(gm, weights, n, scale, rng):
     counts = rng.multinomial(n, weights / weights.sum())
     out = [rng.multivariate_normal(gm.means_[i], scale * gm.covariances_[i], size=c) for i, c in enumerate(counts) if c]
@@ -100,7 +118,7 @@ def build_candidate(run, initial, m, k):
         if len(theta) > P["max_fit_points"]:
             theta = theta[max_std_downsample(theta, P["max_fit_points"])]
         t1 = time.perf_counter()
-        pca = PCA(n_components=m).fit(theta)
+        pca = FullPca(theta, m)
         z = pca.transform(theta)
         gm = GaussianMixture(k, covariance_type="full", reg_covar=1e-6, max_iter=100, random_state=int(run.rng.integers(2**31))).fit(z)
         run.fit_seconds += time.perf_counter() - t0
@@ -150,8 +168,7 @@ def ss(cand, test):
     for mu, cov in zip(gm.means_, gm.covariances_):
         diff = f - mu
         inside = np.minimum(inside, np.einsum("ij,jk,ik->i", diff, np.linalg.inv(cov), diff) / r)
-    full = PCA().fit(pca.inverse_transform(np.zeros((1, cand["m"]))) * 0 + test)  # basis of the lost directions
-    g = (test - pca.mean_) @ full.components_[cand["m"]:].T if cand["m"] < test.shape[1] else np.zeros((len(test), 0))
+    g = pca.lost(test)
     sd = g.std(0)
     outside = (((g - g.mean(0)) ** 2) / np.where(sd > 0, sd, np.inf)).sum()
     return inside.sum() + outside

@@ -251,8 +251,8 @@ pub fn latin_hypercube(space: &manifam::ParamSpace, n: usize, rng: &mut manifam:
     for j in 0..d {
         let mut perm: Vec<usize> = (0..n).collect();
         perm.shuffle(rng);
-        for (i, p) in perm.into_iter().enumerate() {
-            u[i][j] = (p as f64 + rng.random::<f64>()) / n as f64;
+        for (row, p) in u.iter_mut().zip(perm) {
+            row[j] = (p as f64 + rng.random::<f64>()) / n as f64;
         }
     }
     u.iter().map(|p| space.from_unit(p)).collect()

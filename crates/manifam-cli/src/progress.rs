@@ -102,11 +102,9 @@ impl Progress {
                     }
                 }
             }
-            Event::CandidateFinished { m, k, r, success_rate, discarded } => {
-                // The pipeline explains discarded candidates in a message of its own.
-                if discarded.is_none() {
-                    self.log.line(&format!("candidate m={m}, k={k}: r = {r:.4}, success rate {success_rate:.4}"));
-                }
+            // The pipeline explains discarded candidates in a message of its own.
+            Event::CandidateFinished { m, k, r, success_rate, discarded: None } => {
+                self.log.line(&format!("candidate m={m}, k={k}: r = {r:.4}, success rate {success_rate:.4}"));
             }
             Event::Message(m) => self.log.line(m),
             _ => {}

@@ -54,6 +54,9 @@ pub struct StoredEvaluation {
     pub outcome: Outcome,
 }
 
+/// A stored batch: (θ, outcome) in order.
+pub type StoredBatch = Vec<(Vec<f64>, Outcome)>;
+
 /// The SQLite run store.
 pub struct Store {
     conn: Connection,
@@ -226,7 +229,7 @@ impl Store {
     }
 
     /// The stored batch `key`, in order, if any.
-    pub fn batch(&self, key: &StreamKey) -> Result<Option<Vec<(Vec<f64>, Outcome)>>> {
+    pub fn batch(&self, key: &StreamKey) -> Result<Option<StoredBatch>> {
         let mut stmt = self.conn.prepare_cached(
             "SELECT theta, success, score, label FROM evaluations
              WHERE stage = ?1 AND m = ?2 AND k = ?3 AND iteration = ?4 AND batch = ?5 ORDER BY idx",

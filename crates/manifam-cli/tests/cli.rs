@@ -59,6 +59,23 @@ fn quick_run(dir: &Path, seed: u64) -> Command {
     c
 }
 
+/// Runs `quick_run` into `dir` with the first seed from 1 whose run finds a winner, and returns
+/// that seed. (Which seeds win is fixed by the pipeline, so this is deterministic; searching keeps
+/// the tests meaningful when the pipeline's numerics change.)
+fn winning_run(dir: &Path) -> u64 {
+    for seed in 1..=12 {
+        if dir.exists() {
+            std::fs::remove_dir_all(dir).unwrap();
+        }
+        let out = quick_run(dir, seed).output().unwrap();
+        if out.status.success() {
+            return seed;
+        }
+        assert_eq!(out.status.code(), Some(1), "{}", text(&out.stderr));
+    }
+    panic!("no seed in 1..=12 gives a winner for the quick test run");
+}
+
 fn stored_count(dir: &Path) -> u64 {
     let conn = rusqlite::Connection::open(dir.join("run.sqlite")).unwrap();
     conn.query_row("SELECT COUNT(*) FROM evaluations", [], |r| r.get::<_, i64>(0)).unwrap() as u64
@@ -78,13 +95,15 @@ fn tasks_lists_builtins_with_dimensions() {
 fn run_writes_every_output_and_refuses_to_overwrite() {
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path().join("run");
-    let out = run_ok(quick_run(&dir, 1).arg("--threads").arg("2"));
+    let seed = winning_run(&dir);
+    std::fs::remove_dir_all(&dir).unwrap();
+    let out = run_ok(quick_run(&dir, seed).arg("--threads").arg("2"));
     let table = text(&out.stdout);
     assert!(table.contains("squared distance") && table.contains("winner: m ="), "{table}");
 
     let summary: serde_json::Value = serde_json::from_slice(&std::fs::read(dir.join("summary.json")).unwrap()).unwrap();
     assert_eq!(summary["task"], TASK);
-    assert_eq!(summary["seed"], 1);
+    assert_eq!(summary["seed"], seed);
     assert_eq!(summary["threads"], 2);
     assert_eq!(summary["manifam_version"], env!("CARGO_PKG_VERSION"));
     let best = &summary["best"];
@@ -109,7 +128,7 @@ fn run_writes_every_output_and_refuses_to_overwrite() {
     let family = Family::load(&dir.join("model.json")).unwrap();
     assert_eq!(family.m() as u64, best["m"].as_u64().unwrap());
     assert_eq!(family.k() as u64, best["k"].as_u64().unwrap());
-    assert_eq!(family.seed, 1);
+    assert_eq!(family.seed, seed);
 
     // samples.csv: one row per evaluation, pinned columns, stage names.
     let csv = std::fs::read_to_string(dir.join("samples.csv")).unwrap();
@@ -130,14 +149,14 @@ fn run_writes_every_output_and_refuses_to_overwrite() {
 
     // A finished run is refused, untouched.
     let before = snapshot(&dir);
-    let again = quick_run(&dir, 1).output().unwrap();
+    let again = quick_run(&dir, seed).output().unwrap();
     assert_eq!(again.status.code(), Some(2), "{}", text(&again.stderr));
     assert!(text(&again.stderr).contains("--force"));
     assert_eq!(snapshot(&dir), before, "the refused run changed the directory");
 
     // --force starts over and reproduces the model bit for bit.
     let model = std::fs::read(dir.join("model.json")).unwrap();
-    run_ok(quick_run(&dir, 1).args(["--force", "--threads", "1"]));
+    run_ok(quick_run(&dir, seed).args(["--force", "--threads", "1"]));
     assert_eq!(std::fs::read(dir.join("model.json")).unwrap(), model, "thread count changed the model");
 
     // `sample`: CSV with the parameter names as header.
@@ -205,7 +224,7 @@ fn served_and_evaluated(stderr: &str) -> (u64, u64) {
 fn crash_in_every_stage_then_resume_matches_an_uninterrupted_run() {
     let tmp = tempfile::tempdir().unwrap();
     let reference = tmp.path().join("reference");
-    run_ok(&mut quick_run(&reference, 5));
+    let seed = winning_run(&reference);
     let total = stored_count(&reference);
     let stages = batches_per_stage(&reference);
     assert_eq!(stages.iter().map(|s| s.0).collect::<Vec<_>>(), [0, 1, 2, 3, 4, 5], "every stage runs: {stages:?}");
@@ -213,7 +232,7 @@ fn crash_in_every_stage_then_resume_matches_an_uninterrupted_run() {
         // Die in the middle of this stage, right after a batch was committed.
         let n = first + count / 2;
         let dir = tmp.path().join(format!("killed-{stage}"));
-        let out = quick_run(&dir, 5).env("MANIFAM_TEST_ABORT_AFTER_BATCHES", n.to_string()).output().unwrap();
+        let out = quick_run(&dir, seed).env("MANIFAM_TEST_ABORT_AFTER_BATCHES", n.to_string()).output().unwrap();
         assert!(!out.status.success(), "stage {stage}: the run was meant to die after batch {n}");
         assert!(!dir.join("model.json").exists());
         let stored = stored_count(&dir);
@@ -230,17 +249,17 @@ fn crash_in_every_stage_then_resume_matches_an_uninterrupted_run() {
 fn sigkill_at_any_moment_then_resume_matches() {
     let tmp = tempfile::tempdir().unwrap();
     let reference = tmp.path().join("reference");
-    run_ok(&mut quick_run(&reference, 9));
+    let seed = winning_run(&reference);
     for (i, delay_ms) in [30u64, 90, 200].into_iter().enumerate() {
         let dir = tmp.path().join(format!("killed{i}"));
-        let mut child = quick_run(&dir, 9).stdout(std::process::Stdio::null()).stderr(std::process::Stdio::null()).spawn().unwrap();
+        let mut child = quick_run(&dir, seed).stdout(std::process::Stdio::null()).stderr(std::process::Stdio::null()).spawn().unwrap();
         std::thread::sleep(std::time::Duration::from_millis(delay_ms));
         child.kill().unwrap(); // SIGKILL
         child.wait().unwrap();
         if dir.join("run.sqlite").exists() {
             run_ok(manifam().arg("resume").arg(&dir));
         } else {
-            run_ok(&mut quick_run(&dir, 9));
+            run_ok(&mut quick_run(&dir, seed));
         }
         outputs_equal(&reference, &dir);
     }
@@ -256,8 +275,11 @@ fn a_store_of_another_run_is_refused() {
     let other = quick_run(&dir, 4).output().unwrap();
     assert_eq!(other.status.code(), Some(2));
     assert!(text(&other.stderr).contains("seed 3"), "{}", text(&other.stderr));
-    // The same run continues where it stopped.
-    run_ok(&mut quick_run(&dir, 3));
+    // The same run continues where it stopped (whether or not seed 3 finds a winner).
+    let out = quick_run(&dir, 3).output().unwrap();
+    assert!(matches!(out.status.code(), Some(0 | 1)), "{}", text(&out.stderr));
+    assert!(text(&out.stderr).contains("continuing"), "{}", text(&out.stderr));
+    assert!(dir.join("summary.json").exists());
     // A store written by another version is refused by resume.
     let conn = rusqlite::Connection::open(dir.join("run.sqlite")).unwrap();
     conn.execute("UPDATE meta SET value = '0.0.0-other' WHERE key = 'manifam_version'", []).unwrap();
@@ -333,7 +355,7 @@ fn bad_command_lines_exit_2() {
 fn a_corrupted_model_file_is_refused_by_sample() {
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path().join("run");
-    run_ok(&mut quick_run(&dir, 1));
+    winning_run(&dir);
     let good = std::fs::read_to_string(dir.join("model.json")).unwrap();
     let cases = [
         ("truncated.json", good[..good.len() / 2].to_string()),

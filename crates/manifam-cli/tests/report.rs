@@ -93,8 +93,33 @@ fn hostile_names_and_labels_appear_only_escaped() {
     assert!(!html.to_ascii_lowercase().contains("<script"));
     // Every tag in the page is one the report writes itself.
     let allowed = [
-        "!DOCTYPE", "html", "head", "meta", "title", "style", "body", "main", "h1", "h2", "h3", "p", "div", "span", "b", "table",
-        "thead", "tbody", "tr", "th", "td", "figure", "figcaption", "img", "pre", "code", "footer",
+        "!DOCTYPE",
+        "html",
+        "head",
+        "meta",
+        "title",
+        "style",
+        "body",
+        "main",
+        "h1",
+        "h2",
+        "h3",
+        "p",
+        "div",
+        "span",
+        "b",
+        "table",
+        "thead",
+        "tbody",
+        "tr",
+        "th",
+        "td",
+        "figure",
+        "figcaption",
+        "img",
+        "pre",
+        "code",
+        "footer",
     ];
     for (i, _) in html.match_indices('<') {
         let tag: String = html[i + 1..].trim_start_matches('/').chars().take_while(|c| c.is_ascii_alphanumeric() || *c == '!').collect();

@@ -31,7 +31,17 @@ fn chromium() -> Option<&'static str> {
 fn run_chromium(browser: &str, page: &Path, extra: &[String]) -> String {
     let profile = tempfile::tempdir().unwrap();
     let mut child = Command::new(browser)
-        .args(["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run", "--disable-background-networking", "--disable-component-update", "--disable-sync", "--hide-scrollbars"])
+        .args([
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--disable-quic",
+            "--no-first-run",
+            "--disable-background-networking",
+            "--disable-component-update",
+            "--disable-sync",
+            "--hide-scrollbars",
+        ])
         .arg(format!("--user-data-dir={}", profile.path().display()))
         .args(extra)
         .arg(format!("file://{}", page.canonicalize().unwrap().display()))
@@ -96,11 +106,7 @@ fn quick_run(dir: &Path) -> PathBuf {
         .output()
         .unwrap();
     // A run whose candidates all miss the target exits non-zero but is finished, and has a report.
-    assert!(
-        out.status.success() || run.join("summary.json").is_file(),
-        "manifam run failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert!(out.status.success() || run.join("summary.json").is_file(), "manifam run failed: {}", String::from_utf8_lossy(&out.stderr));
     run
 }
 

@@ -155,7 +155,7 @@ pub(crate) fn canonical_gmm(gmm: &Gmm) -> Result<Gmm> {
     let last = weights.len() - 1;
     let head: f64 = weights[..last].iter().sum();
     weights[last] = 1.0 - head;
-    if !(weights[last] > 0.0) || weights.iter().sum::<f64>() != 1.0 {
+    if weights[last].is_nan() || weights[last] <= 0.0 || weights.iter().sum::<f64>() != 1.0 {
         return Err(Error::numerical("family weights", "mixture weights cannot be written so that they sum to exactly 1"));
     }
     let mut g = Gmm::new(weights, gmm.components().to_vec())?;
@@ -310,7 +310,7 @@ impl Family {
         check_len("bounds.upper", doc.bounds.upper.len(), d)?;
         check_len("pca.mean", doc.pca.mean.len(), d)?;
         for (i, (lo, hi)) in doc.bounds.lower.iter().zip(&doc.bounds.upper).enumerate() {
-            if !(lo < hi) {
+            if lo.is_nan() || hi.is_nan() || lo >= hi {
                 return Err(bad(format!("bounds of dimension {i}: lower {lo} is not below upper {hi}")));
             }
         }
@@ -340,7 +340,7 @@ impl Family {
             )));
         }
         let sum: f64 = doc.gmm.weights.iter().sum();
-        if doc.gmm.weights.iter().any(|w| !(*w > 0.0)) || (sum - 1.0).abs() > 1e-9 {
+        if doc.gmm.weights.iter().any(|w| w.is_nan() || *w <= 0.0) || (sum - 1.0).abs() > 1e-9 {
             return Err(bad(format!("gmm.weights must be positive and sum to 1; they sum to {sum}")));
         }
         let mut gaussians = Vec::with_capacity(k);

@@ -34,7 +34,7 @@ fn assert_covers_every_mode(task: &dyn KnownAnswer, params: &PipelineParams, res
 }
 
 #[test]
-#[ignore = "known failure: the 8 % mode gets no samples from any candidate (see docs/method.md)"]
+#[ignore = "known failure: the 8 % mode gets no samples from the chosen model (docs/method.md, Known limitation)"]
 fn default_finds_every_mode_of_ellipsoids16() {
     let task = ellipsoids16();
     let params = PipelineParams::default();
@@ -43,7 +43,7 @@ fn default_finds_every_mode_of_ellipsoids16() {
 }
 
 #[test]
-#[ignore = "known failure: the 4 % region gets no samples from any candidate (see docs/method.md)"]
+#[ignore = "known failure: the smaller regions get (almost) no samples from the chosen model (docs/method.md, Known limitation)"]
 fn default_finds_every_region_of_regions12() {
     let task = regions12();
     let params = PipelineParams::default();

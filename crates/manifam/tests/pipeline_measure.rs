@@ -4,7 +4,6 @@
 use manifam::pipeline::{run, PipelineParams, Variant};
 use manifam::rng::from_seed;
 use manifam::testfns::{ellipsoids16, mode_histogram, regions12, ring6, KnownAnswer};
-use manifam::Task;
 use std::time::Instant;
 
 fn report(task: &dyn KnownAnswer, params: &PipelineParams, seed: u64) {
@@ -59,7 +58,8 @@ fn explore() {
     let seed: u64 = std::env::var("SEED").ok().and_then(|s| s.parse().ok()).unwrap_or(1);
     let variant = if std::env::var("PAPER").is_ok() { Variant::Paper } else { Variant::Manifam };
     let n_init: usize = std::env::var("N_INIT").ok().and_then(|s| s.parse().ok()).unwrap_or(1);
-    let p = PipelineParams { variant, gmm_n_init: n_init, ..PipelineParams::default() };
+    let base = if std::env::var("QUICK").is_ok() { PipelineParams::quick() } else { PipelineParams::default() };
+    let p = PipelineParams { variant, gmm_n_init: n_init, ..base };
     for task in [Box::new(ellipsoids16()) as Box<dyn KnownAnswer>, Box::new(regions12()), Box::new(ring6())] {
         report(task.as_ref(), &p, seed);
     }

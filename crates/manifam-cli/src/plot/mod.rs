@@ -115,11 +115,7 @@ impl LabelColours {
 
     /// The colour of a label (grey for labels the map has never seen).
     pub fn colour(&self, label: &str, success: bool) -> RGBColor {
-        self.entries
-            .iter()
-            .find(|e| e.label == label && e.success == success)
-            .map(|e| e.colour)
-            .unwrap_or(if success { SUCCESS } else { OTHER })
+        self.entries.iter().find(|e| e.label == label && e.success == success).map(|e| e.colour).unwrap_or(if success { SUCCESS } else { OTHER })
     }
 }
 
@@ -245,29 +241,18 @@ where
         .map_err(|e| anyhow!("{e}"))?;
     let inside = |x: f64, y: f64| x >= x0 && x <= x1 && y >= y0 && y <= y1;
     chart
-        .draw_series(
-            plot.points
-                .iter()
-                .filter(|p| inside(p.x, p.y))
-                .map(|p| Circle::new((p.x, p.y), px(2.2), p.colour.mix(0.75).filled())),
-        )
+        .draw_series(plot.points.iter().filter(|p| inside(p.x, p.y)).map(|p| Circle::new((p.x, p.y), px(2.2), p.colour.mix(0.75).filled())))
         .map_err(|e| anyhow!("{e}"))?;
     for g in &plot.gaussians {
         let width = if g.highlight { px(3.0) } else { px(1.8) };
         let colour = if g.highlight { RGBColor(0xc0, 0x10, 0x10) } else { ELLIPSE };
         for (n_sigma, alpha) in [(1.0, 0.95), (2.0, 0.5)] {
             let outline = ellipse_outline(g.mean, g.cov, n_sigma, 96);
-            chart
-                .draw_series(std::iter::once(PathElement::new(outline, colour.mix(alpha).stroke_width(width))))
-                .map_err(|e| anyhow!("{e}"))?;
+            chart.draw_series(std::iter::once(PathElement::new(outline, colour.mix(alpha).stroke_width(width)))).map_err(|e| anyhow!("{e}"))?;
         }
         if inside(g.mean[0], g.mean[1]) {
             chart
-                .draw_series(std::iter::once(Text::new(
-                    g.tag.clone(),
-                    (g.mean[0], g.mean[1]),
-                    (FONT, px(15.0)).into_font().color(&colour),
-                )))
+                .draw_series(std::iter::once(Text::new(g.tag.clone(), (g.mean[0], g.mean[1]), (FONT, px(15.0)).into_font().color(&colour))))
                 .map_err(|e| anyhow!("{e}"))?;
         }
     }

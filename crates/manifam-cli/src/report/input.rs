@@ -219,7 +219,12 @@ impl Samples {
             };
             let label = Some(field(8)).filter(|l| !l.is_empty()).map(str::to_string);
             let theta = (FIXED_COLUMNS.len()..record.len())
-                .map(|j| field(j).trim().parse::<f64>().with_context(|| format!("line {line}: parameter {:?} is not a number: {:?}", header.get(j).unwrap_or(""), field(j))))
+                .map(|j| {
+                    field(j)
+                        .trim()
+                        .parse::<f64>()
+                        .with_context(|| format!("line {line}: parameter {:?} is not a number: {:?}", header.get(j).unwrap_or(""), field(j)))
+                })
                 .collect::<Result<Vec<f64>>>()?;
             rows.push(Sample {
                 stage: field(0).to_string(),

@@ -149,6 +149,7 @@ figcaption { font-size: 12.5px; color: var(--muted); margin-top: 4px; }
 .warn { font-size: 14px; background: #fff6e0; border-left: 3px solid #e0a000; padding: 8px 12px; }
 pre { background: #f6f7f9; border: 1px solid var(--line); border-radius: 6px; padding: 10px 14px; font-size: 12.5px; overflow-x: auto; }
 pre.config { column-count: 2; column-gap: 36px; column-rule: 1px solid var(--line); }
+pre { white-space: pre-wrap; overflow-wrap: anywhere; }
 code { font-family: "DejaVu Sans Mono", Menlo, Consolas, monospace; font-size: 12.5px; }
 footer { margin-top: 40px; color: var(--muted); font-size: 12px; }
 "#;
@@ -259,7 +260,11 @@ impl Context_<'_> {
         }
         page.raw("</div>");
         if s.best.is_none() {
-            page.element("p", "warn", "No candidate model reached the target success rate, so there is no winning family: the figures show the sampled data only.");
+            page.element(
+                "p",
+                "warn",
+                "No candidate model reached the target success rate, so there is no winning family: the figures show the sampled data only.",
+            );
         } else if self.family.is_none() {
             page.element("p", "warn", "The run names a winner but model.json is missing, so the model's figures are left out.");
         }
@@ -288,7 +293,13 @@ impl Context_<'_> {
                 } else {
                     "kept".to_string()
                 };
-                let class = if is_winner { "winner" } else if c.discarded.is_discarded() { "discarded" } else { "" };
+                let class = if is_winner {
+                    "winner"
+                } else if c.discarded.is_discarded() {
+                    "discarded"
+                } else {
+                    ""
+                };
                 (
                     class.to_string(),
                     vec![
@@ -370,7 +381,9 @@ impl Context_<'_> {
             None => Vec::new(),
         };
         let showcase: Vec<&Sample> = match winner {
-            Some(mk) => self.rows_of("showcase", Some(mk)).chain(self.rows_of("showcase", None).filter(|s| s.m == 0)).take(self.opts.model_samples).collect(),
+            Some(mk) => {
+                self.rows_of("showcase", Some(mk)).chain(self.rows_of("showcase", None).filter(|s| s.m == 0)).take(self.opts.model_samples).collect()
+            }
             None => Vec::new(),
         };
         let validate: Vec<&Sample> = match winner {
@@ -381,7 +394,8 @@ impl Context_<'_> {
         let fresh = |rows: &[&Sample]| rows.iter().map(|s| self.point(s, success)).collect::<Vec<_>>();
         let labelled = |rows: &[&Sample]| {
             // Failures first, successes on top, so the family's shape stays visible.
-            let mut pts: Vec<(bool, ScatterPoint)> = rows.iter().map(|s| (s.success, self.point(s, colours.colour(s.display_label(), s.success)))).collect();
+            let mut pts: Vec<(bool, ScatterPoint)> =
+                rows.iter().map(|s| (s.success, self.point(s, colours.colour(s.display_label(), s.success)))).collect();
             pts.sort_by_key(|(ok, _)| *ok);
             pts.into_iter().map(|(_, p)| p).collect::<Vec<_>>()
         };
@@ -405,24 +419,47 @@ impl Context_<'_> {
         let mk = winner.map(|(m, k)| format!("GMM_{{{m},{k}}}")).unwrap_or_else(|| "no winner".into());
         let specs: Vec<(Vec<ScatterPoint>, Vec<SliceGaussian>, String, String)> = vec![
             (row1, vec![], "1 · Stratified sampling".into(), format!("{} successes of {} stratified samples of Ω.", stratified.len(), n_strat)),
-            (row2, vec![], "2 · Relaxed-Gaussian sampling".into(), format!("{} successes added from {} samples of relaxed Gaussians N(μ, sΣ).", relaxed.len(), n_relaxed)),
+            (
+                row2,
+                vec![],
+                "2 · Relaxed-Gaussian sampling".into(),
+                format!("{} successes added from {} samples of relaxed Gaussians N(μ, sΣ).", relaxed.len(), n_relaxed),
+            ),
             (row3, e1.clone(), "3 · After refinement".into(), format!("{} successes added by refining {mk} with its inverse model.", refine.len())),
             (row4, e1, "4 · Final GMM, r = 1".into(), format!("{} fresh samples of {mk} before variance reduction, by label.", showcase.len())),
-            (row5, er, format!("5 · After variance reduction, r = {r:.3}"), format!("{} fresh samples of {mk} at r = {r:.3}, by label.", validate.len())),
+            (
+                row5,
+                er,
+                format!("5 · After variance reduction, r = {r:.3}"),
+                format!("{} fresh samples of {mk} at r = {r:.3}, by label.", validate.len()),
+            ),
         ];
         // Without a winner only the sampling stages have anything to show.
         let shown = if winner.is_some() { specs.len() } else { 2 };
         let mut panels = Vec::new();
         for (i, (points, gaussians, title, caption)) in specs.into_iter().take(shown).enumerate() {
             let file = format!("figure3-{}.png", i + 1);
-            let plot = SlicePlot { title: title.clone(), x_label: self.name(a), y_label: self.name(b), x_range: xr, y_range: yr, points, gaussians, size: (800, 800) };
+            let plot = SlicePlot {
+                title: title.clone(),
+                x_label: self.name(a),
+                y_label: self.name(b),
+                x_range: xr,
+                y_range: yr,
+                points,
+                gaussians,
+                size: (800, 800),
+            };
             plot::slice_png(&plot, &self.assets.join(&file))?;
             panels.push(Panel { file, title, caption });
         }
         legend(page, colours);
         page.raw("<div class=\"grid\">");
         for p in &panels {
-            page.raw("<figure>").image(&format!("{ASSETS_DIR}/{}", p.file), &p.title, 400).raw("<figcaption>").text(&p.caption).raw("</figcaption></figure>");
+            page.raw("<figure>")
+                .image(&format!("{ASSETS_DIR}/{}", p.file), &p.title, 400)
+                .raw("<figcaption>")
+                .text(&p.caption)
+                .raw("</figcaption></figure>");
         }
         if winner.is_some() {
             // The sixth cell: the outcome mix of rows 4 and 5, the numbers behind their colours.
@@ -432,14 +469,29 @@ impl Context_<'_> {
                 .entries()
                 .iter()
                 .map(|e| {
-                    let name = format!("<span style=\"display:block;text-align:left\"><span class=\"swatch\" style=\"background:{}\"></span>{}</span>", plot::hex(e.colour), escape(&e.label));
-                    (String::new(), vec![name, pct(count(&showcase, &e.label, e.success), showcase.len()), pct(count(&validate, &e.label, e.success), validate.len())])
+                    let name = format!(
+                        "<span style=\"display:block;text-align:left\"><span class=\"swatch\" style=\"background:{}\"></span>{}</span>",
+                        plot::hex(e.colour),
+                        escape(&e.label)
+                    );
+                    (
+                        String::new(),
+                        vec![
+                            name,
+                            pct(count(&showcase, &e.label, e.success), showcase.len()),
+                            pct(count(&validate, &e.label, e.success), validate.len()),
+                        ],
+                    )
                 })
                 .filter(|(_, cells)| !(cells[1].starts_with("0 ") && cells[2].starts_with("0 ")))
                 .collect();
             page.raw("<div class=\"panel-note\">").element("h3", "", "Outcomes of the fresh samples");
             page.table("outcomes", &["label", "row 4 (r = 1)", &format!("row 5 (r = {r:.3})")], &table);
-            page.element("p", "note", "Rows 4 and 5 sample the winning family itself, so their success rates are the family's before and after variance reduction.");
+            page.element(
+                "p",
+                "note",
+                "Rows 4 and 5 sample the winning family itself, so their success rates are the family's before and after variance reduction.",
+            );
             page.raw("</div>");
         }
         page.raw("</div>");
@@ -504,7 +556,8 @@ impl Context_<'_> {
             let i = *i;
             let stem = format!("strategy-{}", i + 1);
             let mut points = carried.clone();
-            let mut own: Vec<(bool, ScatterPoint)> = mine.iter().map(|s| (s.success, self.point(s, colours.colour(s.display_label(), s.success)))).collect();
+            let mut own: Vec<(bool, ScatterPoint)> =
+                mine.iter().map(|s| (s.success, self.point(s, colours.colour(s.display_label(), s.success)))).collect();
             own.sort_by_key(|(ok, _)| *ok);
             points.extend(own.into_iter().map(|(_, p)| p));
             let mut gaussians = all_gaussians.clone();
@@ -560,7 +613,9 @@ impl Context_<'_> {
                 line.push_str(" · failures: ");
                 let parts: Vec<String> = failures
                     .iter()
-                    .map(|(l, n)| format!("<span class=\"swatch\" style=\"background:{}\"></span>{} {n}", plot::hex(colours.colour(l, false)), escape(l)))
+                    .map(|(l, n)| {
+                        format!("<span class=\"swatch\" style=\"background:{}\"></span>{} {n}", plot::hex(colours.colour(l, false)), escape(l))
+                    })
                     .collect();
                 line.push_str(&parts.join(", "));
             }
@@ -568,17 +623,26 @@ impl Context_<'_> {
             page.raw("<div class=\"media\">");
             match media {
                 RolloutMedia::Pictures { filmstrip, overlay } => {
-                    let file = |p: &PathBuf| p.file_name().and_then(|n| n.to_str()).map(str::to_string).context("rollout picture without a file name");
+                    let file =
+                        |p: &PathBuf| p.file_name().and_then(|n| n.to_str()).map(str::to_string).context("rollout picture without a file name");
                     page.raw("<figure class=\"strip\">").image(&format!("{ASSETS_DIR}/{}", file(filmstrip)?), "filmstrip", 1200);
-                    page.raw("<figcaption>").text("One successful rollout of this strategy, left to right (as the paper's Figure 5).").raw("</figcaption></figure>");
+                    page.raw("<figcaption>")
+                        .text("One successful rollout of this strategy, left to right (as the paper's Figure 5).")
+                        .raw("</figcaption></figure>");
                     page.raw("<figure>").image(&format!("{ASSETS_DIR}/{}", file(overlay)?), "animation", 600);
-                    page.raw("<figcaption>").text(&format!("{} sampled rollouts of this strategy overlaid.", self.opts.rollouts_per_strategy.min(mine.len()))).raw("</figcaption></figure>");
+                    page.raw("<figcaption>")
+                        .text(&format!("{} sampled rollouts of this strategy overlaid.", self.opts.rollouts_per_strategy.min(mine.len())))
+                        .raw("</figcaption></figure>");
                     page.raw("<figure>").image(&format!("{ASSETS_DIR}/{scatter}"), "strategy scatter", 600);
-                    page.raw("<figcaption>").text("Fresh samples of this strategy by outcome; grey: the other strategies.").raw("</figcaption></figure>");
+                    page.raw("<figcaption>")
+                        .text("Fresh samples of this strategy by outcome; grey: the other strategies.")
+                        .raw("</figcaption></figure>");
                 }
                 RolloutMedia::Unavailable(reason) => {
                     page.raw("<figure>").image(&format!("{ASSETS_DIR}/{scatter}"), "strategy scatter", 400);
-                    page.raw("<figcaption>").text("Fresh samples of this strategy by outcome; grey: the other strategies.").raw("</figcaption></figure>");
+                    page.raw("<figcaption>")
+                        .text("Fresh samples of this strategy by outcome; grey: the other strategies.")
+                        .raw("</figcaption></figure>");
                     if reasons.iter().any(|r| r != reason) {
                         page.element("p", "note", &format!("No animation: {reason}."));
                     }
@@ -600,12 +664,32 @@ impl Context_<'_> {
             .map(|s| {
                 let rate = (s.evaluations > 0).then(|| s.successes as f64 / s.evaluations as f64);
                 let share = if total_seconds > 0.0 { format!("{:.0}%", 100.0 * s.seconds / total_seconds) } else { "–".into() };
-                (String::new(), vec![format!("<span style=\"display:block;text-align:left\">{}</span>", escape(&s.stage)), fmt_count(s.evaluations), fmt_count(s.successes), fmt_rate(rate), fmt_seconds(s.seconds), share])
+                (
+                    String::new(),
+                    vec![
+                        format!("<span style=\"display:block;text-align:left\">{}</span>", escape(&s.stage)),
+                        fmt_count(s.evaluations),
+                        fmt_count(s.successes),
+                        fmt_rate(rate),
+                        fmt_seconds(s.seconds),
+                        share,
+                    ],
+                )
             })
             .collect();
         let s = self.summary;
         let rate = (s.evaluations > 0).then(|| s.successes as f64 / s.evaluations as f64);
-        rows.push(("total".into(), vec!["<b style=\"display:block;text-align:left\">whole run</b>".into(), fmt_count(s.evaluations), fmt_count(s.successes), fmt_rate(rate), fmt_seconds(s.seconds), String::new()]));
+        rows.push((
+            "total".into(),
+            vec![
+                "<b style=\"display:block;text-align:left\">whole run</b>".into(),
+                fmt_count(s.evaluations),
+                fmt_count(s.successes),
+                fmt_rate(rate),
+                fmt_seconds(s.seconds),
+                String::new(),
+            ],
+        ));
         page.table("stages", &["stage", "evaluations", "successes", "success rate", "wall time", "share of time"], &rows);
     }
 

@@ -32,10 +32,7 @@ const R: f64 = 0.6;
 
 /// The synthetic evaluator: success, label and score (distance to the nearer mode's edge).
 pub fn evaluate(theta: &[f64]) -> (bool, Option<f64>, Option<&'static str>) {
-    let edge = MODES
-        .iter()
-        .map(|(c, radius)| ((theta[0] - c[0]).powi(2) + (theta[1] - c[1]).powi(2)).sqrt() - radius)
-        .fold(f64::INFINITY, f64::min);
+    let edge = MODES.iter().map(|(c, radius)| ((theta[0] - c[0]).powi(2) + (theta[1] - c[1]).powi(2)).sqrt() - radius).fold(f64::INFINITY, f64::min);
     if theta[2].abs() >= 0.9 {
         (false, Some(edge.max(0.0)), Some(HOSTILE_LABEL))
     } else if edge <= 0.0 {
@@ -53,10 +50,7 @@ pub fn family(seed: u64) -> Result<Family> {
     let cov_b = DMatrix::from_row_slice(2, 2, &[0.010, -0.003, -0.003, 0.009]);
     let gmm = Gmm::new(
         vec![0.62, 0.38],
-        vec![
-            Gaussian::new(DVector::from_column_slice(&MODES[0].0), cov_a)?,
-            Gaussian::new(DVector::from_column_slice(&MODES[1].0), cov_b)?,
-        ],
+        vec![Gaussian::new(DVector::from_column_slice(&MODES[0].0), cov_a)?, Gaussian::new(DVector::from_column_slice(&MODES[1].0), cov_b)?],
     )?;
     let mut components = DMatrix::zeros(2, 4);
     components[(0, 0)] = 1.0;

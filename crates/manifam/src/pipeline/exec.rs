@@ -15,6 +15,9 @@ use rayon::prelude::*;
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::time::Instant;
 
+/// Makes the θ of one batch: `(rng, index of its first θ in the iteration, size)`.
+pub(crate) type BatchGen<'g> = dyn FnMut(&mut Rng, usize, usize) -> Vec<Vec<f64>> + 'g;
+
 /// The batch index reserved for a stage's model-fitting stream (never a batch of θ).
 pub(crate) const FIT_STREAM: u64 = u64::MAX;
 
@@ -98,7 +101,7 @@ impl<'a> Ctx<'a> {
         k: usize,
         iteration: usize,
         n: usize,
-        gen: &mut dyn FnMut(&mut Rng, usize, usize) -> Vec<Vec<f64>>,
+        gen: &mut BatchGen<'_>,
     ) -> Result<(Vec<Vec<f64>>, Vec<Outcome>)> {
         let bs = self.params.batch_size;
         let mut thetas = Vec::with_capacity(n);

@@ -206,26 +206,26 @@ impl PipelineParams {
     }
 
     /// A small, fast configuration for smoke tests: two m values, k = 5, fewer samples
-    /// everywhere (about 15 000 evaluations on a 16-D task).
+    /// everywhere (about 10 000 evaluations on a 16-D task).
     pub fn quick() -> Self {
         PipelineParams {
-            n_stratified: 3_000,
-            max_stratified: 12_000,
+            n_stratified: 2_000,
+            max_stratified: 8_000,
             n_initial: 300,
-            n_sample: 500,
-            max_initial_evaluations: 30_000,
+            n_sample: 400,
+            max_initial_evaluations: 20_000,
             k_set: vec![5],
             max_m_values: 2,
             n_sub: 300,
-            max_fit_points: 1_500,
-            n_refine: 500,
-            max_refine_iterations: 3,
-            n_probe: 200,
-            max_probes: 6,
-            n_validate: 400,
+            max_fit_points: 1_200,
+            n_refine: 400,
+            max_refine_iterations: 2,
+            n_probe: 150,
+            max_probes: 5,
+            n_validate: 300,
             n_test: 300,
             batch_size: 500,
-            n_showcase: 200,
+            n_showcase: 100,
             ..Default::default()
         }
     }

@@ -53,26 +53,53 @@ impl Pca {
             return Err(Error::invalid("data", "data has a NaN or infinite entry"));
         }
         let mean = DVector::from_iterator(d, data.column_iter().map(|c| crate::stats::sum(c.as_slice()) / n as f64));
-        let mut centred = data.clone();
-        for (j, mut col) in centred.column_iter_mut().enumerate() {
-            col.add_scalar_mut(-mean[j]);
-        }
-        // Column-major data: each column is contiguous, so C_ab is one dot product; the lower
-        // triangle suffices, its rows are independent.
-        let cols = centred.as_slice();
-        let rows: Vec<Vec<f64>> = (0..d)
+        // Column-major data: each dimension is contiguous over points. Chunks of points are
+        // centred into a small buffer and give partial sums of the lower triangle of Σ (x−μ)(x−μ)ᵀ,
+        // added in chunk order (independent of the thread count).
+        const CHUNK: usize = 512;
+        let all = data.as_slice();
+        let tri = d * (d + 1) / 2;
+        let partial: Vec<Vec<f64>> = (0..n.div_ceil(CHUNK))
             .into_par_iter()
-            .map(|a| {
-                let mut row = vec![0.0; a + 1];
-                crate::stats::vectorised(#[inline(always)] || {
-                    for (b, v) in row.iter_mut().enumerate() {
-                        *v = crate::stats::dot(&cols[a * n..(a + 1) * n], &cols[b * n..(b + 1) * n]) / n as f64;
-                    }
-                });
-                row
+            .map(|ci| {
+                let (s, len) = (ci * CHUNK, CHUNK.min(n - ci * CHUNK));
+                let mut c = vec![0.0; d * len];
+                let mut acc = vec![0.0; tri];
+                crate::stats::vectorised(
+                    #[inline(always)]
+                    || {
+                        for j in 0..d {
+                            for (cv, &x) in c[j * len..(j + 1) * len].iter_mut().zip(&all[j * n + s..j * n + s + len]) {
+                                *cv = x - mean[j];
+                            }
+                        }
+                        let mut t = 0;
+                        for a in 0..d {
+                            for b in 0..=a {
+                                acc[t] = crate::stats::dot(&c[a * len..(a + 1) * len], &c[b * len..(b + 1) * len]);
+                                t += 1;
+                            }
+                        }
+                    },
+                );
+                acc
             })
             .collect();
-        let cov = DMatrix::from_fn(d, d, |a, b| if b <= a { rows[a][b] } else { rows[b][a] });
+        let mut tot = vec![0.0; tri];
+        for p in &partial {
+            for (t, v) in tot.iter_mut().zip(p) {
+                *t += v;
+            }
+        }
+        let mut cov = DMatrix::zeros(d, d);
+        let mut t = 0;
+        for a in 0..d {
+            for b in 0..=a {
+                cov[(a, b)] = tot[t] / n as f64;
+                cov[(b, a)] = cov[(a, b)];
+                t += 1;
+            }
+        }
         let eig = SymmetricEigen::try_new(cov, f64::EPSILON, 0).ok_or_else(|| {
             Error::numerical("Pca::fit", "the symmetric eigen-solver did not converge: rescale the data")
         })?;

@@ -93,7 +93,10 @@ pub(super) fn e_step(x: &DMatrix<f64>, weights: &[f64], comps: &[Gaussian]) -> V
             let s = ci * CHUNK;
             let len = CHUNK.min(n - s);
             let mut resp = vec![0.0; k * len];
-            vectorised(#[inline(always)] || chunk_log_prob(x, s, len, &prep, &mut resp));
+            vectorised(
+                #[inline(always)]
+                || chunk_log_prob(x, s, len, &prep, &mut resp),
+            );
             let mut norm = vec![f64::NEG_INFINITY; len];
             for i in 0..k {
                 for (m, &v) in norm.iter_mut().zip(&resp[i * len..(i + 1) * len]) {
@@ -156,15 +159,18 @@ pub(super) fn m_step(x: &DMatrix<f64>, chunks: &[EChunk], reg: f64) -> Result<(V
         .map(|(ci, ch)| {
             let (s, len) = (ci * CHUNK, ch.norm.len());
             let mut acc = vec![0.0; k * (d + 1)];
-            vectorised(#[inline(always)] || {
-                for i in 0..k {
-                    let r = &ch.resp[i * len..(i + 1) * len];
-                    acc[i * (d + 1)] = sum(r);
-                    for j in 0..d {
-                        acc[i * (d + 1) + 1 + j] = dot(r, dim(x, j, s, len));
+            vectorised(
+                #[inline(always)]
+                || {
+                    for i in 0..k {
+                        let r = &ch.resp[i * len..(i + 1) * len];
+                        acc[i * (d + 1)] = sum(r);
+                        for j in 0..d {
+                            acc[i * (d + 1) + 1 + j] = dot(r, dim(x, j, s, len));
+                        }
                     }
-                }
-            });
+                },
+            );
             acc
         })
         .collect();
@@ -187,28 +193,32 @@ pub(super) fn m_step(x: &DMatrix<f64>, chunks: &[EChunk], reg: f64) -> Result<(V
             let mut acc = vec![0.0; k * tri];
             let mut c = vec![0.0; d * len];
             let mut w = vec![0.0; d * len];
-            vectorised(#[inline(always)] || {
-                for i in 0..k {
-                    let r = &ch.resp[i * len..(i + 1) * len];
-                    for j in 0..d {
-                        let mu = means[i][j];
-                        let (cj, wj) = (&mut c[j * len..(j + 1) * len], &mut w[j * len..(j + 1) * len]);
-                        for (((cv, wv), &xv), &rv) in cj.iter_mut().zip(wj.iter_mut()).zip(dim(x, j, s, len)).zip(r) {
-                            *cv = xv - mu;
-                            *wv = rv * *cv;
+            vectorised(
+                #[inline(always)]
+                || {
+                    for i in 0..k {
+                        let r = &ch.resp[i * len..(i + 1) * len];
+                        for j in 0..d {
+                            let mu = means[i][j];
+                            let (cj, wj) = (&mut c[j * len..(j + 1) * len], &mut w[j * len..(j + 1) * len]);
+                            for (((cv, wv), &xv), &rv) in cj.iter_mut().zip(wj.iter_mut()).zip(dim(x, j, s, len)).zip(r)
+                            {
+                                *cv = xv - mu;
+                                *wv = rv * *cv;
+                            }
+                        }
+                        let mut t = 0;
+                        for a in 0..d {
+                            let wa = &w[a * len..(a + 1) * len];
+                            for b in 0..=a {
+                                let cb = &c[b * len..(b + 1) * len];
+                                acc[i * tri + t] = dot(wa, cb);
+                                t += 1;
+                            }
                         }
                     }
-                    let mut t = 0;
-                    for a in 0..d {
-                        let wa = &w[a * len..(a + 1) * len];
-                        for b in 0..=a {
-                            let cb = &c[b * len..(b + 1) * len];
-                            acc[i * tri + t] = dot(wa, cb);
-                            t += 1;
-                        }
-                    }
-                }
-            });
+                },
+            );
             acc
         })
         .collect();
