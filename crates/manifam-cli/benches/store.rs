@@ -1,6 +1,6 @@
 //! Cost of committing one batch to the run store, by batch size and `synchronous` mode.
 //!
-//! `CARGO_TARGET_DIR=... cargo bench -p manifam-cli --bench store`
+//! `cargo bench -p manifam-cli --bench store` (figures in docs/cli.md, "Store cost").
 
 use manifam::pipeline::StreamKey;
 use manifam::Outcome;

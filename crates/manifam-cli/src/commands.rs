@@ -63,7 +63,8 @@ pub fn build_evaluator(spec: &EvaluatorSpec, log: &Log) -> Result<Box<dyn Evalua
                 timeout: Duration::from_secs_f64(*timeout_s),
                 retries: *retries,
             };
-            Box::new(ExternalEvaluator::start(cfg, log.clone())?)
+            // Starting only fails when the command cannot be run at all: a mistake in the config.
+            Box::new(ExternalEvaluator::start(cfg, log.clone()).map_err(|e| bad_input(format!("config key evaluator.command: {e}")))?)
         }
     })
 }

@@ -38,7 +38,7 @@ pub struct ExternalConfig {
 
 struct Worker {
     child: Child,
-    stdin: ChildStdin,
+    stdin: Option<ChildStdin>,
     lines: Receiver<std::io::Result<String>>,
 }
 
@@ -69,7 +69,7 @@ impl Worker {
                 log.line(&format!("evaluator worker {id} stderr: {line}"));
             }
         });
-        Ok(Worker { child, stdin, lines })
+        Ok(Worker { child, stdin: Some(stdin), lines })
     }
 
     fn kill(&mut self) {
@@ -82,7 +82,8 @@ impl Worker {
     fn request(&mut self, batch: u64, thetas: &[Vec<f64>], timeout: Duration) -> Result<Vec<Outcome>, String> {
         let mut line = serde_json::json!({"batch": batch, "thetas": thetas}).to_string();
         line.push('\n');
-        if let Err(e) = self.stdin.write_all(line.as_bytes()).and_then(|_| self.stdin.flush()) {
+        let stdin = self.stdin.as_mut().expect("open until the worker is dropped");
+        if let Err(e) = stdin.write_all(line.as_bytes()).and_then(|_| stdin.flush()) {
             return Err(format!("could not send the batch ({e}); {}", self.exit_status()));
         }
         let deadline = Instant::now() + timeout;
@@ -112,6 +113,14 @@ impl Worker {
 
 impl Drop for Worker {
     fn drop(&mut self) {
+        // Closing stdin asks the worker to finish (the protocol's end); kill it if it lingers.
+        drop(self.stdin.take());
+        for _ in 0..100 {
+            if matches!(self.child.try_wait(), Ok(Some(_))) {
+                return;
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
         self.kill();
     }
 }

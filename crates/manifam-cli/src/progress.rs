@@ -3,7 +3,7 @@
 //! Either way the stage lines and the pipeline's messages go to the run log.
 
 use crate::log::Log;
-use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
+use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressState, ProgressStyle};
 use manifam::pipeline::{Event, Stage};
 use std::io::IsTerminal;
 use std::time::Instant;
@@ -78,11 +78,17 @@ impl Progress {
                         None => ProgressBar::new_spinner(),
                     };
                     let template = if planned.is_some() {
-                        "{prefix:>28} [{bar:28}] {pos}/{len} {per_sec:>10} ETA {eta:>4} {msg}"
+                        "{prefix:>28} [{bar:28}] {pos}/{len} {rate:>9} ETA {eta:>4} {msg}"
                     } else {
-                        "{prefix:>28} {spinner} {pos} {per_sec:>10} {msg}"
+                        "{prefix:>28} {spinner} {pos} {rate:>9} {msg}"
                     };
-                    bar.set_style(ProgressStyle::with_template(template).expect("valid template").progress_chars("=> "));
+                    let style = ProgressStyle::with_template(template)
+                        .expect("valid template")
+                        .with_key("rate", |s: &ProgressState, w: &mut dyn std::fmt::Write| {
+                            let _ = write!(w, "{:.0}/s", s.per_sec());
+                        })
+                        .progress_chars("=> ");
+                    bar.set_style(style);
                     bar.set_prefix(what(*stage, *m, *k));
                     bars.add(bar)
                 });

@@ -173,6 +173,13 @@ fn run_writes_every_output_and_refuses_to_overwrite() {
     assert_eq!(text(&one.stdout).lines().count(), 6);
     let bad = manifam().arg("sample").arg(dir.join("model.json")).args(["-n", "5", "--strategy", "99"]).output().unwrap();
     assert_eq!(bad.status.code(), Some(2), "{}", text(&bad.stderr));
+
+    // `report` is wired to the report writer.
+    let out = run_ok(manifam().arg("report").arg(&dir).args(["--slice", "0,1"]));
+    assert_eq!(text(&out.stdout).trim(), dir.join("report.html").to_string_lossy());
+    assert!(dir.join("report.html").is_file());
+    let bad = manifam().arg("report").arg(&dir).args(["--slice", "0,1,2"]).output().unwrap();
+    assert_eq!(bad.status.code(), Some(2));
 }
 
 /// The (stage number, ordinal of its first batch, number of batches) of each stage, in run order,
@@ -439,6 +446,16 @@ fn external_worker_that_crashes_is_restarted_then_given_up() {
     let (o, log) = eval_theta(&cfg, "0.7,0.3");
     assert_eq!(o["label"], "far");
     assert!(log.contains("restarting it"), "{log}");
+}
+
+#[test]
+fn an_evaluator_command_that_cannot_start_is_bad_input() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cfg = tmp.path().join("missing.toml");
+    std::fs::write(&cfg, "[space]\nlower = [0.0]\nupper = [1.0]\n[evaluator]\ncommand = [\"no-such-program-xyz\"]\n").unwrap();
+    let out = manifam().arg("eval").arg(&cfg).args(["--theta", "0.5"]).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(text(&out.stderr).contains("no-such-program-xyz"), "{}", text(&out.stderr));
 }
 
 #[test]
