@@ -219,9 +219,26 @@ fn execute(dir: &Path, mut store: Store, config: &RunConfig, seed: u64, threads:
     Ok(())
 }
 
+/// Reads a model file: `model.json` or a candidate, whose `"discarded"` marker (added by
+/// [`output::candidate_json`]) is set aside with a note on stderr. Every failure is bad input.
+pub fn load_model(path: &Path) -> Result<Family> {
+    let text = std::fs::read_to_string(path).map_err(|e| bad_input(format!("model file {}: {e}", path.display())))?;
+    let mut value: serde_json::Value =
+        serde_json::from_str(&text).map_err(|e| bad_input(format!("model file {}: not JSON: {e}", path.display())))?;
+    let discarded = value.as_object_mut().and_then(|o| o.remove("discarded"));
+    let family = match discarded {
+        None => Family::from_json(&text),
+        Some(reason) => {
+            eprintln!("note: {} is a discarded candidate ({reason})", path.display());
+            Family::from_json(&value.to_string())
+        }
+    };
+    family.map_err(|e| bad_input(format!("{}: {e}", path.display())))
+}
+
 /// `manifam sample`.
 pub fn sample(args: SampleArgs) -> Result<()> {
-    let family = Family::load(&args.model).map_err(|e| bad_input(e.to_string()))?;
+    let family = load_model(&args.model)?;
     let mut rng = manifam::rng::from_seed(args.seed);
     let x = family.sample(args.n, args.strategy, &mut rng).map_err(|e| bad_input(e.to_string()))?;
     let stdout = std::io::stdout();

@@ -174,6 +174,13 @@ fn run_writes_every_output_and_refuses_to_overwrite() {
     let bad = manifam().arg("sample").arg(dir.join("model.json")).args(["-n", "5", "--strategy", "99"]).output().unwrap();
     assert_eq!(bad.status.code(), Some(2), "{}", text(&bad.stderr));
 
+    // Every candidate file, discarded or not, can be sampled.
+    for c in candidates {
+        let file = dir.join(format!("candidates/m{}_k{}.json", c["m"], c["k"]));
+        let out = run_ok(manifam().arg("sample").arg(&file).args(["-n", "3"]));
+        assert_eq!(text(&out.stdout).lines().count(), 4, "{}", file.display());
+    }
+
     // `report` is wired to the report writer.
     let out = run_ok(manifam().arg("report").arg(&dir).args(["--slice", "0,1"]));
     assert_eq!(text(&out.stdout).trim(), dir.join("report.html").to_string_lossy());

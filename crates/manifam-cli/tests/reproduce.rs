@@ -8,15 +8,15 @@ fn repo_root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../..").canonicalize().unwrap()
 }
 
-/// `python3 scripts/reproduce.py --quick --tasks a` into `dir`.
-fn reproduce(dir: &Path) -> Command {
+/// `python3 scripts/reproduce.py --quick --tasks a --seed SEED` into `dir`.
+fn reproduce(dir: &Path, seed: u64) -> Command {
     let mut c = Command::new("python3");
     c.arg(repo_root().join("scripts/reproduce.py"))
         .arg("--out")
         .arg(dir.join("runs"))
         .arg("--manifam")
         .arg(env!("CARGO_BIN_EXE_manifam"))
-        .args(["--quick", "--tasks", "a", "--seed", "3", "--threads", "2"])
+        .args(["--quick", "--tasks", "a", "--threads", "2", "--seed", &seed.to_string()])
         .arg("--markdown")
         .arg(dir.join("REPRODUCTION.md"))
         .arg("--figures-dir")
@@ -64,7 +64,7 @@ fn image_links(md: &str) -> Vec<String> {
 fn quick_reproduction_of_task_a_writes_markdown_beside_the_paper() {
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path();
-    run_ok(&mut reproduce(dir));
+    run_ok(&mut reproduce(dir, 3));
 
     let md_path = dir.join("REPRODUCTION.md");
     let md = std::fs::read_to_string(&md_path).expect("the script writes the markdown");
@@ -123,10 +123,47 @@ fn quick_reproduction_of_task_a_writes_markdown_beside_the_paper() {
     let summary_path = dir.join("runs/rotate2d-a/summary.json");
     let before = (std::fs::read(&summary_path).unwrap(), std::fs::metadata(&summary_path).unwrap().modified().unwrap());
     std::fs::remove_file(&md_path).unwrap();
-    run_ok(&mut reproduce(dir));
+    run_ok(&mut reproduce(dir, 3));
     let after = (std::fs::read(&summary_path).unwrap(), std::fs::metadata(&summary_path).unwrap().modified().unwrap());
     assert_eq!(before, after, "the finished run was run again");
     assert_eq!(std::fs::read_to_string(&md_path).unwrap(), md, "the markdown depends only on the runs");
+}
+
+#[test]
+fn a_finished_run_with_a_winner_is_reported_with_its_figures() {
+    // A quick run of task A made by hand with a target the quick budget reaches, so that a winner
+    // exists; the script must take it as finished (same seed and variant) and report it.
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    let cfg = dir.join("low-target.toml");
+    std::fs::write(&cfg, "[evaluator]\nbuiltin = \"rotate2d-a\"\n[pipeline]\nc_succ_rate = 0.6\neps_succ = 0.1\n").unwrap();
+    let run_dir = dir.join("runs/rotate2d-a");
+    let mut run = Command::new(env!("CARGO_BIN_EXE_manifam"));
+    run.arg("run").arg(&cfg).args(["--quick", "--quiet", "--seed", "0", "--threads", "2", "--out"]).arg(&run_dir);
+    run_ok(&mut run);
+    let summary_text = std::fs::read_to_string(run_dir.join("summary.json")).unwrap();
+    run_ok(&mut reproduce(dir, 0));
+    assert_eq!(std::fs::read_to_string(run_dir.join("summary.json")).unwrap(), summary_text, "the finished run was run again");
+
+    let md = std::fs::read_to_string(dir.join("REPRODUCTION.md")).unwrap();
+    let summary: serde_json::Value = serde_json::from_str(&summary_text).unwrap();
+    let best = summary["best"].as_object().expect("the low target gives a winner");
+    let row = format!("| {} | {} |", best["m"], best["k"]);
+    let line = md.lines().find(|l| l.starts_with(&row)).unwrap_or_else(|| panic!("no row {row}:\n{md}"));
+    let ss = best["squared_distance"].as_f64().unwrap();
+    assert!(line.contains(&format!("**{ss:.1}** | 1.00 |")), "the winner's row is not marked: {line}");
+    assert!(md.contains(&format!("Winner, ours: m = {}, k = {}", best["m"], best["k"])), "{md}");
+    let fewer = if best["m"].as_u64().unwrap() < 13 { "ours **yes**" } else { "ours **no**" };
+    assert!(md.contains(fewer), "{md}");
+    let links = image_links(&md);
+    for i in 1..=5 {
+        assert!(links.iter().any(|l| l.ends_with(&format!("rotate2d-a-figure3-{i}.png"))), "Figure 3 row {i} missing:\n{md}");
+    }
+    assert!(links.iter().any(|l| l.ends_with("rotate2d-a-filmstrip.png")), "no filmstrip:\n{md}");
+    for link in &links {
+        let bytes = std::fs::read(dir.join(link)).unwrap_or_else(|e| panic!("{link} referenced but missing: {e}"));
+        assert!(bytes.starts_with(b"\x89PNG\r\n\x1a\n"), "{link} is not a PNG");
+    }
 }
 
 #[test]
@@ -136,7 +173,7 @@ fn a_finished_run_with_another_seed_is_refused() {
     std::fs::create_dir_all(&run_dir).unwrap();
     std::fs::write(run_dir.join("summary.json"), r#"{"task": "rotate2d-a", "seed": 99, "config": {"pipeline": {"variant": "manifam"}}}"#)
         .unwrap();
-    let out = reproduce(tmp.path()).output().expect("python3 starts");
+    let out = reproduce(tmp.path(), 3).output().expect("python3 starts");
     assert!(!out.status.success(), "a foreign run must not be reported as this one");
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("seed 99") && err.contains("--force"), "{err}");

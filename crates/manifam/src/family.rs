@@ -12,7 +12,9 @@
 //!   "gmm": {"weights": [k], "means": [k rows of m], "covariances": [k matrices m×m]},
 //!   "variance_scale": r, "success_rate": ..., "squared_distance": ..., "seed": ..., "task": "..." }
 //! ```
-//! `covariances` are the fitted, unscaled ones. Numbers are written with the shortest
+//! Extra fields may be added (at any level); readers ignore the ones they do not know, so a
+//! tool can annotate a file (the command line adds `"discarded"` to candidate files) and it still
+//! loads. `covariances` are the fitted, unscaled ones. Numbers are written with the shortest
 //! representation that reads back to the same bits, so a file round-trips exactly. Samples are
 //! not clipped to Ω: a caller that needs θ ∈ Ω checks [`crate::ParamSpace::contains`].
 //!
@@ -80,14 +82,12 @@ pub struct Family {
 }
 
 #[derive(Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
 struct Bounds {
     lower: Vec<f64>,
     upper: Vec<f64>,
 }
 
 #[derive(Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
 struct PcaJson {
     mean: Vec<f64>,
     components: Vec<Vec<f64>>,
@@ -95,7 +95,6 @@ struct PcaJson {
 }
 
 #[derive(Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
 struct GmmJson {
     weights: Vec<f64>,
     means: Vec<Vec<f64>>,
@@ -110,7 +109,6 @@ struct GmmJson {
 }
 
 #[derive(Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
 struct FamilyJson {
     format: String,
     dim: usize,
@@ -482,8 +480,23 @@ mod tests {
         expect_err(edit(|v| v["gmm"]["covariances"][0] = serde_json::json!([[1.0, 2.0], [2.0, 1.0]])), "covariances[0]");
         expect_err(edit(|v| v["gmm"]["means"][1] = serde_json::json!([0.0])), "gmm.means[1]");
         expect_err(edit(|v| v["variance_scale"] = (-1.0).into()), "variance_scale");
-        expect_err(edit(|v| v["extra_unknown"] = 1.into()), "unknown field");
         expect_err(edit(|v| v["pca"]["components"][0] = serde_json::json!([1.0, 1.0, 0.0])), "unit vector");
+    }
+
+    #[test]
+    fn extra_fields_are_ignored() {
+        let back = edit(|v| {
+            v["discarded"] = "success rate 0.5 at r = r_min".into();
+            v["gmm"]["note"] = serde_json::json!({"any": [1, 2]});
+            v["pca"]["source"] = 7.into();
+        })
+        .unwrap();
+        assert_eq!(back, family());
+        // Extra fields do not weaken the checks on the known ones.
+        expect_err(edit(|v| {
+            v["discarded"] = true.into();
+            v["dim"] = 4.into();
+        }), "dim is 4");
     }
 
     #[test]

@@ -137,3 +137,74 @@ fn compare_choices() {
     }
 }
 
+
+/// Every candidate of a default run on the 3-mode tasks: (m, k), r, success rate, SS, and the
+/// share of 5 000 fresh samples per true mode (last entry: outside every mode); `*` marks the pick.
+#[test]
+#[ignore]
+fn candidate_modes() {
+    let seeds: Vec<u64> = std::env::var("MANIFAM_SEEDS").ok().map(|s| s.split(',').map(|v| v.parse().unwrap()).collect()).unwrap_or(vec![1, 2, 3]);
+    for task in [Box::new(ellipsoids16()) as Box<dyn KnownAnswer>, Box::new(regions12())] {
+        for &seed in &seeds {
+            let p = PipelineParams::default();
+            let res = run(task.space(), task.as_ref(), &p, seed, task.name(), &mut manifam::pipeline::NoHooks).unwrap();
+            println!("{} seed {seed}: {} evaluations", task.name(), res.evaluations);
+            for (i, c) in res.candidates.iter().enumerate() {
+                let pts = c.family.sample(5000, None, &mut from_seed(12345)).unwrap();
+                let h: Vec<f64> = mode_histogram(task.as_ref(), &pts).iter().map(|v| (v * 1000.0).round() / 10.0).collect();
+                let mark = if res.best == Some(i) { "*" } else { " " };
+                println!(
+                    "  {mark} m = {:2}, k = {}, r = {:.3}, rate {:.3}, SS {:>10}, shares % {h:?}{}",
+                    c.m,
+                    c.k,
+                    c.r,
+                    c.success_rate,
+                    c.squared_distance.map_or("-".into(), |v| format!("{v:.0}")),
+                    c.discarded.as_deref().map_or(String::new(), |d| format!(" discarded: {d}"))
+                );
+            }
+        }
+    }
+}
+
+/// Single-linkage groups of points drawn uniformly from each task's success region, in Ω
+/// normalised by its bounds and in whitened PCA coordinates: group sizes by true mode.
+#[test]
+#[ignore]
+fn mst_groups_of_regions() {
+    use manifam::stats::cluster::{mst_groups, MstGroups};
+    use manifam::stats::Pca;
+    for task in [Box::new(ellipsoids16()) as Box<dyn KnownAnswer>, Box::new(regions12()), Box::new(ring6())] {
+        let pts = task.sample_region(3000, &mut from_seed(1));
+        let d = task.space().dim();
+        let (lo, hi) = (task.space().lower(), task.space().upper());
+        let norm = nalgebra::DMatrix::from_fn(pts.nrows(), d, |i, j| (pts[(i, j)] - lo[j]) / (hi[j] - lo[j]));
+        let pca = Pca::fit(&pts).unwrap();
+        let both = {
+            let pz = pca.project(&norm, d);
+            let mut b = nalgebra::DMatrix::zeros(norm.nrows(), 2 * d);
+            b.columns_mut(0, d).copy_from(&norm);
+            b.columns_mut(d, d).copy_from(&pz);
+            b
+        };
+        let mut spaces = vec![("omega".to_string(), norm), ("axes+pcs".to_string(), both)];
+        for m in [3, 5, 9, 13].into_iter().filter(|&m| m <= d) {
+            let mut z = pca.project(&pts, m);
+            for (j, mut col) in z.column_iter_mut().enumerate() {
+                col /= pca.explained_variance[j].sqrt();
+            }
+            spaces.push((format!("white m={m}"), z));
+        }
+        for (name, x) in spaces {
+            let t = Instant::now();
+            let labels = if name == "omega" { mst_groups(&x, &MstGroups::default()) } else { manifam::stats::cluster::projection_groups(&x, &MstGroups::default()) };
+            let g = labels.iter().max().unwrap() + 1;
+            let mut table = vec![vec![0usize; task.n_modes()]; g];
+            for (i, &l) in labels.iter().enumerate() {
+                let row: Vec<f64> = pts.row(i).iter().copied().collect();
+                table[l][task.true_mode(&row).unwrap()] += 1;
+            }
+            println!("{} {name}: {g} groups {table:?} ({:.2} s)", task.name(), t.elapsed().as_secs_f64());
+        }
+    }
+}

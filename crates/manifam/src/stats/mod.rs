@@ -1,7 +1,9 @@
-//! Statistics on nalgebra: Gaussians, PCA, Gaussian mixtures by EM, spread-favouring downsampling.
+//! Statistics on nalgebra: Gaussians, PCA, Gaussian mixtures by EM, spread-favouring downsampling,
+//! single-linkage groups for starting EM.
 //!
 //! Data sets are `DMatrix<f64>` with **one sample per row** (n × d), as in NumPy and scikit-learn.
 
+pub mod cluster;
 pub mod downsample;
 pub mod gmm;
 pub mod mvn;

@@ -50,7 +50,7 @@ fn n_chunks(n: usize) -> usize {
 
 /// The slice of dimension `j` for the chunk starting at point `s`.
 #[inline(always)]
-fn dim<'a>(x: &'a DMatrix<f64>, j: usize, s: usize, len: usize) -> &'a [f64] {
+fn dim(x: &DMatrix<f64>, j: usize, s: usize, len: usize) -> &[f64] {
     let n = x.nrows();
     &x.as_slice()[j * n + s..j * n + s + len]
 }

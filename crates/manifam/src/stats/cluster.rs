@@ -1,0 +1,412 @@
+//! Well-separated groups by single linkage, and a Gaussian-mixture start that gives every group
+//! its own components.
+//!
+//! # Groups
+//! Single-linkage clustering cut at a threshold is the same as cutting the long edges of the
+//! Euclidean minimum spanning tree (Gower and Ross, 1969). [`minimum_spanning_tree`] builds the
+//! tree with Prim's algorithm in O(n²) time and O(n) memory (dense: no index structure, fine for
+//! n ≤ ~5 000). [`mst_groups`] cuts every edge longer than `ratio` × the `quantile` of the edge
+//! lengths (default 3 × the 90th percentile): inside one connected blob the edges are all about
+//! the nearest-neighbour spacing, so only a gap between blobs is that long. Groups smaller than
+//! max(`min_size`, `min_fraction` · n) are outliers rather than modes and join the group of their
+//! nearest point. Labels are 0, 1, … by decreasing group size (ties: the group holding the
+//! smaller first row index first), so they do not depend on the row order within a group.
+//!
+//! # Start for EM
+//! [`grouped_start`] splits k components over the groups (one per group while k allows, the rest
+//! in proportion to √size, largest remainder first; with more groups than k the k largest are
+//! kept and the rest join their nearest kept group), fits a k_g-component mixture to each group by
+//! k-means++ EM, and concatenates them with weights (group share) × (within-group weight). EM on
+//! all the data then starts from a state in which a small but separate group has a component of
+//! its own, instead of one a k-means++ draw over the whole set may never give it.
+//!
+//! ```
+//! use manifam::stats::cluster::{mst_groups, MstGroups};
+//! use nalgebra::DMatrix;
+//! // Two blobs of points on a line, 0.0–0.9 and 5.0–5.9.
+//! let data = DMatrix::from_fn(20, 1, |i, _| if i < 10 { 0.1 * i as f64 } else { 5.0 + 0.1 * (i - 10) as f64 });
+//! let labels = mst_groups(&data, &MstGroups::default());
+//! assert_eq!(labels[0], labels[9]);
+//! assert_ne!(labels[0], labels[10]);
+//! ```
+
+use crate::error::Result;
+use crate::rng::Rng;
+use crate::stats::{GmmInit, GmmParams};
+use nalgebra::DMatrix;
+
+/// How [`mst_groups`] cuts the tree.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MstGroups {
+    /// An edge longer than `ratio` × the reference length is a gap. Default 3.
+    pub ratio: f64,
+    /// Quantile of the edge lengths used as the reference length, in (0, 1]. Default 0.9.
+    pub quantile: f64,
+    /// Groups with fewer rows than this join their nearest group. Default 5.
+    pub min_size: usize,
+    /// …or with fewer than this fraction of all rows. Default 0.005.
+    pub min_fraction: f64,
+}
+
+impl Default for MstGroups {
+    fn default() -> Self {
+        MstGroups { ratio: 3.0, quantile: 0.9, min_size: 5, min_fraction: 0.005 }
+    }
+}
+
+fn dist2(data: &DMatrix<f64>, i: usize, j: usize) -> f64 {
+    (0..data.ncols()).map(|c| (data[(i, c)] - data[(j, c)]).powi(2)).sum()
+}
+
+/// The Euclidean minimum spanning tree of the rows, by Prim's algorithm from row 0: n − 1 edges
+/// (parent, child, length) in the order added. Ties go to the smaller row index.
+pub fn minimum_spanning_tree(data: &DMatrix<f64>) -> Vec<(usize, usize, f64)> {
+    let n = data.nrows();
+    if n < 2 {
+        return Vec::new();
+    }
+    // Rows as contiguous slices: the O(n²) loop is over them.
+    let rows: Vec<Vec<f64>> = (0..n).map(|i| data.row(i).iter().copied().collect()).collect();
+    let d2 = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum::<f64>();
+    let mut in_tree = vec![false; n];
+    let mut best = vec![f64::INFINITY; n];
+    let mut parent = vec![0usize; n];
+    let mut edges = Vec::with_capacity(n - 1);
+    let mut cur = 0;
+    in_tree[0] = true;
+    for _ in 1..n {
+        let mut next = usize::MAX;
+        let mut next_d = f64::INFINITY;
+        for j in 0..n {
+            if in_tree[j] {
+                continue;
+            }
+            let v = d2(&rows[cur], &rows[j]);
+            if v < best[j] {
+                best[j] = v;
+                parent[j] = cur;
+            }
+            if best[j] < next_d {
+                next_d = best[j];
+                next = j;
+            }
+        }
+        in_tree[next] = true;
+        edges.push((parent[next], next, next_d.sqrt()));
+        cur = next;
+    }
+    edges
+}
+
+fn find(p: &mut [usize], mut i: usize) -> usize {
+    while p[i] != i {
+        p[i] = p[p[i]];
+        i = p[i];
+    }
+    i
+}
+
+/// Relabels `raw` (any ids) as 0, 1, … by decreasing group size, ties by first row.
+fn canonical(raw: &[usize]) -> Vec<usize> {
+    let n = raw.len();
+    let mut size = vec![0usize; n.max(1)];
+    let mut first = vec![usize::MAX; n.max(1)];
+    for (i, &g) in raw.iter().enumerate() {
+        size[g] += 1;
+        first[g] = first[g].min(i);
+    }
+    let mut ids: Vec<usize> = (0..size.len()).filter(|&g| size[g] > 0).collect();
+    ids.sort_by(|&a, &b| size[b].cmp(&size[a]).then(first[a].cmp(&first[b])));
+    let mut map = vec![0usize; size.len()];
+    for (new, &g) in ids.iter().enumerate() {
+        map[g] = new;
+    }
+    raw.iter().map(|&g| map[g]).collect()
+}
+
+/// Moves every row of a group not in `keep` to the group of its nearest row in a kept group.
+fn absorb(data: &DMatrix<f64>, labels: &mut [usize], keep: &[bool]) {
+    let n = labels.len();
+    let kept: Vec<usize> = (0..n).filter(|&i| keep[labels[i]]).collect();
+    let moved: Vec<(usize, usize)> = (0..n)
+        .filter(|&i| !keep[labels[i]])
+        .map(|i| {
+            let j = kept.iter().copied().min_by(|&a, &b| dist2(data, i, a).total_cmp(&dist2(data, i, b))).expect("one group is kept");
+            (i, labels[j])
+        })
+        .collect();
+    for (i, g) in moved {
+        labels[i] = g;
+    }
+}
+
+/// Group labels (0 = largest group) of the rows of `data` (n × d), cutting the long edges of
+/// the minimum spanning tree as set by `p` (see the module docs). Deterministic.
+pub fn mst_groups(data: &DMatrix<f64>, p: &MstGroups) -> Vec<usize> {
+    let n = data.nrows();
+    if n < 3 {
+        return vec![0; n];
+    }
+    let edges = minimum_spanning_tree(data);
+    let mut lengths: Vec<f64> = edges.iter().map(|e| e.2).collect();
+    lengths.sort_by(f64::total_cmp);
+    let q = ((p.quantile * lengths.len() as f64).ceil() as usize).clamp(1, lengths.len()) - 1;
+    let cut = p.ratio * lengths[q];
+    let mut uf: Vec<usize> = (0..n).collect();
+    for &(a, b, len) in &edges {
+        if len <= cut {
+            let (ra, rb) = (find(&mut uf, a), find(&mut uf, b));
+            uf[ra.max(rb)] = ra.min(rb);
+        }
+    }
+    let raw: Vec<usize> = (0..n).map(|i| find(&mut uf, i)).collect();
+    let mut labels = canonical(&raw);
+    let groups = labels.iter().max().map_or(0, |g| g + 1);
+    let min = p.min_size.max((p.min_fraction * n as f64).ceil() as usize);
+    let mut size = vec![0usize; groups];
+    for &g in &labels {
+        size[g] += 1;
+    }
+    // The largest group always stays, so a set of only small groups becomes one group.
+    let keep: Vec<bool> = (0..groups).map(|g| g == 0 || size[g] >= min).collect();
+    if keep.iter().any(|k| !k) {
+        absorb(data, &mut labels, &keep);
+        labels = canonical(&labels);
+    }
+    labels
+}
+
+/// Group labels (0 = largest group) from gaps along one-dimensional projections: `proj` is
+/// n × a, one projection of the rows per column (for instance the coordinates and the principal
+/// axes). Along each column the sorted values are cut wherever consecutive values lie more than
+/// `ratio` × the `quantile` of the spacings apart; two rows share a group when no column cuts
+/// between them. Groups below max(`min_size`, `min_fraction` · n) join the group of their
+/// nearest row (Euclidean in `proj`). Deterministic.
+///
+/// In one dimension single linkage is exactly this cut of the sorted values, and n points give
+/// spacings of about range / n, so a gap between modes that a few coordinates show stays visible
+/// however many loose dimensions hide it from distances in the full space.
+pub fn projection_groups(proj: &DMatrix<f64>, p: &MstGroups) -> Vec<usize> {
+    let n = proj.nrows();
+    if n < 3 {
+        return vec![0; n];
+    }
+    let mut cell: Vec<Vec<usize>> = vec![Vec::with_capacity(proj.ncols()); n];
+    for col in proj.column_iter() {
+        let mut order: Vec<usize> = (0..n).collect();
+        order.sort_by(|&a, &b| col[a].total_cmp(&col[b]).then(a.cmp(&b)));
+        let gaps: Vec<f64> = order.windows(2).map(|w| col[w[1]] - col[w[0]]).collect();
+        let mut sorted = gaps.clone();
+        sorted.sort_by(f64::total_cmp);
+        let q = ((p.quantile * sorted.len() as f64).ceil() as usize).clamp(1, sorted.len()) - 1;
+        let cut = p.ratio * sorted[q];
+        let mut segment = 0;
+        cell[order[0]].push(0);
+        for (w, &gap) in order.windows(2).zip(&gaps) {
+            if gap > cut {
+                segment += 1;
+            }
+            cell[w[1]].push(segment);
+        }
+    }
+    let mut ids: std::collections::BTreeMap<&[usize], usize> = std::collections::BTreeMap::new();
+    let raw: Vec<usize> = cell
+        .iter()
+        .map(|c| {
+            let next = ids.len();
+            *ids.entry(c.as_slice()).or_insert(next)
+        })
+        .collect();
+    let mut labels = canonical(&raw);
+    let groups = labels.iter().max().map_or(0, |g| g + 1);
+    let min = p.min_size.max((p.min_fraction * n as f64).ceil() as usize);
+    let mut size = vec![0usize; groups];
+    for &g in &labels {
+        size[g] += 1;
+    }
+    let keep: Vec<bool> = (0..groups).map(|g| g == 0 || size[g] >= min).collect();
+    if keep.iter().any(|k| !k) {
+        absorb(proj, &mut labels, &keep);
+        labels = canonical(&labels);
+    }
+    labels
+}
+
+/// Components per group: one each while `k` allows (largest groups first), the rest in
+/// proportion to √size by largest remainder (ties to the larger group). Groups beyond `k` get 0.
+pub fn allocate(sizes: &[usize], k: usize) -> Vec<usize> {
+    let g = sizes.len().min(k);
+    let mut out = vec![0usize; sizes.len()];
+    if g == 0 {
+        return out;
+    }
+    for o in out.iter_mut().take(g) {
+        *o = 1;
+    }
+    let rest = k - g;
+    let root: Vec<f64> = sizes[..g].iter().map(|&s| (s as f64).sqrt()).collect();
+    let total: f64 = root.iter().sum();
+    let exact: Vec<f64> = root.iter().map(|r| rest as f64 * r / total).collect();
+    let mut given = 0;
+    for i in 0..g {
+        let f = exact[i].floor() as usize;
+        out[i] += f;
+        given += f;
+    }
+    let mut order: Vec<usize> = (0..g).collect();
+    order.sort_by(|&a, &b| (exact[b] - exact[b].floor()).total_cmp(&(exact[a] - exact[a].floor())).then(a.cmp(&b)));
+    for &i in order.iter().take(rest - given) {
+        out[i] += 1;
+    }
+    out
+}
+
+/// A [`GmmInit::Given`] start for a `k`-component EM on `data` (n × m) that gives each group of
+/// `labels` (from [`mst_groups`], 0 = largest) its own components (see the module docs).
+/// `fit` supplies the within-group EM settings (its `k` and `init` are replaced).
+/// Errors when a within-group fit fails (a group with fewer rows than its components).
+pub fn grouped_start(data: &DMatrix<f64>, labels: &[usize], k: usize, fit: &GmmParams, rng: &mut Rng) -> Result<GmmInit> {
+    assert_eq!(labels.len(), data.nrows(), "one label per row");
+    let groups = labels.iter().max().map_or(0, |g| g + 1);
+    let mut labels = labels.to_vec();
+    if groups > k {
+        let keep: Vec<bool> = (0..groups).map(|g| g < k).collect();
+        absorb(data, &mut labels, &keep);
+    }
+    let groups = groups.min(k);
+    let mut members: Vec<Vec<usize>> = vec![Vec::new(); groups];
+    for (i, &g) in labels.iter().enumerate() {
+        members[g].push(i);
+    }
+    let sizes: Vec<usize> = members.iter().map(Vec::len).collect();
+    let mut share = allocate(&sizes, k);
+    // A group cannot hold more components than rows: the excess goes to the largest groups.
+    let mut excess: usize = share.iter().zip(&sizes).map(|(s, n)| s.saturating_sub(*n)).sum();
+    for (s, n) in share.iter_mut().zip(&sizes) {
+        *s = (*s).min(*n);
+    }
+    for (s, n) in share.iter_mut().zip(&sizes) {
+        let add = excess.min(n - *s);
+        *s += add;
+        excess -= add;
+    }
+    if excess > 0 {
+        return Err(crate::error::Error::invalid("data", format!("{} rows cannot support k = {k} components: lower k", data.nrows())));
+    }
+    let n = data.nrows() as f64;
+    let (mut weights, mut means, mut covariances) = (Vec::with_capacity(k), Vec::with_capacity(k), Vec::with_capacity(k));
+    for (g, idx) in members.iter().enumerate() {
+        let sub = data.select_rows(idx);
+        let inner = GmmParams { k: share[g], init: GmmInit::KMeansPlusPlus, ..fit.clone() };
+        let gmm = inner.fit(&sub, rng)?;
+        for (w, c) in gmm.weights().iter().zip(gmm.components()) {
+            weights.push(w * idx.len() as f64 / n);
+            means.push(c.mean().iter().copied().collect());
+            covariances.push(c.cov().clone());
+        }
+    }
+    let sum: f64 = weights.iter().sum();
+    for w in weights.iter_mut() {
+        *w /= sum;
+    }
+    Ok(GmmInit::Given { weights, means, covariances })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::from_seed;
+    use rand::Rng as _;
+    use rand_distr::StandardNormal;
+
+    fn blobs(centres: &[(f64, f64, usize)], sd: f64, seed: u64) -> (DMatrix<f64>, Vec<usize>) {
+        let mut rng = from_seed(seed);
+        let n: usize = centres.iter().map(|c| c.2).sum();
+        let mut data = DMatrix::zeros(n, 2);
+        let mut truth = Vec::with_capacity(n);
+        let mut row = 0;
+        for (g, &(x, y, count)) in centres.iter().enumerate() {
+            for _ in 0..count {
+                data[(row, 0)] = x + sd * rng.sample::<f64, _>(StandardNormal);
+                data[(row, 1)] = y + sd * rng.sample::<f64, _>(StandardNormal);
+                truth.push(g);
+                row += 1;
+            }
+        }
+        (data, truth)
+    }
+
+    #[test]
+    fn the_tree_of_points_on_a_line_joins_neighbours() {
+        let data = DMatrix::from_row_slice(4, 1, &[0.0, 3.0, 1.0, 7.0]);
+        let mut e = minimum_spanning_tree(&data);
+        assert_eq!(e.len(), 3);
+        e.sort_by(|a, b| a.2.total_cmp(&b.2));
+        let total: f64 = e.iter().map(|x| x.2).sum();
+        approx::assert_relative_eq!(total, 7.0, epsilon = 1e-12);
+        assert_eq!((e[0].0.min(e[0].1), e[0].0.max(e[0].1)), (0, 2));
+    }
+
+    #[test]
+    fn separated_blobs_of_unequal_size_are_found() {
+        // 600 / 300 / 40 points, 0.05 apart inside a blob, blobs 1 apart.
+        let (data, truth) = blobs(&[(0.0, 0.0, 600), (1.0, 0.0, 300), (0.5, 1.0, 40)], 0.05, 1);
+        let labels = mst_groups(&data, &MstGroups::default());
+        assert_eq!(labels, truth, "labels follow decreasing size, so they equal the truth");
+    }
+
+    #[test]
+    fn one_connected_ring_is_one_group() {
+        let mut rng = from_seed(2);
+        let n = 1500;
+        let data = DMatrix::from_fn(n, 2, |_, _| 0.0);
+        let mut data = data;
+        for i in 0..n {
+            let a: f64 = rng.random_range(0.0..std::f64::consts::TAU);
+            let r: f64 = rng.random_range(0.8..1.0);
+            data[(i, 0)] = r * a.cos();
+            data[(i, 1)] = r * a.sin();
+        }
+        let labels = mst_groups(&data, &MstGroups::default());
+        assert!(labels.iter().all(|&g| g == 0), "{} groups", labels.iter().max().unwrap() + 1);
+    }
+
+    #[test]
+    fn tiny_groups_join_their_nearest_group() {
+        // Three far outliers near blob 1 (fewer than min_size = 5) join it.
+        let (mut data, _) = blobs(&[(0.0, 0.0, 400), (1.0, 0.0, 200)], 0.05, 3);
+        data = data.insert_rows(600, 3, 0.0);
+        for (r, x) in [(600, 1.6), (601, 1.62), (602, 1.64)] {
+            data[(r, 0)] = x;
+        }
+        let labels = mst_groups(&data, &MstGroups::default());
+        assert_eq!(labels.iter().max(), Some(&1));
+        assert!(labels[600..].iter().all(|&g| g == labels[400]));
+    }
+
+    #[test]
+    fn allocation_gives_every_group_one_then_follows_the_square_root() {
+        assert_eq!(allocate(&[900, 100], 4), vec![3, 1]); // 1 + 1, then 2 · (30, 10)/40 = (1.5, 0.5)
+        assert_eq!(allocate(&[500, 300, 40], 3), vec![1, 1, 1]);
+        assert_eq!(allocate(&[500, 300, 40, 10], 2), vec![1, 1, 0, 0]);
+        assert_eq!(allocate(&[100], 7), vec![7]);
+        for k in 1..12 {
+            assert_eq!(allocate(&[800, 150, 50], k).iter().sum::<usize>(), k);
+        }
+    }
+
+    #[test]
+    fn the_start_puts_a_component_on_the_small_group() {
+        let (data, truth) = blobs(&[(0.0, 0.0, 600), (1.0, 0.0, 300), (0.5, 1.0, 40)], 0.05, 4);
+        let p = GmmParams::new(5);
+        let init = grouped_start(&data, &truth, 5, &p, &mut from_seed(5)).unwrap();
+        let GmmInit::Given { weights, means, .. } = &init else { panic!("a given start") };
+        assert_eq!(weights.len(), 5);
+        approx::assert_relative_eq!(weights.iter().sum::<f64>(), 1.0, epsilon = 1e-12);
+        let near_small = means.iter().zip(weights).filter(|(m, _)| (m[0] - 0.5).abs() < 0.1 && (m[1] - 1.0).abs() < 0.1).map(|(_, w)| *w).sum::<f64>();
+        approx::assert_relative_eq!(near_small, 40.0 / 940.0, epsilon = 1e-3);
+        let fitted = GmmParams { init, ..p }.fit(&data, &mut from_seed(6)).unwrap();
+        let kept = fitted.components().iter().any(|c| (c.mean()[0] - 0.5).abs() < 0.1 && (c.mean()[1] - 1.0).abs() < 0.1);
+        assert!(kept, "EM keeps a component on the small group");
+    }
+}
