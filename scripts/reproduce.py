@@ -55,6 +55,8 @@ MODEL_STAGES = ("refine", "variance_search", "validate")
 FULL_DIM_M = 13  # the "almost full-dimensional" model of §5.1
 PAPER_K_FIRST = 7  # k of the paper's line search over m
 MAX_FIGURE_BYTES = 300_000
+# Figure 3 panels show five across the page, so a fifth of its width each: halving costs nothing.
+MAX_PANEL_BYTES = 120_000
 MARKER = "reproduce.json"  # how this script last ran the directory: seed, variant, quick
 
 
@@ -347,7 +349,7 @@ def collect_figures(run: Run, figures_dir: Path) -> None:
         src = assets / f"figure3-{i}.png"
         if src.is_file():
             dst = figures_dir / f"{run.task}-figure3-{i}.png"
-            run.figures.append((f"{i} · {title}", dst, copy_figure(src, dst)))
+            run.figures.append((f"{i} · {title}", dst, copy_figure(src, dst, MAX_PANEL_BYTES)))
     strips = sorted(assets.glob("strategy-*-filmstrip.png"), key=lambda p: int(p.name.split("-")[1]))
     if strips:
         best = strongest_strategy(run.dir)
@@ -581,8 +583,10 @@ def task_section(paper: dict, run: Run, meta: dict, opts: Options, facts: list[s
 
     # Figures.
     if run.figures:
-        out.append("Figures from the run's report (`manifam report`); the slice is θ dimensions "
-                   + (", ".join(str(d) for d in run.summary.get("slice_dims", [])) or "of the task") + ", 0-based, as the paper's Figure 3:")
+        dims = run.summary.get("slice_dims") or []
+        where = (f"θ dimensions {', '.join(map(str, dims))} counted from 0 ({', '.join(str(d + 1) for d in dims)} counted from 1, as the paper counts)"
+                 if dims else "the task's slice of θ")
+        out.append(f"Figures from the run's report (`manifam report`); the Figure 3 panels show {where}:")
         out.append("")
         panels = [f for f in run.figures if "figure3" in f[1].name]
         if panels:
@@ -615,7 +619,7 @@ def task_facts(paper, run, meta, facts, init_succ, final_succ, init_s, per_model
             prank = sorted(r["ss"] for r in paper["rows"]).index(prow["ss"]) + 1 if prow else None
             facts.append(
                 f"Task {letter}: our winner is {mk(best)}, the paper's {mk(pbest)}; "
-                + (f"the paper's winner ranks {rank} of our {len(kept)} kept models" if rank else "we did not build (or kept) the paper's winner")
+                + (f"the paper's winner ranks {rank} of our {len(kept)} kept models" if rank else "we did not build or keep the paper's winner")
                 + (f", ours ranks {prank} of the paper's {len(paper['rows'])}" if prank else ", and the paper has no row for ours")
                 + "."
             )
@@ -682,6 +686,7 @@ def config_meta(runs: list[Run], paper_all: dict) -> dict:
         if run.ok:
             p = run.summary.get("config", {}).get("pipeline", {})
             meta.update({k: p.get(k) for k in ("variant", "c_succ_rate", "n_initial", "max_initial_evaluations", "n_test", "search")})
+            meta["distance"] = p.get("distance") or "std"  # the pipeline's default reading of Σ_lost
             # Empty sets and an unset k_first mean the pipeline's defaults (crates/manifam/src/pipeline/params.rs).
             meta["k_values"] = p.get("k_set") or [5, 7, 9, 11]
             meta["k_first"] = p.get("k_first") or (7 if 7 in meta["k_values"] else meta["k_values"][len(meta["k_values"]) // 2])
@@ -706,7 +711,7 @@ def markdown(opts: Options, runs: list[Run], paper_all: dict) -> str:
         "",
         f"- manifam {meta.get('version') or '–'}, pipeline variant `{meta.get('variant') or opts.variant}`, seed {opts.seed}, "
         f"target success rate {num(100 * meta['c_succ_rate'], 0) + '%' if meta.get('c_succ_rate') is not None else '–'}, "
-        f"test set of {count(meta.get('n_test'))} points.",
+        f"test set of {count(meta.get('n_test'))} points, Σ_lost of SS read as `{meta.get('distance', '–')}`.",
     ]
     if opts.quick:
         out += [
@@ -720,7 +725,8 @@ def markdown(opts: Options, runs: list[Run], paper_all: dict) -> str:
         "- **SS** is the squared distance of a model to the test set (§3.5.1): a sum over the test points of their in-model and "
         "out-of-model terms. The paper does not say how large its test set was, so its absolute SS and ours are not comparable; "
         "the columns *SS / best* divide each SS by that side's best row (the least SS; for us the winner's when there is one), "
-        "so the shape of the two columns can be compared. Our test-set size is in the header of our SS column.",
+        "so the shape of the two columns can be compared. Our test-set size is in the header of our SS column. "
+        "Σ_lost = diag(σ̄) as the paper prints it (`std`) or diag(σ̄²) (`variance`); see docs/method.md.",
         "- **r** is the variance scale at which a model's samples reach the target success rate (1 = no reduction).",
         "- **Initial successes** are the successes of the stratified and relaxed-Gaussian stages (step 1 of Algorithm 1); "
         "**final successes** are all successes of the run. Wall time per model is the time of the refine, variance-search and "

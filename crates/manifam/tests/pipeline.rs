@@ -34,7 +34,7 @@ fn assert_covers_every_mode(task: &dyn KnownAnswer, params: &PipelineParams, res
 }
 
 #[test]
-#[ignore = "known failure: the 8 % mode gets no samples from the chosen model (docs/method.md, Known limitation)"]
+#[ignore = "known failure: no candidate gives the 8 % mode samples; single linkage does not separate it either (docs/method.md, Known limitation)"]
 fn default_finds_every_mode_of_ellipsoids16() {
     let task = ellipsoids16();
     let params = PipelineParams::default();
@@ -43,12 +43,65 @@ fn default_finds_every_mode_of_ellipsoids16() {
 }
 
 #[test]
-#[ignore = "known failure: the smaller regions get (almost) no samples from the chosen model (docs/method.md, Known limitation)"]
+#[ignore = "known failure: no candidate gives the 4 % region samples; single linkage does not separate it either (docs/method.md, Known limitation)"]
 fn default_finds_every_region_of_regions12() {
     let task = regions12();
     let params = PipelineParams::default();
     let res = run_task(&task, &params, 2);
     assert_covers_every_mode(&task, &params, &res);
+}
+
+/// Three well-separated boxes in d = 5 holding 73 / 24 / 3 % of the success volume: far enough
+/// apart that single linkage in Ω sees three groups.
+struct Boxes;
+impl Boxes {
+    const BOXES: [[(f64, f64); 2]; 3] = [[(0.05, 0.41), (0.05, 0.45)], [(0.60, 0.72), (0.05, 0.45)], [(0.60, 0.66), (0.80, 0.90)]];
+    fn mode(theta: &[f64]) -> Option<usize> {
+        if theta[2..].iter().any(|v| (v - 0.5).abs() > 0.2) {
+            return None;
+        }
+        Self::BOXES.iter().position(|b| b.iter().zip(theta).all(|(&(lo, hi), &v)| v >= lo && v <= hi))
+    }
+}
+impl Evaluator for Boxes {
+    fn evaluate(&self, theta: &[f64]) -> Outcome {
+        if Self::mode(theta).is_some() { Outcome::success() } else { Outcome::failure("missed") }
+    }
+}
+
+fn box_shares(params: &PipelineParams, seed: u64) -> ([usize; 3], usize, usize) {
+    let space = ParamSpace::unit(5).unwrap();
+    let res = run(&space, &Boxes, params, seed, "boxes", &mut NoHooks).unwrap();
+    let best = res.require_best(params).unwrap();
+    let pts = best.family.sample(5_000, None, &mut from_seed(12345)).unwrap();
+    let mut hist = [0usize; 3];
+    for i in 0..pts.nrows() {
+        let row: Vec<f64> = pts.row(i).iter().copied().collect();
+        if let Some(m) = Boxes::mode(&row) {
+            hist[m] += 1;
+        }
+    }
+    (hist, best.m, best.k)
+}
+
+/// Step 2 at full dimension: the inverse model gives the 3 % box at least 2 % of the samples.
+#[test]
+fn a_full_dimension_model_gives_a_small_separate_box_its_share() {
+    let params = PipelineParams { m_set: vec![5], ..PipelineParams::default() };
+    let (hist, m, k) = box_shares(&params, 1);
+    for (b, &h) in hist.iter().enumerate() {
+        assert!(h >= 100, "box {b} gets {h} of 5000 samples (m = {m}, k = {k}): {hist:?}");
+    }
+}
+
+/// With the default plan the same run picks m = 1, where the 3 % box projects onto the 24 % one.
+#[test]
+#[ignore = "known failure: selection by SS picks m = 1, which merges the 3 % box into another (docs/method.md, Known limitation)"]
+fn default_gives_a_small_separate_box_its_share() {
+    let (hist, m, k) = box_shares(&PipelineParams::default(), 1);
+    for (b, &h) in hist.iter().enumerate() {
+        assert!(h >= 100, "box {b} gets {h} of 5000 samples (m = {m}, k = {k}): {hist:?}");
+    }
 }
 
 #[test]

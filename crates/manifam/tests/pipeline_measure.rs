@@ -168,7 +168,8 @@ fn candidate_modes() {
 }
 
 /// Single-linkage groups of points drawn uniformly from each task's success region, in Ω
-/// normalised by its bounds and in whitened PCA coordinates: group sizes by true mode.
+/// normalised by its bounds (all coordinates, then the first four only) and in whitened PCA
+/// coordinates: for each group, its rows by true mode.
 #[test]
 #[ignore]
 fn mst_groups_of_regions() {
@@ -180,14 +181,9 @@ fn mst_groups_of_regions() {
         let (lo, hi) = (task.space().lower(), task.space().upper());
         let norm = nalgebra::DMatrix::from_fn(pts.nrows(), d, |i, j| (pts[(i, j)] - lo[j]) / (hi[j] - lo[j]));
         let pca = Pca::fit(&pts).unwrap();
-        let both = {
-            let pz = pca.project(&norm, d);
-            let mut b = nalgebra::DMatrix::zeros(norm.nrows(), 2 * d);
-            b.columns_mut(0, d).copy_from(&norm);
-            b.columns_mut(d, d).copy_from(&pz);
-            b
-        };
-        let mut spaces = vec![("omega".to_string(), norm), ("axes+pcs".to_string(), both)];
+        // The four constrained coordinates of the ellipsoid tasks alone (where their gaps are).
+        let constrained = norm.columns(0, 4).into_owned();
+        let mut spaces = vec![("omega".to_string(), norm), ("omega dims 0-3".to_string(), constrained)];
         for m in [3, 5, 9, 13].into_iter().filter(|&m| m <= d) {
             let mut z = pca.project(&pts, m);
             for (j, mut col) in z.column_iter_mut().enumerate() {
@@ -197,7 +193,7 @@ fn mst_groups_of_regions() {
         }
         for (name, x) in spaces {
             let t = Instant::now();
-            let labels = if name == "omega" { mst_groups(&x, &MstGroups::default()) } else { manifam::stats::cluster::projection_groups(&x, &MstGroups::default()) };
+            let labels = mst_groups(&x, &MstGroups::default());
             let g = labels.iter().max().unwrap() + 1;
             let mut table = vec![vec![0usize; task.n_modes()]; g];
             for (i, &l) in labels.iter().enumerate() {

@@ -82,6 +82,11 @@ impl<'a> Ctx<'a> {
         stream(self.seed, key(stage, m, k, iteration, FIT_STREAM))
     }
 
+    /// Wall time counted for a stage so far.
+    pub fn stage_seconds(&self, stage: Stage) -> f64 {
+        self.stages[stage as usize].seconds
+    }
+
     /// Adds wall time to a stage's summary.
     pub fn add_seconds(&mut self, stage: Stage, seconds: f64) {
         self.stages[stage as usize].seconds += seconds;

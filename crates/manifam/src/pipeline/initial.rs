@@ -175,6 +175,8 @@ pub(crate) fn collect(ctx: &mut Ctx) -> Result<Vec<Vec<f64>>> {
     let mean_w2 = widths.iter().map(|w| w * w).sum::<f64>() / d as f64;
     let reg = p.reg_covar * mean_w2;
     let start = Instant::now();
+    // Batches count their own time; add only what the stage spent outside them.
+    let counted_before = ctx.stage_seconds(Stage::Stratified);
 
     // Stratified rounds.
     let scramble: u32 = stream(ctx.seed, super::exec::key(Stage::Stratified, 0, 0, 0, super::exec::FIT_STREAM)).random();
@@ -219,7 +221,8 @@ pub(crate) fn collect(ctx: &mut Ctx) -> Result<Vec<Vec<f64>>> {
             break;
         }
     }
-    ctx.add_seconds(Stage::Stratified, start.elapsed().as_secs_f64());
+    let in_batches = ctx.stage_seconds(Stage::Stratified) - counted_before;
+    ctx.add_seconds(Stage::Stratified, (start.elapsed().as_secs_f64() - in_batches).max(0.0));
     if initial.is_empty() {
         return Err(Error::NoSuccess(format!(
             "no successful sample in {done} stratified evaluations: widen the parameter space, relax the success criteria, \
@@ -237,6 +240,8 @@ pub(crate) fn collect(ctx: &mut Ctx) -> Result<Vec<Vec<f64>>> {
 
     // Relaxed-Gaussian iterations.
     let start = Instant::now();
+    // Batches count their own time; add only what the stage spent outside them.
+    let counted_before = ctx.stage_seconds(Stage::Relaxed);
     let mut iteration = 0usize;
     let n_chains = (p.n_sample / 4).max(1);
     let mut chains: Vec<Vec<f64>> = Vec::new();
@@ -292,7 +297,8 @@ pub(crate) fn collect(ctx: &mut Ctx) -> Result<Vec<Vec<f64>>> {
         initial.extend(thetas.into_iter().zip(outcomes).filter(|(_, o)| o.success).map(|(t, _)| t));
         iteration += 1;
     }
-    ctx.add_seconds(Stage::Relaxed, start.elapsed().as_secs_f64());
+    let in_batches = ctx.stage_seconds(Stage::Relaxed) - counted_before;
+    ctx.add_seconds(Stage::Relaxed, (start.elapsed().as_secs_f64() - in_batches).max(0.0));
     Ok(initial)
 }
 

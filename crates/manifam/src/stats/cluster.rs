@@ -20,6 +20,10 @@
 //! all the data then starts from a state in which a small but separate group has a component of
 //! its own, instead of one a k-means++ draw over the whole set may never give it.
 //!
+//! The pipeline does not use these yet: on the built-in 3-mode tasks the modes are disjoint only
+//! in 4 of the 12 or 16 coordinates, and in Ω or any PCA of it single linkage finds one group
+//! (measurements in `docs/method.md`, "Known limitation").
+//!
 //! ```
 //! use manifam::stats::cluster::{mst_groups, MstGroups};
 //! use nalgebra::DMatrix;
@@ -171,62 +175,6 @@ pub fn mst_groups(data: &DMatrix<f64>, p: &MstGroups) -> Vec<usize> {
     let keep: Vec<bool> = (0..groups).map(|g| g == 0 || size[g] >= min).collect();
     if keep.iter().any(|k| !k) {
         absorb(data, &mut labels, &keep);
-        labels = canonical(&labels);
-    }
-    labels
-}
-
-/// Group labels (0 = largest group) from gaps along one-dimensional projections: `proj` is
-/// n × a, one projection of the rows per column (for instance the coordinates and the principal
-/// axes). Along each column the sorted values are cut wherever consecutive values lie more than
-/// `ratio` × the `quantile` of the spacings apart; two rows share a group when no column cuts
-/// between them. Groups below max(`min_size`, `min_fraction` · n) join the group of their
-/// nearest row (Euclidean in `proj`). Deterministic.
-///
-/// In one dimension single linkage is exactly this cut of the sorted values, and n points give
-/// spacings of about range / n, so a gap between modes that a few coordinates show stays visible
-/// however many loose dimensions hide it from distances in the full space.
-pub fn projection_groups(proj: &DMatrix<f64>, p: &MstGroups) -> Vec<usize> {
-    let n = proj.nrows();
-    if n < 3 {
-        return vec![0; n];
-    }
-    let mut cell: Vec<Vec<usize>> = vec![Vec::with_capacity(proj.ncols()); n];
-    for col in proj.column_iter() {
-        let mut order: Vec<usize> = (0..n).collect();
-        order.sort_by(|&a, &b| col[a].total_cmp(&col[b]).then(a.cmp(&b)));
-        let gaps: Vec<f64> = order.windows(2).map(|w| col[w[1]] - col[w[0]]).collect();
-        let mut sorted = gaps.clone();
-        sorted.sort_by(f64::total_cmp);
-        let q = ((p.quantile * sorted.len() as f64).ceil() as usize).clamp(1, sorted.len()) - 1;
-        let cut = p.ratio * sorted[q];
-        let mut segment = 0;
-        cell[order[0]].push(0);
-        for (w, &gap) in order.windows(2).zip(&gaps) {
-            if gap > cut {
-                segment += 1;
-            }
-            cell[w[1]].push(segment);
-        }
-    }
-    let mut ids: std::collections::BTreeMap<&[usize], usize> = std::collections::BTreeMap::new();
-    let raw: Vec<usize> = cell
-        .iter()
-        .map(|c| {
-            let next = ids.len();
-            *ids.entry(c.as_slice()).or_insert(next)
-        })
-        .collect();
-    let mut labels = canonical(&raw);
-    let groups = labels.iter().max().map_or(0, |g| g + 1);
-    let min = p.min_size.max((p.min_fraction * n as f64).ceil() as usize);
-    let mut size = vec![0usize; groups];
-    for &g in &labels {
-        size[g] += 1;
-    }
-    let keep: Vec<bool> = (0..groups).map(|g| g == 0 || size[g] >= min).collect();
-    if keep.iter().any(|k| !k) {
-        absorb(proj, &mut labels, &keep);
         labels = canonical(&labels);
     }
     labels
