@@ -702,7 +702,7 @@ def markdown(opts: Options, runs: list[Run], paper_all: dict) -> str:
     out = [
         "# Reproducing the paper's 2D experiments",
         "",
-        "Sun, King and Pollard (2021), §4.1 and Table 2: a two-finger soft hand rotates a rod by 18–54° (test A), 36–72° (B) "
+        "Sun, King and Pollard (2021), §4.1 and Table 2: a three-finger soft hand (two fingers driven, one passive) rotates a rod by 18–54° (test A), 36–72° (B) "
         "and 72–108° (C); θ ∈ ℝ¹⁶ are the control points of two cubic Bézier fingertip paths. Each task runs manifam's pipeline "
         "with the paper's search plan: a line search over m ∈ {3, 5, 7, 9, 11, 13} at k = 7, then over k at the best m, "
         "each model's variance scaled down until its samples succeed at the target rate (97% in the paper).",
