@@ -137,7 +137,7 @@ pub struct ReportArgs {
     /// A finished run directory.
     #[arg(value_name = "DIR")]
     pub dir: PathBuf,
-    /// The two θ dimensions (0-based) of the scatter slices, e.g. `7,8` (default: the task's).
+    /// The two θ dimensions (0-based) of the scatter slices, e.g. `6,7`, the paper's dimensions 7 and 8 counted from 1 (default: the task's).
     #[arg(long, value_name = "I,J", value_delimiter = ',', num_args = 1)]
     pub slice: Option<Vec<usize>>,
 }
