@@ -266,6 +266,29 @@ impl World {
         row.wr = [row.jr[0] / rod.mass, row.jr[1] / rod.mass, row.jr[2] / rod.inertia];
     }
 
+    /// Makes row `ri` a one-sided non-penetration row for a contact with signed gap `gap`: a
+    /// separated pair may close the gap within one step; a penetrating one is pushed out softly.
+    fn set_contact_normal(&mut self, ri: usize, gap: f64, (gamma_c, beta_c): (f64, f64), slot: usize) {
+        let h = self.h;
+        let row = &mut self.rows[ri];
+        if gap > 0.0 {
+            row.bias = gap / h;
+        } else {
+            row.bias = beta_c * gap / h;
+            row.gamma = gamma_c;
+        }
+        row.lo = 0.0;
+        row.hi = f64::INFINITY;
+        row.slot = slot;
+    }
+
+    /// Makes row `ri` the Coulomb friction row of the normal row `normal_row`.
+    fn set_friction(&mut self, ri: usize, normal_row: usize, slot: usize) {
+        let row = &mut self.rows[ri];
+        row.normal_row = normal_row;
+        row.slot = slot;
+    }
+
     fn finish_row(&mut self, ri: usize) {
         let row = &mut self.rows[ri];
         let mut jw = 0.0;
@@ -346,27 +369,12 @@ impl World {
                     let ni = self.push_row();
                     self.set_finger_part(ni, f, link, pf, nrm, -1.0);
                     self.set_rod_part(ni, pr, nrm);
-                    {
-                        let row = &mut self.rows[ni];
-                        if gap > 0.0 {
-                            row.bias = gap / h;
-                        } else {
-                            row.bias = beta_c * gap / h;
-                            row.gamma = gamma_c;
-                        }
-                        row.lo = 0.0;
-                        row.hi = f64::INFINITY;
-                        row.slot = sb + 4 * i;
-                    }
+                    self.set_contact_normal(ni, gap, (gamma_c, beta_c), sb + 4 * i);
                     self.finish_row(ni);
                     let ti = self.push_row();
                     self.set_finger_part(ti, f, link, pf, tan, -1.0);
                     self.set_rod_part(ti, pr, tan);
-                    {
-                        let row = &mut self.rows[ti];
-                        row.normal_row = ni;
-                        row.slot = sb + 4 * i + 1;
-                    }
+                    self.set_friction(ti, ni, sb + 4 * i + 1);
                     self.finish_row(ti);
                 }
             }
@@ -382,26 +390,11 @@ impl World {
                     let ni = self.push_row();
                     // Relative velocity palm − finger along +y.
                     self.set_finger_part(ni, f, j - 1, pf, Vector2::y(), 1.0);
-                    {
-                        let row = &mut self.rows[ni];
-                        if gap > 0.0 {
-                            row.bias = gap / h;
-                        } else {
-                            row.bias = beta_c * gap / h;
-                            row.gamma = gamma_c;
-                        }
-                        row.lo = 0.0;
-                        row.hi = f64::INFINITY;
-                        row.slot = sb + 4 * j + 2;
-                    }
+                    self.set_contact_normal(ni, gap, (gamma_c, beta_c), sb + 4 * j + 2);
                     self.finish_row(ni);
                     let ti = self.push_row();
                     self.set_finger_part(ti, f, j - 1, pf, Vector2::x(), 1.0);
-                    {
-                        let row = &mut self.rows[ti];
-                        row.normal_row = ni;
-                        row.slot = sb + 4 * j + 3;
-                    }
+                    self.set_friction(ti, ni, sb + 4 * j + 3);
                     self.finish_row(ti);
                 }
             }
