@@ -5,6 +5,7 @@ use crate::cli::{Cli, Cmd, EvalArgs, ReportArgs, RenderArgs, ResumeArgs, RunArgs
 use crate::config::{self, EvaluatorSpec, RunConfig};
 use crate::error::bad_input;
 use crate::external::{ExternalConfig, ExternalEvaluator};
+use crate::lock::RunLock;
 use crate::log::Log;
 use crate::output::{self, RunInfo};
 use crate::progress::Progress;
@@ -151,6 +152,8 @@ pub fn run(args: RunArgs) -> Result<()> {
     let config = resolved.config;
     let meta = RunMeta::current(seed, serde_json::to_string(&config)?);
     let dir = args.out.as_path();
+    std::fs::create_dir_all(dir).with_context(|| format!("creating output directory {}", dir.display()))?;
+    let _lock = RunLock::acquire(dir)?;
     let store_path = Store::path_in(dir);
     let mut continuing = false;
     if store_path.exists() {
@@ -167,7 +170,6 @@ pub fn run(args: RunArgs) -> Result<()> {
             continuing = true;
         }
     }
-    std::fs::create_dir_all(dir).with_context(|| format!("creating output directory {}", dir.display()))?;
     let store = if continuing { Store::open(&store_path)? } else { Store::create(&store_path, &meta)? };
     execute(dir, store, &config, seed, &args.threads, args.quiet, continuing)
 }
@@ -175,7 +177,9 @@ pub fn run(args: RunArgs) -> Result<()> {
 /// `manifam resume`.
 pub fn resume(args: ResumeArgs) -> Result<()> {
     let dir = args.dir.as_path();
-    let store = Store::open(&Store::path_in(dir))?;
+    let store_path = Store::path_in(dir);
+    let _lock = if store_path.is_file() { Some(RunLock::acquire(dir)?) } else { None };
+    let store = Store::open(&store_path)?;
     let stored = store.meta()?;
     store.check_belongs_to(&RunMeta::current(stored.seed, stored.config_json.clone()))?;
     let config: RunConfig = serde_json::from_str(&stored.config_json)

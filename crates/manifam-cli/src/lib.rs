@@ -13,6 +13,7 @@ pub mod commands;
 pub mod config;
 pub mod error;
 pub mod external;
+pub mod lock;
 pub mod log;
 pub mod output;
 pub mod plot;

@@ -306,6 +306,31 @@ fn a_store_of_another_run_is_refused() {
     assert_eq!(out.status.code(), Some(2));
 }
 
+#[test]
+fn a_second_process_on_one_run_directory_is_refused() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("run");
+    let out = quick_run(&dir, 3).env("MANIFAM_TEST_ABORT_AFTER_BATCHES", "2").output().unwrap();
+    assert!(!out.status.success());
+    let before = snapshot(&dir);
+    // Hold the directory's lock as a running manifam would.
+    let holder = std::fs::OpenOptions::new().write(true).open(dir.join("run.lock")).unwrap();
+    holder.try_lock().unwrap();
+    for cmd in [quick_run(&dir, 3), { let mut c = manifam(); c.arg("resume").arg(&dir); c }].iter_mut() {
+        let out = cmd.output().unwrap();
+        assert_eq!(out.status.code(), Some(2), "{}", text(&out.stderr));
+        assert!(text(&out.stderr).contains("another manifam process"), "{}", text(&out.stderr));
+    }
+    let forced = quick_run(&dir, 3).arg("--force").output().unwrap();
+    assert_eq!(forced.status.code(), Some(2), "--force does not break a lock either");
+    assert_eq!(snapshot(&dir), before, "a refused process changes nothing");
+    // Once the holder is gone, the run continues.
+    drop(holder);
+    let out = manifam().arg("resume").arg(&dir).arg("--quiet").output().unwrap();
+    assert!(matches!(out.status.code(), Some(0 | 1)), "{}", text(&out.stderr));
+    assert!(dir.join("summary.json").exists());
+}
+
 fn config_error(toml: &str, expect: &[&str]) {
     let tmp = tempfile::tempdir().unwrap();
     let cfg = tmp.path().join("bad.toml");
