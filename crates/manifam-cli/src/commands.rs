@@ -6,6 +6,7 @@ use crate::config::{self, EvaluatorSpec, RunConfig};
 use crate::error::bad_input;
 use crate::external::{ExternalConfig, ExternalEvaluator};
 use crate::lock::RunLock;
+use crate::timing::{StageTimes, TimedEvaluator};
 use crate::log::Log;
 use crate::output::{self, RunInfo};
 use crate::progress::Progress;
@@ -76,6 +77,9 @@ pub struct StoreHooks<'a> {
     progress: &'a mut Progress,
     abort_after: Option<u64>,
     recorded_batches: u64,
+    timer: Option<&'a TimedEvaluator<'a>>,
+    /// Evaluator and store time per stage, by this process.
+    pub times: StageTimes,
     /// Evaluations served from the store.
     pub replayed: u64,
     /// Evaluations made (and recorded) by this process.
@@ -85,7 +89,13 @@ pub struct StoreHooks<'a> {
 impl<'a> StoreHooks<'a> {
     /// Hooks over `store`; aborts the process after `abort_after` recorded batches, if given.
     pub fn new(store: &'a mut Store, progress: &'a mut Progress, abort_after: Option<u64>) -> Self {
-        StoreHooks { store, progress, abort_after, recorded_batches: 0, replayed: 0, evaluated: 0 }
+        StoreHooks { store, progress, abort_after, recorded_batches: 0, timer: None, times: StageTimes::default(), replayed: 0, evaluated: 0 }
+    }
+
+    /// Attributes the time `timer` measures to the stage of each recorded batch.
+    pub fn with_timer(mut self, timer: &'a TimedEvaluator<'a>) -> Self {
+        self.timer = Some(timer);
+        self
     }
 }
 
@@ -95,7 +105,10 @@ fn hook_error(e: anyhow::Error) -> manifam::Error {
 
 impl RunHooks for StoreHooks<'_> {
     fn replay(&mut self, key: &StreamKey, thetas: &[Vec<f64>]) -> manifam::Result<Option<Vec<Outcome>>> {
-        let Some(stored) = self.store.batch(key).map_err(hook_error)? else { return Ok(None) };
+        let start = Instant::now();
+        let stored = self.store.batch(key).map_err(hook_error)?;
+        self.times.add_store(key.stage, start.elapsed());
+        let Some(stored) = stored else { return Ok(None) };
         let same = stored.len() == thetas.len()
             && stored.iter().zip(thetas).all(|((s, _), t)| s.len() == t.len() && s.iter().zip(t).all(|(a, b)| a.to_bits() == b.to_bits()));
         if !same {
@@ -108,7 +121,12 @@ impl RunHooks for StoreHooks<'_> {
     }
 
     fn record(&mut self, key: &StreamKey, thetas: &[Vec<f64>], outcomes: &[Outcome]) -> manifam::Result<()> {
+        if let Some(timer) = self.timer {
+            self.times.add_evaluator(key.stage, timer.take());
+        }
+        let start = Instant::now();
         self.store.insert_batch(key, thetas, outcomes).map_err(hook_error)?;
+        self.times.add_store(key.stage, start.elapsed());
         self.evaluated += thetas.len() as u64;
         self.recorded_batches += 1;
         if self.abort_after == Some(self.recorded_batches) {
@@ -202,16 +220,22 @@ fn execute(dir: &Path, mut store: Store, config: &RunConfig, seed: u64, threads:
     let pool = build_pool(threads)?;
     let mut progress = Progress::new(log.clone(), quiet);
     let start = Instant::now();
-    let (result, replayed, evaluated) = {
-        let mut hooks = StoreHooks::new(&mut store, &mut progress, abort_after);
-        let result = pool.install(|| pipeline::run(&config.space, &*evaluator, &config.pipeline, seed, &config.task, &mut hooks));
-        (result, hooks.replayed, hooks.evaluated)
+    let timed = TimedEvaluator::new(&*evaluator);
+    let (result, replayed, evaluated, times) = {
+        let mut hooks = StoreHooks::new(&mut store, &mut progress, abort_after).with_timer(&timed);
+        let result = pool.install(|| pipeline::run(&config.space, &timed, &config.pipeline, seed, &config.task, &mut hooks));
+        (result, hooks.replayed, hooks.evaluated, hooks.times)
     };
     progress.finish();
     let seconds = start.elapsed().as_secs_f64();
     log.line(&format!("{replayed} evaluations served from the store, {evaluated} evaluated, {seconds:.1} s"));
+    let (in_evaluator, in_store) = (times.evaluator.iter().sum::<f64>(), times.store.iter().sum::<f64>());
+    log.line(&format!(
+        "time: {in_evaluator:.1} s in the evaluator, {in_store:.1} s in the store, {:.1} s in the rest (fitting, sampling)",
+        (seconds - in_evaluator - in_store).max(0.0)
+    ));
     let result = result.with_context(|| format!("the run stopped; `manifam resume {}` continues it", dir.display()))?;
-    let info = RunInfo { config, seed, seconds, threads: pool.current_num_threads() };
+    let info = RunInfo { config, seed, seconds, threads: pool.current_num_threads(), times: &times };
     output::write_outputs(dir, &result, &info, &store)?;
     store.mark_finished()?;
     drop(store);

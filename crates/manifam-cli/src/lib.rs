@@ -21,3 +21,4 @@ pub mod progress;
 pub mod report;
 pub mod store;
 pub mod tasks;
+pub mod timing;

@@ -3,6 +3,7 @@
 
 use crate::config::RunConfig;
 use crate::store::Store;
+use crate::timing::StageTimes;
 use anyhow::{Context, Result};
 use manifam::pipeline::{Candidate, RunResult};
 use serde::Serialize;
@@ -74,6 +75,8 @@ struct StageRow {
     evaluations: u64,
     successes: u64,
     seconds: f64,
+    evaluator_seconds: f64,
+    store_seconds: f64,
 }
 
 #[derive(Serialize)]
@@ -103,6 +106,8 @@ pub struct RunInfo<'a> {
     pub seconds: f64,
     /// Threads of the pool it ran on.
     pub threads: usize,
+    /// Evaluator and store time per stage in this process.
+    pub times: &'a StageTimes,
 }
 
 /// `summary.json`'s text.
@@ -135,7 +140,17 @@ pub fn summary_json(result: &RunResult, info: &RunInfo<'_>) -> String {
         stages: result
             .stages
             .iter()
-            .map(|s| StageRow { stage: s.stage.as_str(), evaluations: s.evaluations, successes: s.successes, seconds: s.seconds })
+            .map(|s| {
+                let i = s.stage as usize;
+                StageRow {
+                    stage: s.stage.as_str(),
+                    evaluations: s.evaluations,
+                    successes: s.successes,
+                    seconds: s.seconds,
+                    evaluator_seconds: info.times.evaluator.get(i).copied().unwrap_or(0.0),
+                    store_seconds: info.times.store.get(i).copied().unwrap_or(0.0),
+                }
+            })
             .collect(),
         config: info.config,
         slice_dims: [info.config.slice_dims.0, info.config.slice_dims.1],

@@ -122,6 +122,10 @@ fn run_writes_every_output_and_refuses_to_overwrite() {
     }
     let stages: Vec<&str> = summary["stages"].as_array().unwrap().iter().map(|s| s["stage"].as_str().unwrap()).collect();
     assert!(stages.contains(&"stratified") && stages.contains(&"refine"), "{stages:?}");
+    for s in summary["stages"].as_array().unwrap() {
+        let (total, evaluator, store) = (s["seconds"].as_f64().unwrap(), s["evaluator_seconds"].as_f64().unwrap(), s["store_seconds"].as_f64().unwrap());
+        assert!(evaluator >= 0.0 && store >= 0.0 && evaluator + store <= total + 1e-3, "the parts of a stage's time exceed it: {s}");
+    }
     assert_eq!(summary["config"]["evaluator"]["builtin"]["name"], TASK);
     assert_eq!(summary["slice_dims"].as_array().unwrap().len(), 2);
 

@@ -126,6 +126,12 @@ pub struct StageSummary {
     /// Wall time in seconds.
     #[serde(default)]
     pub seconds: f64,
+    /// Of which inside the evaluator (absent in runs made before it was recorded).
+    #[serde(default)]
+    pub evaluator_seconds: Option<f64>,
+    /// Of which inside the run store.
+    #[serde(default)]
+    pub store_seconds: Option<f64>,
 }
 
 impl Summary {

@@ -673,6 +673,12 @@ impl Context_<'_> {
                         fmt_rate(rate),
                         fmt_seconds(s.seconds),
                         share,
+                        s.evaluator_seconds.map(fmt_seconds).unwrap_or_else(|| "–".into()),
+                        s.store_seconds.map(fmt_seconds).unwrap_or_else(|| "–".into()),
+                        match (s.evaluator_seconds, s.store_seconds) {
+                            (Some(e), Some(st)) => fmt_seconds((s.seconds - e - st).max(0.0)),
+                            _ => "–".into(),
+                        },
                     ],
                 )
             })
@@ -688,9 +694,16 @@ impl Context_<'_> {
                 fmt_rate(rate),
                 fmt_seconds(s.seconds),
                 String::new(),
+                String::new(),
+                String::new(),
+                String::new(),
             ],
         ));
-        page.table("stages", &["stage", "evaluations", "successes", "success rate", "wall time", "share of time"], &rows);
+        page.table(
+            "stages",
+            &["stage", "evaluations", "successes", "success rate", "wall time", "share of time", "in the evaluator", "in the store", "the rest (fitting, sampling)"],
+            &rows,
+        );
     }
 
     fn config(&self, page: &mut Page) {

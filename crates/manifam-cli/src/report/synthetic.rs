@@ -118,7 +118,7 @@ impl Writer {
                 s.successes += successes;
                 s.seconds += 2e-4 * evaluations as f64;
             }
-            None => self.stages.push(StageSummary { stage: stage.into(), evaluations, successes, seconds: 2e-4 * evaluations as f64 }),
+            None => self.stages.push(StageSummary { stage: stage.into(), evaluations, successes, seconds: 2e-4 * evaluations as f64, evaluator_seconds: None, store_seconds: None }),
         }
         Ok((evaluations, successes))
     }
