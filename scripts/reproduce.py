@@ -551,8 +551,16 @@ def task_section(paper: dict, run: Run, meta: dict, opts: Options, facts: list[s
     if run.ok:
         stages = [s for s in run.summary.get("stages", [])]
         if stages:
-            out += ["| stage | evaluations | successes | wall time |", "|---|---:|---:|---:|"]
-            out += [f"| {s['stage']} | {count(s['evaluations'])} | {count(s['successes'])} | {duration(s['seconds'])} |" for s in stages]
+            timed = all("evaluator_seconds" in s and "store_seconds" in s for s in stages)
+            if timed:
+                out += ["| stage | evaluations | successes | wall time | in the simulator | in the run store | the rest (PCA, EM, downsampling, sampling) |",
+                        "|---|---:|---:|---:|---:|---:|---:|"]
+                out += [f"| {s['stage']} | {count(s['evaluations'])} | {count(s['successes'])} | {duration(s['seconds'])} "
+                        f"| {duration(s['evaluator_seconds'])} | {duration(s['store_seconds'])} "
+                        f"| {duration(max(0.0, s['seconds'] - s['evaluator_seconds'] - s['store_seconds']))} |" for s in stages]
+            else:
+                out += ["| stage | evaluations | successes | wall time |", "|---|---:|---:|---:|"]
+                out += [f"| {s['stage']} | {count(s['evaluations'])} | {count(s['successes'])} | {duration(s['seconds'])} |" for s in stages]
             out.append("")
 
     # Wall time.
