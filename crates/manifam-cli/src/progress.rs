@@ -85,11 +85,14 @@ impl Progress {
                     let style = ProgressStyle::with_template(template)
                         .expect("valid template")
                         .with_key("rate", |s: &ProgressState, w: &mut dyn std::fmt::Write| {
-                            let _ = write!(w, "{:.0}/s", s.per_sec());
+                            // Before the first batch lands there is no rate to show yet.
+                            let _ = if s.pos() == 0 { write!(w, "–/s") } else { write!(w, "{:.0}/s", s.per_sec()) };
                         })
                         .progress_chars("=> ");
                     bar.set_style(style);
                     bar.set_prefix(what(*stage, *m, *k));
+                    // Redraw while a slow first batch runs, so the bar never looks stuck.
+                    bar.enable_steady_tick(std::time::Duration::from_millis(250));
                     bars.add(bar)
                 });
                 self.current =
