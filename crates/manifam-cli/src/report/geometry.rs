@@ -4,9 +4,8 @@
 //! of PCA components (rows) and θ̄ the PCA mean. So component i is N(θ̄ + Cᵀμᵢ, r·CᵀΣᵢC) in θ
 //! space, and its marginal on the slice (a, b) is that covariance's 2 × 2 sub-block.
 //!
-//! A θ is assigned to the strategy with the largest posterior in PCA space,
-//! argmaxᵢ ln wᵢ − ½ (z − μᵢ)ᵀ(rΣᵢ)⁻¹(z − μᵢ) − ½ ln det(rΣᵢ), z = C(θ − θ̄): the component that
-//! most likely produced it.
+//! A θ is assigned to a strategy by [`Family::strategy_of`], the rule planners use: the component
+//! with the largest posterior at the family's variance scale, the one that most likely produced it.
 
 use crate::plot::SliceGaussian;
 use manifam::family::Family;
@@ -21,9 +20,8 @@ pub struct Strategies {
     means: Vec<DVector<f64>>,
     /// Unscaled covariances in PCA space.
     covs: Vec<DMatrix<f64>>,
-    /// Cholesky factors of r·Σᵢ, `None` when singular.
-    chols: Vec<Option<DMatrix<f64>>>,
     r: f64,
+    family: Family,
 }
 
 impl Strategies {
@@ -33,8 +31,7 @@ impl Strategies {
         let weights = family.gmm.weights().iter().copied().collect();
         let means: Vec<DVector<f64>> = family.gmm.components().iter().map(|g| g.mean().clone()).collect();
         let covs: Vec<DMatrix<f64>> = family.gmm.components().iter().map(|g| g.cov().clone()).collect();
-        let chols = covs.iter().map(|c| nalgebra::Cholesky::new(c * r).map(|ch| ch.l())).collect();
-        Strategies { pca_mean: family.pca_mean.clone(), components: family.pca_components.clone(), weights, means, covs, chols, r }
+        Strategies { pca_mean: family.pca_mean.clone(), components: family.pca_components.clone(), weights, means, covs, r, family: family.clone() }
     }
 
     /// Number of strategies k.
@@ -69,21 +66,9 @@ impl Strategies {
         }
     }
 
-    /// The strategy θ most likely came from (see the module docs); ties go to the lower index.
+    /// The strategy θ most likely came from ([`Family::strategy_of`]).
     pub fn assign(&self, theta: &[f64]) -> usize {
         assert_eq!(theta.len(), self.pca_mean.len(), "θ has {} values, the family {}", theta.len(), self.pca_mean.len());
-        let z = &self.components * (DVector::from_column_slice(theta) - &self.pca_mean);
-        let mut best = (0, f64::NEG_INFINITY);
-        for i in 0..self.len() {
-            let Some(l) = &self.chols[i] else { continue };
-            let diff = &z - &self.means[i];
-            let Some(y) = l.solve_lower_triangular(&diff) else { continue };
-            let log_det: f64 = 2.0 * l.diagonal().iter().map(|d| d.ln()).sum::<f64>();
-            let score = self.weights[i].ln() - 0.5 * y.norm_squared() - 0.5 * log_det;
-            if score > best.1 {
-                best = (i, score);
-            }
-        }
-        best.0
+        self.family.strategy_of(theta)
     }
 }
