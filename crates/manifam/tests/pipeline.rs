@@ -34,7 +34,6 @@ fn assert_covers_every_mode(task: &dyn KnownAnswer, params: &PipelineParams, res
 }
 
 #[test]
-#[ignore = "known failure: no candidate gives the 8 % mode samples; single linkage does not separate it either (docs/method.md, Known limitation)"]
 fn default_finds_every_mode_of_ellipsoids16() {
     let task = ellipsoids16();
     let params = PipelineParams::default();
@@ -43,7 +42,6 @@ fn default_finds_every_mode_of_ellipsoids16() {
 }
 
 #[test]
-#[ignore = "known failure: no candidate gives the 4 % region samples; single linkage does not separate it either (docs/method.md, Known limitation)"]
 fn default_finds_every_region_of_regions12() {
     let task = regions12();
     let params = PipelineParams::default();
@@ -94,9 +92,9 @@ fn a_full_dimension_model_gives_a_small_separate_box_its_share() {
     }
 }
 
-/// With the default plan the same run picks m = 1, where the 3 % box projects onto the 24 % one.
+/// With the default plan: the segment test separates the boxes, so every model keeps the
+/// directions between them (m ≥ 2) and the 3 % box keeps its share.
 #[test]
-#[ignore = "known failure: selection by SS picks m = 1, which merges the 3 % box into another (docs/method.md, Known limitation)"]
 fn default_gives_a_small_separate_box_its_share() {
     let (hist, m, k) = box_shares(&PipelineParams::default(), 1);
     for (b, &h) in hist.iter().enumerate() {

@@ -68,6 +68,10 @@ fn explore() {
 struct Collect(Vec<(u64, Vec<f64>)>);
 impl manifam::pipeline::RunHooks for Collect {
     fn record(&mut self, key: &manifam::pipeline::StreamKey, thetas: &[Vec<f64>], outcomes: &[manifam::Outcome]) -> manifam::Result<()> {
+        // The segment test's points are not step-1 samples of the success set.
+        if key.iteration >= manifam::pipeline::groups::SEGMENT_ITERATION as u64 {
+            return Ok(());
+        }
         for (t, o) in thetas.iter().zip(outcomes) {
             if o.success {
                 self.0.push((key.stage, t.clone()));
@@ -147,7 +151,17 @@ fn candidate_modes() {
     for task in [Box::new(ellipsoids16()) as Box<dyn KnownAnswer>, Box::new(regions12())] {
         for &seed in &seeds {
             let p = PipelineParams::default();
-            let res = run(task.space(), task.as_ref(), &p, seed, task.name(), &mut manifam::pipeline::NoHooks).unwrap();
+            struct Groups;
+            impl manifam::pipeline::RunHooks for Groups {
+                fn event(&mut self, e: &manifam::pipeline::Event) {
+                    if let manifam::pipeline::Event::Message(m) = e {
+                        if m.contains("segment") || m.contains("separating") {
+                            println!("   > {m}");
+                        }
+                    }
+                }
+            }
+            let res = run(task.space(), task.as_ref(), &p, seed, task.name(), &mut Groups).unwrap();
             println!("{} seed {seed}: {} evaluations", task.name(), res.evaluations);
             for (i, c) in res.candidates.iter().enumerate() {
                 let pts = c.family.sample(5000, None, &mut from_seed(12345)).unwrap();
@@ -201,6 +215,31 @@ fn mst_groups_of_regions() {
                 table[l][task.true_mode(&row).unwrap()] += 1;
             }
             println!("{} {name}: {g} groups {table:?} ({:.2} s)", task.name(), t.elapsed().as_secs_f64());
+        }
+    }
+}
+
+/// Models built with the true modes as groups (separating directions first, grouped EM start),
+/// from points drawn uniformly from each success region: the share of each mode and of failures
+/// among 5 000 samples, for m = 2 … d. Isolates the basis and the start from step 1.
+#[test]
+#[ignore]
+fn true_group_models() {
+    use manifam::stats::cluster::{grouped_start, separating_directions};
+    use manifam::stats::{GmmParams, Pca};
+    for task in [Box::new(ellipsoids16()) as Box<dyn KnownAnswer>, Box::new(regions12())] {
+        let pts = task.sample_region(1500, &mut from_seed(1));
+        let labels: Vec<usize> = (0..pts.nrows()).map(|i| task.true_mode(&pts.row(i).iter().copied().collect::<Vec<_>>()).unwrap()).collect();
+        let dirs = separating_directions(&pts, &labels, 0.0);
+        let pca = Pca::fit_leading(&pts, &dirs).unwrap();
+        for m in [2, 3, 5, 7, 9, 11].into_iter().filter(|&m| m <= task.space().dim()) {
+            let z = pca.project(&pts, m);
+            let p = GmmParams::new(7);
+            let init = grouped_start(&z, &labels, 7, &p, &mut from_seed(2)).unwrap();
+            let g = GmmParams { init, ..p }.fit(&z, &mut from_seed(3)).unwrap();
+            let (s, _) = g.sample(5000, 1.0, &mut from_seed(4));
+            let h = mode_histogram(task.as_ref(), &pca.lift(&s));
+            println!("{} m {m}: dirs {} shares {:?}", task.name(), dirs.nrows(), h.iter().map(|v| (v * 1000.0).round() / 10.0).collect::<Vec<_>>());
         }
     }
 }

@@ -2,6 +2,8 @@
 //!
 //! 1. **Collect** ([`initial`]): stratified sampling of Ω, then relaxed-Gaussian sampling until
 //!    n_initial successes (§3.3).
+//!    For the `manifam` variant a segment test then groups the successes ([`groups`]); the
+//!    directions between the groups lead every model's basis.
 //! 2. **Build candidates** for each (m, k) of the search plan ([`params`], §3.5): refine
 //!    GMM_{m,k} by inverse-model sampling ([`refine`], §3.4.1–3.4.2), then binary-search the
 //!    variance scale r to reach c_succ_rate ± ε_succ ([`variance`], §3.4.3).
@@ -39,6 +41,7 @@
 //! ```
 
 mod exec;
+pub mod groups;
 pub mod initial;
 pub mod params;
 mod plan;
@@ -268,5 +271,9 @@ pub fn run(
     params.validate(space.dim())?;
     let mut ctx = exec::Ctx::new(space, evaluator, params, seed, task, hooks);
     let initial = initial::collect(&mut ctx)?;
-    plan::run_plan(ctx, initial)
+    let groups = match params.variant {
+        Variant::Manifam => groups::find(&mut ctx, &initial)?,
+        Variant::Paper => None,
+    };
+    plan::run_plan(ctx, initial, groups)
 }

@@ -21,9 +21,10 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
 pub enum Variant {
-    /// manifam's default: relaxed proposals spread over the successes found (one local Gaussian
-    /// per farthest-point centre instead of one Gaussian over all), stratified exploration that
-    /// continues while new regions keep appearing, farthest-point downsampling.
+    /// manifam's default: Metropolis chains uniform on the success set instead of one relaxed
+    /// Gaussian, stratified exploration that continues while new regions keep appearing,
+    /// farthest-point downsampling, and a segment test that groups the step-1 successes so that
+    /// every model's basis keeps the directions between the groups (`group_centres`).
     #[default]
     Manifam,
     /// Algorithms 1 and 2 as the paper writes them (one relaxed Gaussian, max-std downsampling,
@@ -91,6 +92,11 @@ pub struct PipelineParams {
     pub max_initial_evaluations: u64,
     /// `manifam` only: cap on the relaxed proposal's centres per iteration. Default 64.
     pub relaxed_centres: usize,
+    /// `manifam` only: centres of the segment test that groups the step-1 successes (one
+    /// evaluation per edge to a centre's 6 nearest centres, at most 6 per centre); the
+    /// directions separating the groups lead every model's basis. 0 turns the test off.
+    /// Default 200.
+    pub group_centres: usize,
     /// M: PCA dimensions to try; empty (default) adapts to d (module docs).
     pub m_set: Vec<usize>,
     /// K: numbers of Gaussians to try; empty (default) means {5, 7, 9, 11}.
@@ -164,6 +170,7 @@ impl Default for PipelineParams {
             s: 2.0,
             max_initial_evaluations: 300_000,
             relaxed_centres: 64,
+            group_centres: 100,
             m_set: Vec::new(),
             k_set: Vec::new(),
             k_first: None,
@@ -308,6 +315,9 @@ impl PipelineParams {
             ));
         }
         at_least("relaxed_centres", self.relaxed_centres as u64, 1)?;
+        if self.group_centres == 1 {
+            return Err(invalid("group_centres", "group_centres = 1: a segment test needs at least 2 centres (0 turns it off)".into()));
+        }
         for &m in &self.m_set {
             if m == 0 || m > d {
                 return Err(invalid("m_set", format!("m_set holds {m}: every m must lie in 1..={d} (the dimension of Ω)")));
@@ -449,6 +459,10 @@ mod tests {
     #[test]
     fn rejects_relaxed_centres() {
         rejects("relaxed_centres", |p| p.relaxed_centres = 0);
+    }
+    #[test]
+    fn rejects_group_centres() {
+        rejects("group_centres", |p| p.group_centres = 1);
     }
     #[test]
     fn rejects_m_set() {

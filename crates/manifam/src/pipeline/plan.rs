@@ -1,6 +1,7 @@
 //! The search plan over (m, k) (§3.5) and the final selection (§3.5.1).
 
 use super::exec::{matrix_of, Ctx};
+use super::groups::Groups;
 use super::params::SearchPlan;
 use super::refine::{refine, Model};
 use super::select::squared_distance;
@@ -16,9 +17,9 @@ struct Built {
     model: Model,
 }
 
-fn build(ctx: &mut Ctx, initial: &[Vec<f64>], m: usize, k: usize) -> Result<Option<Built>> {
+fn build(ctx: &mut Ctx, initial: &[Vec<f64>], groups: Option<&Groups>, m: usize, k: usize) -> Result<Option<Built>> {
     let before = ctx.evaluations;
-    let refined = match refine(ctx, initial, m, k) {
+    let refined = match refine(ctx, initial, groups, m, k) {
         Ok(r) => r,
         // A fit that cannot be made (too few points for k, a degenerate covariance) loses the
         // candidate, not the run.
@@ -99,10 +100,17 @@ fn over_budget(ctx: &mut Ctx) -> bool {
     }
 }
 
-pub(crate) fn run_plan(mut ctx: Ctx, initial: Vec<Vec<f64>>) -> Result<RunResult> {
+pub(crate) fn run_plan(mut ctx: Ctx, initial: Vec<Vec<f64>>, groups: Option<Groups>) -> Result<RunResult> {
     let p = ctx.params;
     let d = ctx.d();
-    let ms = p.m_values(d);
+    let mut ms = p.m_values(d);
+    if let Some(g) = &groups {
+        // A model keeps every separating direction: no m below their number.
+        for m in ms.iter_mut() {
+            *m = (*m).max(g.directions.nrows().min(d));
+        }
+        ms.dedup();
+    }
     let ks = p.k_values();
     let reading = p.distance();
     let mut built: Vec<Built> = Vec::new();
@@ -113,7 +121,7 @@ pub(crate) fn run_plan(mut ctx: Ctx, initial: Vec<Vec<f64>>) -> Result<RunResult
                     if over_budget(&mut ctx) {
                         break 'grid;
                     }
-                    built.extend(build(&mut ctx, &initial, m, k)?);
+                    built.extend(build(&mut ctx, &initial, groups.as_ref(), m, k)?);
                 }
             }
         }
@@ -123,7 +131,7 @@ pub(crate) fn run_plan(mut ctx: Ctx, initial: Vec<Vec<f64>>) -> Result<RunResult
                 if over_budget(&mut ctx) {
                     break;
                 }
-                built.extend(build(&mut ctx, &initial, m, k1)?);
+                built.extend(build(&mut ctx, &initial, groups.as_ref(), m, k1)?);
             }
             let test = test_set(&ctx);
             let scores: Vec<f64> = built.iter().map(|b| score(b, &test, reading)).collect();
@@ -134,7 +142,7 @@ pub(crate) fn run_plan(mut ctx: Ctx, initial: Vec<Vec<f64>>) -> Result<RunResult
                     if over_budget(&mut ctx) {
                         break;
                     }
-                    built.extend(build(&mut ctx, &initial, m, k)?);
+                    built.extend(build(&mut ctx, &initial, groups.as_ref(), m, k)?);
                 }
             }
         }

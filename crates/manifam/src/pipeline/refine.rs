@@ -10,12 +10,18 @@
 //! normalised weight vectors, and components are unordered between fits, so we compare the
 //! sorted weights: the loop stops when Σᵢ |sort(w_old)ᵢ − sort(w_new)ᵢ| ≤ ε_w_diff.
 //! The model returned is the last one fitted (its own samples are evaluated and join Θ_all).
+//!
+//! With groups from the segment test (`manifam` variant, [`super::groups`]) the basis is
+//! [`Pca::fit_leading`] with the groups' separating directions first, and EM starts with
+//! components of its own for every group.
 
 use super::exec::{matrix_of, rows_of, Ctx};
 use super::{Event, Stage};
 use crate::error::Result;
 use crate::rng::Rng;
 use super::params::Variant;
+use super::groups::Groups;
+use crate::stats::cluster::grouped_start;
 use crate::stats::{Gaussian, Gmm, GmmParams, Pca};
 use nalgebra::DMatrix;
 use std::time::Instant;
@@ -50,14 +56,22 @@ fn select(data: &DMatrix<f64>, idx: &[usize]) -> DMatrix<f64> {
 /// EM's likelihood does not care, but its k-means++ start does: unwhitened, the directions of
 /// largest spread (often loose ones) decide the start, and a small mode separated only along
 /// low-variance directions shares a component with a large one.
-fn fit_whitened(fit: &GmmParams, z: &DMatrix<f64>, var: &[f64], rng: &mut Rng) -> Result<Gmm> {
+///
+/// With group `labels` (one per row) the EM starts from [`grouped_start`]: every group has
+/// components of its own (k-means++ over the whole set when that start cannot be made).
+fn fit_whitened(fit: &GmmParams, z: &DMatrix<f64>, var: &[f64], labels: Option<&[usize]>, rng: &mut Rng) -> Result<Gmm> {
     let sd: Vec<f64> = var.iter().map(|v| v.sqrt().max(1e-300)).collect();
     let mut zw = z.clone();
     for (j, mut col) in zw.column_iter_mut().enumerate() {
         col /= sd[j];
     }
     let mean_var = var.iter().sum::<f64>() / var.len() as f64;
-    let fit = GmmParams { reg_covar: fit.reg_covar / mean_var.max(f64::MIN_POSITIVE), ..fit.clone() };
+    let mut fit = GmmParams { reg_covar: fit.reg_covar / mean_var.max(f64::MIN_POSITIVE), ..fit.clone() };
+    if let Some(labels) = labels.filter(|l| l.iter().any(|&g| g > 0)) {
+        if let Ok(init) = grouped_start(&zw, labels, fit.k, &fit, rng) {
+            fit.init = init;
+        }
+    }
     let g = fit.fit(&zw, rng)?;
     let dm = DMatrix::from_diagonal(&nalgebra::DVector::from_vec(sd.clone()));
     let comps = g
@@ -83,7 +97,7 @@ fn sorted(w: &[f64]) -> Vec<f64> {
 }
 
 /// Refines GMM_{m,k} from Θ_initial; errors are numerical failures of the fit.
-pub(crate) fn refine(ctx: &mut Ctx, initial: &[Vec<f64>], m: usize, k: usize) -> Result<Refined> {
+pub(crate) fn refine(ctx: &mut Ctx, initial: &[Vec<f64>], groups: Option<&Groups>, m: usize, k: usize) -> Result<Refined> {
     let p = ctx.params;
     let d = ctx.d();
     let ds = p.downsampler();
@@ -101,7 +115,10 @@ pub(crate) fn refine(ctx: &mut Ctx, initial: &[Vec<f64>], m: usize, k: usize) ->
         if theta.nrows() > p.max_fit_points {
             theta = select(&theta, &ds.select(&theta, p.max_fit_points));
         }
-        let pca = Pca::fit(&theta)?;
+        let pca = match groups {
+            Some(g) => Pca::fit_leading(&theta, &g.directions)?,
+            None => Pca::fit(&theta)?,
+        };
         let z = pca.project(&theta, m);
         // EM's covariance regulariser in PCA units: the same relative size in every direction.
         let scale = pca.explained_variance.iter().take(m).sum::<f64>() / m as f64;
@@ -109,7 +126,10 @@ pub(crate) fn refine(ctx: &mut Ctx, initial: &[Vec<f64>], m: usize, k: usize) ->
         let mut rng = ctx.fit_rng(Stage::Refine, m, k, iteration);
         let gmm = match p.variant {
             Variant::Paper => fit.fit(&z, &mut rng)?,
-            Variant::Manifam => fit_whitened(&fit, &z, &pca.explained_variance.as_slice()[..m], &mut rng)?,
+            Variant::Manifam => {
+                let labels = groups.map(|g| g.labels(&theta));
+                fit_whitened(&fit, &z, &pca.explained_variance.as_slice()[..m], labels.as_deref(), &mut rng)?
+            }
         };
         let model = Model { pca, m, gmm };
         ctx.add_seconds(Stage::Refine, t0.elapsed().as_secs_f64());

@@ -1,5 +1,5 @@
-//! Well-separated groups by single linkage, and a Gaussian-mixture start that gives every group
-//! its own components.
+//! Well-separated groups by single linkage, a Gaussian-mixture start that gives every group
+//! its own components, and the directions that separate groups.
 //!
 //! # Groups
 //! Single-linkage clustering cut at a threshold is the same as cutting the long edges of the
@@ -20,13 +20,14 @@
 //! all the data then starts from a state in which a small but separate group has a component of
 //! its own, instead of one a k-means++ draw over the whole set may never give it.
 //!
-//! The pipeline does not use these yet: on the built-in 3-mode tasks the modes are disjoint only
-//! in 4 of the 12 or 16 coordinates, and in Ω or any PCA of it single linkage finds one group
-//! (measurements in `docs/method.md`, "Known limitation").
+//! The pipeline does not use single linkage: on the built-in 3-mode tasks the modes are disjoint
+//! only in 4 of the 12 or 16 coordinates, and in Ω or any PCA of it single linkage finds one
+//! group (docs/method.md). It groups by a segment test instead (`pipeline::groups`) and uses
+//! [`grouped_start`] and [`separating_directions`] with those groups.
 //!
 //! ```
 //! use manifam::stats::cluster::{mst_groups, MstGroups};
-//! use nalgebra::DMatrix;
+//! use nalgebra::{DMatrix, DVector};
 //! // Two blobs of points on a line, 0.0–0.9 and 5.0–5.9.
 //! let data = DMatrix::from_fn(20, 1, |i, _| if i < 10 { 0.1 * i as f64 } else { 5.0 + 0.1 * (i - 10) as f64 });
 //! let labels = mst_groups(&data, &MstGroups::default());
@@ -37,7 +38,7 @@
 use crate::error::Result;
 use crate::rng::Rng;
 use crate::stats::{GmmInit, GmmParams};
-use nalgebra::DMatrix;
+use nalgebra::{DMatrix, DVector};
 
 /// How [`mst_groups`] cuts the tree.
 #[derive(Debug, Clone, PartialEq)]
@@ -110,8 +111,9 @@ fn find(p: &mut [usize], mut i: usize) -> usize {
     i
 }
 
-/// Relabels `raw` (any ids) as 0, 1, … by decreasing group size, ties by first row.
-fn canonical(raw: &[usize]) -> Vec<usize> {
+/// Relabels `raw` (any ids below `raw.len()`) as 0, 1, … by decreasing group size, ties by
+/// first row.
+pub fn canonical(raw: &[usize]) -> Vec<usize> {
     let n = raw.len();
     let mut size = vec![0usize; n.max(1)];
     let mut first = vec![usize::MAX; n.max(1)];
@@ -260,6 +262,58 @@ pub fn grouped_start(data: &DMatrix<f64>, labels: &[usize], k: usize, fit: &GmmP
     Ok(GmmInit::Given { weights, means, covariances })
 }
 
+/// The directions that separate the groups of `labels` (0, 1, …) among the rows of `data`
+/// (n × d): an orthonormal basis of the span of the group means' deviations from the overall
+/// mean, the eigenvectors of the between-group scatter B = Σ_g (n_g/n)(μ_g − μ)(μ_g − μ)ᵀ with
+/// eigenvalue at least `min_ratio` × the largest (at most g − 1, by decreasing eigenvalue), as
+/// rows; `min_ratio` > 0 drops the directions of small groups whose means sit close to the
+/// others (fragments rather than modes). A basis that keeps
+/// them holds every group mean exactly: a model in it can place a component at each group,
+/// while a direction it loses is filled in at the overall mean, which for a small group may lie
+/// outside it. (Fisher's discriminants W⁻¹B span a different space in general and lose that.)
+/// Deterministic; each row's largest coefficient is positive.
+pub fn separating_directions(data: &DMatrix<f64>, labels: &[usize], min_ratio: f64) -> DMatrix<f64> {
+    assert_eq!(labels.len(), data.nrows(), "one label per row");
+    let (n, d) = data.shape();
+    let groups = labels.iter().max().map_or(0, |g| g + 1);
+    if groups < 2 {
+        return DMatrix::zeros(0, d);
+    }
+    let mut means = DMatrix::<f64>::zeros(groups, d);
+    let mut size = vec![0usize; groups];
+    for (i, &g) in labels.iter().enumerate() {
+        size[g] += 1;
+        for j in 0..d {
+            means[(g, j)] += data[(i, j)];
+        }
+    }
+    let total = data.row_mean();
+    let mut between = DMatrix::<f64>::zeros(d, d);
+    let mut dev = DVector::zeros(d);
+    for g in (0..groups).filter(|&g| size[g] > 0) {
+        for j in 0..d {
+            dev[j] = means[(g, j)] / size[g] as f64 - total[j];
+        }
+        between.syger(size[g] as f64 / n as f64, &dev, &dev, 1.0);
+    }
+    between.fill_upper_triangle_with_lower_triangle();
+    let eig = nalgebra::SymmetricEigen::new(between);
+    let mut order: Vec<usize> = (0..d).collect();
+    order.sort_by(|&a, &b| eig.eigenvalues[b].total_cmp(&eig.eigenvalues[a]));
+    let top = eig.eigenvalues[order[0]].max(0.0);
+    let rows: Vec<DVector<f64>> = order
+        .iter()
+        .take(groups - 1)
+        .filter(|&&i| eig.eigenvalues[i] >= min_ratio.max(1e-9) * top && top > 0.0)
+        .map(|&i| {
+            let v = eig.eigenvectors.column(i).into_owned();
+            let pivot = (0..d).fold(0, |p, j| if v[j].abs() > v[p].abs() { j } else { p });
+            if v[pivot] < 0.0 { -v } else { v }
+        })
+        .collect();
+    DMatrix::from_fn(rows.len(), d, |r, j| rows[r][j])
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -317,6 +371,45 @@ mod tests {
         }
         let labels = mst_groups(&data, &MstGroups::default());
         assert!(labels.iter().all(|&g| g == 0), "{} groups", labels.iter().max().unwrap() + 1);
+    }
+
+    #[test]
+    fn separating_directions_find_a_low_variance_gap() {
+        // Two groups spread widely along x (sd 1) but apart along y by 0.6 (sd 0.05): PCA ranks
+        // y after x; the separating direction is y (up to the sampling error of the means in x).
+        let mut rng = from_seed(7);
+        let n = 4000;
+        let data = DMatrix::from_fn(n, 3, |i, j| {
+            let z: f64 = rng.sample(StandardNormal);
+            match j {
+                0 => z,
+                1 => (if i < 3000 { 0.0 } else { 0.6 }) + 0.05 * z,
+                _ => 0.3 * z,
+            }
+        });
+        let labels: Vec<usize> = (0..n).map(|i| usize::from(i >= 3000)).collect();
+        let dirs = separating_directions(&data, &labels, 0.0);
+        assert_eq!(dirs.shape(), (1, 3));
+        approx::assert_relative_eq!(dirs[(0, 1)], 1.0, epsilon = 0.02);
+        assert_eq!(separating_directions(&data, &vec![0; n], 0.0).nrows(), 0);
+        // Three groups give two orthonormal directions.
+        let labels3: Vec<usize> = (0..n).map(|i| if i < 3000 { 0 } else if i < 3500 { 1 } else { 2 }).collect();
+        let mut data3 = data.clone();
+        for i in 3500..n {
+            data3[(i, 2)] += 2.0;
+        }
+        let d3 = separating_directions(&data3, &labels3, 0.0);
+        assert_eq!(d3.nrows(), 2);
+        approx::assert_relative_eq!(&d3 * d3.transpose(), DMatrix::identity(2, 2), epsilon = 1e-10);
+        // A group of 2 points whose mean sits 0.01 from the rest adds nothing above a 5 % ratio.
+        let mut labels4 = labels.clone();
+        labels4[0] = 2;
+        labels4[1] = 2;
+        let mut data4 = data.clone();
+        data4[(0, 2)] = 0.01;
+        data4[(1, 2)] = 0.01;
+        assert_eq!(separating_directions(&data4, &labels4, 0.05).nrows(), 1);
+        assert_eq!(separating_directions(&data4, &labels4, 0.0).nrows(), 2);
     }
 
     #[test]

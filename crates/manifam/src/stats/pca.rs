@@ -28,6 +28,17 @@ use crate::error::{Error, Result};
 use nalgebra::{DMatrix, DVector, SymmetricEigen};
 use rayon::prelude::*;
 
+/// Index of the coefficient of largest magnitude (the first on ties).
+fn largest(v: &[f64]) -> usize {
+    let mut pivot = 0;
+    for i in 1..v.len() {
+        if v[i].abs() > v[pivot].abs() {
+            pivot = i;
+        }
+    }
+    pivot
+}
+
 /// A fitted PCA keeping all d directions; [`Pca::reduced`] views the first m.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Pca {
@@ -122,6 +133,49 @@ impl Pca {
             explained_variance[row] = eig.eigenvalues[src].max(0.0);
         }
         Ok(Pca { mean, components, explained_variance })
+    }
+    /// A basis that starts with given directions: rows `leading` (g × d, orthonormal, g ≤ d)
+    /// come first, in their order, then the principal components of the data within their
+    /// orthogonal complement, by decreasing variance. `explained_variance` holds the data's
+    /// variance along every row (so it is decreasing only after the first g). Any m ≥ g then
+    /// keeps the leading directions, whatever their variance: the pipeline puts the directions
+    /// that separate groups of successes there, which plain PCA ranks last when they have little
+    /// variance. Signs follow the rule of [`Pca::fit`]. Panics if `leading` has the wrong width
+    /// or is not orthonormal (1e-8).
+    pub fn fit_leading(data: &DMatrix<f64>, leading: &DMatrix<f64>) -> Result<Pca> {
+        let full = Pca::fit(data)?;
+        let d = full.dim();
+        let g = leading.nrows();
+        assert!(leading.ncols() == d && g <= d, "leading directions are {}×{}, expected g×{d} with g ≤ {d}", g, leading.ncols());
+        assert!((leading * leading.transpose() - DMatrix::<f64>::identity(g, g)).amax() < 1e-8, "leading directions must be orthonormal rows");
+        if g == 0 {
+            return Ok(full);
+        }
+        // The covariance from the full fit, C = Qᵀ Λ Q.
+        let q = &full.components;
+        let cov = q.transpose() * DMatrix::from_diagonal(&full.explained_variance) * q;
+        // P C P − c·GᵀG: the leading span gets eigenvalue −c, below every eigenvalue (≥ 0) of the
+        // complement, so the top d − g eigenvectors span the complement exactly, even when
+        // the data have no variance in some of its directions.
+        let p = DMatrix::<f64>::identity(d, d) - leading.transpose() * leading;
+        let c = cov.trace() + 1.0;
+        let mut a = &p * &cov * &p - leading.transpose() * leading * c;
+        a = (&a + a.transpose()) * 0.5;
+        let eig = SymmetricEigen::try_new(a, f64::EPSILON, 0)
+            .ok_or_else(|| Error::numerical("Pca::fit_leading", "the symmetric eigen-solver did not converge: rescale the data"))?;
+        let mut order: Vec<usize> = (0..d).collect();
+        order.sort_by(|&x, &y| eig.eigenvalues[y].total_cmp(&eig.eigenvalues[x]));
+        let mut components = DMatrix::zeros(d, d);
+        let mut explained_variance = DVector::zeros(d);
+        let rows = (0..g).map(|i| leading.row(i).transpose()).chain(order.iter().take(d - g).map(|&i| eig.eigenvectors.column(i).into_owned()));
+        for (row, v) in rows.enumerate() {
+            let sign = if v[largest(v.as_slice())] < 0.0 { -1.0 } else { 1.0 };
+            for i in 0..d {
+                components[(row, i)] = sign * v[i];
+            }
+            explained_variance[row] = (v.transpose() * &cov * &v)[(0, 0)].max(0.0);
+        }
+        Ok(Pca { mean: full.mean, components, explained_variance })
     }
     /// Dimension d of the original space.
     pub fn dim(&self) -> usize {
@@ -279,6 +333,28 @@ mod tests {
         let mut data = DMatrix::zeros(3, 2);
         data[(1, 1)] = f64::NAN;
         assert!(Pca::fit(&data).is_err());
+    }
+
+    #[test]
+    fn leading_directions_come_first_and_the_rest_is_pca_of_the_complement() {
+        // Variances 9, 4, 1 along R's columns; lead with the least-variance direction.
+        let r = rotation();
+        let cov = &r * DMatrix::from_diagonal(&DVector::from_vec(vec![9.0, 4.0, 1.0])) * r.transpose();
+        let g = Gaussian::new(DVector::zeros(3), (&cov + cov.transpose()) * 0.5).unwrap();
+        let data = g.sample_n(50_000, 1.0, &mut crate::rng::from_seed(8));
+        let lead = DMatrix::from_row_slice(1, 3, r.column(2).as_slice());
+        let pca = Pca::fit_leading(&data, &lead).unwrap();
+        assert_relative_eq!(&pca.components * pca.components.transpose(), DMatrix::identity(3, 3), epsilon = 1e-10);
+        assert_relative_eq!(pca.components.row(0).dot(&lead.row(0)).abs(), 1.0, epsilon = 1e-12);
+        // The complement's components are the other two axes, by decreasing variance.
+        assert_relative_eq!(pca.components.row(1).transpose().dot(&r.column(0)).abs(), 1.0, epsilon = 0.01);
+        assert_relative_eq!(pca.components.row(2).transpose().dot(&r.column(1)).abs(), 1.0, epsilon = 0.01);
+        for (i, want) in [1.0, 9.0, 4.0].into_iter().enumerate() {
+            assert_relative_eq!(pca.explained_variance[i], want, max_relative = 0.03);
+        }
+        // Projection and lift still invert each other; no leading direction is plain PCA.
+        assert_relative_eq!(pca.lift(&pca.project(&data, 3)), data.clone(), epsilon = 1e-10);
+        assert_eq!(Pca::fit_leading(&data, &DMatrix::zeros(0, 3)).unwrap(), Pca::fit(&data).unwrap());
     }
 
     #[test]

@@ -1,0 +1,292 @@
+//! Groups of the step-1 successes by a segment test, and the directions that separate them
+//! (`manifam` variant only; `group_centres = 0` turns it off).
+//!
+//! Distances alone cannot see the modes of a success set whose pieces are disjoint in a few
+//! coordinates and spread over most of Ω in the others: the nearest-neighbour spacing exceeds
+//! the gaps (docs/method.md). The evaluator can: the midpoint of two successes in one convex
+//! piece succeeds, the midpoint of two successes on either side of a gap fails.
+//!
+//! 1. c = min(`group_centres`, n) farthest-point centres of the successes (Ω scaled to the unit
+//!    cube); each is joined to its [`NEIGHBOURS`] nearest centres.
+//! 2. [`SEGMENT_POINTS`] points on every such edge are evaluated (stage `relaxed`, iteration
+//!    [`SEGMENT_ITERATION`]); the edge passes when all succeed, and links its two centres when
+//!    it also closes [`TRIANGLES`] triangles of passing edges.
+//! 3. Components of the links: for every two of the [`MERGE_COMPONENTS`] largest, the
+//!    [`MERGE_SEGMENTS`] segments between their closest centres are tested (iteration
+//!    `SEGMENT_ITERATION + 1`), and a majority of passing segments joins them (pieces of one
+//!    convex region that the neighbour graph left apart).
+//! 4. The groups are the resulting components (a single centre can be one: a small mode may hold
+//!    only one, and its directions are kept only if they reach [`MIN_SCATTER_RATIO`], step 5).
+//!    When fewer than half of the neighbour segments pass, the success set is thin or curved at
+//!    the scale of the neighbour spacing (the 2-D hand: 119 of 512) and no groups are used.
+//! 5. With two or more groups, the span of the centre groups' means ([`separating_directions`],
+//!    the directions whose between-group scatter reaches [`MIN_SCATTER_RATIO`] of the largest)
+//!    gives the directions every model of the run keeps first in its basis
+//!    ([`Pca::fit_leading`](crate::stats::Pca::fit_leading)), and each EM starts with components
+//!    of its own for every group ([`grouped_start`](crate::stats::cluster::grouped_start)), the
+//!    points of a fit taking the group of their nearest centre in those directions.
+//!
+//! A curved but connected region mostly stays one group: neighbouring centres on it are close,
+//! so their segments pass. The test can still split off pieces of it (docs/method.md).
+
+use super::exec::{matrix_of, Ctx};
+use super::{Event, Stage};
+use crate::error::Result;
+use crate::stats::cluster::{canonical, separating_directions};
+use crate::stats::Downsampler;
+use nalgebra::DMatrix;
+use std::collections::BTreeSet;
+
+/// Nearest centres each centre is joined to.
+pub const NEIGHBOURS: usize = 8;
+
+/// Points evaluated on each segment, at t = 1/8, 2/8, …, 7/8 between its ends; a segment
+/// passes when all succeed (a gap that covers a fraction f of the segment is missed with
+/// probability below 1 − 7f for f < 1/8).
+pub const SEGMENT_POINTS: usize = 7;
+
+/// Segments tested between two components (their closest centres); a majority joins them.
+pub const MERGE_SEGMENTS: usize = 6;
+
+/// Components (largest first) compared pairwise for joining.
+pub const MERGE_COMPONENTS: usize = 16;
+
+/// A separating direction is kept when its between-group scatter is at least this fraction of
+/// the largest (small fragments close to the rest add none).
+pub const MIN_SCATTER_RATIO: f64 = 0.05;
+
+/// Triangles of passing segments an edge must close to link its ends.
+pub const TRIANGLES: usize = 2;
+
+/// Evaluates [`SEGMENT_POINTS`] points on each segment (stage `relaxed`, `iteration`); whether
+/// each segment passes.
+fn segments(ctx: &mut Ctx, iteration: usize, ends: &[(Vec<f64>, Vec<f64>)]) -> Result<Vec<bool>> {
+    let pts: Vec<Vec<f64>> = ends
+        .iter()
+        .flat_map(|(a, b)| {
+            (1..=SEGMENT_POINTS).map(move |s| {
+                let t = s as f64 / (SEGMENT_POINTS + 1) as f64;
+                a.iter().zip(b).map(|(x, y)| x + t * (y - x)).collect()
+            })
+        })
+        .collect();
+    if pts.is_empty() {
+        return Ok(Vec::new());
+    }
+    ctx.event(Event::StageStarted { stage: Stage::Relaxed, m: 0, k: 0, planned: Some(pts.len() as u64) });
+    let mut gen = |_rng: &mut crate::rng::Rng, first: usize, size: usize| pts[first..first + size].to_vec();
+    let (_, outcomes) = ctx.run(Stage::Relaxed, 0, 0, iteration, pts.len(), &mut gen)?;
+    Ok(outcomes.chunks(SEGMENT_POINTS).map(|c| c.iter().all(|o| o.success)).collect())
+}
+
+/// Iteration number of the segment test's batches in stage `relaxed` (the Metropolis
+/// iterations count from 0 and never reach it).
+pub const SEGMENT_ITERATION: usize = u32::MAX as usize;
+
+/// Groups found in the step-1 successes.
+#[derive(Debug, Clone)]
+pub(crate) struct Groups {
+    /// Orthonormal rows (q × d, q ≤ groups − 1): the separating directions.
+    pub directions: DMatrix<f64>,
+    /// The centres in direction coordinates (c × q).
+    centres: DMatrix<f64>,
+    /// The centres' groups (0 = most centres).
+    centre_labels: Vec<usize>,
+    /// Number of groups.
+    pub count: usize,
+}
+
+impl Groups {
+    /// Labels (0 = largest, contiguous) for the rows of `data` (n × d): the group of the
+    /// nearest centre in the separating directions (ties to the first centre).
+    pub fn labels(&self, data: &DMatrix<f64>) -> Vec<usize> {
+        let y = data * self.directions.transpose();
+        let (q, c) = (y.ncols(), self.centres.nrows());
+        let raw: Vec<usize> = (0..y.nrows())
+            .map(|i| {
+                let mut best = (f64::INFINITY, 0);
+                for a in 0..c {
+                    let dist: f64 = (0..q).map(|j| (y[(i, j)] - self.centres[(a, j)]).powi(2)).sum();
+                    if dist < best.0 {
+                        best = (dist, a);
+                    }
+                }
+                self.centre_labels[best.1]
+            })
+            .collect();
+        canonical(&raw)
+    }
+}
+
+fn find_root(p: &mut [usize], mut i: usize) -> usize {
+    while p[i] != i {
+        p[i] = p[p[i]];
+        i = p[i];
+    }
+    i
+}
+
+/// Runs the segment test on Θ_initial; `None` when it finds fewer than two groups (or is off).
+pub(crate) fn find(ctx: &mut Ctx, initial: &[Vec<f64>]) -> Result<Option<Groups>> {
+    let p = ctx.params;
+    let d = ctx.d();
+    let n = initial.len();
+    if p.group_centres == 0 || n < 4 {
+        return Ok(None);
+    }
+    let x = matrix_of(initial, d);
+    let (lower, upper) = (ctx.space.lower(), ctx.space.upper());
+    let u = DMatrix::from_fn(n, d, |i, j| (x[(i, j)] - lower[j]) / (upper[j] - lower[j]));
+    let centres = Downsampler::FarthestPoint.select(&u, p.group_centres.min(n));
+    let nc = centres.len();
+    let dist2 = |a: usize, b: usize| (0..d).map(|j| (u[(a, j)] - u[(b, j)]).powi(2)).sum::<f64>();
+    let mut edges = BTreeSet::new();
+    for a in 0..nc {
+        let mut others: Vec<(f64, usize)> = (0..nc).filter(|&b| b != a).map(|b| (dist2(centres[a], centres[b]), b)).collect();
+        others.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)));
+        for &(_, b) in others.iter().take(NEIGHBOURS) {
+            edges.insert((a.min(b), a.max(b)));
+        }
+    }
+    let edges: Vec<(usize, usize)> = edges.into_iter().collect();
+    let point = |i: usize| -> Vec<f64> { (0..d).map(|j| x[(i, j)]).collect() };
+    let passed = segments(ctx, SEGMENT_ITERATION, &edges.iter().map(|&(a, b)| (point(centres[a]), point(centres[b]))).collect::<Vec<_>>())?;
+    // A passing edge links its ends only when it closes TRIANGLES triangles of passing edges:
+    // one segment can cross a narrow gap without any of its points falling in it, but each
+    // triangle across the same gap needs two more such segments.
+    let mut adjacent: Vec<BTreeSet<usize>> = vec![BTreeSet::new(); nc];
+    for (&(a, b), &ok) in edges.iter().zip(&passed) {
+        if ok {
+            adjacent[a].insert(b);
+            adjacent[b].insert(a);
+        }
+    }
+    let mut uf: Vec<usize> = (0..nc).collect();
+    for (&(a, b), &ok) in edges.iter().zip(&passed) {
+        if ok && adjacent[a].intersection(&adjacent[b]).take(TRIANGLES).count() >= TRIANGLES {
+            let (ra, rb) = (find_root(&mut uf, a), find_root(&mut uf, b));
+            uf[ra.max(rb)] = ra.min(rb);
+        }
+    }
+    // Pieces of one convex region that the neighbour graph left apart: test the segments between
+    // the closest centres of every two components, and join them when most pass.
+    // The MERGE_COMPONENTS largest components by centres (the others join a group by the size
+    // rule below).
+    let all_roots: Vec<usize> = (0..nc).filter(|&a| find_root(&mut uf, a) == a).collect();
+    let components = all_roots.len();
+    let mut sized: Vec<(usize, usize)> = all_roots.iter().map(|&r| ((0..nc).filter(|&a| find_root(&mut uf, a) == r).count(), r)).collect();
+    sized.sort_by(|x, y| y.0.cmp(&x.0).then(x.1.cmp(&y.1)));
+    sized.truncate(MERGE_COMPONENTS);
+    let roots: Vec<usize> = sized.iter().map(|&(_, r)| r).collect();
+    let members: Vec<Vec<usize>> = roots.iter().map(|&r| (0..nc).filter(|&a| find_root(&mut uf, a) == r).collect()).collect();
+    let mut pairs = Vec::new();
+    let mut tests: Vec<(Vec<f64>, Vec<f64>)> = Vec::new();
+    for ga in 0..roots.len() {
+        for gb in ga + 1..roots.len() {
+            let mut close: Vec<(f64, usize, usize)> =
+                members[ga].iter().flat_map(|&a| members[gb].iter().map(move |&b| (a, b))).map(|(a, b)| (dist2(centres[a], centres[b]), a, b)).collect();
+            close.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)).then(x.2.cmp(&y.2)));
+            close.truncate(MERGE_SEGMENTS);
+            pairs.push((ga, gb, close.len()));
+            tests.extend(close.iter().map(|&(_, a, b)| (point(centres[a]), point(centres[b]))));
+        }
+    }
+    let joined = segments(ctx, SEGMENT_ITERATION + 1, &tests)?;
+    let mut at = 0;
+    for &(ga, gb, len) in &pairs {
+        let ok = joined[at..at + len].iter().filter(|&&v| v).count();
+        at += len;
+        if 2 * ok > len {
+            let (ra, rb) = (find_root(&mut uf, roots[ga]), find_root(&mut uf, roots[gb]));
+            uf[ra.max(rb)] = ra.min(rb);
+        }
+    }
+    let linked = passed.iter().filter(|&&v| v).count();
+    let centre_group: Vec<usize> = (0..nc).map(|a| find_root(&mut uf, a)).collect();
+    let centre_labels = canonical(&centre_group);
+    let count = centre_labels.iter().max().map_or(0, |g| g + 1);
+    let mut sizes = vec![0usize; count];
+    for &l in &centre_labels {
+        sizes[l] += 1;
+    }
+    ctx.message(format!(
+        "segment test: {linked} of {} segments between neighbouring centres pass, {components} components; centres per group: {sizes:?}",
+        edges.len()
+    ));
+    if count < 2 {
+        return Ok(None);
+    }
+    if 2 * linked < edges.len() {
+        // Most segments between neighbours fail: the success set is thin or curved at the scale
+        // of the neighbour spacing, and the pieces are not evidence of separate modes.
+        ctx.message("segment test: fewer than half of the segments pass; no groups used".into());
+        return Ok(None);
+    }
+    // The centres' labels come straight from the test; other points are labelled by their
+    // nearest centre in the separating directions, where the groups are apart (in Ω the loose
+    // coordinates would decide).
+    let xc = x.select_rows(&centres);
+    let directions = separating_directions(&xc, &centre_labels, MIN_SCATTER_RATIO);
+    let q = directions.nrows();
+    if q == 0 {
+        return Ok(None);
+    }
+    let groups = Groups { centres: &xc * directions.transpose(), centre_labels, directions, count };
+    let labels = groups.labels(&x);
+    let mut points = vec![0usize; groups.count];
+    for &l in &labels {
+        points[l] += 1;
+    }
+    ctx.message(format!("{q} separating directions lead the basis of every model; step-1 successes per group (largest first): {points:?}"));
+    Ok(Some(groups))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::pipeline::{NoHooks, PipelineParams};
+    use crate::rng::from_seed;
+    use crate::testfns::{regions12, ring6, KnownAnswer};
+
+    fn groups_of(task: &dyn KnownAnswer, n: usize) -> (Option<Groups>, Vec<Vec<f64>>) {
+        let pts = task.sample_region(n, &mut from_seed(3));
+        let rows: Vec<Vec<f64>> = (0..n).map(|i| pts.row(i).iter().copied().collect()).collect();
+        let params = PipelineParams::default();
+        let mut hooks = NoHooks;
+        let mut ctx = Ctx::new(task.space(), task, &params, 1, task.name(), &mut hooks);
+        let g = find(&mut ctx, &rows).unwrap();
+        (g, rows)
+    }
+
+    /// regions12's three regions (78 / 18 / 4 %) are disjoint only in 4 of 12 coordinates; the
+    /// segment test still tells them apart: every region leads a group, and at most 10 % of the
+    /// points take a group led by another region (the labels only start EM; measured 5.8 %).
+    #[test]
+    fn the_segment_test_separates_the_regions_of_regions12() {
+        let task = regions12();
+        let (groups, rows) = groups_of(&task, 1000);
+        let groups = groups.expect("groups found");
+        assert!(groups.count >= 3 && groups.directions.nrows() >= 2);
+        let labels = groups.labels(&matrix_of(&rows, 12));
+        let mut table = vec![[0usize; 3]; groups.count];
+        for (t, &l) in rows.iter().zip(&labels) {
+            table[l][task.true_mode(t).unwrap()] += 1;
+        }
+        let mixed: usize = table.iter().map(|r| r.iter().sum::<usize>() - r.iter().max().unwrap()).sum();
+        assert!(mixed * 10 <= rows.len(), "{mixed} points in groups of another region: {table:?}");
+        for region in 0..3 {
+            assert!(table.iter().any(|r| (0..3).all(|o| r[region] >= r[o]) && r[region] > 0), "region {region} leads no group: {table:?}");
+        }
+    }
+
+    /// A connected, curved ring should not be split into large fake modes: the largest group
+    /// should hold at least 90 % of its points under [`Groups::labels`].
+    #[test]
+    fn a_ring_stays_essentially_one_group() {
+        if let (Some(groups), rows) = groups_of(&ring6(), 1000) {
+            let labels = groups.labels(&matrix_of(&rows, 6));
+            let largest = labels.iter().filter(|&&l| l == 0).count();
+            assert!(largest * 10 >= 9 * rows.len(), "largest group {largest} of {}", rows.len());
+        }
+    }
+}
