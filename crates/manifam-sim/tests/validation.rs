@@ -293,14 +293,12 @@ fn rollouts_are_bitwise_deterministic_across_reruns_and_thread_counts() {
 #[test]
 fn mirrored_theta_mirrors_the_rod_angle() {
     let hand = default_hand();
-    let [l, r] = hand.rest_tips();
-    // Left tip lowered, right tip raised, gently: a smooth counter-clockwise tilt.
-    let mut theta = Vec::new();
-    for (p, dy) in [(l, -0.012), (r, 0.01)] {
-        for k in 0..4 {
-            theta.extend([p[0] + 0.002 * k as f64, p[1] + dy * k as f64 / 3.0]);
-        }
-    }
+    // A task-A success (β ≈ 33°) that keeps succeeding under 3% noise, so the mirrored rollout
+    // is not decided by round-off.
+    let theta = [
+        -0.04293, 0.01345, -0.05152, 0.01864, -0.00006, 0.00187, 0.02138, 0.03971, 0.07153, 0.07517, 0.04232, 0.02199, 0.05622,
+        0.03135, 0.08988, 0.10724,
+    ];
     let a = hand.rollout(&theta, false);
     let b = hand.rollout(&mirror_theta(&theta), false);
     assert_eq!(a.label, b.label);

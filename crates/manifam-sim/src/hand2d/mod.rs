@@ -18,8 +18,10 @@
 //!
 //! u_f(τ) = (1 − τ)³ p_f1 + 3(1 − τ)² τ p_f2 + 3(1 − τ) τ² p_f3 + τ³ p_f4,  f ∈ {l, r},
 //!
-//! then u_f = p_f4 for a hold of T_hold. Tips follow their targets through a saturating
-//! spring–damper drive, so a finger blocked by the rod stays blocked.
+//! then u_f = p_f4 for a hold of T_hold. Before τ = 0 an approach of T_approach moves each target
+//! from the grasp's commanded target to p_f1 with a quintic ease ([`ease`]), since a servo cannot
+//! jump. Tips follow their targets through a saturating spring–damper drive, so a finger blocked
+//! by the rod stays blocked.
 //!
 //! # Observed state
 //! s_t = [x_l, y_l, x_r, y_r, x_obj, y_obj, vx_obj, vy_obj, β_obj] (m, m/s, rad; β relative to
@@ -57,14 +59,16 @@ pub mod labels {
 /// Every physical and numerical parameter of the 2-D hand scene, SI units.
 ///
 /// Defaults describe a hand of polyurethane-foam fingers (E ≈ 0.05–0.2 MPa, ρ ≈ 30–60 kg/m³)
-/// with a textile skin, holding a 7.4 cm acrylic rod; see `docs/hand2d.md` for the reasons.
+/// with a textile skin, holding a 7.15 cm acrylic rod; see `docs/hand2d.md` for the reasons.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct HandParams {
     /// Distance s from the middle finger's base to each side finger's base (m). Default 0.050.
     pub finger_spacing: f64,
     /// Natural inward curl of each side finger, tip angle relative to base (rad). Default 0.35.
     pub side_finger_curl: f64,
-    /// Length of the two driven side fingers, base to tip centre (m). Default 0.090.
+    /// Length of the two driven side fingers, base to tip centre (m). Default 0.115: the curled
+    /// tips rest 113 mm above the palm (87 mm at 90 mm length), so a rod wedged under a tip tilts
+    /// well past 18° instead of stopping near it (see `docs/hand2d.md`, "Why these values").
     pub side_finger_length: f64,
     /// Length of the passive middle finger (m). Default 0.052.
     pub middle_finger_length: f64,
@@ -80,13 +84,15 @@ pub struct HandParams {
     pub foam_damping_time: f64,
     /// Joints per finger N. Default 8.
     pub segments: usize,
-    /// Rod length end to end, caps included (m). Default 0.068.
+    /// Rod length end to end, caps included (m). Default 0.0715: 1 mm shorter than the gap
+    /// between the curled side fingers at the rod's height, so the pinch closes it.
     pub rod_length: f64,
     /// Rod radius (m). Default 0.004.
     pub rod_radius: f64,
     /// Rod mass (kg). Default 0.0045.
     pub rod_mass: f64,
-    /// Finger–rod and finger–palm Coulomb friction μ. Default 0.8.
+    /// Finger–rod and finger–palm Coulomb friction μ. Default 1.2 (a rubber-coated textile skin
+    /// on acrylic; it keeps a pinched rod from slipping, which made outcomes path-dependent).
     pub friction: f64,
     /// Normal contact stiffness of the foam surface (N/m). Default 2000.
     pub contact_stiffness: f64,
@@ -112,6 +118,10 @@ pub struct HandParams {
     pub solver_sweeps: usize,
     /// Time for the grasp to settle before the action (s). Default 0.4.
     pub settle_time: f64,
+    /// Duration of the approach T_approach (s): before the Bézier starts, each tip target moves
+    /// smoothly (a quintic ease, zero velocity and acceleration at both ends) from the settled
+    /// tip to p_f1, instead of jumping there. Default 0.3.
+    pub approach_time: f64,
     /// Duration of the Bézier action T_action (s). Default 1.0.
     pub action_time: f64,
     /// Hold at the final targets after the action T_hold (s). Default 0.5.
@@ -125,7 +135,7 @@ impl Default for HandParams {
         HandParams {
             finger_spacing: 0.050,
             side_finger_curl: 0.35,
-            side_finger_length: 0.090,
+            side_finger_length: 0.115,
             middle_finger_length: 0.052,
             finger_thickness: 0.014,
             finger_depth: 0.020,
@@ -133,10 +143,10 @@ impl Default for HandParams {
             foam_density: 60.0,
             foam_damping_time: 0.02,
             segments: 8,
-            rod_length: 0.068,
+            rod_length: 0.0715,
             rod_radius: 0.004,
             rod_mass: 0.0045,
-            friction: 0.8,
+            friction: 1.2,
             contact_stiffness: 2000.0,
             contact_damping: 1.0,
             contact_margin: 0.001,
@@ -149,6 +159,7 @@ impl Default for HandParams {
             time_step: 0.002,
             solver_sweeps: 8,
             settle_time: 0.4,
+            approach_time: 0.3,
             action_time: 1.0,
             hold_time: 0.5,
             frame_interval: 10,
@@ -192,6 +203,7 @@ impl HandParams {
             ("side_finger_curl", self.side_finger_curl),
             ("gravity", self.gravity),
             ("settle_time", self.settle_time),
+            ("approach_time", self.approach_time),
             ("hold_time", self.hold_time),
         ];
         for (field, v) in non_negative {
@@ -288,6 +300,13 @@ pub fn bezier(p: &[[f64; 2]; 4], tau: f64) -> ([f64; 2], [f64; 2]) {
     (pt, d)
 }
 
+/// The quintic ease e(a) = 10a³ − 15a⁴ + 6a⁵ on [0, 1] and de/da: zero velocity and acceleration
+/// at both ends, so the approach neither yanks the finger nor the rod.
+pub fn ease(a: f64) -> (f64, f64) {
+    let a = a.clamp(0.0, 1.0);
+    (a * a * a * (10.0 + a * (-15.0 + 6.0 * a)), 30.0 * a * a * (1.0 - a) * (1.0 - a))
+}
+
 /// Splits θ ∈ ℝ¹⁶ into the left and right control points.
 pub fn control_points(theta: &[f64]) -> ([[f64; 2]; 4], [[f64; 2]; 4]) {
     assert_eq!(theta.len(), 16, "theta must hold 16 numbers: 4 control points (x, y) per driven finger");
@@ -311,7 +330,7 @@ pub fn mirror_theta(theta: &[f64]) -> Vec<f64> {
 /// One drawing frame of a rollout.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Frame {
-    /// Time since the action started (s).
+    /// Time since the approach (the start of the action) began (s).
     pub time: f64,
     /// Centre lines of the fingers (left, middle, right), base first (m).
     pub fingers: Vec<Vec<[f64; 2]>>,
@@ -508,8 +527,11 @@ impl Hand2d {
         let (cl, cr) = control_points(theta);
         let mut w = self.start.clone();
         let h = p.time_step;
+        let n_app = (p.approach_time / h).round() as usize;
         let n_act = (p.action_time / h).round() as usize;
-        let n_total = n_act + (p.hold_time / h).round() as usize;
+        let n_total = n_app + n_act + (p.hold_time / h).round() as usize;
+        // The approach starts from the grasp's commanded targets, so the command is continuous.
+        let from = [LEFT, RIGHT].map(|f| w.drives[f].expect("side fingers are driven").target);
         let mut traj = record.then(|| Trajectory {
             theta: theta.to_vec(),
             time_step: h,
@@ -528,12 +550,19 @@ impl Hand2d {
         let mut steps = 0;
         for step in 0..n_total {
             let t = step as f64 * h;
-            let tau = (t / p.action_time).min(1.0);
-            for (f, cp) in [(LEFT, &cl), (RIGHT, &cr)] {
-                let (u, du) = bezier(cp, tau);
+            for (i, (f, cp)) in [(LEFT, &cl), (RIGHT, &cr)].into_iter().enumerate() {
                 let d = w.drives[f].as_mut().expect("side fingers are driven");
-                d.target = Vector2::new(u[0], u[1]);
-                d.target_vel = if step < n_act { Vector2::new(du[0], du[1]) / p.action_time } else { Vector2::zeros() };
+                if step < n_app {
+                    let (e, de) = ease(step as f64 / n_app as f64);
+                    let span = Vector2::new(cp[0][0], cp[0][1]) - from[i];
+                    d.target = from[i] + span * e;
+                    d.target_vel = span * (de / p.approach_time);
+                } else {
+                    let tau = ((step - n_app) as f64 * h / p.action_time).min(1.0);
+                    let (u, du) = bezier(cp, tau);
+                    d.target = Vector2::new(u[0], u[1]);
+                    d.target_vel = if step < n_app + n_act { Vector2::new(du[0], du[1]) / p.action_time } else { Vector2::zeros() };
+                }
             }
             if let Some(tr) = traj.as_mut() {
                 if step % p.frame_interval == 0 {
@@ -627,6 +656,7 @@ mod tests {
             ("gravity", HandParams { gravity: -9.81, ..base.clone() }),
             ("settle_time", HandParams { settle_time: -1.0, ..base.clone() }),
             ("hold_time", HandParams { hold_time: f64::NAN, ..base.clone() }),
+            ("approach_time", HandParams { approach_time: -0.3, ..base.clone() }),
         ];
         for (field, p) in cases {
             let msg = rejected(p);
@@ -642,7 +672,7 @@ mod tests {
         assert!(rejected(HandParams { solver_sweeps: 0, ..base.clone() }).contains("solver_sweeps"));
         assert!(rejected(HandParams { frame_interval: 0, ..base.clone() }).contains("frame_interval"));
         assert!(rejected(HandParams { rod_length: 0.007, ..base.clone() }).contains("rod_length"));
-        assert!(rejected(HandParams { middle_finger_length: 0.1, ..base.clone() }).contains("middle_finger_length"));
+        assert!(rejected(HandParams { middle_finger_length: base.side_finger_length, ..base.clone() }).contains("middle_finger_length"));
         assert!(rejected(HandParams { finger_spacing: 0.01, ..base.clone() }).contains("finger_spacing"));
         // A rod longer than the gap between the side fingers is caught when the scene is built.
         let long = HandParams { rod_length: 0.095, ..base };
@@ -659,6 +689,36 @@ mod tests {
         let (a, b) = (bezier(&p, 0.3 + eps).0, bezier(&p, 0.3 - eps).0);
         assert_abs_diff_eq!(d[0], (a[0] - b[0]) / (2.0 * eps), epsilon = 1e-6);
         assert_abs_diff_eq!(d[1], (a[1] - b[1]) / (2.0 * eps), epsilon = 1e-6);
+    }
+
+    #[test]
+    fn approach_moves_the_targets_smoothly_from_the_grasp_to_the_first_control_points() {
+        let hand = crate::tasks::default_hand();
+        let p = hand.params();
+        let grasp = [0, 2].map(|f| hand.initial_world().drives[f].unwrap().target);
+        let theta: Vec<f64> = (0..16).map(|i| if i % 2 == 0 { if i < 8 { -0.03 } else { 0.03 } } else { 0.09 }).collect();
+        let tr = hand.rollout(&theta, true).trajectory.unwrap();
+        // The first command is the grasp's own target: no jump at t = 0.
+        for (k, g) in grasp.iter().enumerate() {
+            assert_abs_diff_eq!(tr.frames[0].targets[k][0], g.x, epsilon = 1e-12);
+            assert_abs_diff_eq!(tr.frames[0].targets[k][1], g.y, epsilon = 1e-12);
+        }
+        // At the end of the approach the targets are p_l1 and p_r1, where the Bézier starts.
+        let n_app = (p.approach_time / p.time_step).round() as usize;
+        assert_eq!(n_app % p.frame_interval, 0, "a frame falls on the approach's end");
+        let f = &tr.frames[n_app / p.frame_interval];
+        assert_abs_diff_eq!(f.time, p.approach_time, epsilon = 1e-9);
+        assert_eq!(f.targets, [[theta[0], theta[1]], [theta[8], theta[9]]]);
+        // In between, each step moves a target by at most 1.875× the mean speed (the ease's peak).
+        let span = (Vector2::new(theta[0], theta[1]) - grasp[0]).norm();
+        let per_frame = 1.875 * span / n_app as f64 * p.frame_interval as f64;
+        for w in tr.frames[..=n_app / p.frame_interval].windows(2) {
+            let d = Vector2::new(w[1].targets[0][0] - w[0].targets[0][0], w[1].targets[0][1] - w[0].targets[0][1]).norm();
+            assert!(d <= per_frame * 1.0001, "target jumped {d} m in one frame (limit {per_frame})");
+        }
+        assert_eq!(ease(0.0), (0.0, 0.0));
+        assert_eq!(ease(1.0), (1.0, 0.0));
+        assert_abs_diff_eq!(ease(0.5).1, 1.875, epsilon = 1e-12);
     }
 
     #[test]
@@ -680,7 +740,7 @@ mod tests {
         assert!(out.all_touching);
         assert_abs_diff_eq!(out.final_angle_deg.unwrap(), 0.0, epsilon = 0.5);
         let p = hand.params();
-        let steps = ((p.action_time + p.hold_time) / p.time_step).round() as usize;
+        let steps = ((p.approach_time + p.action_time + p.hold_time) / p.time_step).round() as usize;
         let tr = out.trajectory.unwrap();
         assert_eq!(tr.states.len(), steps);
         assert_eq!(out.steps, steps);
