@@ -35,6 +35,7 @@ not a reproduction). `--variant paper` runs Algorithms 1 and 2 as the paper writ
 from __future__ import annotations
 
 import argparse
+import csv
 import json
 import math
 import os
@@ -51,6 +52,7 @@ PAPER_TABLE = HERE / "paper_table2.json"
 TASK_LETTERS = ("a", "b", "c")
 # Stages of step 1 (Algorithm 1, initial sampling) and of building one candidate (m, k).
 INITIAL_STAGES = ("stratified", "relaxed")
+SEGMENT_TEST_ITERATION = 2**32 - 1
 MODEL_STAGES = ("refine", "variance_search", "validate")
 FULL_DIM_M = 13  # the "almost full-dimensional" model of §5.1
 PAPER_K_FIRST = 7  # k of the paper's line search over m
@@ -288,6 +290,9 @@ class Run:
     error: str | None = None
     summary: dict = field(default_factory=dict)
     resumed: bool = False
+    # Evaluations and successes of the default variant's segment test, which the run stores in
+    # stage `relaxed` at iterations 2^32 - 1 and above; they come after step 1, not in it.
+    segment: dict = field(default_factory=lambda: {"evaluations": 0, "successes": 0})
     figures: list[tuple[str, Path, str]] = field(default_factory=list)  # (caption, file, how copied)
 
     @property
@@ -302,6 +307,10 @@ class Run:
 
     def total(self, names, key):
         return sum(self.stage(n)[key] for n in names)
+
+    def initial(self, key):
+        """Step 1 of Algorithm 1 alone: stratified and relaxed samples without the segment test."""
+        return self.total(INITIAL_STAGES, key) - self.segment.get(key, 0)
 
     @property
     def candidates(self) -> list[dict]:
@@ -325,7 +334,20 @@ def load_run(task: str, run_dir: Path, error: str | None) -> Run:
         run.summary = read_json(run_dir / "summary.json")
         log = run_dir / "run.log"
         run.resumed = log.is_file() and "continuing task" in log.read_text(encoding="utf-8", errors="replace")
+        run.segment = segment_test_counts(run_dir / "samples.csv")
     return run
+
+
+def segment_test_counts(samples: Path) -> dict:
+    counts = {"evaluations": 0, "successes": 0}
+    if not samples.is_file():
+        return counts
+    with samples.open(newline="", encoding="utf-8") as f:
+        for row in csv.DictReader(f):
+            if row["stage"] == "relaxed" and int(row["iteration"]) >= SEGMENT_TEST_ITERATION:
+                counts["evaluations"] += 1
+                counts["successes"] += int(row["success"])
+    return counts
 
 
 def strongest_strategy(run_dir: Path) -> int | None:
@@ -534,8 +556,8 @@ def task_section(paper: dict, run: Run, meta: dict, opts: Options, facts: list[s
     out.append("")
 
     # Successful samples.
-    init_succ = run.total(INITIAL_STAGES, "successes") if run.ok else None
-    init_eval = run.total(INITIAL_STAGES, "evaluations") if run.ok else None
+    init_succ = run.initial("successes") if run.ok else None
+    init_eval = run.initial("evaluations") if run.ok else None
     final_succ = run.summary.get("successes")
     evals = run.summary.get("evaluations")
     showcase = run.stage("showcase")["successes"] if run.ok else None
@@ -543,6 +565,10 @@ def task_section(paper: dict, run: Run, meta: dict, opts: Options, facts: list[s
         "| successful samples | paper | ours | our evaluations |",
         "|---|---:|---:|---:|",
         f"| initial (stratified + relaxed) | {count(paper['initial_successes'])} | {count(init_succ)} | {count(init_eval)} |",
+    ]
+    if run.ok and run.segment["evaluations"]:
+        out.append(f"| segment test (grouping the initial successes) | – | {count(run.segment['successes'])} | {count(run.segment['evaluations'])} |")
+    out += [
         f"| final (whole run) | {count(paper['final_successes'])} | {count(final_succ)} | {count(evals)} |",
         "",
     ]
@@ -748,7 +774,7 @@ def markdown(opts: Options, runs: list[Run], paper_all: dict) -> str:
     for run in runs:
         p = papers[run.task]
         b = run.best
-        init = run.total(INITIAL_STAGES, "successes") if run.ok else None
+        init = run.initial("successes") if run.ok else None
         out.append(
             f"| {p['test']} (`{run.task}`) | {mk(p['best'])} | {mk(b) if run.ok else 'run failed'} | {('yes' if b['m'] < FULL_DIM_M else 'no') if b else '–'} | "
             f"{count(p['initial_successes'])} / {count(init)} | {count(p['final_successes'])} / {count(run.summary.get('successes'))} | "
