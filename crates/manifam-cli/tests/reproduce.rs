@@ -86,7 +86,22 @@ fn quick_reproduction_of_task_a_writes_markdown_beside_the_paper() {
         .filter(|s| s["stage"] == "stratified" || s["stage"] == "relaxed")
         .map(|s| s["successes"].as_u64().unwrap())
         .sum();
-    assert!(md.contains(&format!("| 1,990 | {} |", grouped(initial))), "initial successes not beside the paper's:\n{md}");
+    // Step 1 alone: the default variant's segment test (stage `relaxed`, iterations from 2^32 − 1)
+    // runs after it and has a row of its own.
+    let samples = std::fs::read_to_string(dir.join("runs/rotate2d-a/samples.csv")).unwrap();
+    let (mut segment_evaluations, mut segment_successes) = (0u64, 0u64);
+    for line in samples.lines().skip(1) {
+        let f: Vec<&str> = line.splitn(8, ',').collect();
+        if f[0] == "relaxed" && f[3].parse::<u64>().unwrap() >= (1u64 << 32) - 1 {
+            segment_evaluations += 1;
+            segment_successes += f[6].parse::<u64>().unwrap();
+        }
+    }
+    assert!(md.contains(&format!("| 1,990 | {} |", grouped(initial - segment_successes))), "initial successes not beside the paper's:\n{md}");
+    if segment_evaluations > 0 {
+        let row = format!("| segment test (grouping the initial successes) | – | {} | {} |", grouped(segment_successes), grouped(segment_evaluations));
+        assert!(md.contains(&row), "no segment-test row {row}:\n{md}");
+    }
     assert!(md.contains(&format!("test set of {}", grouped(summary["test_set_size"].as_u64().unwrap()))), "{md}");
 
     // Every candidate has a row; the winner's is bold with SS / best = 1.00; m = 13 is judged.
