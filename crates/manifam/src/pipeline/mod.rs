@@ -260,13 +260,31 @@ impl RunResult {
 /// Errors: invalid parameters; no success in step 1 ([`Error::NoSuccess`]); a failing evaluator
 /// or hook. A run in which no candidate reaches the target is not an error: it returns
 /// `best = None` (see [`RunResult::require_best`]).
+///
+/// Called from outside a rayon pool, the run moves onto a worker of the global pool first: its
+/// many short parallel sections then start on a worker instead of each handing its work over from
+/// this thread and sleeping until it is done, which doubled the time of small runs.
 pub fn run(
     space: &ParamSpace,
     evaluator: &dyn Evaluator,
     params: &PipelineParams,
     seed: u64,
     task: &str,
-    hooks: &mut dyn RunHooks,
+    hooks: &mut (dyn RunHooks + Send),
+) -> Result<RunResult> {
+    if rayon::current_thread_index().is_none() {
+        return rayon::scope(|_| run_on_worker(space, evaluator, params, seed, task, hooks));
+    }
+    run_on_worker(space, evaluator, params, seed, task, hooks)
+}
+
+fn run_on_worker(
+    space: &ParamSpace,
+    evaluator: &dyn Evaluator,
+    params: &PipelineParams,
+    seed: u64,
+    task: &str,
+    hooks: &mut (dyn RunHooks + Send),
 ) -> Result<RunResult> {
     params.validate(space.dim())?;
     let mut ctx = exec::Ctx::new(space, evaluator, params, seed, task, hooks);
