@@ -106,8 +106,12 @@ fn default_gives_a_small_separate_box_its_share() {
 fn default_covers_the_whole_ring() {
     let task = ring6();
     let params = PipelineParams::default();
-    let res = run_task(&task, &params, 3);
-    assert_covers_every_mode(&task, &params, &res);
+    // Seed 0 once left one centre of the ring without triangles, and that fake group cost every
+    // candidate its target (SINGLE_LINKS in pipeline/groups.rs).
+    for seed in [0, 3] {
+        let res = run_task(&task, &params, seed);
+        assert_covers_every_mode(&task, &params, &res);
+    }
 }
 
 #[test]

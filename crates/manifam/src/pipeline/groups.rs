@@ -11,6 +11,8 @@
 //! 2. [`SEGMENT_POINTS`] points on every such edge are evaluated (stage `relaxed`, iteration
 //!    [`SEGMENT_ITERATION`]); the edge passes when all succeed, and links its two centres when
 //!    it also closes [`TRIANGLES`] triangles of passing edges.
+//!    A centre that no edge links joins the component that [`SINGLE_LINKS`] of its passing
+//!    segments reach.
 //! 3. Components of the links: for every two of the [`MERGE_COMPONENTS`] largest, the
 //!    [`MERGE_SEGMENTS`] segments between their closest centres are tested (iteration
 //!    `SEGMENT_ITERATION + 1`), and a majority of passing segments joins them (pieces of one
@@ -57,6 +59,9 @@ pub const MIN_SCATTER_RATIO: f64 = 0.05;
 
 /// Triangles of passing segments an edge must close to link its ends.
 pub const TRIANGLES: usize = 2;
+
+/// Passing segments from a lone centre into one component that join it to that component.
+pub const SINGLE_LINKS: usize = 2;
 
 /// Evaluates [`SEGMENT_POINTS`] points on each segment (stage `relaxed`, `iteration`); whether
 /// each segment passes.
@@ -166,6 +171,20 @@ pub(crate) fn find(ctx: &mut Ctx, initial: &[Vec<f64>]) -> Result<Option<Groups>
         if ok && adjacent[a].intersection(&adjacent[b]).take(TRIANGLES).count() >= TRIANGLES {
             let (ra, rb) = (find_root(&mut uf, a), find_root(&mut uf, b));
             uf[ra.max(rb)] = ra.min(rb);
+        }
+    }
+    // A centre left alone by the triangle rule (a thin or sharply curved spot of a region has few
+    // triangles) joins the component that at least SINGLE_LINKS of its passing segments reach:
+    // one lucky segment across a gap can happen, several from one centre to one piece rarely do.
+    for a in 0..nc {
+        if (0..nc).any(|b| b != a && find_root(&mut uf, b) == find_root(&mut uf, a)) {
+            continue;
+        }
+        let mut reach: Vec<usize> = adjacent[a].iter().map(|&b| find_root(&mut uf, b)).collect();
+        reach.sort_unstable();
+        if let Some(target) = reach.chunk_by(|x, y| x == y).find(|c| c.len() >= SINGLE_LINKS).map(|c| c[0]) {
+            let ra = find_root(&mut uf, a);
+            uf[ra.max(target)] = ra.min(target);
         }
     }
     // Pieces of one convex region that the neighbour graph left apart: test the segments between
