@@ -273,19 +273,9 @@ pub fn run(
     hooks: &mut (dyn RunHooks + Send),
 ) -> Result<RunResult> {
     if rayon::current_thread_index().is_none() {
-        return rayon::scope(|_| run_on_worker(space, evaluator, params, seed, task, hooks));
+        // On a worker the check fails, so this recurses once.
+        return rayon::scope(|_| run(space, evaluator, params, seed, task, hooks));
     }
-    run_on_worker(space, evaluator, params, seed, task, hooks)
-}
-
-fn run_on_worker(
-    space: &ParamSpace,
-    evaluator: &dyn Evaluator,
-    params: &PipelineParams,
-    seed: u64,
-    task: &str,
-    hooks: &mut (dyn RunHooks + Send),
-) -> Result<RunResult> {
     params.validate(space.dim())?;
     let mut ctx = exec::Ctx::new(space, evaluator, params, seed, task, hooks);
     let initial = initial::collect(&mut ctx)?;
