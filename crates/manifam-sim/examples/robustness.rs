@@ -6,13 +6,13 @@
 //! `cargo run --release -p manifam-sim --example robustness -- [N] [SEED] [TASK] [COPIES]`
 //!
 //! TASK is `a`, `b` or `c` (default `a`). Environment: `HAND='{"friction": 1.0}'` overrides fields
-//! of the default `HandParams` (JSON), to compare scene variants on the same θ; `LEVELS=0.01,0.03`
+//! of the default `HandParams` (JSON), to compare scene variants on the same θ (`ROD=fit` refits the rod); `LEVELS=0.01,0.03`
 //! sets the noise levels s; `WS=x_min,x_max,y_min,y_max` replaces the left tip's box of Ω;
 //! `DIMS=6,7,14,15` perturbs only those coordinates; `SHOW=DEG` prints, per level, a success and a
 //! copy whose final angle moved more than DEG degrees, and three successes all of whose copies
 //! succeeded (for `manifam render`).
 use manifam::Task;
-use manifam_sim::hand2d::{Hand2d, HandParams};
+use manifam_sim::hand2d::Hand2d;
 use manifam_sim::tasks::Rotate2d;
 use rand::Rng as _;
 use rand_distr::{Distribution, StandardNormal};
@@ -20,17 +20,7 @@ use rayon::prelude::*;
 use std::collections::BTreeMap;
 use std::sync::Arc;
 
-fn params_from_env() -> HandParams {
-    let mut v = serde_json::to_value(HandParams::default()).expect("params serialise");
-    if let Ok(s) = std::env::var("HAND") {
-        let o: serde_json::Value = serde_json::from_str(&s).expect("HAND must be a JSON object");
-        for (k, x) in o.as_object().expect("HAND must be a JSON object") {
-            assert!(v.get(k).is_some(), "unknown HandParams field {k}");
-            v[k] = x.clone();
-        }
-    }
-    serde_json::from_value(v).expect("valid HandParams")
-}
+mod common;
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
@@ -38,7 +28,7 @@ fn main() {
     let seed: u64 = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(1);
     let which = args.get(3).map(String::as_str).unwrap_or("a");
     let copies: usize = args.get(4).and_then(|s| s.parse().ok()).unwrap_or(10);
-    let params = params_from_env();
+    let params = common::hand_params_from_env();
     let hand = Arc::new(Hand2d::new(params.clone()).expect("hand settles"));
     let task = Rotate2d::paper_tasks(hand.clone())
         .into_iter()

@@ -1,19 +1,25 @@
 //! Success fractions and failure labels of uniform θ for the three rotation tasks.
 //!
 //! `cargo run --release -p manifam-sim --example sample_tasks -- [N] [SEED]`
+//!
+//! Environment: `HAND='{"middle_finger_length": 0.03}'` overrides fields of the default
+//! `HandParams` (`ROD=fit` refits the rod to the changed hand); `WS=x_min,x_max,y_min,y_max`
+//! replaces the left tip's box of Ω (the right one is its mirror image).
 use manifam::{Evaluator, Task};
-use manifam_sim::hand2d::{labels, Hand2d, HandParams};
+use manifam_sim::hand2d::{labels, Hand2d};
 use manifam_sim::tasks::Rotate2d;
 use rand::Rng as _;
 use rayon::prelude::*;
 use std::collections::BTreeMap;
 use std::sync::Arc;
 
+mod common;
+
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     let n: usize = args.get(1).and_then(|s| s.parse().ok()).unwrap_or(2000);
     let seed: u64 = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(1);
-    let hand = Arc::new(Hand2d::new(HandParams::default()).expect("hand settles"));
+    let hand = Arc::new(Hand2d::new(common::hand_params_from_env()).expect("hand settles"));
     println!("rest tips {:?}", hand.rest_tips());
     let tasks = Rotate2d::paper_tasks(hand.clone());
     let mut space = tasks[0].space().clone();

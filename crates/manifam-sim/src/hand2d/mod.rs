@@ -84,8 +84,8 @@ pub struct HandParams {
     pub foam_damping_time: f64,
     /// Joints per finger N. Default 8.
     pub segments: usize,
-    /// Rod length end to end, caps included (m). Default 0.0715: 1 mm shorter than the gap
-    /// between the curled side fingers at the rod's height, so the pinch closes it.
+    /// Rod length end to end, caps included (m). Default 0.0715: 1 mm clear of each curled side
+    /// finger at the rod's height, so the pinch closes the gaps ([`HandParams::with_fitted_rod`]).
     pub rod_length: f64,
     /// Rod radius (m). Default 0.004.
     pub rod_radius: f64,
@@ -239,6 +239,43 @@ impl HandParams {
             return Err(SimError::InvalidParam { field: "finger_spacing", message: "fingers would overlap at the palm".into() });
         }
         Ok(())
+    }
+
+    /// These parameters with `rod_length` refitted to the hand's geometry: 1 mm clear of each
+    /// curled side finger at the rod's height, the rule the default rod follows.
+    /// Use it after changing a finger's length, curl or spacing, where the old rod would overlap
+    /// the fingers or leave the pinch too wide.
+    pub fn with_fitted_rod(&self) -> Result<HandParams> {
+        const CLEARANCE: f64 = 0.001;
+        // Every field but the length being fitted must be valid.
+        HandParams { rod_length: 2.0 * (self.rod_radius + CLEARANCE), ..self.clone() }.validate()?;
+        let overlaps = |len: f64| {
+            let world = unsettled_world(&HandParams { rod_length: len, ..self.clone() });
+            [LEFT, RIGHT].iter().any(|&f| world.finger_rod_gap(f) < 0.0)
+        };
+        // The longest rod that fits is between its own diameter and the distance between the
+        // side fingers' bases: bisect on "overlaps a side finger".
+        let (mut fits, mut overlapping) = (2.0 * self.rod_radius + CLEARANCE, 2.0 * self.finger_spacing);
+        if overlaps(fits) || !overlaps(overlapping) {
+            return Err(SimError::InvalidParam {
+                field: "rod_length",
+                message: format!(
+                    "no rod of radius {} m fits between the side fingers above the middle finger: widen finger_spacing, reduce side_finger_curl or rod_radius",
+                    self.rod_radius
+                ),
+            });
+        }
+        while overlapping - fits > 1e-7 {
+            let mid = 0.5 * (fits + overlapping);
+            if overlaps(mid) {
+                overlapping = mid;
+            } else {
+                fits = mid;
+            }
+        }
+        let fitted = HandParams { rod_length: fits - 2.0 * CLEARANCE, ..self.clone() };
+        fitted.validate()?;
+        Ok(fitted)
     }
 
     /// Bending stiffness EI = E · depth · thickness³ / 12 of a finger (N·m²).
@@ -401,6 +438,45 @@ impl Rollout {
     }
 }
 
+/// The scene before the grasp settles: fingers at rest, the rod on the middle tip, the side
+/// tips aimed `pinch_depth` inwards.
+fn unsettled_world(params: &HandParams) -> World {
+    let s = params.finger_spacing;
+    // Left finger curls clockwise (towards +x), the right one counter-clockwise.
+    let fingers = vec![
+        Chain::new(params.chain_spec(-s, params.side_finger_length, -params.side_finger_curl)),
+        Chain::new(params.chain_spec(0.0, params.middle_finger_length, 0.0)),
+        Chain::new(params.chain_spec(s, params.side_finger_length, params.side_finger_curl)),
+    ];
+    let r = params.finger_radius();
+    // The side tips are first aimed `pinch_depth` inwards of their rest positions: the pinch.
+    let rest_l = fingers[LEFT].tip();
+    let drive = |x: f64| Drive {
+        target: Vector2::new(x, rest_l.y),
+        target_vel: Vector2::zeros(),
+        stiffness: params.drive_stiffness,
+        damping: params.drive_damping,
+        max_force: params.drive_max_force,
+    };
+    let contact = Contact {
+        stiffness: params.contact_stiffness,
+        damping: params.contact_damping,
+        friction: params.friction,
+        margin: params.contact_margin,
+    };
+    World::new(
+        fingers,
+        vec![r; 3],
+        vec![Some(drive(rest_l.x + params.pinch_depth)), None, Some(drive(-rest_l.x - params.pinch_depth))],
+        params.initial_rod(),
+        Vector2::new(0.0, -params.gravity),
+        Some(0.0),
+        contact,
+        params.time_step,
+        params.solver_sweeps,
+    )
+}
+
 /// The 2-D hand scene, settled in its initial grasp and ready for rollouts.
 #[derive(Clone)]
 pub struct Hand2d {
@@ -418,40 +494,7 @@ impl Hand2d {
     /// from a copy of the settled state).
     pub fn new(params: HandParams) -> Result<Self> {
         params.validate()?;
-        let s = params.finger_spacing;
-        // Left finger curls clockwise (towards +x), the right one counter-clockwise.
-        let fingers = vec![
-            Chain::new(params.chain_spec(-s, params.side_finger_length, -params.side_finger_curl)),
-            Chain::new(params.chain_spec(0.0, params.middle_finger_length, 0.0)),
-            Chain::new(params.chain_spec(s, params.side_finger_length, params.side_finger_curl)),
-        ];
-        let r = params.finger_radius();
-        // The side tips are first aimed `pinch_depth` inwards of their rest positions: the pinch.
-        let rest_l = fingers[LEFT].tip();
-        let drive = |x: f64| Drive {
-            target: Vector2::new(x, rest_l.y),
-            target_vel: Vector2::zeros(),
-            stiffness: params.drive_stiffness,
-            damping: params.drive_damping,
-            max_force: params.drive_max_force,
-        };
-        let contact = Contact {
-            stiffness: params.contact_stiffness,
-            damping: params.contact_damping,
-            friction: params.friction,
-            margin: params.contact_margin,
-        };
-        let mut world = World::new(
-            fingers,
-            vec![r; 3],
-            vec![Some(drive(rest_l.x + params.pinch_depth)), None, Some(drive(-rest_l.x - params.pinch_depth))],
-            params.initial_rod(),
-            Vector2::new(0.0, -params.gravity),
-            Some(0.0),
-            contact,
-            params.time_step,
-            params.solver_sweeps,
-        );
+        let mut world = unsettled_world(&params);
         for f in [LEFT, RIGHT] {
             if world.finger_rod_gap(f) < 0.0 {
                 return Err(SimError::InvalidParam {
@@ -624,6 +667,32 @@ mod tests {
     #[test]
     fn defaults_are_valid() {
         HandParams::default().validate().unwrap();
+    }
+
+    #[test]
+    fn the_default_rod_is_the_fitted_rod() {
+        // The default rod was chosen by the rule `with_fitted_rod` implements.
+        let fitted = HandParams::default().with_fitted_rod().unwrap();
+        assert_abs_diff_eq!(fitted.rod_length, HandParams::default().rod_length, epsilon = 0.0005);
+    }
+
+    #[test]
+    fn a_fitted_rod_settles_into_the_grasp_of_a_changed_hand() {
+        // A shorter middle finger holds the rod lower, where the curled side fingers are further
+        // apart: the default rod would fall through, a fitted one is pinched.
+        let low = HandParams { middle_finger_length: 0.030, ..HandParams::default() };
+        let fitted = low.with_fitted_rod().unwrap();
+        assert!(fitted.rod_length > low.rod_length + 0.003, "{} m", fitted.rod_length);
+        Hand2d::new(fitted.clone()).unwrap();
+        let longer = HandParams { rod_length: fitted.rod_length + 0.0025, ..fitted };
+        assert!(matches!(Hand2d::new(longer), Err(SimError::InvalidParam { field: "rod_length", .. })));
+    }
+
+    #[test]
+    fn no_rod_fits_when_its_diameter_fills_the_gap() {
+        let closed = HandParams { rod_radius: 0.04, ..HandParams::default() };
+        let err = closed.with_fitted_rod().unwrap_err().to_string();
+        assert!(err.contains("rod_length") && err.contains("finger_spacing"), "{err}");
     }
 
     #[test]
