@@ -8,9 +8,14 @@
 //!
 //! 1. c = min(`group_centres`, n) farthest-point centres of the successes (Ω scaled to the unit
 //!    cube); each is joined to its [`NEIGHBOURS`] nearest centres.
-//! 2. [`SEGMENT_POINTS`] points on every such edge are evaluated (stage `relaxed`, iteration
-//!    [`SEGMENT_ITERATION`]); the edge passes when all succeed, and links its two centres when
-//!    it also closes [`TRIANGLES`] triangles of passing edges.
+//! 2. [`SEGMENT_POINTS`] points on every such edge are evaluated (stage `relaxed`); the edge
+//!    passes when all succeed, and links its two centres when it also closes [`TRIANGLES`]
+//!    triangles of passing edges. When fewer than half of these segments pass, the success set
+//!    is thin or curved at the scale of the neighbour spacing (the 2-D hand: 99–194 of
+//!    511–554) and no groups are used. Every [`FIRST_STRIDE`]-th edge is evaluated first
+//!    (iteration [`SEGMENT_ITERATION`]); when those already show clearly fewer than half pass
+//!    ([`clearly_below_half`]) the test stops there, otherwise the other edges follow
+//!    (iteration `SEGMENT_ITERATION + 2`).
 //!    A centre that no edge links joins the component that [`SINGLE_LINKS`] of its passing
 //!    segments reach.
 //! 3. Components of the links: for every two of the [`MERGE_COMPONENTS`] largest, the
@@ -19,8 +24,6 @@
 //!    convex region that the neighbour graph left apart).
 //! 4. The groups are the resulting components (a single centre can be one: a small mode may hold
 //!    only one, and its directions are kept only if they reach [`MIN_SCATTER_RATIO`], step 5).
-//!    When fewer than half of the neighbour segments pass, the success set is thin or curved at
-//!    the scale of the neighbour spacing (the 2-D hand: 119 of 512) and no groups are used.
 //! 5. With two or more groups, the span of the centre groups' means ([`separating_directions`],
 //!    the directions whose between-group scatter reaches [`MIN_SCATTER_RATIO`] of the largest)
 //!    gives the directions every model of the run keeps first in its basis
@@ -62,6 +65,23 @@ pub const TRIANGLES: usize = 2;
 
 /// Passing segments from a lone centre into one component that join it to that component.
 pub const SINGLE_LINKS: usize = 2;
+
+/// Every this-many-th neighbour segment is tested first (see [`clearly_below_half`]).
+pub const FIRST_STRIDE: usize = 4;
+
+/// Fewest first segments on which the test may stop early.
+pub const MIN_FIRST_SEGMENTS: usize = 64;
+
+/// Whether `passed` of `tested` segments show that fewer than half of all would pass: the
+/// pass rate plus three standard errors stays below one half. Tested edges are a spread-out
+/// subset (every [`FIRST_STRIDE`]-th, the centres being in farthest-point order).
+pub fn clearly_below_half(passed: usize, tested: usize) -> bool {
+    if tested < MIN_FIRST_SEGMENTS {
+        return false;
+    }
+    let rate = passed as f64 / tested as f64;
+    rate + 3.0 * (rate * (1.0 - rate) / tested as f64).sqrt() < 0.5
+}
 
 /// Evaluates [`SEGMENT_POINTS`] points on each segment (stage `relaxed`, `iteration`); whether
 /// each segment passes.
@@ -155,7 +175,33 @@ pub(crate) fn find(ctx: &mut Ctx, initial: &[Vec<f64>]) -> Result<Option<Groups>
     }
     let edges: Vec<(usize, usize)> = edges.into_iter().collect();
     let point = |i: usize| -> Vec<f64> { (0..d).map(|j| x[(i, j)]).collect() };
-    let passed = segments(ctx, SEGMENT_ITERATION, &edges.iter().map(|&(a, b)| (point(centres[a]), point(centres[b]))).collect::<Vec<_>>())?;
+    let ends_of = |idx: &[usize]| -> Vec<(Vec<f64>, Vec<f64>)> { idx.iter().map(|&e| (point(centres[edges[e].0]), point(centres[edges[e].1]))).collect() };
+    // Every FIRST_STRIDE-th edge first: when those already show that clearly fewer than half of
+    // the segments pass, the answer is "no groups" and the rest would be evaluated for nothing.
+    let (first, rest): (Vec<usize>, Vec<usize>) = (0..edges.len()).partition(|e| e % FIRST_STRIDE == 0);
+    let first_passed = segments(ctx, SEGMENT_ITERATION, &ends_of(&first))?;
+    let first_linked = first_passed.iter().filter(|&&v| v).count();
+    if clearly_below_half(first_linked, first.len()) {
+        ctx.message(format!(
+            "segment test: {first_linked} of the first {} of {} segments between neighbouring centres pass, clearly fewer than half; no groups used, the other {} untested",
+            first.len(),
+            edges.len(),
+            rest.len()
+        ));
+        return Ok(None);
+    }
+    let rest_passed = segments(ctx, SEGMENT_ITERATION + 2, &ends_of(&rest))?;
+    let mut passed = vec![false; edges.len()];
+    for (&e, &ok) in first.iter().zip(&first_passed).chain(rest.iter().zip(&rest_passed)) {
+        passed[e] = ok;
+    }
+    let linked = passed.iter().filter(|&&v| v).count();
+    if 2 * linked < edges.len() {
+        // Most segments between neighbours fail: the success set is thin or curved at the scale
+        // of the neighbour spacing, and the pieces are not evidence of separate modes.
+        ctx.message(format!("segment test: {linked} of {} segments between neighbouring centres pass, fewer than half; no groups used", edges.len()));
+        return Ok(None);
+    }
     // A passing edge links its ends only when it closes TRIANGLES triangles of passing edges:
     // one segment can cross a narrow gap without any of its points falling in it, but each
     // triangle across the same gap needs two more such segments.
@@ -220,7 +266,6 @@ pub(crate) fn find(ctx: &mut Ctx, initial: &[Vec<f64>]) -> Result<Option<Groups>
             uf[ra.max(rb)] = ra.min(rb);
         }
     }
-    let linked = passed.iter().filter(|&&v| v).count();
     let centre_group: Vec<usize> = (0..nc).map(|a| find_root(&mut uf, a)).collect();
     let centre_labels = canonical(&centre_group);
     let count = centre_labels.iter().max().map_or(0, |g| g + 1);
@@ -233,12 +278,6 @@ pub(crate) fn find(ctx: &mut Ctx, initial: &[Vec<f64>]) -> Result<Option<Groups>
         edges.len()
     ));
     if count < 2 {
-        return Ok(None);
-    }
-    if 2 * linked < edges.len() {
-        // Most segments between neighbours fail: the success set is thin or curved at the scale
-        // of the neighbour spacing, and the pieces are not evidence of separate modes.
-        ctx.message("segment test: fewer than half of the segments pass; no groups used".into());
         return Ok(None);
     }
     // The centres' labels come straight from the test; other points are labelled by their
@@ -296,6 +335,18 @@ mod tests {
         for region in 0..3 {
             assert!(table.iter().any(|r| (0..3).all(|o| r[region] >= r[o]) && r[region] > 0), "region {region} leads no group: {table:?}");
         }
+    }
+
+    #[test]
+    fn stops_early_only_on_clear_evidence() {
+        // The 2-D hand's rates (19–35 % of about 130 first segments) stop; a rate near one half
+        // or a handful of segments does not.
+        assert!(clearly_below_half(25, 132));
+        assert!(clearly_below_half(46, 138));
+        assert!(!clearly_below_half(52, 132));
+        assert!(!clearly_below_half(120, 132));
+        assert!(!clearly_below_half(0, MIN_FIRST_SEGMENTS - 1));
+        assert!(clearly_below_half(0, MIN_FIRST_SEGMENTS));
     }
 
     /// A connected, curved ring should not be split into large fake modes: the largest group
