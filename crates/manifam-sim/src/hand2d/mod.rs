@@ -679,7 +679,7 @@ mod tests {
     #[test]
     fn a_fitted_rod_settles_into_the_grasp_of_a_changed_hand() {
         // A shorter middle finger holds the rod lower, where the curled side fingers are further
-        // apart: the default rod would fall through, a fitted one is pinched.
+        // apart: the fitted rod is longer, settles into the pinch, and 2.5 mm longer overlaps the fingers.
         let low = HandParams { middle_finger_length: 0.030, ..HandParams::default() };
         let fitted = low.with_fitted_rod().unwrap();
         assert!(fitted.rod_length > low.rod_length + 0.003, "{} m", fitted.rod_length);
