@@ -200,11 +200,28 @@ pub fn table(result: &RunResult) -> String {
                 "winner: m = {}, k = {}, r = {:.3}, success rate {:.3}\n",
                 c.m, c.k, c.r, c.success_rate
             ));
+            out.push_str(&fallbacks(&c.family));
         }
         None => out.push_str("no candidate reached the target success rate\n"),
     }
     out.push_str(&format!("{} evaluations, {} successes\n", result.evaluations, result.successes));
     out
+}
+
+/// The winner's strategies in fallback order with their validation counts, one line.
+fn fallbacks(family: &manifam::family::Family) -> String {
+    if family.strategies.is_empty() {
+        return String::new();
+    }
+    let items: Vec<String> = family
+        .fallback_order()
+        .into_iter()
+        .map(|i| {
+            let t = family.strategies[i];
+            format!("{i} ({}/{})", t.successes, t.samples)
+        })
+        .collect();
+    format!("strategies to try in turn (successes / validation samples): {}\n", items.join(", "))
 }
 
 #[cfg(test)]

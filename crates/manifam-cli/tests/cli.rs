@@ -133,6 +133,10 @@ fn run_writes_every_output_and_refuses_to_overwrite() {
     assert_eq!(family.m() as u64, best["m"].as_u64().unwrap());
     assert_eq!(family.k() as u64, best["k"].as_u64().unwrap());
     assert_eq!(family.seed, seed);
+    // The winner's validation samples, counted per strategy, reproduce its success rate.
+    assert_eq!(family.strategies.len(), family.k());
+    let (samples, successes) = family.strategies.iter().fold((0, 0), |(n, s), t| (n + t.samples, s + t.successes));
+    assert_eq!(successes as f64 / samples as f64, best["success_rate"].as_f64().unwrap());
 
     // samples.csv: one row per evaluation, pinned columns, stage names.
     let csv = std::fs::read_to_string(dir.join("samples.csv")).unwrap();

@@ -10,8 +10,12 @@
 //!   "bounds": {"lower": [...], "upper": [...]},
 //!   "pca": {"mean": [d], "components": [m rows of d], "explained_variance": [m]},
 //!   "gmm": {"weights": [k], "means": [k rows of m], "covariances": [k matrices m×m]},
-//!   "variance_scale": r, "success_rate": ..., "squared_distance": ..., "seed": ..., "task": "..." }
+//!   "variance_scale": r, "success_rate": ..., "squared_distance": ..., "seed": ..., "task": "...",
+//!   "strategies": [{"samples": n, "successes": s}, ... k entries] }
 //! ```
+//! `strategies` (present when measured) counts the run's validation samples at r by the strategy
+//! [`Family::strategy_of`] assigns them to, so a planner can try strategies in the order of
+//! [`Family::fallback_order`] and knows which one rarely works.
 //! Extra fields may be added (at any level); readers ignore the ones they do not know, so a
 //! tool can annotate a file (the command line adds `"discarded"` to candidate files) and it still
 //! loads. `covariances` are the fitted, unscaled ones. Numbers are written with the shortest
@@ -36,6 +40,7 @@
 //!     squared_distance: None,
 //!     seed: 1,
 //!     task: "demo".into(),
+//!     strategies: Vec::new(),
 //! };
 //! let back = Family::from_json(&family.to_json()).unwrap();
 //! assert_eq!(back.to_json(), family.to_json());
@@ -79,6 +84,26 @@ pub struct Family {
     pub seed: u64,
     /// Name of the task.
     pub task: String,
+    /// Per strategy, the validation samples assigned to it and how many succeeded; empty when
+    /// not measured, else one entry per Gaussian.
+    pub strategies: Vec<StrategyTrials>,
+}
+
+/// How one strategy's samples fared: the run's validation samples at r that
+/// [`Family::strategy_of`] assigns to it, and the successes among them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct StrategyTrials {
+    /// Samples assigned to the strategy.
+    pub samples: usize,
+    /// Successes among them.
+    pub successes: usize,
+}
+
+impl StrategyTrials {
+    /// The measured success rate, `None` without samples.
+    pub fn rate(&self) -> Option<f64> {
+        (self.samples > 0).then(|| self.successes as f64 / self.samples as f64)
+    }
 }
 
 #[derive(Serialize, Deserialize)]
@@ -126,6 +151,8 @@ struct FamilyJson {
     m: Option<usize>,
     #[serde(default)]
     k: Option<usize>,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    strategies: Vec<StrategyTrials>,
 }
 
 fn rows(m: &DMatrix<f64>) -> Vec<Vec<f64>> {
@@ -248,6 +275,16 @@ impl Family {
         best
     }
 
+    /// Strategies in the order a planner should try them: by measured success rate, highest
+    /// first (strategies without samples last), ties by weight. Without measurements, by weight.
+    pub fn fallback_order(&self) -> Vec<usize> {
+        let rate = |i: usize| self.strategies.get(i).and_then(StrategyTrials::rate).unwrap_or(-1.0);
+        let w = self.gmm.weights();
+        let mut order: Vec<usize> = (0..self.k()).collect();
+        order.sort_by(|&i, &j| rate(j).total_cmp(&rate(i)).then(w[j].total_cmp(&w[i])).then(i.cmp(&j)));
+        order
+    }
+
     /// Serialises as `manifam.family.v1` JSON (pretty, deterministic).
     pub fn to_json(&self) -> String {
         let finite = |v: f64| v.is_finite().then_some(v);
@@ -276,6 +313,7 @@ impl Family {
             task: self.task.clone(),
             m: Some(self.m()),
             k: Some(self.k()),
+            strategies: self.strategies.clone(),
         };
         let mut s = serde_json::to_string_pretty(&doc).expect("a family always serialises");
         s.push('\n');
@@ -364,6 +402,12 @@ impl Family {
         if doc.m.is_some_and(|v| v != m) || doc.k.is_some_and(|v| v != k) {
             return Err(bad(format!("m and k fields disagree with the arrays (m = {m}, k = {k})")));
         }
+        if !doc.strategies.is_empty() && doc.strategies.len() != k {
+            return Err(bad(format!("strategies has {} entries for k = {k} strategies", doc.strategies.len())));
+        }
+        if let Some(i) = doc.strategies.iter().position(|t| t.successes > t.samples) {
+            return Err(bad(format!("strategies[{i}] has more successes than samples")));
+        }
         Ok(Family {
             names: doc.names,
             lower: doc.bounds.lower,
@@ -377,6 +421,7 @@ impl Family {
             squared_distance: doc.squared_distance,
             seed: doc.seed,
             task: doc.task,
+            strategies: doc.strategies,
         })
     }
 
@@ -427,6 +472,7 @@ mod tests {
             squared_distance: Some(123.456),
             seed: u64::MAX,
             task: "test".into(),
+            strategies: vec![StrategyTrials { samples: 70, successes: 66 }, StrategyTrials { samples: 30, successes: 29 }],
         }
     }
 
@@ -481,6 +527,30 @@ mod tests {
         expect_err(edit(|v| v["gmm"]["means"][1] = serde_json::json!([0.0])), "gmm.means[1]");
         expect_err(edit(|v| v["variance_scale"] = (-1.0).into()), "variance_scale");
         expect_err(edit(|v| v["pca"]["components"][0] = serde_json::json!([1.0, 1.0, 0.0])), "unit vector");
+        expect_err(edit(|v| v["strategies"] = serde_json::json!([{"samples": 3, "successes": 1}])), "strategies has 1 entries for k = 2");
+        expect_err(edit(|v| v["strategies"][1]["successes"] = 31.into()), "strategies[1]");
+    }
+
+    #[test]
+    fn a_file_without_strategy_counts_loads_and_orders_fallbacks_by_weight() {
+        let back = edit(|v| {
+            v.as_object_mut().unwrap().remove("strategies");
+        })
+        .unwrap();
+        assert!(back.strategies.is_empty());
+        assert_eq!(back.fallback_order(), vec![0, 1]);
+        assert!(!back.to_json().contains("strategies"), "nothing measured, nothing written");
+    }
+
+    #[test]
+    fn fallbacks_go_by_measured_success_first() {
+        let mut f = family();
+        // Strategy 1 (weight 0.3) succeeded 29 of 30 times, strategy 0 (weight 0.7) 66 of 70.
+        assert_eq!(f.fallback_order(), vec![1, 0]);
+        assert_eq!(f.strategies[0].rate(), Some(66.0 / 70.0));
+        f.strategies[1] = StrategyTrials { samples: 0, successes: 0 };
+        assert_eq!(f.strategies[1].rate(), None);
+        assert_eq!(f.fallback_order(), vec![0, 1], "a strategy never sampled goes last");
     }
 
     #[test]

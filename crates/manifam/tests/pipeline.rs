@@ -130,6 +130,27 @@ fn paper_variant_runs_end_to_end() {
     }
 }
 
+#[test]
+fn every_validated_family_counts_its_strategies_samples() {
+    let task = ring6();
+    let params = PipelineParams::default();
+    let res = run_task(&task, &params, 0);
+    let validated: Vec<_> = res.candidates.iter().filter(|c| !c.family.strategies.is_empty()).collect();
+    assert!(!validated.is_empty(), "some candidate reached validation");
+    for c in validated {
+        let f = &c.family;
+        assert_eq!(f.strategies.len(), f.k());
+        let samples: usize = f.strategies.iter().map(|t| t.samples).sum();
+        let successes: usize = f.strategies.iter().map(|t| t.successes).sum();
+        // The counts split the validation batch whose rate is the candidate's success rate.
+        assert_eq!(samples, params.n_validate);
+        assert_eq!(successes as f64 / samples as f64, c.success_rate);
+        // Heavier strategies get more of the samples, though not always strictly.
+        let heaviest = (0..f.k()).max_by(|&i, &j| f.gmm.weights()[i].total_cmp(&f.gmm.weights()[j])).unwrap();
+        assert!(f.strategies[heaviest].samples > 0);
+    }
+}
+
 fn run_json(res: &RunResult) -> Vec<String> {
     let mut out: Vec<String> = res.candidates.iter().map(|c| c.family.to_json()).collect();
     out.push(format!("{:?}", res.test_set.iter().map(|v| v.to_bits()).collect::<Vec<_>>()));

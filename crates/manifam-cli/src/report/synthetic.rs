@@ -68,6 +68,7 @@ pub fn family(seed: u64) -> Result<Family> {
         squared_distance: Some(12.5),
         seed,
         task: TASK.to_string(),
+        strategies: Vec::new(),
     })
 }
 

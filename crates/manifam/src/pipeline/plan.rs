@@ -8,7 +8,7 @@ use super::select::squared_distance;
 use super::variance::search;
 use super::{Candidate, DistanceReading, Event, RunResult, Stage};
 use crate::error::{Error, Result};
-use crate::family::{canonical_gmm, Family};
+use crate::family::{canonical_gmm, Family, StrategyTrials};
 use crate::rng::Rng;
 use nalgebra::DMatrix;
 
@@ -38,7 +38,7 @@ fn build(ctx: &mut Ctx, initial: &[Vec<f64>], groups: Option<&Groups>, m: usize,
     if let Some(why) = &scaled.discarded {
         ctx.message(format!("candidate m = {m}, k = {k} discarded: {why}"));
     }
-    let family = Family {
+    let mut family = Family {
         names: ctx.space.names().to_vec(),
         lower: ctx.space.lower().to_vec(),
         upper: ctx.space.upper().to_vec(),
@@ -51,7 +51,9 @@ fn build(ctx: &mut Ctx, initial: &[Vec<f64>], groups: Option<&Groups>, m: usize,
         squared_distance: None,
         seed: ctx.seed,
         task: ctx.task.to_string(),
+        strategies: Vec::new(),
     };
+    family.strategies = strategy_trials(&family, &scaled.validation);
     let candidate = Candidate {
         m,
         k,
@@ -66,6 +68,21 @@ fn build(ctx: &mut Ctx, initial: &[Vec<f64>], groups: Option<&Groups>, m: usize,
         family,
     };
     Ok(Some(Built { candidate, model }))
+}
+
+/// The validation samples per strategy of `family`, by the rule planners use
+/// ([`Family::strategy_of`]); empty without samples.
+fn strategy_trials(family: &Family, validation: &[(Vec<f64>, bool)]) -> Vec<StrategyTrials> {
+    if validation.is_empty() {
+        return Vec::new();
+    }
+    let mut trials = vec![StrategyTrials { samples: 0, successes: 0 }; family.k()];
+    for (theta, ok) in validation {
+        let t = &mut trials[family.strategy_of(theta)];
+        t.samples += 1;
+        t.successes += usize::from(*ok);
+    }
+    trials
 }
 
 /// Θ_test: a downsample of every success seen so far.

@@ -21,14 +21,25 @@ pub(crate) struct Scaled {
     pub r: f64,
     pub success_rate: f64,
     pub discarded: Option<String>,
+    /// The last validation batch, θ and success (empty when discarded before validating).
+    pub validation: Vec<(Vec<f64>, bool)>,
 }
 
-fn rate(ctx: &mut Ctx, model: &Model, stage: Stage, iteration: usize, n: usize, r: f64) -> Result<f64> {
+/// Evaluates `n` fresh samples at r; their θ and successes.
+fn trial(ctx: &mut Ctx, model: &Model, stage: Stage, iteration: usize, n: usize, r: f64) -> Result<Vec<(Vec<f64>, bool)>> {
     let gmm = &model.gmm;
     let mut gen = |rng: &mut Rng, _first: usize, size: usize| model.draw(gmm, size, r, rng);
     let k = model.gmm.k();
-    let (_, outcomes) = ctx.run(stage, model.m, k, iteration, n, &mut gen)?;
-    Ok(outcomes.iter().filter(|o| o.success).count() as f64 / n as f64)
+    let (thetas, outcomes) = ctx.run(stage, model.m, k, iteration, n, &mut gen)?;
+    Ok(thetas.into_iter().zip(outcomes).map(|(t, o)| (t, o.success)).collect())
+}
+
+fn success_rate(batch: &[(Vec<f64>, bool)]) -> f64 {
+    batch.iter().filter(|(_, ok)| *ok).count() as f64 / batch.len() as f64
+}
+
+fn rate(ctx: &mut Ctx, model: &Model, stage: Stage, iteration: usize, n: usize, r: f64) -> Result<f64> {
+    Ok(success_rate(&trial(ctx, model, stage, iteration, n, r)?))
 }
 
 pub(crate) fn search(ctx: &mut Ctx, model: &Model) -> Result<Scaled> {
@@ -49,6 +60,7 @@ pub(crate) fn search(ctx: &mut Ctx, model: &Model) -> Result<Scaled> {
             return Ok(Scaled {
                 r: p.r_min,
                 success_rate: at_min,
+                validation: Vec::new(),
                 discarded: Some(format!(
                     "success rate {at_min:.3} at r = r_min = {} is below c_succ_rate − eps_succ = {:.3}",
                     p.r_min,
@@ -73,13 +85,14 @@ pub(crate) fn search(ctx: &mut Ctx, model: &Model) -> Result<Scaled> {
     }
     let mut validations = 0usize;
     loop {
-        let v = rate(ctx, model, Stage::Validate, validations, p.n_validate, r)?;
+        let batch = trial(ctx, model, Stage::Validate, validations, p.n_validate, r)?;
+        let v = success_rate(&batch);
         validations += 1;
         if v >= c - eps || validations >= 3 || r <= p.r_min {
             let discarded = (v < c - eps).then(|| {
                 format!("validated success rate {v:.3} at r = {r:.4} is below c_succ_rate − eps_succ = {:.3}", c - eps)
             });
-            return Ok(Scaled { r, success_rate: v, discarded });
+            return Ok(Scaled { r, success_rate: v, discarded, validation: batch });
         }
         // The probe was lucky: search below r.
         hi = r;
