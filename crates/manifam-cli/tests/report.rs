@@ -65,9 +65,12 @@ fn strategy_success_rates_count_the_fresh_samples_of_each_gaussian() {
     let (dir, html) = synthetic_report(5, &ReportOptions::default());
     // Recount from samples.csv with the generator's knowledge: the modes are far apart, so each
     // validate sample of the winner belongs to the Gaussian whose mode its (θ₀, θ₁) is nearer.
+    // Only the last validation batch is at the winner's r (the first one, at 3r, missed).
     let samples = manifam_cli::report::input::Samples::load(&dir.path().join("samples.csv")).unwrap();
+    let winner = |s: &&manifam_cli::report::input::Sample| s.stage == "validate" && (s.m, s.k) == (2, 2);
+    assert_eq!(samples.rows.iter().filter(winner).filter(|s| s.iteration == 0).count(), 200);
     let mut counts = [(0usize, 0usize); 2];
-    for s in samples.rows.iter().filter(|s| s.stage == "validate" && (s.m, s.k) == (2, 2)) {
+    for s in samples.rows.iter().filter(winner).filter(|s| s.iteration == 1) {
         let near_b = (s.theta[0] - 0.5).hypot(s.theta[1] - 0.45) < (s.theta[0] + 0.4).hypot(s.theta[1] + 0.35);
         let c = &mut counts[usize::from(near_b)];
         c.0 += usize::from(s.success);

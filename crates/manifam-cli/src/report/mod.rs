@@ -191,6 +191,13 @@ impl Context_<'_> {
         self.samples.rows.iter().filter(move |s| s.stage == stage && mk.is_none_or(|(m, k)| s.m == m && s.k == k))
     }
 
+    /// The validation samples of candidate (m, k) at its final r: the last validation batch (an
+    /// earlier one, at a larger r, missed the target and sent the search lower).
+    fn final_validation(&self, mk: (usize, usize)) -> Vec<&Sample> {
+        let last = self.rows_of("validate", Some(mk)).map(|s| s.iteration).max();
+        self.rows_of("validate", Some(mk)).filter(|s| Some(s.iteration) == last).collect()
+    }
+
     /// The built-in evaluator the run used: the config's `evaluator.builtin.name`, else the task
     /// name when the config names no evaluator; `None` for external evaluators.
     fn simulator(&self) -> Option<String> {
@@ -387,7 +394,7 @@ impl Context_<'_> {
             None => Vec::new(),
         };
         let validate: Vec<&Sample> = match winner {
-            Some(mk) => self.rows_of("validate", Some(mk)).take(self.opts.model_samples).collect(),
+            Some(mk) => self.final_validation(mk).into_iter().take(self.opts.model_samples).collect(),
             None => Vec::new(),
         };
         let carried = |rows: &[&Sample]| rows.iter().map(|s| self.point(s, plot::CARRIED)).collect::<Vec<_>>();
@@ -514,7 +521,7 @@ impl Context_<'_> {
                  each assigned to the Gaussian most likely to have produced it."
             ),
         );
-        let validate: Vec<&Sample> = self.rows_of("validate", Some((m, k))).collect();
+        let validate = self.final_validation((m, k));
         let showcase: Vec<&Sample> = self.rows_of("showcase", Some((m, k))).chain(self.rows_of("showcase", None).filter(|s| s.m == 0)).collect();
         let assigned: Vec<usize> = validate.iter().map(|s| st.assign(&s.theta)).collect();
         let assigned_showcase: Vec<usize> = showcase.iter().map(|s| st.assign(&s.theta)).collect();

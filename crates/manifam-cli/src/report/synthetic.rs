@@ -94,6 +94,10 @@ struct Writer {
 
 impl Writer {
     fn rows(&mut self, stage: &str, m: usize, k: usize, thetas: &[Vec<f64>]) -> Result<(u64, u64)> {
+        self.rows_at(stage, m, k, 0, thetas)
+    }
+
+    fn rows_at(&mut self, stage: &str, m: usize, k: usize, iteration: u64, thetas: &[Vec<f64>]) -> Result<(u64, u64)> {
         let mut successes = 0;
         for (n, theta) in thetas.iter().enumerate() {
             let (ok, score, label) = evaluate(theta);
@@ -102,7 +106,7 @@ impl Writer {
                 stage.to_string(),
                 m.to_string(),
                 k.to_string(),
-                "0".into(),
+                iteration.to_string(),
                 (n / 100).to_string(),
                 (n % 100).to_string(),
                 ok.to_string(),
@@ -160,8 +164,15 @@ pub fn write_run(dir: &Path, seed: u64) -> Result<()> {
         let search: Vec<Vec<f64>> = (0..100).map(|n| draw(&fam, n % 2, 1.0, &mut rng)).collect();
         let (e2, _) = w.rows("variance_search", m as usize, k, &search)?;
         let n_validate = if (m, k) == (2, 2) { 500 } else { 100 };
+        // The winner's first validation, at a larger r, missed the target; the second is at R.
+        let mut validation_iteration = 0;
+        if (m, k) == (2, 2) {
+            let wide: Vec<Vec<f64>> = (0..200).map(|n| draw(&fam, n % 2, 3.0 * R, &mut rng)).collect();
+            w.rows_at("validate", m as usize, k, 0, &wide)?;
+            validation_iteration = 1;
+        }
         let validate: Vec<Vec<f64>> = (0..n_validate).map(|n| draw(&fam, usize::from(n % 8 >= 5), R, &mut rng)).collect();
-        let (e3, s3) = w.rows("validate", m as usize, k, &validate)?;
+        let (e3, s3) = w.rows_at("validate", m as usize, k, validation_iteration, &validate)?;
         if (m, k) == (2, 2) {
             let showcase: Vec<Vec<f64>> = (0..500).map(|n| draw(&fam, usize::from(n % 8 >= 5), 1.0, &mut rng)).collect();
             w.rows("showcase", m as usize, k, &showcase)?;
