@@ -130,6 +130,22 @@ fn paper_variant_runs_end_to_end() {
     }
 }
 
+/// ring6 seed 5: at the first k = 7 every m misses the target (m = 6 by 0.002), so the line search
+/// over k runs at the m that came closest, and one of the other k reaches it.
+#[test]
+fn when_no_m_reaches_the_target_the_line_over_k_runs_at_the_closest() {
+    let params = PipelineParams::default();
+    let res = run_task(&ring6(), &params, 5);
+    let k1 = params.first_k();
+    let first_line: Vec<_> = res.candidates.iter().filter(|c| c.k == k1).collect();
+    assert!(first_line.iter().all(|c| c.discarded.is_some()), "the seed no longer tests this: some m passes at k = {k1}");
+    let closest = first_line.iter().max_by(|a, b| a.success_rate.total_cmp(&b.success_rate)).unwrap();
+    let others: Vec<_> = res.candidates.iter().filter(|c| c.k != k1).collect();
+    assert!(!others.is_empty() && others.iter().all(|c| c.m == closest.m), "the k line runs at m = {}", closest.m);
+    let best = res.best_candidate().expect("another k reaches the target");
+    assert_ne!(best.k, k1);
+}
+
 #[test]
 fn every_validated_family_counts_its_strategies_samples() {
     let task = ring6();

@@ -36,7 +36,8 @@ pub enum Variant {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
 pub enum SearchPlan {
-    /// The paper's line search: over m at k = `k_first`, then over k at the best m.
+    /// The paper's line search: over m at k = `k_first`, then over k at the best m (when no m
+    /// reaches the target, at the m whose success rate came closest).
     #[default]
     Line,
     /// Every (m, k) in M × K.

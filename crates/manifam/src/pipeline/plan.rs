@@ -96,6 +96,17 @@ fn score(b: &Built, test: &DMatrix<f64>, reading: DistanceReading) -> f64 {
     squared_distance(&b.model.pca, b.model.m, &b.model.gmm, b.candidate.r, test, reading)
 }
 
+/// Index of the candidate with the highest success rate (first on ties); `None` without any.
+fn closest_to_target(built: &[Built]) -> Option<usize> {
+    let mut best: Option<usize> = None;
+    for (i, b) in built.iter().enumerate() {
+        if best.is_none_or(|j| b.candidate.success_rate > built[j].candidate.success_rate) {
+            best = Some(i);
+        }
+    }
+    best
+}
+
 /// Index of the kept candidate with the smallest SS (first on ties).
 fn best_of(built: &[Built], scores: &[f64]) -> Option<usize> {
     let mut best: Option<usize> = None;
@@ -152,9 +163,24 @@ pub(crate) fn run_plan(mut ctx: Ctx, initial: Vec<Vec<f64>>, groups: Option<Grou
             }
             let test = test_set(&ctx);
             let scores: Vec<f64> = built.iter().map(|b| score(b, &test, reading)).collect();
-            if let Some(i) = best_of(&built, &scores) {
-                let m = built[i].candidate.m;
-                ctx.message(format!("line search over m at k = {k1}: best m = {m}"));
+            // The best m by SS; when no m reached the target at k1, the m whose samples came
+            // closest to it, since another k may get it there.
+            let line_m = match best_of(&built, &scores) {
+                Some(i) => {
+                    let m = built[i].candidate.m;
+                    ctx.message(format!("line search over m at k = {k1}: best m = {m}"));
+                    Some(m)
+                }
+                None => closest_to_target(&built).map(|i| {
+                    let c = &built[i].candidate;
+                    ctx.message(format!(
+                        "line search over m at k = {k1}: no m reached the target; trying the other k at m = {}, whose success rate {:.3} came closest",
+                        c.m, c.success_rate
+                    ));
+                    c.m
+                }),
+            };
+            if let Some(m) = line_m {
                 for &k in ks.iter().filter(|&&k| k != k1) {
                     if over_budget(&mut ctx) {
                         break;
