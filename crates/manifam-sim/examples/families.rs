@@ -13,7 +13,6 @@
 //! the first success of each region to DIR.
 use manifam::{Evaluator, Task};
 use manifam_sim::hand2d::Hand2d;
-use manifam_sim::tasks::Rotate2d;
 use rand::Rng as _;
 use rayon::prelude::*;
 use std::sync::Arc;
@@ -46,13 +45,7 @@ fn main() {
     let which = args.get(3).map(String::as_str).unwrap_or("a");
     let pairs_per: usize = args.get(4).and_then(|s| s.parse().ok()).unwrap_or(6);
     let hand = Arc::new(Hand2d::new(common::hand_params_from_env()).expect("hand settles"));
-    let index = match which {
-        "a" => 0,
-        "b" => 1,
-        "c" => 2,
-        other => panic!("TASK must be a, b or c, not {other}"),
-    };
-    let task = Rotate2d::paper_tasks(hand.clone()).swap_remove(index);
+    let task = common::paper_task(hand.clone(), which);
     let space = task.space().clone();
     let mut rng = manifam::rng::from_seed(seed);
     let thetas: Vec<Vec<f64>> = (0..n).map(|_| space.from_unit(&(0..16).map(|_| rng.random::<f64>()).collect::<Vec<_>>())).collect();

@@ -9,7 +9,6 @@
 use manifam::pipeline::{run, NoHooks, PipelineParams};
 use manifam::Task;
 use manifam_sim::hand2d::Hand2d;
-use manifam_sim::tasks::Rotate2d;
 use std::sync::Arc;
 
 mod common;
@@ -20,10 +19,11 @@ fn main() {
     let seed: u64 = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(0);
     let params = common::hand_params_from_env();
     println!("rod {:.4} m", params.rod_length);
-    let tasks = Rotate2d::paper_tasks(Arc::new(Hand2d::new(params).expect("hand settles")));
+    let hand = Arc::new(Hand2d::new(params).expect("hand settles"));
     let plan = PipelineParams::quick();
-    for task in tasks.iter().filter(|t| which.chars().any(|c| t.name().ends_with(c))) {
-        let result = run(task.space(), task, &plan, seed, task.name(), &mut NoHooks).expect("the pipeline runs");
+    for letter in which.chars() {
+        let task = common::paper_task(hand.clone(), &letter.to_string());
+        let result = run(task.space(), &task, &plan, seed, task.name(), &mut NoHooks).expect("the pipeline runs");
         let rates: Vec<String> = result.candidates.iter().map(|c| format!("m = {}, k = {}: {:.2} at r = {:.2}", c.m, c.k, c.success_rate, c.r)).collect();
         println!("{} (seed {seed}, {} initial successes): {}", task.name(), result.initial_successes, rates.join("; "));
     }

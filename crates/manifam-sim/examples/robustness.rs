@@ -13,7 +13,6 @@
 //! succeeded (for `manifam render`).
 use manifam::Task;
 use manifam_sim::hand2d::Hand2d;
-use manifam_sim::tasks::Rotate2d;
 use rand::Rng as _;
 use rand_distr::{Distribution, StandardNormal};
 use rayon::prelude::*;
@@ -30,10 +29,7 @@ fn main() {
     let copies: usize = args.get(4).and_then(|s| s.parse().ok()).unwrap_or(10);
     let params = common::hand_params_from_env();
     let hand = Arc::new(Hand2d::new(params.clone()).expect("hand settles"));
-    let task = Rotate2d::paper_tasks(hand.clone())
-        .into_iter()
-        .find(|t| t.name().ends_with(which))
-        .expect("task a, b or c");
+    let task = common::paper_task(hand.clone(), which);
     let mut space = task.space().clone();
     if let Ok(ws) = std::env::var("WS") {
         let v: Vec<f64> = ws.split(',').map(|x| x.parse().expect("WS: x_min,x_max,y_min,y_max")).collect();

@@ -1,6 +1,11 @@
-//! Shared by the examples: the scene from the environment.
+//! Shared by the examples: the scene from the environment, the tasks by letter.
 
-use manifam_sim::hand2d::HandParams;
+// Every example compiles this module and uses only part of it.
+#![allow(dead_code)]
+
+use manifam_sim::hand2d::{Hand2d, HandParams};
+use manifam_sim::tasks::Rotate2d;
+use std::sync::Arc;
 
 /// The default `HandParams` with the fields of the JSON object in `HAND` replaced (for example
 /// `HAND='{"friction": 1.0}'`), so scene variants can be compared on the same θ. With `ROD=fit`
@@ -19,4 +24,12 @@ pub fn hand_params_from_env() -> HandParams {
         Ok("fit") => params.with_fitted_rod().expect("a rod fits the changed hand"),
         _ => params,
     }
+}
+
+/// The paper's task `a`, `b` or `c` (`rotate2d-a`, …) on `hand`.
+pub fn paper_task(hand: Arc<Hand2d>, letter: &str) -> Rotate2d {
+    Rotate2d::paper_tasks(hand)
+        .into_iter()
+        .find(|t| manifam::Task::name(t) == format!("rotate2d-{letter}"))
+        .unwrap_or_else(|| panic!("TASK must be a, b or c, not {letter}"))
 }
