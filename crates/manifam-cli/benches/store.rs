@@ -13,9 +13,15 @@ fn main() {
 
 fn batch(n: usize, d: usize) -> (Vec<Vec<f64>>, Vec<Outcome>) {
     let mut rng = rand_pcg::Pcg64::seed_from_u64(1);
-    let thetas = (0..n).map(|_| (0..d).map(|_| rng.random::<f64>()).collect()).collect();
+    let thetas = (0..n)
+        .map(|_| (0..d).map(|_| rng.random::<f64>()).collect())
+        .collect();
     let outcomes = (0..n)
-        .map(|i| Outcome { success: i % 3 == 0, score: Some(rng.random()), label: (i % 3 != 0).then(|| "dropped".to_string()) })
+        .map(|i| Outcome {
+            success: i % 3 == 0,
+            score: Some(rng.random()),
+            label: (i % 3 != 0).then(|| "dropped".to_string()),
+        })
         .collect();
     (thetas, outcomes)
 }
@@ -24,13 +30,23 @@ fn batch(n: usize, d: usize) -> (Vec<Vec<f64>>, Vec<Outcome>) {
 #[divan::bench(args = [100, 500], consts = [false, true])]
 fn record_batch<const FULL: bool>(bencher: divan::Bencher, n: usize) {
     let dir = tempfile::tempdir().unwrap();
-    let mut store = Store::create(&Store::path_in(dir.path()), &RunMeta::current(1, "{}".into())).unwrap();
+    let mut store = Store::create(
+        &Store::path_in(dir.path()),
+        &RunMeta::current(1, "{}".into()),
+    )
+    .unwrap();
     store.set_synchronous_full(FULL).unwrap();
     let (thetas, outcomes) = batch(n, 16);
     let mut b = 0u64;
     bencher.bench_local(|| {
         b += 1;
-        let key = StreamKey { stage: 0, m: 0, k: 0, iteration: 0, batch: b };
+        let key = StreamKey {
+            stage: 0,
+            m: 0,
+            k: 0,
+            iteration: 0,
+            batch: b,
+        };
         store.insert_batch(&key, &thetas, &outcomes).unwrap();
     });
 }
@@ -39,10 +55,36 @@ fn record_batch<const FULL: bool>(bencher: divan::Bencher, n: usize) {
 #[divan::bench(args = [100, 500])]
 fn replay_batch(bencher: divan::Bencher, n: usize) {
     let dir = tempfile::tempdir().unwrap();
-    let mut store = Store::create(&Store::path_in(dir.path()), &RunMeta::current(1, "{}".into())).unwrap();
+    let mut store = Store::create(
+        &Store::path_in(dir.path()),
+        &RunMeta::current(1, "{}".into()),
+    )
+    .unwrap();
     let (thetas, outcomes) = batch(n, 16);
     for b in 0..50 {
-        store.insert_batch(&StreamKey { stage: 0, m: 0, k: 0, iteration: 0, batch: b }, &thetas, &outcomes).unwrap();
+        store
+            .insert_batch(
+                &StreamKey {
+                    stage: 0,
+                    m: 0,
+                    k: 0,
+                    iteration: 0,
+                    batch: b,
+                },
+                &thetas,
+                &outcomes,
+            )
+            .unwrap();
     }
-    bencher.bench_local(|| store.batch(&StreamKey { stage: 0, m: 0, k: 0, iteration: 0, batch: 25 }).unwrap());
+    bencher.bench_local(|| {
+        store
+            .batch(&StreamKey {
+                stage: 0,
+                m: 0,
+                k: 0,
+                iteration: 0,
+                batch: 25,
+            })
+            .unwrap()
+    });
 }

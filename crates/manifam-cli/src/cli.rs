@@ -104,7 +104,14 @@ pub struct EvalArgs {
     #[arg(value_name = "TASK_OR_CONFIG")]
     pub target: String,
     /// One θ, comma-separated.
-    #[arg(long, value_delimiter = ',', allow_hyphen_values = true, num_args = 1, conflicts_with = "random", required_unless_present = "random")]
+    #[arg(
+        long,
+        value_delimiter = ',',
+        allow_hyphen_values = true,
+        num_args = 1,
+        conflicts_with = "random",
+        required_unless_present = "random"
+    )]
     pub theta: Option<Vec<f64>>,
     /// Evaluate N θ from stratified (Latin hypercube) sampling of Ω and print statistics.
     #[arg(long, value_name = "N")]
@@ -124,7 +131,13 @@ pub struct RenderArgs {
     #[arg(value_name = "TASK")]
     pub task: String,
     /// θ, comma-separated.
-    #[arg(long, value_delimiter = ',', allow_hyphen_values = true, num_args = 1, required = true)]
+    #[arg(
+        long,
+        value_delimiter = ',',
+        allow_hyphen_values = true,
+        num_args = 1,
+        required = true
+    )]
     pub theta: Vec<f64>,
     /// Output file: `.png` for a filmstrip, `.gif` for an animation.
     #[arg(long, value_name = "FILE")]

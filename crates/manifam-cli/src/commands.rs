@@ -1,17 +1,19 @@
 //! The subcommands. Each takes its parsed arguments and returns `anyhow::Result`; bad input is
 //! marked with [`crate::error::BadInput`] (exit code 2).
 
-use crate::cli::{Cli, Cmd, EvalArgs, ReportArgs, RenderArgs, ResumeArgs, RunArgs, SampleArgs, Threads};
+use crate::cli::{
+    Cli, Cmd, EvalArgs, RenderArgs, ReportArgs, ResumeArgs, RunArgs, SampleArgs, Threads,
+};
 use crate::config::{self, EvaluatorSpec, RunConfig};
 use crate::error::bad_input;
 use crate::external::{ExternalConfig, ExternalEvaluator};
 use crate::lock::RunLock;
-use crate::timing::{StageTimes, TimedEvaluator};
 use crate::log::Log;
 use crate::output::{self, RunInfo};
 use crate::progress::Progress;
 use crate::store::{RunMeta, Store};
 use crate::tasks;
+use crate::timing::{StageTimes, TimedEvaluator};
 use anyhow::{Context, Result};
 use manifam::evaluator::labels;
 use manifam::family::Family;
@@ -58,7 +60,12 @@ pub fn build_pool(threads: &Threads) -> Result<rayon::ThreadPool> {
 pub fn build_evaluator(spec: &EvaluatorSpec, log: &Log) -> Result<Box<dyn Evaluator + Send>> {
     Ok(match spec {
         EvaluatorSpec::Builtin { name } => Box::new(tasks::find(name)?),
-        EvaluatorSpec::Command { command, workers, timeout_s, retries } => {
+        EvaluatorSpec::Command {
+            command,
+            workers,
+            timeout_s,
+            retries,
+        } => {
             let cfg = ExternalConfig {
                 command: command.clone(),
                 workers: *workers,
@@ -66,7 +73,10 @@ pub fn build_evaluator(spec: &EvaluatorSpec, log: &Log) -> Result<Box<dyn Evalua
                 retries: *retries,
             };
             // Starting only fails when the command cannot be run at all: a mistake in the config.
-            Box::new(ExternalEvaluator::start(cfg, log.clone()).map_err(|e| bad_input(format!("config key evaluator.command: {e}")))?)
+            Box::new(
+                ExternalEvaluator::start(cfg, log.clone())
+                    .map_err(|e| bad_input(format!("config key evaluator.command: {e}")))?,
+            )
         }
     })
 }
@@ -89,7 +99,16 @@ pub struct StoreHooks<'a> {
 impl<'a> StoreHooks<'a> {
     /// Hooks over `store`; aborts the process after `abort_after` recorded batches, if given.
     pub fn new(store: &'a mut Store, progress: &'a mut Progress, abort_after: Option<u64>) -> Self {
-        StoreHooks { store, progress, abort_after, recorded_batches: 0, timer: None, times: StageTimes::default(), replayed: 0, evaluated: 0 }
+        StoreHooks {
+            store,
+            progress,
+            abort_after,
+            recorded_batches: 0,
+            timer: None,
+            times: StageTimes::default(),
+            replayed: 0,
+            evaluated: 0,
+        }
     }
 
     /// Attributes the time `timer` measures to the stage of each recorded batch.
@@ -104,13 +123,21 @@ fn hook_error(e: anyhow::Error) -> manifam::Error {
 }
 
 impl RunHooks for StoreHooks<'_> {
-    fn replay(&mut self, key: &StreamKey, thetas: &[Vec<f64>]) -> manifam::Result<Option<Vec<Outcome>>> {
+    fn replay(
+        &mut self,
+        key: &StreamKey,
+        thetas: &[Vec<f64>],
+    ) -> manifam::Result<Option<Vec<Outcome>>> {
         let start = Instant::now();
         let stored = self.store.batch(key).map_err(hook_error)?;
         self.times.add_store(key.stage, start.elapsed());
-        let Some(stored) = stored else { return Ok(None) };
+        let Some(stored) = stored else {
+            return Ok(None);
+        };
         let same = stored.len() == thetas.len()
-            && stored.iter().zip(thetas).all(|((s, _), t)| s.len() == t.len() && s.iter().zip(t).all(|(a, b)| a.to_bits() == b.to_bits()));
+            && stored.iter().zip(thetas).all(|((s, _), t)| {
+                s.len() == t.len() && s.iter().zip(t).all(|(a, b)| a.to_bits() == b.to_bits())
+            });
         if !same {
             return Err(manifam::Error::Hook(format!(
                 "the run store holds other θ for batch {key:?} than this run draws: the store belongs to another run; start a new run with another --out or --force"
@@ -120,17 +147,27 @@ impl RunHooks for StoreHooks<'_> {
         Ok(Some(stored.into_iter().map(|(_, o)| o).collect()))
     }
 
-    fn record(&mut self, key: &StreamKey, thetas: &[Vec<f64>], outcomes: &[Outcome]) -> manifam::Result<()> {
+    fn record(
+        &mut self,
+        key: &StreamKey,
+        thetas: &[Vec<f64>],
+        outcomes: &[Outcome],
+    ) -> manifam::Result<()> {
         if let Some(timer) = self.timer {
             self.times.add_evaluator(key.stage, timer.take());
         }
         let start = Instant::now();
-        self.store.insert_batch(key, thetas, outcomes).map_err(hook_error)?;
+        self.store
+            .insert_batch(key, thetas, outcomes)
+            .map_err(hook_error)?;
         self.times.add_store(key.stage, start.elapsed());
         self.evaluated += thetas.len() as u64;
         self.recorded_batches += 1;
         if self.abort_after == Some(self.recorded_batches) {
-            eprintln!("{ABORT_ENV}: aborting after {} recorded batches", self.recorded_batches);
+            eprintln!(
+                "{ABORT_ENV}: aborting after {} recorded batches",
+                self.recorded_batches
+            );
             std::process::abort();
         }
         Ok(())
@@ -144,13 +181,25 @@ impl RunHooks for StoreHooks<'_> {
 fn abort_after_from_env() -> Result<Option<u64>> {
     match std::env::var(ABORT_ENV) {
         Err(_) => Ok(None),
-        Ok(v) => v.trim().parse::<u64>().map(Some).map_err(|_| bad_input(format!("{ABORT_ENV}={v:?}: give a whole number of batches"))),
+        Ok(v) => {
+            v.trim().parse::<u64>().map(Some).map_err(|_| {
+                bad_input(format!("{ABORT_ENV}={v:?}: give a whole number of batches"))
+            })
+        }
     }
 }
 
 /// Removes a previous run's store and outputs from `dir` (for `--force`).
 fn clear_run(dir: &Path) -> Result<()> {
-    for name in [crate::store::STORE_FILE, "run.sqlite-wal", "run.sqlite-shm", output::MODEL_FILE, output::SUMMARY_FILE, output::SAMPLES_FILE, output::LOG_FILE] {
+    for name in [
+        crate::store::STORE_FILE,
+        "run.sqlite-wal",
+        "run.sqlite-shm",
+        output::MODEL_FILE,
+        output::SUMMARY_FILE,
+        output::SAMPLES_FILE,
+        output::LOG_FILE,
+    ] {
         let p = dir.join(name);
         if p.exists() {
             std::fs::remove_file(&p).with_context(|| format!("removing {}", p.display()))?;
@@ -170,7 +219,8 @@ pub fn run(args: RunArgs) -> Result<()> {
     let config = resolved.config;
     let meta = RunMeta::current(seed, serde_json::to_string(&config)?);
     let dir = args.out.as_path();
-    std::fs::create_dir_all(dir).with_context(|| format!("creating output directory {}", dir.display()))?;
+    std::fs::create_dir_all(dir)
+        .with_context(|| format!("creating output directory {}", dir.display()))?;
     let _lock = RunLock::acquire(dir)?;
     let store_path = Store::path_in(dir);
     let mut continuing = false;
@@ -188,26 +238,63 @@ pub fn run(args: RunArgs) -> Result<()> {
             continuing = true;
         }
     }
-    let store = if continuing { Store::open(&store_path)? } else { Store::create(&store_path, &meta)? };
-    execute(dir, store, &config, seed, &args.threads, args.quiet, continuing)
+    let store = if continuing {
+        Store::open(&store_path)?
+    } else {
+        Store::create(&store_path, &meta)?
+    };
+    execute(
+        dir,
+        store,
+        &config,
+        seed,
+        &args.threads,
+        args.quiet,
+        continuing,
+    )
 }
 
 /// `manifam resume`.
 pub fn resume(args: ResumeArgs) -> Result<()> {
     let dir = args.dir.as_path();
     let store_path = Store::path_in(dir);
-    let _lock = if store_path.is_file() { Some(RunLock::acquire(dir)?) } else { None };
+    let _lock = if store_path.is_file() {
+        Some(RunLock::acquire(dir)?)
+    } else {
+        None
+    };
     let store = Store::open(&store_path)?;
     let stored = store.meta()?;
     store.check_belongs_to(&RunMeta::current(stored.seed, stored.config_json.clone()))?;
-    let config: RunConfig = serde_json::from_str(&stored.config_json)
-        .map_err(|e| bad_input(format!("run store in {} holds a configuration this manifam cannot read: {e}", dir.display())))?;
-    execute(dir, store, &config, stored.seed, &args.threads, args.quiet, true)
+    let config: RunConfig = serde_json::from_str(&stored.config_json).map_err(|e| {
+        bad_input(format!(
+            "run store in {} holds a configuration this manifam cannot read: {e}",
+            dir.display()
+        ))
+    })?;
+    execute(
+        dir,
+        store,
+        &config,
+        stored.seed,
+        &args.threads,
+        args.quiet,
+        true,
+    )
 }
 
-fn execute(dir: &Path, mut store: Store, config: &RunConfig, seed: u64, threads: &Threads, quiet: bool, continuing: bool) -> Result<()> {
+fn execute(
+    dir: &Path,
+    mut store: Store,
+    config: &RunConfig,
+    seed: u64,
+    threads: &Threads,
+    quiet: bool,
+    continuing: bool,
+) -> Result<()> {
     let abort_after = abort_after_from_env()?;
-    let log = Log::open(&dir.join(output::LOG_FILE)).with_context(|| format!("opening the log in {}", dir.display()))?;
+    let log = Log::open(&dir.join(output::LOG_FILE))
+        .with_context(|| format!("opening the log in {}", dir.display()))?;
     let stored = store.evaluation_count()?;
     log.line(&format!(
         "manifam {}: {} task {} with seed {seed} in {} ({stored} evaluations in the store)",
@@ -223,25 +310,53 @@ fn execute(dir: &Path, mut store: Store, config: &RunConfig, seed: u64, threads:
     let timed = TimedEvaluator::new(&*evaluator);
     let (result, replayed, evaluated, times) = {
         let mut hooks = StoreHooks::new(&mut store, &mut progress, abort_after).with_timer(&timed);
-        let result = pool.install(|| pipeline::run(&config.space, &timed, &config.pipeline, seed, &config.task, &mut hooks));
+        let result = pool.install(|| {
+            pipeline::run(
+                &config.space,
+                &timed,
+                &config.pipeline,
+                seed,
+                &config.task,
+                &mut hooks,
+            )
+        });
         (result, hooks.replayed, hooks.evaluated, hooks.times)
     };
     progress.finish();
     let seconds = start.elapsed().as_secs_f64();
-    log.line(&format!("{replayed} evaluations served from the store, {evaluated} evaluated, {seconds:.1} s"));
-    let (in_evaluator, in_store) = (times.evaluator.iter().sum::<f64>(), times.store.iter().sum::<f64>());
+    log.line(&format!(
+        "{replayed} evaluations served from the store, {evaluated} evaluated, {seconds:.1} s"
+    ));
+    let (in_evaluator, in_store) = (
+        times.evaluator.iter().sum::<f64>(),
+        times.store.iter().sum::<f64>(),
+    );
     log.line(&format!(
         "time: {in_evaluator:.1} s in the evaluator, {in_store:.1} s in the store, {:.1} s in the rest (fitting, sampling)",
         (seconds - in_evaluator - in_store).max(0.0)
     ));
-    let result = result.with_context(|| format!("the run stopped; `manifam resume {}` continues it", dir.display()))?;
-    let info = RunInfo { config, seed, seconds, threads: pool.current_num_threads(), times: &times };
+    let result = result.with_context(|| {
+        format!(
+            "the run stopped; `manifam resume {}` continues it",
+            dir.display()
+        )
+    })?;
+    let info = RunInfo {
+        config,
+        seed,
+        seconds,
+        threads: pool.current_num_threads(),
+        times: &times,
+    };
     output::write_outputs(dir, &result, &info, &store)?;
     store.mark_finished()?;
     drop(store);
     print!("{}", output::table(&result));
     if result.best.is_none() {
-        anyhow::bail!("no candidate reached the target success rate: see {}", dir.join(output::SUMMARY_FILE).display());
+        anyhow::bail!(
+            "no candidate reached the target success rate: see {}",
+            dir.join(output::SUMMARY_FILE).display()
+        );
     }
     println!("model: {}", dir.join(output::MODEL_FILE).display());
     Ok(())
@@ -250,14 +365,18 @@ fn execute(dir: &Path, mut store: Store, config: &RunConfig, seed: u64, threads:
 /// Reads a model file: `model.json` or a candidate, whose `"discarded"` marker (added by
 /// [`output::candidate_json`]) is set aside with a note on stderr. Every failure is bad input.
 pub fn load_model(path: &Path) -> Result<Family> {
-    let text = std::fs::read_to_string(path).map_err(|e| bad_input(format!("model file {}: {e}", path.display())))?;
-    let mut value: serde_json::Value =
-        serde_json::from_str(&text).map_err(|e| bad_input(format!("model file {}: not JSON: {e}", path.display())))?;
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| bad_input(format!("model file {}: {e}", path.display())))?;
+    let mut value: serde_json::Value = serde_json::from_str(&text)
+        .map_err(|e| bad_input(format!("model file {}: not JSON: {e}", path.display())))?;
     let discarded = value.as_object_mut().and_then(|o| o.remove("discarded"));
     let family = match discarded {
         None => Family::from_json(&text),
         Some(reason) => {
-            eprintln!("note: {} is a discarded candidate ({reason})", path.display());
+            eprintln!(
+                "note: {} is a discarded candidate ({reason})",
+                path.display()
+            );
             Family::from_json(&value.to_string())
         }
     };
@@ -268,7 +387,9 @@ pub fn load_model(path: &Path) -> Result<Family> {
 pub fn sample(args: SampleArgs) -> Result<()> {
     let family = load_model(&args.model)?;
     let mut rng = manifam::rng::from_seed(args.seed);
-    let x = family.sample(args.n, args.strategy, &mut rng).map_err(|e| bad_input(e.to_string()))?;
+    let x = family
+        .sample(args.n, args.strategy, &mut rng)
+        .map_err(|e| bad_input(e.to_string()))?;
     let stdout = std::io::stdout();
     let mut w = csv::Writer::from_writer(stdout.lock());
     w.write_record(&family.names)?;
@@ -291,7 +412,11 @@ struct RandomEval {
 }
 
 /// `n` points of a Latin hypercube in Ω: each dimension's n strata hit once, jittered uniformly.
-pub fn latin_hypercube(space: &manifam::ParamSpace, n: usize, rng: &mut manifam::rng::Rng) -> Vec<Vec<f64>> {
+pub fn latin_hypercube(
+    space: &manifam::ParamSpace,
+    n: usize,
+    rng: &mut manifam::rng::Rng,
+) -> Vec<Vec<f64>> {
     let d = space.dim();
     let mut u = vec![vec![0.0; d]; n];
     for j in 0..d {
@@ -314,10 +439,17 @@ pub fn eval(args: EvalArgs) -> Result<()> {
     if let Some(theta) = args.theta {
         let d = config.space.dim();
         if theta.len() != d {
-            return Err(bad_input(format!("--theta has {} values, task {} has {d} dimensions ({})", theta.len(), config.task, config.space.names().join(", "))));
+            return Err(bad_input(format!(
+                "--theta has {} values, task {} has {d} dimensions ({})",
+                theta.len(),
+                config.task,
+                config.space.names().join(", ")
+            )));
         }
         let outcome = if config.space.contains(&theta) {
-            pool.install(|| evaluator.evaluate_batch(std::slice::from_ref(&theta)))?.remove(0).sanitized()
+            pool.install(|| evaluator.evaluate_batch(std::slice::from_ref(&theta)))?
+                .remove(0)
+                .sanitized()
         } else {
             Outcome::failure(labels::OUT_OF_BOUNDS)
         };
@@ -333,16 +465,26 @@ pub fn eval(args: EvalArgs) -> Result<()> {
     let mut successes = 0;
     for o in outcomes.into_iter().map(Outcome::sanitized) {
         successes += o.success as usize;
-        *label_counts.entry(o.display_label().to_string()).or_insert(0) += 1;
+        *label_counts
+            .entry(o.display_label().to_string())
+            .or_insert(0) += 1;
     }
     let summary = RandomEval {
         task: config.task,
         evaluations: n,
         successes,
-        success_fraction: if n == 0 { 0.0 } else { successes as f64 / n as f64 },
+        success_fraction: if n == 0 {
+            0.0
+        } else {
+            successes as f64 / n as f64
+        },
         labels: label_counts,
         seconds,
-        rollouts_per_second: if seconds > 0.0 { n as f64 / seconds } else { 0.0 },
+        rollouts_per_second: if seconds > 0.0 {
+            n as f64 / seconds
+        } else {
+            0.0
+        },
     };
     writeln!(out, "{}", serde_json::to_string(&summary)?)?;
     Ok(())
@@ -351,27 +493,47 @@ pub fn eval(args: EvalArgs) -> Result<()> {
 /// `manifam render`.
 pub fn render(args: RenderArgs) -> Result<()> {
     use manifam::Task as _;
-    let ext = args.out.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase);
+    let ext = args
+        .out
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase);
     if !matches!(ext.as_deref(), Some("png" | "gif")) {
-        return Err(bad_input(format!("--out {}: give a .png (filmstrip) or .gif (animation) file", args.out.display())));
+        return Err(bad_input(format!(
+            "--out {}: give a .png (filmstrip) or .gif (animation) file",
+            args.out.display()
+        )));
     }
     let known = tasks::find(&args.task)?;
     let Some(task) = manifam_sim::tasks::Rotate2d::paper_tasks(manifam_sim::tasks::default_hand())
         .into_iter()
         .find(|t| t.name() == args.task)
     else {
-        return Err(bad_input(format!("task {} cannot render: only the soft-hand tasks (rotate2d-a, -b, -c) have pictures", known.name())));
+        return Err(bad_input(format!(
+            "task {} cannot render: only the soft-hand tasks (rotate2d-a, -b, -c) have pictures",
+            known.name()
+        )));
     };
     let d = task.space().dim();
     if args.theta.len() != d {
-        return Err(bad_input(format!("--theta has {} values, task {} has {d} dimensions", args.theta.len(), task.name())));
+        return Err(bad_input(format!(
+            "--theta has {} values, task {} has {d} dimensions",
+            args.theta.len(),
+            task.name()
+        )));
     }
     if !task.space().contains(&args.theta) {
-        return Err(bad_input(format!("--theta lies outside Ω of task {}", task.name())));
+        return Err(bad_input(format!(
+            "--theta lies outside Ω of task {}",
+            task.name()
+        )));
     }
     let (outcome, rollout) = task.record(&args.theta);
-    let traj = rollout.trajectory.context("the simulator recorded no trajectory")?;
-    manifam_sim::render::render(&traj, &args.out).with_context(|| format!("rendering {}", args.out.display()))?;
+    let traj = rollout
+        .trajectory
+        .context("the simulator recorded no trajectory")?;
+    manifam_sim::render::render(&traj, &args.out)
+        .with_context(|| format!("rendering {}", args.out.display()))?;
     println!("{}", serde_json::to_string(&outcome)?);
     Ok(())
 }
@@ -381,12 +543,24 @@ pub fn report(args: ReportArgs) -> Result<()> {
     let slice = match args.slice.as_deref() {
         None => None,
         Some(&[i, j]) => Some((i, j)),
-        Some(other) => return Err(bad_input(format!("--slice takes two dimensions I,J, not {} values", other.len()))),
+        Some(other) => {
+            return Err(bad_input(format!(
+                "--slice takes two dimensions I,J, not {} values",
+                other.len()
+            )))
+        }
     };
     if !args.dir.join(output::SUMMARY_FILE).is_file() {
-        return Err(bad_input(format!("{} holds no finished run (no {})", args.dir.display(), output::SUMMARY_FILE)));
+        return Err(bad_input(format!(
+            "{} holds no finished run (no {})",
+            args.dir.display(),
+            output::SUMMARY_FILE
+        )));
     }
-    let opts = crate::report::ReportOptions { slice, ..Default::default() };
+    let opts = crate::report::ReportOptions {
+        slice,
+        ..Default::default()
+    };
     let page = crate::report::write_report(&args.dir, &opts)?;
     println!("{}", page.display());
     Ok(())

@@ -112,24 +112,40 @@ struct RawEvaluator {
 
 /// The pipeline parameters for a run: [`PipelineParams::quick`] or the default, with `overrides`
 /// (the `[pipeline]` table) on top, then validated for dimension `d`.
-pub fn pipeline_params(overrides: Option<&toml::Table>, quick: bool, d: usize) -> Result<PipelineParams> {
-    let base = if quick { PipelineParams::quick() } else { PipelineParams::default() };
+pub fn pipeline_params(
+    overrides: Option<&toml::Table>,
+    quick: bool,
+    d: usize,
+) -> Result<PipelineParams> {
+    let base = if quick {
+        PipelineParams::quick()
+    } else {
+        PipelineParams::default()
+    };
     let params = match overrides {
         None => base,
         Some(table) => {
             let mut value = serde_json::to_value(&base)?;
-            let object = value.as_object_mut().expect("PipelineParams serialises as an object");
+            let object = value
+                .as_object_mut()
+                .expect("PipelineParams serialises as an object");
             for (key, v) in table {
                 object.insert(key.clone(), serde_json::to_value(v)?);
             }
             serde_path_to_error::deserialize::<_, PipelineParams>(value).map_err(|e| {
                 let path = e.path().to_string();
-                let path = if path == "." { String::new() } else { format!(".{path}") };
+                let path = if path == "." {
+                    String::new()
+                } else {
+                    format!(".{path}")
+                };
                 bad_input(format!("config key pipeline{path}: {}", e.inner()))
             })?
         }
     };
-    params.validate(d).map_err(|e| bad_input(format!("config section [pipeline]: {e}")))?;
+    params
+        .validate(d)
+        .map_err(|e| bad_input(format!("config section [pipeline]: {e}")))?;
     Ok(params)
 }
 
@@ -142,7 +158,9 @@ pub fn for_builtin(name: &str, quick: bool) -> Result<RunConfig> {
         task: name.to_string(),
         slice_dims: task.slice_dims(),
         space,
-        evaluator: EvaluatorSpec::Builtin { name: name.to_string() },
+        evaluator: EvaluatorSpec::Builtin {
+            name: name.to_string(),
+        },
         pipeline,
     })
 }
@@ -151,7 +169,10 @@ pub fn for_builtin(name: &str, quick: bool) -> Result<RunConfig> {
 pub fn load(path: &Path, quick: bool) -> Result<Resolved> {
     let text = std::fs::read_to_string(path)
         .map_err(|e| bad_input(format!("cannot read config file {}: {e}", path.display())))?;
-    let stem = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "config".into());
+    let stem = path
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "config".into());
     parse(&text, &stem, quick).map_err(|e| {
         let msg = format!("config file {}: {e}", path.display());
         bad_input(msg)
@@ -160,12 +181,17 @@ pub fn load(path: &Path, quick: bool) -> Result<Resolved> {
 
 /// Resolves the text of a config file; `default_task` names the task when the file does not.
 pub fn parse(text: &str, default_task: &str, quick: bool) -> Result<Resolved> {
-    let de = toml::Deserializer::parse(text).map_err(|e| bad_input(e.to_string().trim_end().to_string()))?;
+    let de = toml::Deserializer::parse(text)
+        .map_err(|e| bad_input(e.to_string().trim_end().to_string()))?;
     let raw: RawConfig = serde_path_to_error::deserialize(de).map_err(|e| {
         let path = e.path().to_string();
         let inner = e.into_inner();
         let message = inner.message().to_string();
-        let at = if path == "." { String::new() } else { format!("config key {path}: ") };
+        let at = if path == "." {
+            String::new()
+        } else {
+            format!("config key {path}: ")
+        };
         bad_input(format!("{at}{message}"))
     })?;
 
@@ -215,7 +241,8 @@ pub fn parse(text: &str, default_task: &str, quick: bool) -> Result<Resolved> {
 
     let space = match (raw.space, &builtin_task) {
         (Some(s), task) => {
-            let space = ParamSpace::new(s.lower, s.upper, s.names).map_err(|e| bad_input(format!("config section [space]: {e}")))?;
+            let space = ParamSpace::new(s.lower, s.upper, s.names)
+                .map_err(|e| bad_input(format!("config section [space]: {e}")))?;
             if let Some(task) = task {
                 if task.space().dim() != space.dim() {
                     return Err(bad_input(format!(
@@ -229,9 +256,9 @@ pub fn parse(text: &str, default_task: &str, quick: bool) -> Result<Resolved> {
             space
         }
         (None, Some(task)) => task.space().clone(),
-        (None, None) => {
-            return Err(bad_input("config section [space]: missing: an external command needs `lower` and `upper` bounds"))
-        }
+        (None, None) => return Err(bad_input(
+            "config section [space]: missing: an external command needs `lower` and `upper` bounds",
+        )),
     };
 
     let slice_dims = match &builtin_task {
@@ -239,13 +266,24 @@ pub fn parse(text: &str, default_task: &str, quick: bool) -> Result<Resolved> {
         None => (0, 1.min(space.dim() - 1)),
     };
     let task = match (raw.task, &builtin_task) {
-        (Some(t), _) if t.trim().is_empty() => return Err(bad_input("config key task = \"\": give a non-empty name")),
+        (Some(t), _) if t.trim().is_empty() => {
+            return Err(bad_input("config key task = \"\": give a non-empty name"))
+        }
         (Some(t), _) => t,
         (None, Some(b)) => b.name().to_string(),
         (None, None) => default_task.to_string(),
     };
     let pipeline = pipeline_params(raw.pipeline.as_ref(), quick, space.dim())?;
-    Ok(Resolved { config: RunConfig { task, space, evaluator, pipeline, slice_dims }, seed: raw.seed })
+    Ok(Resolved {
+        config: RunConfig {
+            task,
+            space,
+            evaluator,
+            pipeline,
+            slice_dims,
+        },
+        seed: raw.seed,
+    })
 }
 
 /// Whether a TASK_OR_CONFIG argument names a config file rather than a built-in task.
@@ -258,7 +296,10 @@ pub fn resolve(arg: &str, quick: bool) -> Result<Resolved> {
     if is_config_path(arg) {
         load(Path::new(arg), quick)
     } else {
-        Ok(Resolved { config: for_builtin(arg, quick)?, seed: None })
+        Ok(Resolved {
+            config: for_builtin(arg, quick)?,
+            seed: None,
+        })
     }
 }
 
@@ -283,7 +324,12 @@ mod tests {
         assert_eq!(r.config.space.dim(), 2);
         assert_eq!(
             r.config.evaluator,
-            EvaluatorSpec::Command { command: vec!["python3".into(), "sim.py".into()], workers: 1, timeout_s: 60.0, retries: 2 }
+            EvaluatorSpec::Command {
+                command: vec!["python3".into(), "sim.py".into()],
+                workers: 1,
+                timeout_s: 60.0,
+                retries: 2
+            }
         );
         assert_eq!(r.config.pipeline, PipelineParams::quick());
     }
@@ -300,7 +346,9 @@ mod tests {
 
     #[test]
     fn wrong_types_are_named() {
-        let e = err("[space]\nlower = [0.0, \"a\"]\nupper = [1.0, 1.0]\n[evaluator]\ncommand = [\"x\"]\n");
+        let e = err(
+            "[space]\nlower = [0.0, \"a\"]\nupper = [1.0, 1.0]\n[evaluator]\ncommand = [\"x\"]\n",
+        );
         assert!(e.contains("space.lower"), "{e}");
         let e = err(&format!("seed = \"seven\"\n{EXTERNAL}"));
         assert!(e.contains("seed") && e.contains("seven"), "{e}");
@@ -321,7 +369,10 @@ mod tests {
     #[test]
     fn out_of_range_values_are_named() {
         let e = err(&format!("{EXTERNAL}workers = 0\n"));
-        assert!(e.contains("evaluator.workers = 0") && e.contains("1 to 1024"), "{e}");
+        assert!(
+            e.contains("evaluator.workers = 0") && e.contains("1 to 1024"),
+            "{e}"
+        );
         let e = err(&format!("{EXTERNAL}timeout_s = -1.0\n"));
         assert!(e.contains("timeout_s = -1"), "{e}");
         let e = err(&format!("{EXTERNAL}retries = -2\n"));

@@ -43,7 +43,9 @@ mod tests {
 
     #[test]
     fn bad_input_anywhere_in_the_chain_gives_2() {
-        let e = Err::<(), _>(bad_input("no such task")).context("reading config").unwrap_err();
+        let e = Err::<(), _>(bad_input("no such task"))
+            .context("reading config")
+            .unwrap_err();
         assert_eq!(exit_code(&e), EXIT_BAD_INPUT);
         assert_eq!(exit_code(&anyhow::anyhow!("disk full")), EXIT_FAILURE);
     }

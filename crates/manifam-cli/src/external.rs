@@ -50,7 +50,12 @@ impl Worker {
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())
             .spawn()
-            .map_err(|e| EvaluatorError(format!("cannot start evaluator command {:?}: {e}", config.command)))?;
+            .map_err(|e| {
+                EvaluatorError(format!(
+                    "cannot start evaluator command {:?}: {e}",
+                    config.command
+                ))
+            })?;
         let stdin = child.stdin.take().expect("piped stdin");
         let stdout = child.stdout.take().expect("piped stdout");
         let stderr = child.stderr.take().expect("piped stderr");
@@ -69,7 +74,11 @@ impl Worker {
                 log.line(&format!("evaluator worker {id} stderr: {line}"));
             }
         });
-        Ok(Worker { child, stdin: Some(stdin), lines })
+        Ok(Worker {
+            child,
+            stdin: Some(stdin),
+            lines,
+        })
     }
 
     fn kill(&mut self) {
@@ -79,12 +88,23 @@ impl Worker {
     }
 
     /// Sends one request and waits for its answer.
-    fn request(&mut self, batch: u64, thetas: &[Vec<f64>], timeout: Duration) -> Result<Vec<Outcome>, String> {
+    fn request(
+        &mut self,
+        batch: u64,
+        thetas: &[Vec<f64>],
+        timeout: Duration,
+    ) -> Result<Vec<Outcome>, String> {
         let mut line = serde_json::json!({"batch": batch, "thetas": thetas}).to_string();
         line.push('\n');
-        let stdin = self.stdin.as_mut().expect("open until the worker is dropped");
+        let stdin = self
+            .stdin
+            .as_mut()
+            .expect("open until the worker is dropped");
         if let Err(e) = stdin.write_all(line.as_bytes()).and_then(|_| stdin.flush()) {
-            return Err(format!("could not send the batch ({e}); {}", self.exit_status()));
+            return Err(format!(
+                "could not send the batch ({e}); {}",
+                self.exit_status()
+            ));
         }
         let deadline = Instant::now() + timeout;
         loop {
@@ -93,8 +113,12 @@ impl Worker {
                 Ok(Ok(reply)) if reply.trim().is_empty() => continue,
                 Ok(Ok(reply)) => return parse_response(&reply, batch, thetas.len()),
                 Ok(Err(e)) => return Err(format!("unreadable output: {e}")),
-                Err(RecvTimeoutError::Timeout) => return Err(format!("no answer within {} s", timeout.as_secs_f64())),
-                Err(RecvTimeoutError::Disconnected) => return Err(format!("closed its output; {}", self.exit_status())),
+                Err(RecvTimeoutError::Timeout) => {
+                    return Err(format!("no answer within {} s", timeout.as_secs_f64()))
+                }
+                Err(RecvTimeoutError::Disconnected) => {
+                    return Err(format!("closed its output; {}", self.exit_status()))
+                }
             }
         }
     }
@@ -170,7 +194,9 @@ fn quote_non_finite(line: &str) -> String {
         if c == '"' {
             in_string = true;
         }
-        let token = ["-Infinity", "Infinity", "NaN"].into_iter().find(|t| rest.starts_with(t));
+        let token = ["-Infinity", "Infinity", "NaN"]
+            .into_iter()
+            .find(|t| rest.starts_with(t));
         if let Some(t) = token {
             out.push('"');
             out.push_str(t);
@@ -186,8 +212,8 @@ fn quote_non_finite(line: &str) -> String {
 
 fn parse_response(reply: &str, batch: u64, n: usize) -> Result<Vec<Outcome>, String> {
     let shown: String = reply.chars().take(200).collect();
-    let r: WireResponse =
-        serde_json::from_str(&quote_non_finite(reply)).map_err(|e| format!("malformed response ({e}): {shown:?}"))?;
+    let r: WireResponse = serde_json::from_str(&quote_non_finite(reply))
+        .map_err(|e| format!("malformed response ({e}): {shown:?}"))?;
     if r.batch != batch {
         return Err(format!("answered batch {} to batch {batch}", r.batch));
     }
@@ -205,7 +231,12 @@ fn parse_response(reply: &str, batch: u64, n: usize) -> Result<Vec<Outcome>, Str
                 Some(Score::Word(w)) if w == "-Infinity" => Some(f64::NEG_INFINITY),
                 Some(Score::Word(w)) => return Err(format!("score {w:?} is not a number or null")),
             };
-            Ok(Outcome { success: o.success, score, label: o.label }.sanitized())
+            Ok(Outcome {
+                success: o.success,
+                score,
+                label: o.label,
+            }
+            .sanitized())
         })
         .collect()
 }
@@ -221,12 +252,20 @@ pub struct ExternalEvaluator {
 impl ExternalEvaluator {
     /// Starts the workers. Fails if the command cannot be started.
     pub fn start(config: ExternalConfig, log: Log) -> Result<ExternalEvaluator, EvaluatorError> {
-        assert!(config.workers >= 1 && !config.command.is_empty(), "validated by the config");
+        assert!(
+            config.workers >= 1 && !config.command.is_empty(),
+            "validated by the config"
+        );
         let mut workers = Vec::with_capacity(config.workers);
         for id in 0..config.workers {
             workers.push(Mutex::new(Some(Worker::spawn(&config, id, &log)?)));
         }
-        Ok(ExternalEvaluator { config, workers, next_batch: AtomicU64::new(0), log })
+        Ok(ExternalEvaluator {
+            config,
+            workers,
+            next_batch: AtomicU64::new(0),
+            log,
+        })
     }
 
     /// Evaluates one chunk on worker `id`, restarting it and retrying on failure.
@@ -245,15 +284,27 @@ impl ExternalEvaluator {
                     worker.kill();
                     *slot = None;
                     let next = if attempt < attempts {
-                        format!("restarting it and retrying ({attempt} of {} retries)", self.config.retries)
+                        format!(
+                            "restarting it and retrying ({attempt} of {} retries)",
+                            self.config.retries
+                        )
                     } else {
-                        format!("giving up: its {} θ are recorded as {}", thetas.len(), labels::EVALUATOR_ERROR)
+                        format!(
+                            "giving up: its {} θ are recorded as {}",
+                            thetas.len(),
+                            labels::EVALUATOR_ERROR
+                        )
                     };
-                    self.log.line(&format!("evaluator worker {id}, batch {batch}: {what}; killed it, {next}"));
+                    self.log.line(&format!(
+                        "evaluator worker {id}, batch {batch}: {what}; killed it, {next}"
+                    ));
                 }
             }
         }
-        Ok(vec![Outcome::failure(labels::EVALUATOR_ERROR); thetas.len()])
+        Ok(vec![
+            Outcome::failure(labels::EVALUATOR_ERROR);
+            thetas.len()
+        ])
     }
 }
 
@@ -275,8 +326,15 @@ impl Evaluator for ExternalEvaluator {
         let chunk = thetas.len().div_ceil(self.workers.len());
         let chunks: Vec<&[Vec<f64>]> = thetas.chunks(chunk).collect();
         let results: Vec<Result<Vec<Outcome>, EvaluatorError>> = std::thread::scope(|s| {
-            let handles: Vec<_> = chunks.iter().enumerate().map(|(id, c)| s.spawn(move || self.run_chunk(id, c))).collect();
-            handles.into_iter().map(|h| h.join().expect("chunk thread panicked")).collect()
+            let handles: Vec<_> = chunks
+                .iter()
+                .enumerate()
+                .map(|(id, c)| s.spawn(move || self.run_chunk(id, c)))
+                .collect();
+            handles
+                .into_iter()
+                .map(|h| h.join().expect("chunk thread panicked"))
+                .collect()
         });
         let mut out = Vec::with_capacity(thetas.len());
         for r in results {
@@ -296,20 +354,39 @@ mod tests {
             quote_non_finite(r#"{"score": NaN, "label": "NaN Infinity", "x": -Infinity}"#),
             r#"{"score": "NaN", "label": "NaN Infinity", "x": "-Infinity"}"#
         );
-        assert_eq!(quote_non_finite(r#"{"label": "a\"NaN"}"#), r#"{"label": "a\"NaN"}"#);
+        assert_eq!(
+            quote_non_finite(r#"{"label": "a\"NaN"}"#),
+            r#"{"label": "a\"NaN"}"#
+        );
     }
 
     #[test]
     fn responses_are_checked() {
         let ok = r#"{"batch": 3, "outcomes": [{"success": true, "score": 1.5, "label": null}, {"success": true, "score": NaN}]}"#;
         let o = parse_response(ok, 3, 2).unwrap();
-        assert_eq!(o[0], Outcome { success: true, score: Some(1.5), label: None });
+        assert_eq!(
+            o[0],
+            Outcome {
+                success: true,
+                score: Some(1.5),
+                label: None
+            }
+        );
         assert!(!o[1].success);
         assert_eq!(o[1].label.as_deref(), Some(labels::INVALID_SCORE));
         assert!(parse_response(ok, 4, 2).unwrap_err().contains("batch 3"));
-        assert!(parse_response(ok, 3, 3).unwrap_err().contains("2 outcomes for 3"));
-        assert!(parse_response("hello", 3, 2).unwrap_err().contains("malformed"));
+        assert!(parse_response(ok, 3, 3)
+            .unwrap_err()
+            .contains("2 outcomes for 3"));
+        assert!(parse_response("hello", 3, 2)
+            .unwrap_err()
+            .contains("malformed"));
         assert!(parse_response(r#"{"batch": 3, "outcomes": [{"score": 1}]}"#, 3, 1).is_err());
-        assert!(parse_response(r#"{"batch": 3, "outcomes": [{"success": true, "score": "high"}]}"#, 3, 1).is_err());
+        assert!(parse_response(
+            r#"{"batch": 3, "outcomes": [{"success": true, "score": "high"}]}"#,
+            3,
+            1
+        )
+        .is_err());
     }
 }

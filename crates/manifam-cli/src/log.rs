@@ -39,7 +39,14 @@ impl Log {
     }
 
     fn new(file: Option<File>, stderr: bool) -> Log {
-        Log { inner: Arc::new(Mutex::new(Inner { file, bars: None, stderr })), start: Instant::now() }
+        Log {
+            inner: Arc::new(Mutex::new(Inner {
+                file,
+                bars: None,
+                stderr,
+            })),
+            start: Instant::now(),
+        }
     }
 
     /// Prints stderr lines above these progress bars from now on.

@@ -23,11 +23,18 @@ pub const LOG_FILE: &str = "run.log";
 /// Writes `bytes` to `path` through a temporary file in the same directory and a rename, so
 /// readers (and a resumed run) never see half a file.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
-    let name = path.file_name().context("output path has no file name")?.to_string_lossy();
+    let dir = path
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let name = path
+        .file_name()
+        .context("output path has no file name")?
+        .to_string_lossy();
     let tmp = dir.join(format!(".{name}.tmp{}", std::process::id()));
     std::fs::write(&tmp, bytes).with_context(|| format!("writing {}", tmp.display()))?;
-    std::fs::rename(&tmp, path).with_context(|| format!("renaming {} to {}", tmp.display(), path.display()))?;
+    std::fs::rename(&tmp, path)
+        .with_context(|| format!("renaming {} to {}", tmp.display(), path.display()))?;
     Ok(())
 }
 
@@ -42,7 +49,11 @@ pub fn candidate_json(c: &Candidate) -> String {
     match (&c.discarded, json.strip_prefix('{')) {
         (Some(reason), Some(rest)) => {
             let reason = serde_json::to_string(reason).expect("a string serialises");
-            let sep = if rest.trim_start().starts_with('}') { "" } else { "," };
+            let sep = if rest.trim_start().starts_with('}') {
+                ""
+            } else {
+                ","
+            };
             format!("{{\n  \"discarded\": {reason}{sep}{rest}")
         }
         _ => json,
@@ -114,7 +125,13 @@ pub struct RunInfo<'a> {
 pub fn summary_json(result: &RunResult, info: &RunInfo<'_>) -> String {
     let best = result.best.map(|i| {
         let c = &result.candidates[i];
-        Best { m: c.m, k: c.k, r: c.r, squared_distance: c.squared_distance, success_rate: c.success_rate }
+        Best {
+            m: c.m,
+            k: c.k,
+            r: c.r,
+            squared_distance: c.squared_distance,
+            success_rate: c.success_rate,
+        }
     });
     let summary = Summary {
         task: &info.config.task,
@@ -163,26 +180,41 @@ pub fn summary_json(result: &RunResult, info: &RunInfo<'_>) -> String {
 }
 
 /// Writes every output of a finished run into `dir`.
-pub fn write_outputs(dir: &Path, result: &RunResult, info: &RunInfo<'_>, store: &Store) -> Result<()> {
+pub fn write_outputs(
+    dir: &Path,
+    result: &RunResult,
+    info: &RunInfo<'_>,
+    store: &Store,
+) -> Result<()> {
     std::fs::create_dir_all(dir.join(CANDIDATES_DIR))?;
     for c in &result.candidates {
         write_atomic(&candidate_path(dir, c.m, c.k), candidate_json(c).as_bytes())?;
     }
     if let Some(i) = result.best {
-        write_atomic(&dir.join(MODEL_FILE), result.candidates[i].family.to_json().as_bytes())?;
+        write_atomic(
+            &dir.join(MODEL_FILE),
+            result.candidates[i].family.to_json().as_bytes(),
+        )?;
     }
     let mut csv = Vec::new();
     store.write_samples_csv(info.config.space.names(), &mut csv)?;
     write_atomic(&dir.join(SAMPLES_FILE), &csv)?;
-    write_atomic(&dir.join(SUMMARY_FILE), summary_json(result, info).as_bytes())?;
+    write_atomic(
+        &dir.join(SUMMARY_FILE),
+        summary_json(result, info).as_bytes(),
+    )?;
     Ok(())
 }
 
 /// The paper's Table 2 for this run, plus success rate and evaluations per candidate, and the winner.
 pub fn table(result: &RunResult) -> String {
-    let mut out = String::from("    m     k        r   squared distance   success rate   evaluations   \n");
+    let mut out =
+        String::from("    m     k        r   squared distance   success rate   evaluations   \n");
     for (i, c) in result.candidates.iter().enumerate() {
-        let sd = c.squared_distance.map(|x| format!("{x:.1}")).unwrap_or_else(|| "-".into());
+        let sd = c
+            .squared_distance
+            .map(|x| format!("{x:.1}"))
+            .unwrap_or_else(|| "-".into());
         let note = match (&c.discarded, result.best == Some(i)) {
             (_, true) => "  <- best".to_string(),
             (Some(reason), _) => format!("  discarded: {reason}"),
@@ -204,7 +236,10 @@ pub fn table(result: &RunResult) -> String {
         }
         None => out.push_str("no candidate reached the target success rate\n"),
     }
-    out.push_str(&format!("{} evaluations, {} successes\n", result.evaluations, result.successes));
+    out.push_str(&format!(
+        "{} evaluations, {} successes\n",
+        result.evaluations, result.successes
+    ));
     out
 }
 
@@ -221,7 +256,10 @@ fn fallbacks(family: &manifam::family::Family) -> String {
             format!("{i} ({}/{})", t.successes, t.samples)
         })
         .collect();
-    format!("strategies to try in turn (successes / validation samples): {}\n", items.join(", "))
+    format!(
+        "strategies to try in turn (successes / validation samples): {}\n",
+        items.join(", ")
+    )
 }
 
 #[cfg(test)]
@@ -235,6 +273,10 @@ mod tests {
         write_atomic(&p, b"first").unwrap();
         write_atomic(&p, b"second").unwrap();
         assert_eq!(std::fs::read(&p).unwrap(), b"second");
-        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1, "no temporary file left");
+        assert_eq!(
+            std::fs::read_dir(dir.path()).unwrap().count(),
+            1,
+            "no temporary file left"
+        );
     }
 }

@@ -37,11 +37,16 @@ fn what(stage: Stage, m: usize, k: usize) -> String {
 impl Progress {
     /// Bars if stdout is a terminal and `quiet` is false; status lines otherwise.
     pub fn new(log: Log, quiet: bool) -> Progress {
-        let bars = (!quiet && std::io::stdout().is_terminal()).then(|| MultiProgress::with_draw_target(ProgressDrawTarget::stderr()));
+        let bars = (!quiet && std::io::stdout().is_terminal())
+            .then(|| MultiProgress::with_draw_target(ProgressDrawTarget::stderr()));
         if let Some(b) = &bars {
             log.attach_bars(b.clone());
         }
-        Progress { log, bars, current: None }
+        Progress {
+            log,
+            bars,
+            current: None,
+        }
     }
 
     fn finish_stage(&mut self) {
@@ -50,7 +55,11 @@ impl Progress {
                 bar.finish_and_clear();
             }
             let secs = c.started.elapsed().as_secs_f64();
-            let replayed = if c.replayed > 0 { format!(" ({} from the store)", c.replayed) } else { String::new() };
+            let replayed = if c.replayed > 0 {
+                format!(" ({} from the store)", c.replayed)
+            } else {
+                String::new()
+            };
             self.log.line(&format!(
                 "{}: {} evaluations{replayed}, {} successes, {secs:.1} s",
                 what(c.stage, c.m, c.k),
@@ -63,9 +72,18 @@ impl Progress {
     /// Handles one event.
     pub fn event(&mut self, event: &Event) {
         match event {
-            Event::StageStarted { stage, m, k, planned } => {
+            Event::StageStarted {
+                stage,
+                m,
+                k,
+                planned,
+            } => {
                 // The pipeline announces each iteration of a stage; one bar and line per stage.
-                if let Some(c) = self.current.as_mut().filter(|c| (c.stage, c.m, c.k) == (*stage, *m, *k)) {
+                if let Some(c) = self
+                    .current
+                    .as_mut()
+                    .filter(|c| (c.stage, c.m, c.k) == (*stage, *m, *k))
+                {
                     if let (Some(bar), Some(n)) = (&c.bar, planned) {
                         bar.inc_length(*n);
                     }
@@ -86,7 +104,11 @@ impl Progress {
                         .expect("valid template")
                         .with_key("rate", |s: &ProgressState, w: &mut dyn std::fmt::Write| {
                             // Before the first batch lands there is no rate to show yet.
-                            let _ = if s.pos() == 0 { write!(w, "–/s") } else { write!(w, "{:.0}/s", s.per_sec()) };
+                            let _ = if s.pos() == 0 {
+                                write!(w, "–/s")
+                            } else {
+                                write!(w, "{:.0}/s", s.per_sec())
+                            };
                         })
                         .progress_chars("=> ");
                     bar.set_style(style);
@@ -95,10 +117,24 @@ impl Progress {
                     bar.enable_steady_tick(std::time::Duration::from_millis(250));
                     bars.add(bar)
                 });
-                self.current =
-                    Some(Current { stage: *stage, m: *m, k: *k, evaluations: 0, successes: 0, replayed: 0, started: Instant::now(), bar });
+                self.current = Some(Current {
+                    stage: *stage,
+                    m: *m,
+                    k: *k,
+                    evaluations: 0,
+                    successes: 0,
+                    replayed: 0,
+                    started: Instant::now(),
+                    bar,
+                });
             }
-            Event::Batch { batch_evaluations, batch_successes, replayed, successes, .. } => {
+            Event::Batch {
+                batch_evaluations,
+                batch_successes,
+                replayed,
+                successes,
+                ..
+            } => {
                 if let Some(c) = self.current.as_mut() {
                     c.evaluations += *batch_evaluations as u64;
                     c.successes += *batch_successes as u64;
@@ -112,8 +148,16 @@ impl Progress {
                 }
             }
             // The pipeline explains discarded candidates in a message of its own.
-            Event::CandidateFinished { m, k, r, success_rate, discarded: None } => {
-                self.log.line(&format!("candidate m={m}, k={k}: r = {r:.4}, success rate {success_rate:.4}"));
+            Event::CandidateFinished {
+                m,
+                k,
+                r,
+                success_rate,
+                discarded: None,
+            } => {
+                self.log.line(&format!(
+                    "candidate m={m}, k={k}: r = {r:.4}, success rate {success_rate:.4}"
+                ));
             }
             Event::Message(m) => self.log.line(m),
             _ => {}

@@ -37,7 +37,11 @@ pub struct RunMeta {
 impl RunMeta {
     /// Meta for this build of manifam.
     pub fn current(seed: u64, config_json: String) -> Self {
-        RunMeta { manifam_version: env!("CARGO_PKG_VERSION").to_string(), seed, config_json }
+        RunMeta {
+            manifam_version: env!("CARGO_PKG_VERSION").to_string(),
+            seed,
+            config_json,
+        }
     }
 }
 
@@ -68,8 +72,15 @@ fn theta_blob(theta: &[f64]) -> Vec<u8> {
 }
 
 fn blob_theta(blob: &[u8]) -> Result<Vec<f64>> {
-    anyhow::ensure!(blob.len() % 8 == 0, "stored θ of {} bytes is not a whole number of f64", blob.len());
-    Ok(blob.chunks_exact(8).map(|c| f64::from_le_bytes(c.try_into().expect("8 bytes"))).collect())
+    anyhow::ensure!(
+        blob.len() % 8 == 0,
+        "stored θ of {} bytes is not a whole number of f64",
+        blob.len()
+    );
+    Ok(blob
+        .chunks_exact(8)
+        .map(|c| f64::from_le_bytes(c.try_into().expect("8 bytes")))
+        .collect())
 }
 
 fn i(x: u64) -> i64 {
@@ -79,9 +90,16 @@ fn i(x: u64) -> i64 {
 
 /// The stage with number `n`, if any.
 pub fn stage_from_number(n: u64) -> Option<Stage> {
-    [Stage::Stratified, Stage::Relaxed, Stage::Refine, Stage::VarianceSearch, Stage::Validate, Stage::Showcase]
-        .into_iter()
-        .find(|s| *s as u64 == n)
+    [
+        Stage::Stratified,
+        Stage::Relaxed,
+        Stage::Refine,
+        Stage::VarianceSearch,
+        Stage::Validate,
+        Stage::Showcase,
+    ]
+    .into_iter()
+    .find(|s| *s as u64 == n)
 }
 
 impl Store {
@@ -91,7 +109,8 @@ impl Store {
     }
 
     fn connect(path: &Path) -> Result<Connection> {
-        let conn = Connection::open(path).with_context(|| format!("opening run store {}", path.display()))?;
+        let conn = Connection::open(path)
+            .with_context(|| format!("opening run store {}", path.display()))?;
         conn.pragma_update(None, "journal_mode", "WAL")?;
         conn.pragma_update(None, "synchronous", "NORMAL")?;
         conn.busy_timeout(std::time::Duration::from_secs(10))?;
@@ -102,15 +121,26 @@ impl Store {
     /// under a temporary name and renamed into place, so a crash never leaves a store without its
     /// run description.
     pub fn create(path: &Path, meta: &RunMeta) -> Result<Store> {
-        anyhow::ensure!(!path.exists(), "run store {} already exists", path.display());
+        anyhow::ensure!(
+            !path.exists(),
+            "run store {} already exists",
+            path.display()
+        );
         let tmp = path.with_extension("sqlite.new");
-        for stale in [tmp.clone(), tmp.with_extension("new-journal"), tmp.with_extension("new-wal"), tmp.with_extension("new-shm")] {
+        for stale in [
+            tmp.clone(),
+            tmp.with_extension("new-journal"),
+            tmp.with_extension("new-wal"),
+            tmp.with_extension("new-shm"),
+        ] {
             if stale.exists() {
-                std::fs::remove_file(&stale).with_context(|| format!("removing {}", stale.display()))?;
+                std::fs::remove_file(&stale)
+                    .with_context(|| format!("removing {}", stale.display()))?;
             }
         }
         {
-            let conn = Connection::open(&tmp).with_context(|| format!("creating run store {}", tmp.display()))?;
+            let conn = Connection::open(&tmp)
+                .with_context(|| format!("creating run store {}", tmp.display()))?;
             let tx = conn.unchecked_transaction()?;
             tx.execute_batch(
                 "CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
@@ -127,30 +157,47 @@ impl Store {
                 ("config", meta.config_json.clone()),
                 ("status", "running".to_string()),
             ] {
-                tx.execute("INSERT INTO meta (key, value) VALUES (?1, ?2)", params![k, v])?;
+                tx.execute(
+                    "INSERT INTO meta (key, value) VALUES (?1, ?2)",
+                    params![k, v],
+                )?;
             }
             tx.commit()?;
         }
-        std::fs::rename(&tmp, path).with_context(|| format!("renaming {} to {}", tmp.display(), path.display()))?;
-        Ok(Store { conn: Store::connect(path)?, path: path.to_path_buf() })
+        std::fs::rename(&tmp, path)
+            .with_context(|| format!("renaming {} to {}", tmp.display(), path.display()))?;
+        Ok(Store {
+            conn: Store::connect(path)?,
+            path: path.to_path_buf(),
+        })
     }
 
     /// Switches `synchronous` to FULL (fsync at every commit, surviving power loss) or back to
     /// NORMAL (the default: survives a crash of the process). For measuring the difference.
     pub fn set_synchronous_full(&self, full: bool) -> Result<()> {
-        self.conn.pragma_update(None, "synchronous", if full { "FULL" } else { "NORMAL" })?;
+        self.conn
+            .pragma_update(None, "synchronous", if full { "FULL" } else { "NORMAL" })?;
         Ok(())
     }
 
     /// Opens an existing store; refuses one of another store format.
     pub fn open(path: &Path) -> Result<Store> {
         if !path.is_file() {
-            return Err(bad_input(format!("no run store {}: start a run with `manifam run ... --out DIR`", path.display())));
+            return Err(bad_input(format!(
+                "no run store {}: start a run with `manifam run ... --out DIR`",
+                path.display()
+            )));
         }
         let conn = Store::connect(path)?;
-        let store = Store { conn, path: path.to_path_buf() };
+        let store = Store {
+            conn,
+            path: path.to_path_buf(),
+        };
         let format = store.get_meta("store_format").map_err(|e| {
-            bad_input(format!("{} is not a manifam run store ({e:#}): use another directory or --force", path.display()))
+            bad_input(format!(
+                "{} is not a manifam run store ({e:#}): use another directory or --force",
+                path.display()
+            ))
         })?;
         if format != STORE_FORMAT.to_string() {
             return Err(bad_input(format!(
@@ -163,7 +210,9 @@ impl Store {
 
     fn get_meta(&self, key: &str) -> Result<String> {
         self.conn
-            .query_row("SELECT value FROM meta WHERE key = ?1", [key], |r| r.get::<_, String>(0))
+            .query_row("SELECT value FROM meta WHERE key = ?1", [key], |r| {
+                r.get::<_, String>(0)
+            })
             .optional()?
             .with_context(|| format!("run store {} has no {key:?} entry", self.path.display()))
     }
@@ -210,7 +259,10 @@ impl Store {
     /// Marks the run finished and folds the write-ahead log into the database, so a finished store
     /// is one file that [`Store::is_finished_read_only`] can read without writing anything.
     pub fn mark_finished(&self) -> Result<()> {
-        self.conn.execute("UPDATE meta SET value = 'finished' WHERE key = 'status'", [])?;
+        self.conn.execute(
+            "UPDATE meta SET value = 'finished' WHERE key = 'status'",
+            [],
+        )?;
         self.conn.pragma_update(None, "journal_mode", "DELETE")?;
         Ok(())
     }
@@ -219,12 +271,19 @@ impl Store {
     pub fn is_finished_read_only(path: &Path) -> Result<bool> {
         use rusqlite::OpenFlags;
         // An unfinished store is in WAL mode and may need its -shm file; it is never "finished".
-        let conn = match Connection::open_with_flags(path, OpenFlags::SQLITE_OPEN_READ_ONLY | OpenFlags::SQLITE_OPEN_NO_MUTEX) {
+        let conn = match Connection::open_with_flags(
+            path,
+            OpenFlags::SQLITE_OPEN_READ_ONLY | OpenFlags::SQLITE_OPEN_NO_MUTEX,
+        ) {
             Ok(c) => c,
             Err(_) => return Ok(false),
         };
-        let status: Option<String> =
-            conn.query_row("SELECT value FROM meta WHERE key = 'status'", [], |r| r.get(0)).optional().unwrap_or(None);
+        let status: Option<String> = conn
+            .query_row("SELECT value FROM meta WHERE key = 'status'", [], |r| {
+                r.get(0)
+            })
+            .optional()
+            .unwrap_or(None);
         Ok(status.as_deref() == Some("finished"))
     }
 
@@ -234,19 +293,45 @@ impl Store {
             "SELECT theta, success, score, label FROM evaluations
              WHERE stage = ?1 AND m = ?2 AND k = ?3 AND iteration = ?4 AND batch = ?5 ORDER BY idx",
         )?;
-        let rows = stmt.query_map(params![i(key.stage), i(key.m), i(key.k), i(key.iteration), i(key.batch)], |r| {
-            Ok((r.get::<_, Vec<u8>>(0)?, r.get::<_, bool>(1)?, r.get::<_, Option<f64>>(2)?, r.get::<_, Option<String>>(3)?))
-        })?;
+        let rows = stmt.query_map(
+            params![
+                i(key.stage),
+                i(key.m),
+                i(key.k),
+                i(key.iteration),
+                i(key.batch)
+            ],
+            |r| {
+                Ok((
+                    r.get::<_, Vec<u8>>(0)?,
+                    r.get::<_, bool>(1)?,
+                    r.get::<_, Option<f64>>(2)?,
+                    r.get::<_, Option<String>>(3)?,
+                ))
+            },
+        )?;
         let mut out = Vec::new();
         for row in rows {
             let (blob, success, score, label) = row?;
-            out.push((blob_theta(&blob)?, Outcome { success, score, label }));
+            out.push((
+                blob_theta(&blob)?,
+                Outcome {
+                    success,
+                    score,
+                    label,
+                },
+            ));
         }
         Ok(if out.is_empty() { None } else { Some(out) })
     }
 
     /// Stores one batch in one transaction.
-    pub fn insert_batch(&mut self, key: &StreamKey, thetas: &[Vec<f64>], outcomes: &[Outcome]) -> Result<()> {
+    pub fn insert_batch(
+        &mut self,
+        key: &StreamKey,
+        thetas: &[Vec<f64>],
+        outcomes: &[Outcome],
+    ) -> Result<()> {
         assert_eq!(thetas.len(), outcomes.len(), "one outcome per θ");
         let tx = self.conn.transaction()?;
         {
@@ -275,7 +360,11 @@ impl Store {
 
     /// Number of stored evaluations.
     pub fn evaluation_count(&self) -> Result<u64> {
-        Ok(self.conn.query_row("SELECT COUNT(*) FROM evaluations", [], |r| r.get::<_, i64>(0))? as u64)
+        Ok(self
+            .conn
+            .query_row("SELECT COUNT(*) FROM evaluations", [], |r| {
+                r.get::<_, i64>(0)
+            })? as u64)
     }
 
     /// Every stored evaluation in the order recorded.
@@ -285,7 +374,14 @@ impl Store {
         )?;
         let rows = stmt.query_map([], |r| {
             Ok((
-                [r.get::<_, i64>(0)?, r.get(1)?, r.get(2)?, r.get(3)?, r.get(4)?, r.get(5)?],
+                [
+                    r.get::<_, i64>(0)?,
+                    r.get(1)?,
+                    r.get(2)?,
+                    r.get(3)?,
+                    r.get(4)?,
+                    r.get(5)?,
+                ],
                 r.get::<_, Vec<u8>>(6)?,
                 r.get::<_, bool>(7)?,
                 r.get::<_, Option<f64>>(8)?,
@@ -295,8 +391,23 @@ impl Store {
         let mut out = Vec::new();
         for row in rows {
             let (n, blob, success, score, label) = row?;
-            let key = StreamKey { stage: n[0] as u64, m: n[1] as u64, k: n[2] as u64, iteration: n[3] as u64, batch: n[4] as u64 };
-            out.push(StoredEvaluation { key, index: n[5] as usize, theta: blob_theta(&blob)?, outcome: Outcome { success, score, label } });
+            let key = StreamKey {
+                stage: n[0] as u64,
+                m: n[1] as u64,
+                k: n[2] as u64,
+                iteration: n[3] as u64,
+                batch: n[4] as u64,
+            };
+            out.push(StoredEvaluation {
+                key,
+                index: n[5] as usize,
+                theta: blob_theta(&blob)?,
+                outcome: Outcome {
+                    success,
+                    score,
+                    label,
+                },
+            });
         }
         Ok(out)
     }
@@ -305,12 +416,25 @@ impl Store {
     /// one row per stored evaluation in the order recorded.
     pub fn write_samples_csv<W: std::io::Write>(&self, names: &[String], out: W) -> Result<()> {
         let mut w = csv::Writer::from_writer(out);
-        let mut header: Vec<String> =
-            ["stage", "m", "k", "iteration", "batch", "index", "success", "score", "label"].map(String::from).to_vec();
+        let mut header: Vec<String> = [
+            "stage",
+            "m",
+            "k",
+            "iteration",
+            "batch",
+            "index",
+            "success",
+            "score",
+            "label",
+        ]
+        .map(String::from)
+        .to_vec();
         header.extend(names.iter().cloned());
         w.write_record(&header)?;
         for e in self.evaluations()? {
-            let stage = stage_from_number(e.key.stage).map(|s| s.as_str().to_string()).unwrap_or_else(|| e.key.stage.to_string());
+            let stage = stage_from_number(e.key.stage)
+                .map(|s| s.as_str().to_string())
+                .unwrap_or_else(|| e.key.stage.to_string());
             let mut rec = vec![
                 stage,
                 e.key.m.to_string(),
@@ -319,7 +443,10 @@ impl Store {
                 e.key.batch.to_string(),
                 e.index.to_string(),
                 if e.outcome.success { "1" } else { "0" }.to_string(),
-                e.outcome.score.map(|s| format!("{s:?}")).unwrap_or_default(),
+                e.outcome
+                    .score
+                    .map(|s| format!("{s:?}"))
+                    .unwrap_or_default(),
                 e.outcome.label.clone().unwrap_or_default(),
             ];
             rec.extend(e.theta.iter().map(|x| format!("{x:?}")));
@@ -335,7 +462,13 @@ mod tests {
     use super::*;
 
     fn key(batch: u64) -> StreamKey {
-        StreamKey { stage: 2, m: 3, k: 5, iteration: 1, batch }
+        StreamKey {
+            stage: 2,
+            m: 3,
+            k: 5,
+            iteration: 1,
+            batch,
+        }
     }
 
     fn meta() -> RunMeta {
@@ -349,8 +482,16 @@ mod tests {
         let mut s = Store::create(&path, &meta()).unwrap();
         let thetas = vec![vec![0.1 + 0.2, -0.0, 1e-300], vec![f64::MAX, 5e-324, 3.0]];
         let outcomes = vec![
-            Outcome { success: true, score: Some(-0.25), label: None },
-            Outcome { success: false, score: None, label: Some("dropped, \"hard\"".into()) },
+            Outcome {
+                success: true,
+                score: Some(-0.25),
+                label: None,
+            },
+            Outcome {
+                success: false,
+                score: None,
+                label: Some("dropped, \"hard\"".into()),
+            },
         ];
         s.insert_batch(&key(4), &thetas, &outcomes).unwrap();
         assert!(s.batch(&key(5)).unwrap().is_none());
@@ -377,10 +518,18 @@ mod tests {
         s.check_belongs_to(&meta()).unwrap();
         let mut other = meta();
         other.seed = 8;
-        assert!(s.check_belongs_to(&other).unwrap_err().to_string().contains("seed 7"));
+        assert!(s
+            .check_belongs_to(&other)
+            .unwrap_err()
+            .to_string()
+            .contains("seed 7"));
         let mut other = meta();
         other.config_json = "{}".into();
-        assert!(s.check_belongs_to(&other).unwrap_err().to_string().contains("another configuration"));
+        assert!(s
+            .check_belongs_to(&other)
+            .unwrap_err()
+            .to_string()
+            .contains("another configuration"));
         let mut other = meta();
         other.manifam_version = "0.0.1".into();
         assert!(s.check_belongs_to(&other).is_err());
@@ -390,7 +539,11 @@ mod tests {
     fn refuses_a_file_that_is_not_a_store() {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("run.sqlite");
-        std::fs::write(&path, b"not a database at all, just some text that is long enough").unwrap();
+        std::fs::write(
+            &path,
+            b"not a database at all, just some text that is long enough",
+        )
+        .unwrap();
         assert!(Store::open(&path).is_err());
     }
 
@@ -398,18 +551,35 @@ mod tests {
     fn samples_csv_has_the_pinned_columns_and_quotes_labels() {
         let dir = tempfile::tempdir().unwrap();
         let mut s = Store::create(&Store::path_in(dir.path()), &meta()).unwrap();
-        let k = StreamKey { stage: Stage::Relaxed as u64, m: 0, k: 0, iteration: 0, batch: 3 };
+        let k = StreamKey {
+            stage: Stage::Relaxed as u64,
+            m: 0,
+            k: 0,
+            iteration: 0,
+            batch: 3,
+        };
         s.insert_batch(
             &k,
             &[vec![0.5, 0.25], vec![1.0, 2.0]],
-            &[Outcome { success: true, score: Some(1.5), label: None }, Outcome::failure("a,b")],
+            &[
+                Outcome {
+                    success: true,
+                    score: Some(1.5),
+                    label: None,
+                },
+                Outcome::failure("a,b"),
+            ],
         )
         .unwrap();
         let mut buf = Vec::new();
-        s.write_samples_csv(&["x".into(), "y".into()], &mut buf).unwrap();
+        s.write_samples_csv(&["x".into(), "y".into()], &mut buf)
+            .unwrap();
         let text = String::from_utf8(buf).unwrap();
         let lines: Vec<&str> = text.lines().collect();
-        assert_eq!(lines[0], "stage,m,k,iteration,batch,index,success,score,label,x,y");
+        assert_eq!(
+            lines[0],
+            "stage,m,k,iteration,batch,index,success,score,label,x,y"
+        );
         assert_eq!(lines[1], "relaxed,0,0,0,3,0,1,1.5,,0.5,0.25");
         assert_eq!(lines[2], "relaxed,0,0,0,3,1,0,,\"a,b\",1.0,2.0");
     }

@@ -29,7 +29,12 @@ pub fn listing() -> String {
     let width = tasks.iter().map(|t| t.name().len()).max().unwrap_or(4);
     let mut out = String::new();
     for t in &tasks {
-        out.push_str(&format!("{:width$}  d={:<3} {}\n", t.name(), t.space().dim(), t.description()));
+        out.push_str(&format!(
+            "{:width$}  d={:<3} {}\n",
+            t.name(),
+            t.space().dim(),
+            t.description()
+        ));
     }
     out
 }

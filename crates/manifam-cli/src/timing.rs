@@ -21,7 +21,10 @@ pub struct TimedEvaluator<'a> {
 impl<'a> TimedEvaluator<'a> {
     /// Wraps `inner`.
     pub fn new(inner: &'a dyn Evaluator) -> Self {
-        TimedEvaluator { inner, pending: Mutex::new(Duration::ZERO) }
+        TimedEvaluator {
+            inner,
+            pending: Mutex::new(Duration::ZERO),
+        }
     }
 
     /// Evaluator time since the last call, reset to zero.

@@ -14,7 +14,13 @@ fn manifam() -> Command {
 
 fn run_ok(cmd: &mut Command) -> Output {
     let out = cmd.output().expect("manifam starts");
-    assert!(out.status.success(), "failed: {:?}\nstdout:\n{}\nstderr:\n{}", cmd, text(&out.stdout), text(&out.stderr));
+    assert!(
+        out.status.success(),
+        "failed: {:?}\nstdout:\n{}\nstderr:\n{}",
+        cmd,
+        text(&out.stdout),
+        text(&out.stderr)
+    );
     out
 }
 
@@ -23,11 +29,18 @@ fn text(b: &[u8]) -> String {
 }
 
 fn repo_root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..").canonicalize().unwrap()
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../..")
+        .canonicalize()
+        .unwrap()
 }
 
 fn fixture(name: &str) -> String {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures").join(name).to_string_lossy().into_owned()
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/fixtures")
+        .join(name)
+        .to_string_lossy()
+        .into_owned()
 }
 
 /// The files of a directory tree with their bytes, sorted by path.
@@ -53,9 +66,16 @@ fn snapshot(dir: &Path) -> Vec<(PathBuf, Vec<u8>, std::time::SystemTime)> {
 /// that the quick budget reaches, so that every stage runs.
 fn quick_run(dir: &Path, seed: u64) -> Command {
     let cfg = dir.with_extension("toml");
-    std::fs::write(&cfg, format!("[evaluator]\nbuiltin = {TASK:?}\n[pipeline]\nc_succ_rate = 0.9\n")).unwrap();
+    std::fs::write(
+        &cfg,
+        format!("[evaluator]\nbuiltin = {TASK:?}\n[pipeline]\nc_succ_rate = 0.9\n"),
+    )
+    .unwrap();
     let mut c = manifam();
-    c.arg("run").arg(&cfg).args(["--quick", "--seed", &seed.to_string(), "--out"]).arg(dir);
+    c.arg("run")
+        .arg(&cfg)
+        .args(["--quick", "--seed", &seed.to_string(), "--out"])
+        .arg(dir);
     c
 }
 
@@ -78,7 +98,10 @@ fn winning_run(dir: &Path) -> u64 {
 
 fn stored_count(dir: &Path) -> u64 {
     let conn = rusqlite::Connection::open(dir.join("run.sqlite")).unwrap();
-    conn.query_row("SELECT COUNT(*) FROM evaluations", [], |r| r.get::<_, i64>(0)).unwrap() as u64
+    conn.query_row("SELECT COUNT(*) FROM evaluations", [], |r| {
+        r.get::<_, i64>(0)
+    })
+    .unwrap() as u64
 }
 
 #[test]
@@ -86,7 +109,10 @@ fn tasks_lists_builtins_with_dimensions() {
     let out = run_ok(manifam().arg("tasks"));
     let s = text(&out.stdout);
     for name in ["ring6", "regions12", "ellipsoids16", "rotate2d-a"] {
-        let line = s.lines().find(|l| l.starts_with(name)).unwrap_or_else(|| panic!("{name} missing in\n{s}"));
+        let line = s
+            .lines()
+            .find(|l| l.starts_with(name))
+            .unwrap_or_else(|| panic!("{name} missing in\n{s}"));
         assert!(line.contains("d="), "{line}");
     }
 }
@@ -99,9 +125,13 @@ fn run_writes_every_output_and_refuses_to_overwrite() {
     std::fs::remove_dir_all(&dir).unwrap();
     let out = run_ok(quick_run(&dir, seed).arg("--threads").arg("2"));
     let table = text(&out.stdout);
-    assert!(table.contains("squared distance") && table.contains("winner: m ="), "{table}");
+    assert!(
+        table.contains("squared distance") && table.contains("winner: m ="),
+        "{table}"
+    );
 
-    let summary: serde_json::Value = serde_json::from_slice(&std::fs::read(dir.join("summary.json")).unwrap()).unwrap();
+    let summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("summary.json")).unwrap()).unwrap();
     assert_eq!(summary["task"], TASK);
     assert_eq!(summary["seed"], seed);
     assert_eq!(summary["threads"], 2);
@@ -115,16 +145,37 @@ fn run_writes_every_output_and_refuses_to_overwrite() {
     for c in candidates {
         let (m, k) = (c["m"].as_u64().unwrap(), c["k"].as_u64().unwrap());
         let file = dir.join(format!("candidates/m{m}_k{k}.json"));
-        let json: serde_json::Value = serde_json::from_slice(&std::fs::read(&file).unwrap()).unwrap();
+        let json: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(&file).unwrap()).unwrap();
         assert_eq!(json["format"], "manifam.family.v1", "{}", file.display());
-        assert_eq!(json.get("discarded").and_then(|d| d.as_str()), c["discarded"].as_str(), "{}", file.display());
+        assert_eq!(
+            json.get("discarded").and_then(|d| d.as_str()),
+            c["discarded"].as_str(),
+            "{}",
+            file.display()
+        );
         assert!(c["evaluations"].as_u64().unwrap() > 0);
     }
-    let stages: Vec<&str> = summary["stages"].as_array().unwrap().iter().map(|s| s["stage"].as_str().unwrap()).collect();
-    assert!(stages.contains(&"stratified") && stages.contains(&"refine"), "{stages:?}");
+    let stages: Vec<&str> = summary["stages"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| s["stage"].as_str().unwrap())
+        .collect();
+    assert!(
+        stages.contains(&"stratified") && stages.contains(&"refine"),
+        "{stages:?}"
+    );
     for s in summary["stages"].as_array().unwrap() {
-        let (total, evaluator, store) = (s["seconds"].as_f64().unwrap(), s["evaluator_seconds"].as_f64().unwrap(), s["store_seconds"].as_f64().unwrap());
-        assert!(evaluator >= 0.0 && store >= 0.0 && evaluator + store <= total + 1e-3, "the parts of a stage's time exceed it: {s}");
+        let (total, evaluator, store) = (
+            s["seconds"].as_f64().unwrap(),
+            s["evaluator_seconds"].as_f64().unwrap(),
+            s["store_seconds"].as_f64().unwrap(),
+        );
+        assert!(
+            evaluator >= 0.0 && store >= 0.0 && evaluator + store <= total + 1e-3,
+            "the parts of a stage's time exceed it: {s}"
+        );
     }
     assert_eq!(summary["config"]["evaluator"]["builtin"]["name"], TASK);
     assert_eq!(summary["slice_dims"].as_array().unwrap().len(), 2);
@@ -135,8 +186,14 @@ fn run_writes_every_output_and_refuses_to_overwrite() {
     assert_eq!(family.seed, seed);
     // The winner's validation samples, counted per strategy, reproduce its success rate.
     assert_eq!(family.strategies.len(), family.k());
-    let (samples, successes) = family.strategies.iter().fold((0, 0), |(n, s), t| (n + t.samples, s + t.successes));
-    assert_eq!(successes as f64 / samples as f64, best["success_rate"].as_f64().unwrap());
+    let (samples, successes) = family
+        .strategies
+        .iter()
+        .fold((0, 0), |(n, s), t| (n + t.samples, s + t.successes));
+    assert_eq!(
+        successes as f64 / samples as f64,
+        best["success_rate"].as_f64().unwrap()
+    );
 
     // samples.csv: one row per evaluation, pinned columns, stage names.
     let csv = std::fs::read_to_string(dir.join("samples.csv")).unwrap();
@@ -151,7 +208,10 @@ fn run_writes_every_output_and_refuses_to_overwrite() {
     let rows: Vec<&str> = lines.collect();
     assert_eq!(rows.len() as u64, summary["evaluations"].as_u64().unwrap());
     assert_eq!(rows.len() as u64, stored_count(&dir));
-    let successes = rows.iter().filter(|r| r.split(',').nth(6) == Some("1")).count() as u64;
+    let successes = rows
+        .iter()
+        .filter(|r| r.split(',').nth(6) == Some("1"))
+        .count() as u64;
     assert_eq!(successes, summary["successes"].as_u64().unwrap());
     assert!(rows[0].starts_with("stratified,0,0,0,0,0,"), "{}", rows[0]);
 
@@ -160,26 +220,56 @@ fn run_writes_every_output_and_refuses_to_overwrite() {
     let again = quick_run(&dir, seed).output().unwrap();
     assert_eq!(again.status.code(), Some(2), "{}", text(&again.stderr));
     assert!(text(&again.stderr).contains("--force"));
-    assert_eq!(snapshot(&dir), before, "the refused run changed the directory");
+    assert_eq!(
+        snapshot(&dir),
+        before,
+        "the refused run changed the directory"
+    );
 
     // --force starts over and reproduces the model bit for bit.
     let model = std::fs::read(dir.join("model.json")).unwrap();
     run_ok(quick_run(&dir, seed).args(["--force", "--threads", "1"]));
-    assert_eq!(std::fs::read(dir.join("model.json")).unwrap(), model, "thread count changed the model");
+    assert_eq!(
+        std::fs::read(dir.join("model.json")).unwrap(),
+        model,
+        "thread count changed the model"
+    );
 
     // `sample`: CSV with the parameter names as header.
-    let out = run_ok(manifam().arg("sample").arg(dir.join("model.json")).args(["-n", "25", "--seed", "4"]));
+    let out = run_ok(
+        manifam()
+            .arg("sample")
+            .arg(dir.join("model.json"))
+            .args(["-n", "25", "--seed", "4"]),
+    );
     let s = text(&out.stdout);
     let mut lines = s.lines();
     assert_eq!(lines.next().unwrap(), family.names.join(","));
-    let rows: Vec<Vec<f64>> = lines.map(|l| l.split(',').map(|v| v.parse().unwrap()).collect()).collect();
+    let rows: Vec<Vec<f64>> = lines
+        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+        .collect();
     assert_eq!(rows.len(), 25);
     assert!(rows.iter().all(|r| r.len() == family.dim()));
-    let again = run_ok(manifam().arg("sample").arg(dir.join("model.json")).args(["-n", "25", "--seed", "4"]));
+    let again = run_ok(
+        manifam()
+            .arg("sample")
+            .arg(dir.join("model.json"))
+            .args(["-n", "25", "--seed", "4"]),
+    );
     assert_eq!(again.stdout, out.stdout, "same seed, same samples");
-    let one = run_ok(manifam().arg("sample").arg(dir.join("model.json")).args(["-n", "5", "--strategy", "0"]));
+    let one = run_ok(manifam().arg("sample").arg(dir.join("model.json")).args([
+        "-n",
+        "5",
+        "--strategy",
+        "0",
+    ]));
     assert_eq!(text(&one.stdout).lines().count(), 6);
-    let bad = manifam().arg("sample").arg(dir.join("model.json")).args(["-n", "5", "--strategy", "99"]).output().unwrap();
+    let bad = manifam()
+        .arg("sample")
+        .arg(dir.join("model.json"))
+        .args(["-n", "5", "--strategy", "99"])
+        .output()
+        .unwrap();
     assert_eq!(bad.status.code(), Some(2), "{}", text(&bad.stderr));
 
     // Every candidate file, discarded or not, can be sampled.
@@ -191,9 +281,17 @@ fn run_writes_every_output_and_refuses_to_overwrite() {
 
     // `report` is wired to the report writer.
     let out = run_ok(manifam().arg("report").arg(&dir).args(["--slice", "0,1"]));
-    assert_eq!(text(&out.stdout).trim(), dir.join("report.html").to_string_lossy());
+    assert_eq!(
+        text(&out.stdout).trim(),
+        dir.join("report.html").to_string_lossy()
+    );
     assert!(dir.join("report.html").is_file());
-    let bad = manifam().arg("report").arg(&dir).args(["--slice", "0,1,2"]).output().unwrap();
+    let bad = manifam()
+        .arg("report")
+        .arg(&dir)
+        .args(["--slice", "0,1,2"])
+        .output()
+        .unwrap();
     assert_eq!(bad.status.code(), Some(2));
 }
 
@@ -202,10 +300,17 @@ fn run_writes_every_output_and_refuses_to_overwrite() {
 fn batches_per_stage(dir: &Path) -> Vec<(i64, u64, u64)> {
     let conn = rusqlite::Connection::open(dir.join("run.sqlite")).unwrap();
     let mut stmt = conn
-        .prepare("SELECT stage, m, k, iteration, batch FROM evaluations WHERE idx = 0 ORDER BY rowid")
+        .prepare(
+            "SELECT stage, m, k, iteration, batch FROM evaluations WHERE idx = 0 ORDER BY rowid",
+        )
         .unwrap();
-    let keys: Vec<[i64; 5]> =
-        stmt.query_map([], |r| Ok([r.get(0)?, r.get(1)?, r.get(2)?, r.get(3)?, r.get(4)?])).unwrap().map(Result::unwrap).collect();
+    let keys: Vec<[i64; 5]> = stmt
+        .query_map([], |r| {
+            Ok([r.get(0)?, r.get(1)?, r.get(2)?, r.get(3)?, r.get(4)?])
+        })
+        .unwrap()
+        .map(Result::unwrap)
+        .collect();
     let mut runs: Vec<(i64, u64, u64)> = Vec::new();
     for (i, k) in keys.iter().enumerate() {
         match runs.last_mut() {
@@ -224,7 +329,11 @@ fn batches_per_stage(dir: &Path) -> Vec<(i64, u64, u64)> {
 }
 
 fn outputs_equal(a: &Path, b: &Path) {
-    assert_eq!(std::fs::read(a.join("model.json")).unwrap(), std::fs::read(b.join("model.json")).unwrap(), "model.json differs");
+    assert_eq!(
+        std::fs::read(a.join("model.json")).unwrap(),
+        std::fs::read(b.join("model.json")).unwrap(),
+        "model.json differs"
+    );
     for e in std::fs::read_dir(a.join("candidates")).unwrap() {
         let name = e.unwrap().file_name();
         assert_eq!(
@@ -233,12 +342,24 @@ fn outputs_equal(a: &Path, b: &Path) {
             "candidate {name:?} differs"
         );
     }
-    assert_eq!(std::fs::read(a.join("samples.csv")).unwrap(), std::fs::read(b.join("samples.csv")).unwrap(), "samples.csv differs");
+    assert_eq!(
+        std::fs::read(a.join("samples.csv")).unwrap(),
+        std::fs::read(b.join("samples.csv")).unwrap(),
+        "samples.csv differs"
+    );
 }
 
 fn served_and_evaluated(stderr: &str) -> (u64, u64) {
-    let line = stderr.lines().rev().find(|l| l.contains("served from the store")).expect("a resume summary line");
-    let nums: Vec<u64> = line.split(|c: char| !c.is_ascii_digit()).filter(|s| !s.is_empty()).map(|s| s.parse().unwrap()).collect();
+    let line = stderr
+        .lines()
+        .rev()
+        .find(|l| l.contains("served from the store"))
+        .expect("a resume summary line");
+    let nums: Vec<u64> = line
+        .split(|c: char| !c.is_ascii_digit())
+        .filter(|s| !s.is_empty())
+        .map(|s| s.parse().unwrap())
+        .collect();
     (nums[0], nums[1])
 }
 
@@ -249,18 +370,31 @@ fn crash_in_every_stage_then_resume_matches_an_uninterrupted_run() {
     let seed = winning_run(&reference);
     let total = stored_count(&reference);
     let stages = batches_per_stage(&reference);
-    assert_eq!(stages.iter().map(|s| s.0).collect::<Vec<_>>(), [0, 1, 2, 3, 4, 5], "every stage runs: {stages:?}");
+    assert_eq!(
+        stages.iter().map(|s| s.0).collect::<Vec<_>>(),
+        [0, 1, 2, 3, 4, 5],
+        "every stage runs: {stages:?}"
+    );
     for (stage, first, count) in stages {
         // Die in the middle of this stage, right after a batch was committed.
         let n = first + count / 2;
         let dir = tmp.path().join(format!("killed-{stage}"));
-        let out = quick_run(&dir, seed).env("MANIFAM_TEST_ABORT_AFTER_BATCHES", n.to_string()).output().unwrap();
-        assert!(!out.status.success(), "stage {stage}: the run was meant to die after batch {n}");
+        let out = quick_run(&dir, seed)
+            .env("MANIFAM_TEST_ABORT_AFTER_BATCHES", n.to_string())
+            .output()
+            .unwrap();
+        assert!(
+            !out.status.success(),
+            "stage {stage}: the run was meant to die after batch {n}"
+        );
         assert!(!dir.join("model.json").exists());
         let stored = stored_count(&dir);
         let resumed = run_ok(manifam().arg("resume").arg(&dir).arg("--quiet"));
         let (served, evaluated) = served_and_evaluated(&text(&resumed.stderr));
-        assert_eq!(served, stored, "stage {stage}: every stored evaluation is served, none simulated again");
+        assert_eq!(
+            served, stored,
+            "stage {stage}: every stored evaluation is served, none simulated again"
+        );
         assert_eq!(served + evaluated, total, "stage {stage}");
         assert_eq!(stored_count(&dir), total);
         outputs_equal(&reference, &dir);
@@ -274,7 +408,11 @@ fn sigkill_at_any_moment_then_resume_matches() {
     let seed = winning_run(&reference);
     for (i, delay_ms) in [30u64, 90, 200].into_iter().enumerate() {
         let dir = tmp.path().join(format!("killed{i}"));
-        let mut child = quick_run(&dir, seed).stdout(std::process::Stdio::null()).stderr(std::process::Stdio::null()).spawn().unwrap();
+        let mut child = quick_run(&dir, seed)
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .unwrap();
         std::thread::sleep(std::time::Duration::from_millis(delay_ms));
         child.kill().unwrap(); // SIGKILL
         child.wait().unwrap();
@@ -291,26 +429,53 @@ fn sigkill_at_any_moment_then_resume_matches() {
 fn a_store_of_another_run_is_refused() {
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path().join("run");
-    let out = quick_run(&dir, 3).env("MANIFAM_TEST_ABORT_AFTER_BATCHES", "2").output().unwrap();
+    let out = quick_run(&dir, 3)
+        .env("MANIFAM_TEST_ABORT_AFTER_BATCHES", "2")
+        .output()
+        .unwrap();
     assert!(!out.status.success());
     // Another seed into the unfinished run: refused, naming the stored seed.
     let other = quick_run(&dir, 4).output().unwrap();
     assert_eq!(other.status.code(), Some(2));
-    assert!(text(&other.stderr).contains("seed 3"), "{}", text(&other.stderr));
+    assert!(
+        text(&other.stderr).contains("seed 3"),
+        "{}",
+        text(&other.stderr)
+    );
     // The same run continues where it stopped (whether or not seed 3 finds a winner).
     let out = quick_run(&dir, 3).output().unwrap();
-    assert!(matches!(out.status.code(), Some(0 | 1)), "{}", text(&out.stderr));
-    assert!(text(&out.stderr).contains("continuing"), "{}", text(&out.stderr));
+    assert!(
+        matches!(out.status.code(), Some(0 | 1)),
+        "{}",
+        text(&out.stderr)
+    );
+    assert!(
+        text(&out.stderr).contains("continuing"),
+        "{}",
+        text(&out.stderr)
+    );
     assert!(dir.join("summary.json").exists());
     // A store written by another version is refused by resume.
     let conn = rusqlite::Connection::open(dir.join("run.sqlite")).unwrap();
-    conn.execute("UPDATE meta SET value = '0.0.0-other' WHERE key = 'manifam_version'", []).unwrap();
+    conn.execute(
+        "UPDATE meta SET value = '0.0.0-other' WHERE key = 'manifam_version'",
+        [],
+    )
+    .unwrap();
     drop(conn);
     let out = manifam().arg("resume").arg(&dir).output().unwrap();
     assert_eq!(out.status.code(), Some(2));
-    assert!(text(&out.stderr).contains("0.0.0-other"), "{}", text(&out.stderr));
+    assert!(
+        text(&out.stderr).contains("0.0.0-other"),
+        "{}",
+        text(&out.stderr)
+    );
     // No store at all.
-    let out = manifam().arg("resume").arg(tmp.path().join("nothing")).output().unwrap();
+    let out = manifam()
+        .arg("resume")
+        .arg(tmp.path().join("nothing"))
+        .output()
+        .unwrap();
     assert_eq!(out.status.code(), Some(2));
 }
 
@@ -318,24 +483,53 @@ fn a_store_of_another_run_is_refused() {
 fn a_second_process_on_one_run_directory_is_refused() {
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path().join("run");
-    let out = quick_run(&dir, 3).env("MANIFAM_TEST_ABORT_AFTER_BATCHES", "2").output().unwrap();
+    let out = quick_run(&dir, 3)
+        .env("MANIFAM_TEST_ABORT_AFTER_BATCHES", "2")
+        .output()
+        .unwrap();
     assert!(!out.status.success());
     let before = snapshot(&dir);
     // Hold the directory's lock as a running manifam would.
-    let holder = std::fs::OpenOptions::new().write(true).open(dir.join("run.lock")).unwrap();
+    let holder = std::fs::OpenOptions::new()
+        .write(true)
+        .open(dir.join("run.lock"))
+        .unwrap();
     holder.try_lock().unwrap();
-    for cmd in [quick_run(&dir, 3), { let mut c = manifam(); c.arg("resume").arg(&dir); c }].iter_mut() {
+    for cmd in [quick_run(&dir, 3), {
+        let mut c = manifam();
+        c.arg("resume").arg(&dir);
+        c
+    }]
+    .iter_mut()
+    {
         let out = cmd.output().unwrap();
         assert_eq!(out.status.code(), Some(2), "{}", text(&out.stderr));
-        assert!(text(&out.stderr).contains("another manifam process"), "{}", text(&out.stderr));
+        assert!(
+            text(&out.stderr).contains("another manifam process"),
+            "{}",
+            text(&out.stderr)
+        );
     }
     let forced = quick_run(&dir, 3).arg("--force").output().unwrap();
-    assert_eq!(forced.status.code(), Some(2), "--force does not break a lock either");
+    assert_eq!(
+        forced.status.code(),
+        Some(2),
+        "--force does not break a lock either"
+    );
     assert_eq!(snapshot(&dir), before, "a refused process changes nothing");
     // Once the holder is gone, the run continues.
     drop(holder);
-    let out = manifam().arg("resume").arg(&dir).arg("--quiet").output().unwrap();
-    assert!(matches!(out.status.code(), Some(0 | 1)), "{}", text(&out.stderr));
+    let out = manifam()
+        .arg("resume")
+        .arg(&dir)
+        .arg("--quiet")
+        .output()
+        .unwrap();
+    assert!(
+        matches!(out.status.code(), Some(0 | 1)),
+        "{}",
+        text(&out.stderr)
+    );
     assert!(dir.join("summary.json").exists());
 }
 
@@ -344,7 +538,13 @@ fn config_error(toml: &str, expect: &[&str]) {
     let cfg = tmp.path().join("bad.toml");
     std::fs::write(&cfg, toml).unwrap();
     let dir = tmp.path().join("out");
-    let out = manifam().arg("run").arg(&cfg).arg("--out").arg(&dir).output().unwrap();
+    let out = manifam()
+        .arg("run")
+        .arg(&cfg)
+        .arg("--out")
+        .arg(&dir)
+        .output()
+        .unwrap();
     let err = text(&out.stderr);
     assert_eq!(out.status.code(), Some(2), "{err}");
     for e in expect {
@@ -357,43 +557,76 @@ const GOOD_HEAD: &str = "[space]\nlower = [0.0, 0.0]\nupper = [1.0, 1.0]\n[evalu
 
 #[test]
 fn config_unknown_key_is_refused() {
-    config_error(&format!("{GOOD_HEAD}[pipeline]\nc_succ_rat = 0.9\n"), &["c_succ_rat", "c_succ_rate"]);
-    config_error(&format!("{GOOD_HEAD}timeout = 3\n"), &["timeout", "timeout_s"]);
+    config_error(
+        &format!("{GOOD_HEAD}[pipeline]\nc_succ_rat = 0.9\n"),
+        &["c_succ_rat", "c_succ_rate"],
+    );
+    config_error(
+        &format!("{GOOD_HEAD}timeout = 3\n"),
+        &["timeout", "timeout_s"],
+    );
 }
 
 #[test]
 fn config_missing_key_is_refused() {
-    config_error("[space]\nlower = [0.0]\n[evaluator]\ncommand = [\"x\"]\n", &["upper"]);
+    config_error(
+        "[space]\nlower = [0.0]\n[evaluator]\ncommand = [\"x\"]\n",
+        &["upper"],
+    );
     config_error("[evaluator]\ncommand = [\"x\"]\n", &["[space]"]);
 }
 
 #[test]
 fn config_wrong_type_is_refused() {
-    config_error(&format!("{GOOD_HEAD}[pipeline]\nc_succ_rate = \"high\"\n"), &["pipeline.c_succ_rate", "high"]);
-    config_error(&format!("{GOOD_HEAD}workers = \"four\"\n"), &["evaluator.workers", "four"]);
+    config_error(
+        &format!("{GOOD_HEAD}[pipeline]\nc_succ_rate = \"high\"\n"),
+        &["pipeline.c_succ_rate", "high"],
+    );
+    config_error(
+        &format!("{GOOD_HEAD}workers = \"four\"\n"),
+        &["evaluator.workers", "four"],
+    );
 }
 
 #[test]
 fn config_out_of_range_value_is_refused() {
-    config_error(&format!("{GOOD_HEAD}[pipeline]\nc_succ_rate = 1.5\n"), &["c_succ_rate", "1.5"]);
-    config_error(&format!("{GOOD_HEAD}workers = 0\n"), &["evaluator.workers = 0"]);
-    config_error("[space]\nlower = [0.0]\nupper = [-1.0]\n[evaluator]\ncommand = [\"x\"]\n", &["[space]", "lower bound 0"]);
+    config_error(
+        &format!("{GOOD_HEAD}[pipeline]\nc_succ_rate = 1.5\n"),
+        &["c_succ_rate", "1.5"],
+    );
+    config_error(
+        &format!("{GOOD_HEAD}workers = 0\n"),
+        &["evaluator.workers = 0"],
+    );
+    config_error(
+        "[space]\nlower = [0.0]\nupper = [-1.0]\n[evaluator]\ncommand = [\"x\"]\n",
+        &["[space]", "lower bound 0"],
+    );
 }
 
 #[test]
 fn config_unknown_builtin_and_syntax_error_are_refused() {
-    config_error("[evaluator]\nbuiltin = \"no-such-task\"\n", &["no-such-task", "ring6"]);
+    config_error(
+        "[evaluator]\nbuiltin = \"no-such-task\"\n",
+        &["no-such-task", "ring6"],
+    );
     config_error("[space\n", &["line 1"]);
 }
 
 #[test]
 fn bad_command_lines_exit_2() {
-    let out = manifam().args(["run", "no-such-task", "--out", "x"]).output().unwrap();
+    let out = manifam()
+        .args(["run", "no-such-task", "--out", "x"])
+        .output()
+        .unwrap();
     assert_eq!(out.status.code(), Some(2));
     assert!(text(&out.stderr).contains("manifam tasks"));
     let out = manifam().args(["run", "ring6"]).output().unwrap();
     assert_eq!(out.status.code(), Some(2), "missing --out is a usage error");
-    let out = manifam().args(["eval", "ring6", "--theta", "0.1,0.2"]).output().unwrap();
+    let out = manifam()
+        .args(["eval", "ring6", "--theta", "0.1,0.2"])
+        .output()
+        .unwrap();
     assert_eq!(out.status.code(), Some(2), "wrong dimension");
     assert!(text(&out.stderr).contains("6 dimensions"));
 }
@@ -407,17 +640,34 @@ fn a_corrupted_model_file_is_refused_by_sample() {
     let cases = [
         ("truncated.json", good[..good.len() / 2].to_string()),
         ("garbage.json", "\u{0}\u{1}not json".to_string()),
-        ("wrong_format.json", good.replace("manifam.family.v1", "manifam.family.v0")),
+        (
+            "wrong_format.json",
+            good.replace("manifam.family.v1", "manifam.family.v0"),
+        ),
     ];
     for (name, content) in cases {
         let p = tmp.path().join(name);
         std::fs::write(&p, content).unwrap();
-        let out = manifam().arg("sample").arg(&p).args(["-n", "3"]).output().unwrap();
+        let out = manifam()
+            .arg("sample")
+            .arg(&p)
+            .args(["-n", "3"])
+            .output()
+            .unwrap();
         assert_eq!(out.status.code(), Some(2), "{name}: {}", text(&out.stderr));
         assert!(out.stdout.is_empty(), "{name}: no CSV for a bad model");
-        assert!(text(&out.stderr).contains(name), "{name}: the message names the file: {}", text(&out.stderr));
+        assert!(
+            text(&out.stderr).contains(name),
+            "{name}: the message names the file: {}",
+            text(&out.stderr)
+        );
     }
-    let out = manifam().arg("sample").arg(tmp.path().join("missing.json")).args(["-n", "3"]).output().unwrap();
+    let out = manifam()
+        .arg("sample")
+        .arg(tmp.path().join("missing.json"))
+        .args(["-n", "3"])
+        .output()
+        .unwrap();
     assert_eq!(out.status.code(), Some(2));
 }
 
@@ -432,23 +682,47 @@ fn eval_one_theta_and_a_stratified_sample() {
     assert_eq!(o["label"], "out_of_bounds");
 
     let stats = |threads: &str| {
-        let out = run_ok(manifam().args(["eval", "ring6", "--random", "2000", "--seed", "3", "--threads", threads]));
+        let out = run_ok(manifam().args([
+            "eval",
+            "ring6",
+            "--random",
+            "2000",
+            "--seed",
+            "3",
+            "--threads",
+            threads,
+        ]));
         serde_json::from_slice::<serde_json::Value>(&out.stdout).unwrap()
     };
     let a = stats("1");
     let b = stats("2");
     assert_eq!(a["task"], "ring6");
     assert_eq!(a["evaluations"], 2000);
-    let counted: u64 = a["labels"].as_object().unwrap().values().map(|v| v.as_u64().unwrap()).sum();
+    let counted: u64 = a["labels"]
+        .as_object()
+        .unwrap()
+        .values()
+        .map(|v| v.as_u64().unwrap())
+        .sum();
     assert_eq!(counted, 2000);
     let s = a["successes"].as_u64().unwrap();
     assert!(s > 0 && s < 2000, "ring6 has both outcomes: {a}");
-    approx::assert_relative_eq!(a["success_fraction"].as_f64().unwrap(), s as f64 / 2000.0, epsilon = 1e-12);
+    approx::assert_relative_eq!(
+        a["success_fraction"].as_f64().unwrap(),
+        s as f64 / 2000.0,
+        epsilon = 1e-12
+    );
     assert!(a["rollouts_per_second"].as_f64().unwrap() > 0.0);
     assert_eq!(a["labels"], b["labels"], "thread count changed outcomes");
 }
 
-fn external_config(dir: &Path, mode: &str, workers: usize, timeout_s: f64, retries: u32) -> PathBuf {
+fn external_config(
+    dir: &Path,
+    mode: &str,
+    workers: usize,
+    timeout_s: f64,
+    retries: u32,
+) -> PathBuf {
     let cfg = dir.join(format!("{mode}.toml"));
     let state = dir.join(format!("{mode}.state"));
     std::fs::write(
@@ -465,7 +739,10 @@ fn external_config(dir: &Path, mode: &str, workers: usize, timeout_s: f64, retri
 
 fn eval_theta(cfg: &Path, theta: &str) -> (serde_json::Value, String) {
     let out = run_ok(manifam().arg("eval").arg(cfg).args(["--theta", theta]));
-    (serde_json::from_slice(&out.stdout).unwrap(), text(&out.stderr))
+    (
+        serde_json::from_slice(&out.stdout).unwrap(),
+        text(&out.stderr),
+    )
 }
 
 #[test]
@@ -473,13 +750,26 @@ fn external_worker_that_crashes_is_restarted_then_given_up() {
     let tmp = tempfile::tempdir().unwrap();
     let cfg = external_config(tmp.path(), "crash", 1, 10.0, 2);
     let (good, _) = eval_theta(&cfg, "0.1,0.3");
-    assert_eq!(good, serde_json::json!({"success": true, "score": -0.1, "label": null}));
+    assert_eq!(
+        good,
+        serde_json::json!({"success": true, "score": -0.1, "label": null})
+    );
     let (bad, log) = eval_theta(&cfg, "0.7,0.3");
     assert_eq!(bad["label"], "evaluator_error");
     assert_eq!(bad["success"], false);
-    assert_eq!(log.matches("killed it").count(), 3, "first try plus two retries: {log}");
-    assert!(log.contains("exited") || log.contains("could not send"), "{log}");
-    assert!(log.contains("misbehave worker started"), "worker stderr reaches the log: {log}");
+    assert_eq!(
+        log.matches("killed it").count(),
+        3,
+        "first try plus two retries: {log}"
+    );
+    assert!(
+        log.contains("exited") || log.contains("could not send"),
+        "{log}"
+    );
+    assert!(
+        log.contains("misbehave worker started"),
+        "worker stderr reaches the log: {log}"
+    );
 
     // A crash the restart cures costs nothing.
     let cfg = external_config(tmp.path(), "crash-once", 1, 10.0, 2);
@@ -492,10 +782,23 @@ fn external_worker_that_crashes_is_restarted_then_given_up() {
 fn an_evaluator_command_that_cannot_start_is_bad_input() {
     let tmp = tempfile::tempdir().unwrap();
     let cfg = tmp.path().join("missing.toml");
-    std::fs::write(&cfg, "[space]\nlower = [0.0]\nupper = [1.0]\n[evaluator]\ncommand = [\"no-such-program-xyz\"]\n").unwrap();
-    let out = manifam().arg("eval").arg(&cfg).args(["--theta", "0.5"]).output().unwrap();
+    std::fs::write(
+        &cfg,
+        "[space]\nlower = [0.0]\nupper = [1.0]\n[evaluator]\ncommand = [\"no-such-program-xyz\"]\n",
+    )
+    .unwrap();
+    let out = manifam()
+        .arg("eval")
+        .arg(&cfg)
+        .args(["--theta", "0.5"])
+        .output()
+        .unwrap();
     assert_eq!(out.status.code(), Some(2));
-    assert!(text(&out.stderr).contains("no-such-program-xyz"), "{}", text(&out.stderr));
+    assert!(
+        text(&out.stderr).contains("no-such-program-xyz"),
+        "{}",
+        text(&out.stderr)
+    );
 }
 
 #[test]
@@ -522,7 +825,10 @@ fn external_worker_that_answers_garbage_or_miscounts_or_nan() {
     assert!(log.contains("0 outcomes for 1"), "{log}");
     let cfg = external_config(tmp.path(), "nan", 1, 10.0, 0);
     let (o, _) = eval_theta(&cfg, "0.9,0.9");
-    assert_eq!(o, serde_json::json!({"success": false, "score": null, "label": "invalid_score"}));
+    assert_eq!(
+        o,
+        serde_json::json!({"success": false, "score": null, "label": "invalid_score"})
+    );
 }
 
 #[test]
@@ -530,10 +836,18 @@ fn faulty_chunks_fail_alone_and_the_batch_goes_on() {
     let tmp = tempfile::tempdir().unwrap();
     // 4 workers, 40 θ: four fixed chunks of 10; a chunk fails when its first θ has θ0 ≥ 0.5.
     let cfg = external_config(tmp.path(), "crash", 4, 10.0, 0);
-    let out = run_ok(manifam().arg("eval").arg(&cfg).args(["--random", "40", "--seed", "11"]));
+    let out = run_ok(
+        manifam()
+            .arg("eval")
+            .arg(&cfg)
+            .args(["--random", "40", "--seed", "11"]),
+    );
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let errors = v["labels"]["evaluator_error"].as_u64().unwrap_or(0);
-    assert!(errors % 10 == 0 && errors > 0 && errors < 40, "whole chunks fail, not the batch: {v}");
+    assert!(
+        errors % 10 == 0 && errors > 0 && errors < 40,
+        "whole chunks fail, not the batch: {v}"
+    );
     assert_eq!(v["evaluations"], 40);
 }
 
@@ -541,46 +855,80 @@ fn faulty_chunks_fail_alone_and_the_batch_goes_on() {
 fn python_example_evaluator_runs_the_whole_pipeline() {
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path().join("annulus");
-    let out = run_ok(manifam().current_dir(repo_root()).args(["run", "examples/python/annulus.toml", "--quick", "--out"]).arg(&dir));
-    assert!(text(&out.stdout).contains("winner"), "{}", text(&out.stdout));
+    let out = run_ok(
+        manifam()
+            .current_dir(repo_root())
+            .args(["run", "examples/python/annulus.toml", "--quick", "--out"])
+            .arg(&dir),
+    );
+    assert!(
+        text(&out.stdout).contains("winner"),
+        "{}",
+        text(&out.stdout)
+    );
     let family = Family::load(&dir.join("model.json")).unwrap();
     assert_eq!(family.names, ["x", "y", "z"]);
     assert_eq!(family.task, "annulus3");
     let log = std::fs::read_to_string(dir.join("run.log")).unwrap();
     assert!(log.contains("annulus evaluator ready"), "{log}");
     // Samples from the family mostly land in the ring.
-    let out = run_ok(manifam().arg("sample").arg(dir.join("model.json")).args(["-n", "400", "--seed", "2"]));
+    let out = run_ok(
+        manifam()
+            .arg("sample")
+            .arg(dir.join("model.json"))
+            .args(["-n", "400", "--seed", "2"]),
+    );
     let csv = text(&out.stdout);
     let inside = csv
         .lines()
         .skip(1)
-        .map(|l| l.split(',').map(|v| v.parse::<f64>().unwrap()).collect::<Vec<_>>())
+        .map(|l| {
+            l.split(',')
+                .map(|v| v.parse::<f64>().unwrap())
+                .collect::<Vec<_>>()
+        })
         .filter(|t| {
             let r = t[0].hypot(t[1]);
             (0.45..=0.75).contains(&r) && (t[2] - 0.5 * t[0]).abs() < 0.3
         })
         .count();
-    assert!(inside as f64 / 400.0 > 0.8, "{inside} of 400 samples succeed");
+    assert!(
+        inside as f64 / 400.0 > 0.8,
+        "{inside} of 400 samples succeed"
+    );
 }
 
 #[test]
 fn render_writes_png_and_gif_for_the_hand_and_refuses_other_tasks() {
     use manifam::Task as _;
     let tmp = tempfile::tempdir().unwrap();
-    let task = manifam_sim::tasks::Rotate2d::paper_tasks(manifam_sim::tasks::default_hand()).remove(0);
+    let task =
+        manifam_sim::tasks::Rotate2d::paper_tasks(manifam_sim::tasks::default_hand()).remove(0);
     let theta = manifam_sim::tasks::Rotate2d::rest_theta(task.space());
     let theta: Vec<String> = theta.iter().map(|x| format!("{x:?}")).collect();
     let theta = theta.join(",");
     for (file, magic) in [("strip.png", &b"\x89PNG"[..]), ("anim.gif", &b"GIF8"[..])] {
         let out = tmp.path().join(file);
-        let res = run_ok(manifam().args(["render", task.name(), "--theta", &theta, "--out"]).arg(&out));
+        let res = run_ok(
+            manifam()
+                .args(["render", task.name(), "--theta", &theta, "--out"])
+                .arg(&out),
+        );
         let o: serde_json::Value = serde_json::from_slice(&res.stdout).unwrap();
         assert!(o["success"].is_boolean());
         assert!(std::fs::read(&out).unwrap().starts_with(magic), "{file}");
     }
-    let out = manifam().args(["render", "ring6", "--theta", "0,0,0,0,0,0", "--out"]).arg(tmp.path().join("x.png")).output().unwrap();
+    let out = manifam()
+        .args(["render", "ring6", "--theta", "0,0,0,0,0,0", "--out"])
+        .arg(tmp.path().join("x.png"))
+        .output()
+        .unwrap();
     assert_eq!(out.status.code(), Some(2));
     assert!(text(&out.stderr).contains("cannot render"));
-    let out = manifam().args(["render", task.name(), "--theta", &theta, "--out"]).arg(tmp.path().join("x.bmp")).output().unwrap();
+    let out = manifam()
+        .args(["render", task.name(), "--theta", &theta, "--out"])
+        .arg(tmp.path().join("x.bmp"))
+        .output()
+        .unwrap();
     assert_eq!(out.status.code(), Some(2));
 }

@@ -15,7 +15,12 @@ const INSTALL: &str = "apt-get update && apt-get install -y chromium";
 /// The Chromium executable, or `None` (after saying why) when the test may be skipped.
 fn chromium() -> Option<&'static str> {
     for name in ["chromium", "chromium-browser"] {
-        let found = Command::new(name).arg("--version").stdout(Stdio::null()).stderr(Stdio::null()).status().is_ok_and(|s| s.success());
+        let found = Command::new(name)
+            .arg("--version")
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .status()
+            .is_ok_and(|s| s.success());
         if found {
             return Some(name);
         }
@@ -71,7 +76,14 @@ fn run_chromium(browser: &str, page: &Path, extra: &[String]) -> String {
 }
 
 fn screenshot(browser: &str, page: &Path, png: &Path) -> image::RgbImage {
-    run_chromium(browser, page, &[format!("--screenshot={}", png.display()), "--window-size=1400,4000".into()]);
+    run_chromium(
+        browser,
+        page,
+        &[
+            format!("--screenshot={}", png.display()),
+            "--window-size=1400,4000".into(),
+        ],
+    );
     assert!(png.is_file(), "chromium wrote no screenshot");
     image::open(png).unwrap().to_rgb8()
 }
@@ -101,12 +113,24 @@ fn references(html: &str) -> Vec<String> {
 fn quick_run(dir: &Path) -> PathBuf {
     let run = dir.join("run");
     let out = Command::new(env!("CARGO_BIN_EXE_manifam"))
-        .args(["run", "regions12", "--quick", "--quiet", "--seed", "0", "--out"])
+        .args([
+            "run",
+            "regions12",
+            "--quick",
+            "--quiet",
+            "--seed",
+            "0",
+            "--out",
+        ])
         .arg(&run)
         .output()
         .unwrap();
     // A run whose candidates all miss the target exits non-zero but is finished, and has a report.
-    assert!(out.status.success() || run.join("summary.json").is_file(), "manifam run failed: {}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success() || run.join("summary.json").is_file(),
+        "manifam run failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     run
 }
 
@@ -119,13 +143,18 @@ fn report_of_a_quick_run_renders_in_headless_chromium() {
     let html = std::fs::read_to_string(&page).unwrap();
 
     // Five Figure 3 panels and a scatter per strategy; two panels when no candidate won.
-    let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(run.join("summary.json")).unwrap()).unwrap();
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("summary.json")).unwrap()).unwrap();
     let expected = match summary["best"]["k"].as_u64() {
         Some(k) => 5 + k as usize,
         None => 2,
     };
     let refs = references(&html);
-    assert!(refs.len() >= expected, "{} references in the page, expected at least {expected}", refs.len());
+    assert!(
+        refs.len() >= expected,
+        "{} references in the page, expected at least {expected}",
+        refs.len()
+    );
     for r in &refs {
         assert!(!r.contains("://"), "{r} is not a local file");
         assert!(run.join(r).is_file(), "{r} is referenced but missing");
@@ -133,21 +162,36 @@ fn report_of_a_quick_run_renders_in_headless_chromium() {
 
     // The parsed page has the tables and every picture.
     let dom = run_chromium(browser, &page, &["--dump-dom".into()]);
-    assert!(dom.contains("<table class=\"table2\">"), "no Table 2 in the DOM");
-    assert!(dom.contains("<table class=\"stages\">"), "no stage table in the DOM");
+    assert!(
+        dom.contains("<table class=\"table2\">"),
+        "no Table 2 in the DOM"
+    );
+    assert!(
+        dom.contains("<table class=\"stages\">"),
+        "no stage table in the DOM"
+    );
     assert_eq!(dom.matches("<img ").count(), html.matches("<img ").count());
 
     let shot = screenshot(browser, &page, &tmp.path().join("report.png"));
     assert_eq!(shot.dimensions(), (1400, 4000));
-    let non_white = shot.pixels().filter(|p| p.0.iter().any(|&c| c < 235)).count();
-    assert!(non_white > 100_000, "the screenshot is nearly blank ({non_white} non-white pixels)");
+    let non_white = shot
+        .pixels()
+        .filter(|p| p.0.iter().any(|&c| c < 235))
+        .count();
+    assert!(
+        non_white > 100_000,
+        "the screenshot is nearly blank ({non_white} non-white pixels)"
+    );
 
     // The same page without its pictures: the plots' colour must disappear with them, which shows
     // the browser really drew the files.
     std::fs::rename(run.join(ASSETS_DIR), tmp.path().join("hidden")).unwrap();
     let bare = screenshot(browser, &page, &tmp.path().join("bare.png"));
     let (with, without) = (saturated_pixels(&shot), saturated_pixels(&bare));
-    assert!(with > 4 * without.max(1000), "pictures did not render: {with} coloured pixels with them, {without} without");
+    assert!(
+        with > 4 * without.max(1000),
+        "pictures did not render: {with} coloured pixels with them, {without} without"
+    );
 }
 
 #[test]
@@ -157,7 +201,13 @@ fn a_hostile_label_stays_text_in_the_parsed_page() {
     synthetic::write_run(tmp.path(), 9).unwrap();
     let page = write_report(tmp.path(), &ReportOptions::default()).unwrap();
     let dom = run_chromium(browser, &page, &["--dump-dom".into()]);
-    assert!(!dom.to_ascii_lowercase().contains("<script"), "a label became a script element");
-    assert!(dom.contains("&lt;script&gt;alert(1)&lt;/script&gt;"), "the hostile label is not shown as text");
+    assert!(
+        !dom.to_ascii_lowercase().contains("<script"),
+        "a label became a script element"
+    );
+    assert!(
+        dom.contains("&lt;script&gt;alert(1)&lt;/script&gt;"),
+        "the hostile label is not shown as text"
+    );
     assert!(!dom.contains("<b>&amp;</b>"), "the task name became markup");
 }

@@ -16,7 +16,9 @@ fn thetas(n: usize) -> Vec<Vec<f64>> {
     let tasks = builtin_tasks();
     let space = tasks[0].space().clone();
     let mut rng = manifam::rng::from_seed(2021);
-    (0..n).map(|_| space.from_unit(&(0..16).map(|_| rng.random::<f64>()).collect::<Vec<_>>())).collect()
+    (0..n)
+        .map(|_| space.from_unit(&(0..16).map(|_| rng.random::<f64>()).collect::<Vec<_>>()))
+        .collect()
 }
 
 #[divan::bench(sample_count = 20, sample_size = 20)]

@@ -48,7 +48,9 @@ fn main() {
     let task = common::paper_task(hand.clone(), which);
     let space = task.space().clone();
     let mut rng = manifam::rng::from_seed(seed);
-    let thetas: Vec<Vec<f64>> = (0..n).map(|_| space.from_unit(&(0..16).map(|_| rng.random::<f64>()).collect::<Vec<_>>())).collect();
+    let thetas: Vec<Vec<f64>> = (0..n)
+        .map(|_| space.from_unit(&(0..16).map(|_| rng.random::<f64>()).collect::<Vec<_>>()))
+        .collect();
     let rolls: Vec<_> = thetas.par_iter().map(|t| hand.rollout(t, false)).collect();
     let mut succ = Vec::new();
     let mut swapped = vec![0usize; REGIONS.len()];
@@ -61,10 +63,17 @@ fn main() {
             succ.push((t.clone(), g));
         }
     }
-    println!("{}: {} successes of {n} uniform θ (seed {seed})", task.name(), succ.len());
+    println!(
+        "{}: {} successes of {n} uniform θ (seed {seed})",
+        task.name(),
+        succ.len()
+    );
     for (g, name) in REGIONS.iter().enumerate() {
         let count = succ.iter().filter(|s| s.1 == g).count();
-        println!("  {name:>12}: {count:4} successes, {} with the tips ended swapped", swapped[g]);
+        println!(
+            "  {name:>12}: {count:4} successes, {} with the tips ended swapped",
+            swapped[g]
+        );
     }
     if let Ok(dir) = std::env::var("RENDER") {
         for (g, name) in REGIONS.iter().enumerate() {
@@ -72,13 +81,35 @@ fn main() {
                 let traj = hand.rollout(t, true).trajectory.expect("recorded");
                 let path = std::path::Path::new(&dir).join(format!("{}-{name}.png", task.name()));
                 manifam_sim::render::filmstrip_png(&traj, &path, 6).expect("filmstrip written");
-                println!("  {name}: {} ({})", path.display(), t.iter().map(|x| format!("{x:.5}")).collect::<Vec<_>>().join(","));
+                println!(
+                    "  {name}: {} ({})",
+                    path.display(),
+                    t.iter()
+                        .map(|x| format!("{x:.5}"))
+                        .collect::<Vec<_>>()
+                        .join(",")
+                );
             }
         }
     }
-    let width: Vec<f64> = space.upper().iter().zip(space.lower()).map(|(u, l)| u - l).collect();
-    let length = |a: &[f64], b: &[f64]| a.iter().zip(b).zip(&width).map(|((x, y), w)| ((x - y) / w).powi(2)).sum::<f64>().sqrt();
-    println!("  straight segments that succeed all along, by length (unit-cube Ω): {:?}", BINS);
+    let width: Vec<f64> = space
+        .upper()
+        .iter()
+        .zip(space.lower())
+        .map(|(u, l)| u - l)
+        .collect();
+    let length = |a: &[f64], b: &[f64]| {
+        a.iter()
+            .zip(b)
+            .zip(&width)
+            .map(|((x, y), w)| ((x - y) / w).powi(2))
+            .sum::<f64>()
+            .sqrt()
+    };
+    println!(
+        "  straight segments that succeed all along, by length (unit-cube Ω): {:?}",
+        BINS
+    );
     for (a, b) in [(0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2)] {
         let from: Vec<&Vec<f64>> = succ.iter().filter(|s| s.1 == a).map(|s| &s.0).collect();
         let to: Vec<&Vec<f64>> = succ.iter().filter(|s| s.1 == b).map(|s| &s.0).collect();
@@ -102,7 +133,11 @@ fn main() {
             .map(|(p, q)| {
                 let ok = (1..=7).all(|s| {
                     let f = s as f64 / 8.0;
-                    let x: Vec<f64> = p.iter().zip(q.iter()).map(|(u, v)| u + f * (v - u)).collect();
+                    let x: Vec<f64> = p
+                        .iter()
+                        .zip(q.iter())
+                        .map(|(u, v)| u + f * (v - u))
+                        .collect();
                     task.evaluate(&x).success
                 });
                 (length(p, q), ok)
@@ -113,10 +148,23 @@ fn main() {
             .enumerate()
             .map(|(i, lo)| {
                 let hi = BINS.get(i + 1).copied().unwrap_or(f64::INFINITY);
-                let in_bin: Vec<bool> = passed.iter().filter(|(l, _)| *l >= *lo && *l < hi).map(|p| p.1).collect();
-                format!("{}/{}", in_bin.iter().filter(|&&ok| ok).count(), in_bin.len())
+                let in_bin: Vec<bool> = passed
+                    .iter()
+                    .filter(|(l, _)| *l >= *lo && *l < hi)
+                    .map(|p| p.1)
+                    .collect();
+                format!(
+                    "{}/{}",
+                    in_bin.iter().filter(|&&ok| ok).count(),
+                    in_bin.len()
+                )
             })
             .collect();
-        println!("  {:>12} – {:<12} {}", REGIONS[a], REGIONS[b], cells.join("  "));
+        println!(
+            "  {:>12} – {:<12} {}",
+            REGIONS[a],
+            REGIONS[b],
+            cells.join("  ")
+        );
     }
 }

@@ -4,10 +4,16 @@
 use manifam_sim::tasks::{default_hand, Rotate2d};
 
 fn main() {
-    let theta: Vec<f64> = std::env::args().skip(1).map(|s| s.parse().expect("a number")).collect();
+    let theta: Vec<f64> = std::env::args()
+        .skip(1)
+        .map(|s| s.parse().expect("a number"))
+        .collect();
     let hand = default_hand();
     let r = hand.rollout(&theta, true);
-    println!("label {} angle {:?} steps {} final {:?}", r.label, r.final_angle_deg, r.steps, r.final_state);
+    println!(
+        "label {} angle {:?} steps {} final {:?}",
+        r.label, r.final_angle_deg, r.steps, r.final_state
+    );
     for t in Rotate2d::paper_tasks(hand.clone()) {
         println!("{:?}: {:?}", t.range_deg(), r.outcome(t.range_deg()));
     }

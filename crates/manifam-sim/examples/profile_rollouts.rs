@@ -5,12 +5,17 @@ use manifam_sim::tasks::{builtin_tasks, default_hand};
 use rand::Rng as _;
 
 fn main() {
-    let n: usize = std::env::args().nth(1).and_then(|s| s.parse().ok()).unwrap_or(200);
+    let n: usize = std::env::args()
+        .nth(1)
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(200);
     let tasks = builtin_tasks();
     let space = tasks[0].space().clone();
     let hand = default_hand();
     let mut rng = manifam::rng::from_seed(3);
-    let thetas: Vec<Vec<f64>> = (0..n).map(|_| space.from_unit(&(0..16).map(|_| rng.random::<f64>()).collect::<Vec<_>>())).collect();
+    let thetas: Vec<Vec<f64>> = (0..n)
+        .map(|_| space.from_unit(&(0..16).map(|_| rng.random::<f64>()).collect::<Vec<_>>()))
+        .collect();
     let t0 = std::time::Instant::now();
     let mut steps = 0;
     for t in &thetas {
@@ -24,5 +29,9 @@ fn main() {
         rows += w.active_rows();
     }
     println!("rows per step at rest: {}", rows as f64 / 100.0);
-    println!("{n} rollouts, {steps} steps in {dt:.3} s: {:.1} rollouts/s, {:.2} µs/step", n as f64 / dt, dt * 1e6 / steps as f64);
+    println!(
+        "{n} rollouts, {steps} steps in {dt:.3} s: {:.1} rollouts/s, {:.2} µs/step",
+        n as f64 / dt,
+        dt * 1e6 / steps as f64
+    );
 }

@@ -23,8 +23,23 @@ fn main() {
     let plan = PipelineParams::quick();
     for letter in which.chars() {
         let task = common::paper_task(hand.clone(), &letter.to_string());
-        let result = run(task.space(), &task, &plan, seed, task.name(), &mut NoHooks).expect("the pipeline runs");
-        let rates: Vec<String> = result.candidates.iter().map(|c| format!("m = {}, k = {}: {:.2} at r = {:.2}", c.m, c.k, c.success_rate, c.r)).collect();
-        println!("{} (seed {seed}, {} initial successes): {}", task.name(), result.initial_successes, rates.join("; "));
+        let result = run(task.space(), &task, &plan, seed, task.name(), &mut NoHooks)
+            .expect("the pipeline runs");
+        let rates: Vec<String> = result
+            .candidates
+            .iter()
+            .map(|c| {
+                format!(
+                    "m = {}, k = {}: {:.2} at r = {:.2}",
+                    c.m, c.k, c.success_rate, c.r
+                )
+            })
+            .collect();
+        println!(
+            "{} (seed {seed}, {} initial successes): {}",
+            task.name(),
+            result.initial_successes,
+            rates.join("; ")
+        );
     }
 }

@@ -21,13 +21,26 @@ fn main() {
     let tasks = Rotate2d::paper_tasks(hand.clone());
     let space = tasks[0].space().clone();
     let mut rng = manifam::rng::from_seed(seed);
-    let thetas: Vec<Vec<f64>> = (0..n).map(|_| space.from_unit(&(0..16).map(|_| rng.random::<f64>()).collect::<Vec<_>>())).collect();
+    let thetas: Vec<Vec<f64>> = (0..n)
+        .map(|_| space.from_unit(&(0..16).map(|_| rng.random::<f64>()).collect::<Vec<_>>()))
+        .collect();
     let rolls: Vec<_> = thetas.par_iter().map(|t| hand.rollout(t, false)).collect();
     for task in &tasks {
-        let succ: Vec<&Vec<f64>> = thetas.iter().zip(&rolls).filter(|(_, r)| r.outcome(task.range_deg()).success).map(|(t, _)| t).collect();
+        let succ: Vec<&Vec<f64>> = thetas
+            .iter()
+            .zip(&rolls)
+            .filter(|(_, r)| r.outcome(task.range_deg()).success)
+            .map(|(t, _)| t)
+            .collect();
         println!("{}: {} successes of {n}", task.name(), succ.len());
         for t in &succ {
-            println!("  p_l4 = ({:.1}, {:.1}) mm, p_r4 = ({:.1}, {:.1}) mm", t[6] * 1e3, t[7] * 1e3, t[14] * 1e3, t[15] * 1e3);
+            println!(
+                "  p_l4 = ({:.1}, {:.1}) mm, p_r4 = ({:.1}, {:.1}) mm",
+                t[6] * 1e3,
+                t[7] * 1e3,
+                t[14] * 1e3,
+                t[15] * 1e3
+            );
         }
         if let Some(t) = succ.first() {
             let (_, r) = task.record(t);
@@ -36,7 +49,11 @@ fn main() {
             render::animation_gif(&tr, &out.join(format!("{}.gif", task.name()))).unwrap();
         }
         if task.name() == "rotate2d-a" && succ.len() > 1 {
-            let trs: Vec<_> = succ.iter().take(6).map(|t| task.record(t).1.trajectory.unwrap()).collect();
+            let trs: Vec<_> = succ
+                .iter()
+                .take(6)
+                .map(|t| task.record(t).1.trajectory.unwrap())
+                .collect();
             render::overlay_gif(&trs, &out.join("rotate2d-a-overlay.gif")).unwrap();
         }
     }

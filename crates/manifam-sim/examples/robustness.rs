@@ -32,20 +32,37 @@ fn main() {
     let task = common::paper_task(hand.clone(), which);
     let mut space = task.space().clone();
     if let Ok(ws) = std::env::var("WS") {
-        let v: Vec<f64> = ws.split(',').map(|x| x.parse().expect("WS: x_min,x_max,y_min,y_max")).collect();
-        space = manifam_sim::tasks::Workspace { left: [v[0], v[1], v[2], v[3]] }.space();
+        let v: Vec<f64> = ws
+            .split(',')
+            .map(|x| x.parse().expect("WS: x_min,x_max,y_min,y_max"))
+            .collect();
+        space = manifam_sim::tasks::Workspace {
+            left: [v[0], v[1], v[2], v[3]],
+        }
+        .space();
     }
     let range = task.range_deg();
     let mut rng = manifam::rng::from_seed(seed);
-    let thetas: Vec<Vec<f64>> = (0..n).map(|_| space.from_unit(&(0..16).map(|_| rng.random::<f64>()).collect::<Vec<_>>())).collect();
+    let thetas: Vec<Vec<f64>> = (0..n)
+        .map(|_| space.from_unit(&(0..16).map(|_| rng.random::<f64>()).collect::<Vec<_>>()))
+        .collect();
     let t0 = std::time::Instant::now();
-    let outs: Vec<_> = thetas.par_iter().map(|t| hand.rollout(t, false).outcome(range)).collect();
+    let outs: Vec<_> = thetas
+        .par_iter()
+        .map(|t| hand.rollout(t, false).outcome(range))
+        .collect();
     let dt = t0.elapsed().as_secs_f64();
     let mut labels: BTreeMap<String, usize> = BTreeMap::new();
     for o in &outs {
         *labels.entry(o.display_label().to_string()).or_default() += 1;
     }
-    let succ: Vec<&Vec<f64>> = thetas.iter().zip(&outs).filter(|(_, o)| o.success).map(|(t, _)| t).take(300).collect();
+    let succ: Vec<&Vec<f64>> = thetas
+        .iter()
+        .zip(&outs)
+        .filter(|(_, o)| o.success)
+        .map(|(t, _)| t)
+        .take(300)
+        .collect();
     let n_succ = outs.iter().filter(|o| o.success).count();
     println!(
         "{}: {n} uniform θ in {dt:.1} s ({:.0}/s): {n_succ} successes ({:.2}%) {labels:?}",
@@ -60,25 +77,45 @@ fn main() {
             let r = hand.rollout(t, true);
             let st = &r.trajectory.expect("recorded").states;
             let k = (0.1 / params.time_step).round() as usize;
-            (st[st.len() - 1][8] - st[st.len() - 1 - k][8]).to_degrees().abs()
+            (st[st.len() - 1][8] - st[st.len() - 1 - k][8])
+                .to_degrees()
+                .abs()
         })
         .collect();
     let mut sorted = drift.clone();
     sorted.sort_by(f64::total_cmp);
     if !sorted.is_empty() {
         let q = |f: f64| sorted[((sorted.len() - 1) as f64 * f) as usize];
-        println!("  |Δβ| over the last 0.1 s of successes (°): median {:.3}, 90% {:.3}, max {:.3}", q(0.5), q(0.9), q(1.0));
+        println!(
+            "  |Δβ| over the last 0.1 s of successes (°): median {:.3}, 90% {:.3}, max {:.3}",
+            q(0.5),
+            q(0.9),
+            q(1.0)
+        );
     }
     // Where in the range the successes' final angles fall (6 bins from lo to hi).
     let mut hist = [0usize; 6];
-    for b in thetas.iter().zip(&outs).filter(|(_, o)| o.success).filter_map(|(t, _)| hand.rollout(t, false).final_angle_deg) {
+    for b in thetas
+        .iter()
+        .zip(&outs)
+        .filter(|(_, o)| o.success)
+        .filter_map(|(t, _)| hand.rollout(t, false).final_angle_deg)
+    {
         hist[(((b - range.0) / (range.1 - range.0) * 6.0) as usize).min(5)] += 1;
     }
     println!("  final angles of successes, 6 bins over {range:?}: {hist:?}");
-    let mut width: Vec<f64> = space.lower().iter().zip(space.upper()).map(|(l, h)| h - l).collect();
+    let mut width: Vec<f64> = space
+        .lower()
+        .iter()
+        .zip(space.upper())
+        .map(|(l, h)| h - l)
+        .collect();
     // `DIMS=6,7,14,15` perturbs only those coordinates.
     if let Ok(d) = std::env::var("DIMS") {
-        let keep: Vec<usize> = d.split(',').map(|x| x.parse().expect("DIMS: indices")).collect();
+        let keep: Vec<usize> = d
+            .split(',')
+            .map(|x| x.parse().expect("DIMS: indices"))
+            .collect();
         for (i, w) in width.iter_mut().enumerate() {
             if !keep.contains(&i) {
                 *w = 0.0;
@@ -86,7 +123,10 @@ fn main() {
         }
     }
     let levels: Vec<f64> = match std::env::var("LEVELS") {
-        Ok(l) => l.split(',').map(|x| x.parse().expect("LEVELS: comma-separated fractions")).collect(),
+        Ok(l) => l
+            .split(',')
+            .map(|x| x.parse().expect("LEVELS: comma-separated fractions"))
+            .collect(),
         Err(_) => vec![0.01, 0.03, 0.05, 0.10],
     };
     for s in levels {
@@ -109,7 +149,10 @@ fn main() {
         let rolls: Vec<_> = pert.par_iter().map(|t| hand.rollout(t, false)).collect();
         let po: Vec<_> = rolls.iter().map(|r| r.outcome(range)).collect();
         // How far the final angle of a held copy moves from its original's.
-        let base: Vec<f64> = succ.par_iter().map(|t| hand.rollout(t, false).final_angle_deg.unwrap_or(f64::NAN)).collect();
+        let base: Vec<f64> = succ
+            .par_iter()
+            .map(|t| hand.rollout(t, false).final_angle_deg.unwrap_or(f64::NAN))
+            .collect();
         let mut dev: Vec<f64> = rolls
             .iter()
             .enumerate()
@@ -117,20 +160,58 @@ fn main() {
             .collect();
         if std::env::var("SHOW").is_ok() {
             // One original and a copy of it whose final angle moved by more than 15°, for rendering.
-            if let Some((i, _)) = rolls.iter().enumerate().find(|(i, r)| r.final_angle_deg.is_some_and(|b| (b - base[i / copies]).abs() > std::env::var("SHOW").ok().and_then(|v| v.parse().ok()).unwrap_or(15.0))) {
-                let fmt = |t: &[f64]| t.iter().map(|x| format!("{x:.5}")).collect::<Vec<_>>().join(",");
-                println!("  orig {} β {:.1}\n  copy {} β {:.1}", fmt(succ[i / copies]), base[i / copies], fmt(&pert[i]), rolls[i].final_angle_deg.unwrap());
+            if let Some((i, _)) = rolls.iter().enumerate().find(|(i, r)| {
+                r.final_angle_deg.is_some_and(|b| {
+                    (b - base[i / copies]).abs()
+                        > std::env::var("SHOW")
+                            .ok()
+                            .and_then(|v| v.parse().ok())
+                            .unwrap_or(15.0)
+                })
+            }) {
+                let fmt = |t: &[f64]| {
+                    t.iter()
+                        .map(|x| format!("{x:.5}"))
+                        .collect::<Vec<_>>()
+                        .join(",")
+                };
+                println!(
+                    "  orig {} β {:.1}\n  copy {} β {:.1}",
+                    fmt(succ[i / copies]),
+                    base[i / copies],
+                    fmt(&pert[i]),
+                    rolls[i].final_angle_deg.unwrap()
+                );
             }
         }
         if std::env::var("SHOW").is_ok() {
-            for (j, _) in po.chunks(copies).enumerate().filter(|(_, c)| c.iter().all(|o| o.success)).take(3) {
-                println!("  robust {} β {:.1}", succ[j].iter().map(|x| format!("{x:.5}")).collect::<Vec<_>>().join(","), base[j]);
+            for (j, _) in po
+                .chunks(copies)
+                .enumerate()
+                .filter(|(_, c)| c.iter().all(|o| o.success))
+                .take(3)
+            {
+                println!(
+                    "  robust {} β {:.1}",
+                    succ[j]
+                        .iter()
+                        .map(|x| format!("{x:.5}"))
+                        .collect::<Vec<_>>()
+                        .join(","),
+                    base[j]
+                );
             }
         }
         dev.sort_by(f64::total_cmp);
         if !dev.is_empty() {
             let q = |f: f64| dev[((dev.len() - 1) as f64 * f) as usize];
-            println!("  s = {:6.4}%: |β_copy − β_orig| (°) median {:.2}, 75% {:.2}, 90% {:.2}", 100.0 * s, q(0.5), q(0.75), q(0.9));
+            println!(
+                "  s = {:6.4}%: |β_copy − β_orig| (°) median {:.2}, 75% {:.2}, 90% {:.2}",
+                100.0 * s,
+                q(0.5),
+                q(0.75),
+                q(0.9)
+            );
         }
         let mut fl: BTreeMap<String, usize> = BTreeMap::new();
         for o in po.iter().filter(|o| !o.success) {
@@ -138,7 +219,10 @@ fn main() {
         }
         let kept = po.iter().filter(|o| o.success).count();
         // Share of successes whose copies keep succeeding at least 80% of the time.
-        let robust = po.chunks(copies).filter(|c| c.iter().filter(|o| o.success).count() * 5 >= copies * 4).count();
+        let robust = po
+            .chunks(copies)
+            .filter(|c| c.iter().filter(|o| o.success).count() * 5 >= copies * 4)
+            .count();
         println!(
             "  s = {:6.4}%: {:.1}% of {} copies succeed; {:.1}% of successes keep ≥80%; failures {fl:?}",
             100.0 * s,

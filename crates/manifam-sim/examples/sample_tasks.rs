@@ -25,11 +25,20 @@ fn main() {
     let mut space = tasks[0].space().clone();
     if let Ok(ws) = std::env::var("WS") {
         let v: Vec<f64> = ws.split(',').map(|x| x.parse().unwrap()).collect();
-        space = manifam_sim::tasks::Workspace { left: [v[0], v[1], v[2], v[3]] }.space();
+        space = manifam_sim::tasks::Workspace {
+            left: [v[0], v[1], v[2], v[3]],
+        }
+        .space();
     }
-    println!("left box {:?} {:?}", &space.lower()[..2], &space.upper()[..2]);
+    println!(
+        "left box {:?} {:?}",
+        &space.lower()[..2],
+        &space.upper()[..2]
+    );
     let mut rng = manifam::rng::from_seed(seed);
-    let thetas: Vec<Vec<f64>> = (0..n).map(|_| space.from_unit(&(0..16).map(|_| rng.random::<f64>()).collect::<Vec<_>>())).collect();
+    let thetas: Vec<Vec<f64>> = (0..n)
+        .map(|_| space.from_unit(&(0..16).map(|_| rng.random::<f64>()).collect::<Vec<_>>()))
+        .collect();
     let t0 = std::time::Instant::now();
     let rolls: Vec<_> = thetas.par_iter().map(|t| hand.rollout(t, false)).collect();
     let dt = t0.elapsed().as_secs_f64();
@@ -63,7 +72,11 @@ fn main() {
             }
         }
         let _ = task.evaluate(&thetas[0]);
-        println!("{}: success {:.2}% {counts:?}", task.name(), 100.0 * succ.len() as f64 / n as f64);
+        println!(
+            "{}: success {:.2}% {counts:?}",
+            task.name(),
+            100.0 * succ.len() as f64 / n as f64
+        );
         let past = succ.iter().filter(|t| t[6] > 0.0).count();
         println!("   successes with p_l4x > 0 (left end point past the centre): {past}; with the tips swapped at the end (x_l > x_r): {swapped}");
         // Successes in the paper's slice (θ[6], θ[7]) = p_l4 on an 8 × 6 grid over Ω (top row = high y).
@@ -78,12 +91,20 @@ fn main() {
                 crossed += 1;
             }
         }
-        println!("   slice p_l4 (x → right, y ↑), {crossed} with crossed end targets p_l4x > p_r4x:");
+        println!(
+            "   slice p_l4 (x → right, y ↑), {crossed} with crossed end targets p_l4x > p_r4x:"
+        );
         for row in grid {
-            println!("   {}", row.iter().map(|c| format!("{c:5}")).collect::<String>());
+            println!(
+                "   {}",
+                row.iter().map(|c| format!("{c:5}")).collect::<String>()
+            );
         }
         for t in succ.iter().take(3) {
-            println!("   {:?}", t.iter().map(|x| (x * 1000.0).round()).collect::<Vec<_>>());
+            println!(
+                "   {:?}",
+                t.iter().map(|x| (x * 1000.0).round()).collect::<Vec<_>>()
+            );
         }
     }
 }

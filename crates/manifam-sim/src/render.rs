@@ -19,25 +19,38 @@ const VIEW: [f64; 4] = [-0.11, 0.11, -0.012, 0.148];
 const FONT: &str = "manifam-dejavu";
 
 fn frame_size() -> (u32, u32) {
-    (((VIEW[1] - VIEW[0]) * SCALE) as u32, ((VIEW[3] - VIEW[2]) * SCALE) as u32 + 22)
+    (
+        ((VIEW[1] - VIEW[0]) * SCALE) as u32,
+        ((VIEW[3] - VIEW[2]) * SCALE) as u32 + 22,
+    )
 }
 
 fn register_font() {
     static ONCE: std::sync::Once = std::sync::Once::new();
     ONCE.call_once(|| {
         // The shipped font; registration only fails for a corrupt file, then text is skipped.
-        let _ = plotters::style::register_font(FONT, FontStyle::Normal, include_bytes!("../../../assets/fonts/DejaVuSans.ttf"));
+        let _ = plotters::style::register_font(
+            FONT,
+            FontStyle::Normal,
+            include_bytes!("../../../assets/fonts/DejaVuSans.ttf"),
+        );
     });
 }
 
 fn err(path: &Path, e: impl std::fmt::Display) -> SimError {
-    SimError::Render { path: path.display().to_string(), message: e.to_string() }
+    SimError::Render {
+        path: path.display().to_string(),
+        message: e.to_string(),
+    }
 }
 
 /// A temporary sibling of `path` with the same extension (the backend picks the format by it).
 fn temp_path(path: &Path) -> PathBuf {
     let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("png");
-    let stem = path.file_stem().and_then(|s| s.to_str()).unwrap_or("render");
+    let stem = path
+        .file_stem()
+        .and_then(|s| s.to_str())
+        .unwrap_or("render");
     path.with_file_name(format!(".{stem}.{}.tmp.{ext}", std::process::id()))
 }
 
@@ -46,16 +59,34 @@ fn finish(tmp: &Path, path: &Path) -> Result<()> {
 }
 
 fn px(p: [f64; 2]) -> (i32, i32) {
-    (((p[0] - VIEW[0]) * SCALE).round() as i32, ((VIEW[3] - p[1]) * SCALE).round() as i32)
+    (
+        ((p[0] - VIEW[0]) * SCALE).round() as i32,
+        ((VIEW[3] - p[1]) * SCALE).round() as i32,
+    )
 }
 
-const FINGER_COLOURS: [RGBColor; 3] = [RGBColor(66, 114, 196), RGBColor(150, 150, 150), RGBColor(214, 120, 52)];
+const FINGER_COLOURS: [RGBColor; 3] = [
+    RGBColor(66, 114, 196),
+    RGBColor(150, 150, 150),
+    RGBColor(214, 120, 52),
+];
 
-fn draw_capsule<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, a: [f64; 2], b: [f64; 2], r: f64, style: ShapeStyle) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+fn draw_capsule<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    a: [f64; 2],
+    b: [f64; 2],
+    r: f64,
+    style: ShapeStyle,
+) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
     let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
     let len = (dx * dx + dy * dy).sqrt().max(1e-12);
     let (nx, ny) = (-dy / len * r, dx / len * r);
-    let poly = vec![px([a[0] + nx, a[1] + ny]), px([b[0] + nx, b[1] + ny]), px([b[0] - nx, b[1] - ny]), px([a[0] - nx, a[1] - ny])];
+    let poly = vec![
+        px([a[0] + nx, a[1] + ny]),
+        px([b[0] + nx, b[1] + ny]),
+        px([b[0] - nx, b[1] - ny]),
+        px([a[0] - nx, a[1] - ny]),
+    ];
     area.draw(&Polygon::new(poly, style))?;
     let rp = (r * SCALE).round() as i32;
     area.draw(&Circle::new(px(a), rp, style))?;
@@ -72,7 +103,10 @@ fn draw_frame<DB: DrawingBackend>(
     paths: bool,
 ) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
     // Palm.
-    area.draw(&Rectangle::new([px([VIEW[0], 0.0]), px([VIEW[1], VIEW[2]])], RGBColor(90, 80, 70).mix(0.35).filled()))?;
+    area.draw(&Rectangle::new(
+        [px([VIEW[0], 0.0]), px([VIEW[1], VIEW[2]])],
+        RGBColor(90, 80, 70).mix(0.35).filled(),
+    ))?;
     if paths {
         let (cl, cr) = control_points(&traj.theta);
         for (cp, col) in [(cl, FINGER_COLOURS[0]), (cr, FINGER_COLOURS[2])] {
@@ -89,24 +123,52 @@ fn draw_frame<DB: DrawingBackend>(
         }
     }
     let [x, y, beta] = frame.rod;
-    let e = [beta.cos() * traj.rod_half_length, beta.sin() * traj.rod_half_length];
-    draw_capsule(area, [x - e[0], y - e[1]], [x + e[0], y + e[1]], traj.rod_radius, RGBColor(40, 40, 40).mix(0.9 * alpha).filled())?;
+    let e = [
+        beta.cos() * traj.rod_half_length,
+        beta.sin() * traj.rod_half_length,
+    ];
+    draw_capsule(
+        area,
+        [x - e[0], y - e[1]],
+        [x + e[0], y + e[1]],
+        traj.rod_radius,
+        RGBColor(40, 40, 40).mix(0.9 * alpha).filled(),
+    )?;
     for c in &frame.contacts {
         area.draw(&Circle::new(px(*c), 3, RED.mix(alpha).filled()))?;
     }
-    for (t, col) in frame.targets.iter().zip([FINGER_COLOURS[0], FINGER_COLOURS[2]]) {
+    for (t, col) in frame
+        .targets
+        .iter()
+        .zip([FINGER_COLOURS[0], FINGER_COLOURS[2]])
+    {
         let (cx, cy) = px(*t);
         let style = col.mix(alpha).stroke_width(2);
-        area.draw(&PathElement::new(vec![(cx - 5, cy - 5), (cx + 5, cy + 5)], style))?;
-        area.draw(&PathElement::new(vec![(cx - 5, cy + 5), (cx + 5, cy - 5)], style))?;
+        area.draw(&PathElement::new(
+            vec![(cx - 5, cy - 5), (cx + 5, cy + 5)],
+            style,
+        ))?;
+        area.draw(&PathElement::new(
+            vec![(cx - 5, cy + 5), (cx + 5, cy - 5)],
+            style,
+        ))?;
     }
     Ok(())
 }
 
-fn caption<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, text: &str) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+fn caption<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    text: &str,
+) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
     let (w, h) = area.dim_in_pixel();
-    let style = TextStyle::from((FONT, 15).into_font()).color(&BLACK).pos(Pos::new(HPos::Center, VPos::Bottom));
-    area.draw(&Text::new(text.to_string(), (w as i32 / 2, h as i32 - 3), style))
+    let style = TextStyle::from((FONT, 15).into_font())
+        .color(&BLACK)
+        .pos(Pos::new(HPos::Center, VPos::Bottom));
+    area.draw(&Text::new(
+        text.to_string(),
+        (w as i32 / 2, h as i32 - 3),
+        style,
+    ))
 }
 
 fn pick_frames(traj: &Trajectory, count: usize) -> Vec<&Frame> {
@@ -115,13 +177,24 @@ fn pick_frames(traj: &Trajectory, count: usize) -> Vec<&Frame> {
         return Vec::new();
     }
     let count = count.clamp(1, n);
-    (0..count).map(|i| &traj.frames[if count == 1 { n - 1 } else { i * (n - 1) / (count - 1) }]).collect()
+    (0..count)
+        .map(|i| {
+            &traj.frames[if count == 1 {
+                n - 1
+            } else {
+                i * (n - 1) / (count - 1)
+            }]
+        })
+        .collect()
 }
 
 /// Writes `count` evenly spaced frames of `traj` side by side as a PNG.
 pub fn filmstrip_png(traj: &Trajectory, path: &Path, count: usize) -> Result<()> {
     if traj.frames.is_empty() {
-        return Err(err(path, "the trajectory holds no frames: record the rollout"));
+        return Err(err(
+            path,
+            "the trajectory holds no frames: record the rollout",
+        ));
     }
     register_font();
     let frames = pick_frames(traj, count);
@@ -135,10 +208,19 @@ pub fn filmstrip_png(traj: &Trajectory, path: &Path, count: usize) -> Result<()>
             draw_frame(panel, traj, frame, 1.0, true).map_err(|e| err(path, e))?;
             let mut text = format!("t = {:.2} s", frame.time);
             if i + 1 == frames.len() {
-                text.push_str(&format!(", β = {:.0}°, {}", traj.states.last().map(|s| s[8].to_degrees()).unwrap_or(0.0), traj.label));
+                text.push_str(&format!(
+                    ", β = {:.0}°, {}",
+                    traj.states.last().map(|s| s[8].to_degrees()).unwrap_or(0.0),
+                    traj.label
+                ));
             }
             caption(panel, &text).map_err(|e| err(path, e))?;
-            panel.draw(&PathElement::new(vec![(fw as i32 - 1, 0), (fw as i32 - 1, fh as i32)], BLACK.mix(0.3))).map_err(|e| err(path, e))?;
+            panel
+                .draw(&PathElement::new(
+                    vec![(fw as i32 - 1, 0), (fw as i32 - 1, fh as i32)],
+                    BLACK.mix(0.3),
+                ))
+                .map_err(|e| err(path, e))?;
         }
         root.present().map_err(|e| err(path, e))?;
     }
@@ -154,14 +236,23 @@ pub fn animation_gif(traj: &Trajectory, path: &Path) -> Result<()> {
 /// one), e.g. several sampled rollouts of one strategy. Shorter rollouts hold their last frame.
 pub fn overlay_gif(trajs: &[Trajectory], path: &Path) -> Result<()> {
     if trajs.is_empty() || trajs.iter().any(|t| t.frames.is_empty()) {
-        return Err(err(path, "give at least one recorded trajectory with frames"));
+        return Err(err(
+            path,
+            "give at least one recorded trajectory with frames",
+        ));
     }
     register_font();
     let n = trajs.iter().map(|t| t.frames.len()).max().unwrap_or(0);
-    let alpha = if trajs.len() == 1 { 1.0 } else { (1.5 / trajs.len() as f64).clamp(0.15, 0.6) };
+    let alpha = if trajs.len() == 1 {
+        1.0
+    } else {
+        (1.5 / trajs.len() as f64).clamp(0.15, 0.6)
+    };
     let tmp = temp_path(path);
     {
-        let root = BitMapBackend::gif(&tmp, frame_size(), 40).map_err(|e| err(path, e))?.into_drawing_area();
+        let root = BitMapBackend::gif(&tmp, frame_size(), 40)
+            .map_err(|e| err(path, e))?
+            .into_drawing_area();
         for i in (0..n).step_by(2).chain(std::iter::once(n - 1)) {
             root.fill(&WHITE).map_err(|e| err(path, e))?;
             for t in trajs {
@@ -183,10 +274,17 @@ pub fn overlay_gif(trajs: &[Trajectory], path: &Path) -> Result<()> {
 
 /// Renders by extension: `.png` a six-frame filmstrip, `.gif` an animation.
 pub fn render(traj: &Trajectory, path: &Path) -> Result<()> {
-    match path.extension().and_then(|e| e.to_str()).map(|e| e.to_ascii_lowercase()) {
+    match path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(|e| e.to_ascii_lowercase())
+    {
         Some(e) if e == "png" => filmstrip_png(traj, path, 6),
         Some(e) if e == "gif" => animation_gif(traj, path),
-        _ => Err(err(path, "unknown picture format: use a .png (filmstrip) or .gif (animation) file name")),
+        _ => Err(err(
+            path,
+            "unknown picture format: use a .png (filmstrip) or .gif (animation) file name",
+        )),
     }
 }
 
@@ -199,7 +297,11 @@ mod tests {
         let hand = default_hand();
         let [l, r] = hand.rest_tips();
         let up = [r[0], r[1] + 0.01];
-        let theta: Vec<f64> = [l, l, l, l, r, r, up, up].iter().flatten().copied().collect();
+        let theta: Vec<f64> = [l, l, l, l, r, r, up, up]
+            .iter()
+            .flatten()
+            .copied()
+            .collect();
         hand.rollout(&theta, true).trajectory.unwrap()
     }
 

@@ -24,7 +24,9 @@ impl Workspace {
     /// centre line; y from the palm to 1.1 L (s finger spacing, L side finger length).
     pub fn for_hand(p: &HandParams) -> Self {
         let (s, l) = (p.finger_spacing, p.side_finger_length);
-        Workspace { left: [-s - 0.4 * l, 0.45 * s, 0.0, 1.1 * l] }
+        Workspace {
+            left: [-s - 0.4 * l, 0.45 * s, 0.0, 1.1 * l],
+        }
     }
 
     /// Ω as a [`ParamSpace`] with names `pl1x, pl1y, …, pr4y`.
@@ -68,13 +70,27 @@ impl Rotate2d {
     }
 
     /// A task with a custom tip-target box Ω.
-    pub fn with_workspace(name: &str, hand: Arc<Hand2d>, range_deg: (f64, f64), workspace: Workspace) -> Result<Self> {
+    pub fn with_workspace(
+        name: &str,
+        hand: Arc<Hand2d>,
+        range_deg: (f64, f64),
+        workspace: Workspace,
+    ) -> Result<Self> {
         let [x0, x1, y0, y1] = workspace.left;
         if !(x0 < x1 && y0 < y1 && workspace.left.iter().all(|v| v.is_finite())) {
-            return Err(SimError::InvalidParam { field: "workspace", message: format!("{:?} must be [x_min, x_max, y_min, y_max] with min < max", workspace.left) });
+            return Err(SimError::InvalidParam {
+                field: "workspace",
+                message: format!(
+                    "{:?} must be [x_min, x_max, y_min, y_max] with min < max",
+                    workspace.left
+                ),
+            });
         }
         if !(range_deg.0.is_finite() && range_deg.1.is_finite() && range_deg.0 < range_deg.1) {
-            return Err(SimError::InvalidParam { field: "range_deg", message: format!("{range_deg:?} must be an increasing pair of finite angles") });
+            return Err(SimError::InvalidParam {
+                field: "range_deg",
+                message: format!("{range_deg:?} must be an increasing pair of finite angles"),
+            });
         }
         let space = workspace.space();
         Ok(Rotate2d {
@@ -91,10 +107,14 @@ impl Rotate2d {
 
     /// The three tasks of the paper on one shared hand.
     pub fn paper_tasks(hand: Arc<Hand2d>) -> Vec<Rotate2d> {
-        [("rotate2d-a", (18.0, 54.0)), ("rotate2d-b", (36.0, 72.0)), ("rotate2d-c", (72.0, 108.0))]
-            .into_iter()
-            .map(|(n, r)| Rotate2d::new(n, hand.clone(), r).expect("paper ranges are valid"))
-            .collect()
+        [
+            ("rotate2d-a", (18.0, 54.0)),
+            ("rotate2d-b", (36.0, 72.0)),
+            ("rotate2d-c", (72.0, 108.0)),
+        ]
+        .into_iter()
+        .map(|(n, r)| Rotate2d::new(n, hand.clone(), r).expect("paper ranges are valid"))
+        .collect()
     }
 
     /// The hand this task runs on.
@@ -116,7 +136,10 @@ impl Rotate2d {
                 t.extend(p);
             }
         }
-        t.iter().enumerate().map(|(i, &x)| x.clamp(space.lower()[i], space.upper()[i])).collect()
+        t.iter()
+            .enumerate()
+            .map(|(i, &x)| x.clamp(space.lower()[i], space.upper()[i]))
+            .collect()
     }
 
     /// Runs θ and returns the outcome with its recorded trajectory (labelled by this task).
@@ -161,7 +184,10 @@ impl Task for Rotate2d {
 /// The default hand, settled once per process and shared.
 pub fn default_hand() -> Arc<Hand2d> {
     static HAND: std::sync::OnceLock<Arc<Hand2d>> = std::sync::OnceLock::new();
-    HAND.get_or_init(|| Arc::new(Hand2d::new(HandParams::default()).expect("the default hand settles"))).clone()
+    HAND.get_or_init(|| {
+        Arc::new(Hand2d::new(HandParams::default()).expect("the default hand settles"))
+    })
+    .clone()
 }
 
 /// Records one rollout of the built-in task `name` (`rotate2d-a`, `-b` or `-c`) for drawing:
@@ -170,9 +196,17 @@ pub fn record(name: &str, theta: &[f64]) -> Result<(Outcome, crate::hand2d::Traj
     let task = Rotate2d::paper_tasks(default_hand())
         .into_iter()
         .find(|t| t.name() == name)
-        .ok_or_else(|| SimError::InvalidParam { field: "task", message: format!("{name:?} is not a 2-D hand task: use rotate2d-a, rotate2d-b or rotate2d-c") })?;
+        .ok_or_else(|| SimError::InvalidParam {
+            field: "task",
+            message: format!(
+                "{name:?} is not a 2-D hand task: use rotate2d-a, rotate2d-b or rotate2d-c"
+            ),
+        })?;
     if theta.len() != 16 || theta.iter().any(|x| !x.is_finite()) {
-        return Err(SimError::InvalidTheta(format!("expected 16 finite numbers, got {} values", theta.len())));
+        return Err(SimError::InvalidTheta(format!(
+            "expected 16 finite numbers, got {} values",
+            theta.len()
+        )));
     }
     let (o, r) = task.record(theta);
     Ok((o, r.trajectory.expect("record asks for the trajectory")))
@@ -180,7 +214,10 @@ pub fn record(name: &str, theta: &[f64]) -> Result<(Outcome, crate::hand2d::Traj
 
 /// The built-in tasks `rotate2d-a`, `rotate2d-b`, `rotate2d-c` on the default hand.
 pub fn builtin_tasks() -> Vec<Box<dyn Task>> {
-    Rotate2d::paper_tasks(default_hand()).into_iter().map(|t| Box::new(t) as Box<dyn Task>).collect()
+    Rotate2d::paper_tasks(default_hand())
+        .into_iter()
+        .map(|t| Box::new(t) as Box<dyn Task>)
+        .collect()
 }
 
 #[cfg(test)]
@@ -221,15 +258,29 @@ mod tests {
         let t = &builtin_tasks()[0];
         let mut theta = Rotate2d::rest_theta(t.space());
         theta[0] = 1.0;
-        assert_eq!(t.evaluate(&theta).label.as_deref(), Some(manifam::evaluator::labels::OUT_OF_BOUNDS));
-        assert_eq!(t.evaluate(&[0.0; 3]).label.as_deref(), Some(manifam::evaluator::labels::EVALUATOR_ERROR));
+        assert_eq!(
+            t.evaluate(&theta).label.as_deref(),
+            Some(manifam::evaluator::labels::OUT_OF_BOUNDS)
+        );
+        assert_eq!(
+            t.evaluate(&[0.0; 3]).label.as_deref(),
+            Some(manifam::evaluator::labels::EVALUATOR_ERROR)
+        );
     }
 
     #[test]
     fn rejects_an_empty_angle_range_and_workspace() {
         let hand = default_hand();
         assert!(Rotate2d::new("x", hand.clone(), (30.0, 30.0)).is_err());
-        assert!(Rotate2d::with_workspace("x", hand, (10.0, 30.0), Workspace { left: [0.0, -0.1, 0.0, 0.1] }).is_err());
+        assert!(Rotate2d::with_workspace(
+            "x",
+            hand,
+            (10.0, 30.0),
+            Workspace {
+                left: [0.0, -0.1, 0.0, 0.1]
+            }
+        )
+        .is_err());
     }
 
     #[test]

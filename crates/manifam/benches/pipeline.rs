@@ -13,8 +13,15 @@ fn main() {
 #[divan::bench(args = ["paper", "manifam"], sample_count = 5, sample_size = 1)]
 fn ring6_default_params(bencher: divan::Bencher, variant: &str) {
     let task = ring6();
-    let variant = if variant == "paper" { Variant::Paper } else { Variant::Manifam };
-    let params = PipelineParams { variant, ..PipelineParams::default() };
+    let variant = if variant == "paper" {
+        Variant::Paper
+    } else {
+        Variant::Manifam
+    };
+    let params = PipelineParams {
+        variant,
+        ..PipelineParams::default()
+    };
     bencher.bench(|| {
         let res = run(task.space(), &task, &params, 1, task.name(), &mut NoHooks).unwrap();
         divan::black_box(res.evaluations)

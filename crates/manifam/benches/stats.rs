@@ -35,10 +35,21 @@ fn synthetic(n: usize, d: usize, seed: u64) -> DMatrix<f64> {
 fn read(path: &str) -> DMatrix<f64> {
     let text = std::fs::read_to_string(path).expect("readable benchmark data");
     let mut lines = text.lines();
-    let head: Vec<usize> = lines.next().unwrap().split_whitespace().map(|v| v.parse().unwrap()).collect();
+    let head: Vec<usize> = lines
+        .next()
+        .unwrap()
+        .split_whitespace()
+        .map(|v| v.parse().unwrap())
+        .collect();
     let (n, d) = (head[0], head[1]);
-    let values: Vec<f64> = lines.flat_map(|l| l.split_whitespace().map(|v| v.parse::<f64>().unwrap())).collect();
-    assert_eq!(values.len(), n * d, "benchmark data: expected {n} × {d} values");
+    let values: Vec<f64> = lines
+        .flat_map(|l| l.split_whitespace().map(|v| v.parse::<f64>().unwrap()))
+        .collect();
+    assert_eq!(
+        values.len(),
+        n * d,
+        "benchmark data: expected {n} × {d} values"
+    );
     DMatrix::from_row_slice(n, d, &values)
 }
 
@@ -58,7 +69,9 @@ fn given_start(data: &DMatrix<f64>) -> GmmInit {
     let cov = Gaussian::fit(data, 0.0).unwrap().cov().clone();
     GmmInit::Given {
         weights: vec![1.0 / K as f64; K],
-        means: (0..K).map(|i| data.row(i * n / K).iter().copied().collect()).collect(),
+        means: (0..K)
+            .map(|i| data.row(i * n / K).iter().copied().collect())
+            .collect(),
         covariances: vec![cov; K],
     }
 }
@@ -73,7 +86,11 @@ fn report(name: &'static str, g: &Gmm) {
 fn print_iterations() {
     let all = ITERS.lock().unwrap();
     for name in ["gmm_fit_kmeans", "gmm_fit_given"] {
-        let mut v: Vec<usize> = all.iter().filter(|(n, _)| *n == name).map(|&(_, i)| i).collect();
+        let mut v: Vec<usize> = all
+            .iter()
+            .filter(|(n, _)| *n == name)
+            .map(|&(_, i)| i)
+            .collect();
         if v.is_empty() {
             continue;
         }
@@ -88,7 +105,11 @@ fn print_iterations() {
     }
 }
 
-#[divan::bench(name = "gmm_fit_kmeans_20000x13_k7", sample_count = 10, sample_size = 1)]
+#[divan::bench(
+    name = "gmm_fit_kmeans_20000x13_k7",
+    sample_count = 10,
+    sample_size = 1
+)]
 fn gmm_fit_kmeans(b: divan::Bencher) {
     let x = data();
     let params = GmmParams::new(K);
@@ -104,7 +125,10 @@ fn gmm_fit_kmeans(b: divan::Bencher) {
 #[divan::bench(name = "gmm_fit_given_20000x13_k7", sample_count = 10, sample_size = 1)]
 fn gmm_fit_given(b: divan::Bencher) {
     let x = data();
-    let params = GmmParams { init: given_start(x), ..GmmParams::new(K) };
+    let params = GmmParams {
+        init: given_start(x),
+        ..GmmParams::new(K)
+    };
     b.bench_local(|| {
         let g = params.fit(x, &mut manifam::rng::from_seed(0)).unwrap();
         report("gmm_fit_given", &g);
@@ -115,7 +139,9 @@ fn gmm_fit_given(b: divan::Bencher) {
 #[divan::bench(name = "gmm_log_density_20000x13_k7", sample_count = 20)]
 fn gmm_log_density(b: divan::Bencher) {
     let x = data();
-    let g = GmmParams::new(K).fit(x, &mut manifam::rng::from_seed(1)).unwrap();
+    let g = GmmParams::new(K)
+        .fit(x, &mut manifam::rng::from_seed(1))
+        .unwrap();
     b.bench_local(|| g.log_density_rows(x));
 }
 
@@ -130,13 +156,21 @@ fn downsample_data() -> &'static DMatrix<f64> {
     DATA.get_or_init(|| synthetic(30_000, 16, 2))
 }
 
-#[divan::bench(name = "downsample_max_std_30000x16_to_2000", sample_count = 5, sample_size = 1)]
+#[divan::bench(
+    name = "downsample_max_std_30000x16_to_2000",
+    sample_count = 5,
+    sample_size = 1
+)]
 fn downsample_max_std(b: divan::Bencher) {
     let x = downsample_data();
     b.bench_local(|| Downsampler::MaxStd.select(x, 2000));
 }
 
-#[divan::bench(name = "downsample_farthest_point_30000x16_to_2000", sample_count = 5, sample_size = 1)]
+#[divan::bench(
+    name = "downsample_farthest_point_30000x16_to_2000",
+    sample_count = 5,
+    sample_size = 1
+)]
 fn downsample_farthest_point(b: divan::Bencher) {
     let x = downsample_data();
     b.bench_local(|| Downsampler::FarthestPoint.select(x, 2000));

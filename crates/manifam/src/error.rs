@@ -36,11 +36,17 @@ pub enum Error {
 impl Error {
     /// Shorthand for [`Error::Invalid`].
     pub fn invalid(what: impl Into<String>, message: impl Into<String>) -> Self {
-        Error::Invalid { what: what.into(), message: message.into() }
+        Error::Invalid {
+            what: what.into(),
+            message: message.into(),
+        }
     }
     /// Shorthand for [`Error::Numerical`].
     pub fn numerical(context: impl Into<String>, message: impl Into<String>) -> Self {
-        Error::Numerical { context: context.into(), message: message.into() }
+        Error::Numerical {
+            context: context.into(),
+            message: message.into(),
+        }
     }
 }
 

@@ -34,11 +34,19 @@ pub struct Outcome {
 impl Outcome {
     /// A success without score or label.
     pub fn success() -> Self {
-        Outcome { success: true, score: None, label: None }
+        Outcome {
+            success: true,
+            score: None,
+            label: None,
+        }
     }
     /// A failure with a label.
     pub fn failure(label: impl Into<String>) -> Self {
-        Outcome { success: false, score: None, label: Some(label.into()) }
+        Outcome {
+            success: false,
+            score: None,
+            label: Some(label.into()),
+        }
     }
     /// The label to show in plots: the given one, or `success` / `failure`.
     pub fn display_label(&self) -> &str {
@@ -51,7 +59,11 @@ impl Outcome {
     /// Turns a NaN or infinite score into a failure labelled `invalid_score`.
     pub fn sanitized(self) -> Self {
         match self.score {
-            Some(s) if !s.is_finite() => Outcome { success: false, score: None, label: Some(labels::INVALID_SCORE.into()) },
+            Some(s) if !s.is_finite() => Outcome {
+                success: false,
+                score: None,
+                label: Some(labels::INVALID_SCORE.into()),
+            },
             _ => self,
         }
     }
@@ -102,7 +114,10 @@ pub struct Counted<E> {
 impl<E: Evaluator> Counted<E> {
     /// Wraps `inner` with a zero count.
     pub fn new(inner: E) -> Self {
-        Counted { inner, count: AtomicU64::new(0) }
+        Counted {
+            inner,
+            count: AtomicU64::new(0),
+        }
     }
     /// Evaluations so far.
     pub fn count(&self) -> u64 {
@@ -143,9 +158,22 @@ pub struct GoalScore {
 impl GoalScore {
     /// b · |s_T − s_goal|.
     pub fn score(&self, final_state: &[f64]) -> f64 {
-        assert_eq!(final_state.len(), self.goal.len(), "state and goal differ in length");
-        assert_eq!(self.weights.len(), self.goal.len(), "weights and goal differ in length");
-        final_state.iter().zip(&self.goal).zip(&self.weights).map(|((s, g), b)| b * (s - g).abs()).sum()
+        assert_eq!(
+            final_state.len(),
+            self.goal.len(),
+            "state and goal differ in length"
+        );
+        assert_eq!(
+            self.weights.len(),
+            self.goal.len(),
+            "weights and goal differ in length"
+        );
+        final_state
+            .iter()
+            .zip(&self.goal)
+            .zip(&self.weights)
+            .map(|((s, g), b)| b * (s - g).abs())
+            .sum()
     }
     /// The paper's indicator 1(score > c_minScore).
     pub fn succeeds(&self, score: f64) -> bool {
@@ -155,7 +183,12 @@ impl GoalScore {
     pub fn outcome(&self, final_state: &[f64]) -> Outcome {
         let score = self.score(final_state);
         let success = self.succeeds(score);
-        Outcome { success, score: Some(score), label: None }.sanitized()
+        Outcome {
+            success,
+            score: Some(score),
+            label: None,
+        }
+        .sanitized()
     }
 }
 
@@ -166,7 +199,11 @@ mod tests {
     struct Half;
     impl Evaluator for Half {
         fn evaluate(&self, theta: &[f64]) -> Outcome {
-            if theta[0] < 0.5 { Outcome::success() } else { Outcome::failure("right_half") }
+            if theta[0] < 0.5 {
+                Outcome::success()
+            } else {
+                Outcome::failure("right_half")
+            }
         }
     }
 
@@ -183,7 +220,11 @@ mod tests {
 
     #[test]
     fn goal_score_is_weighted_abs_error() {
-        let g = GoalScore { goal: vec![1.0, 2.0], weights: vec![-1.0, -0.5], min_score: -0.3 };
+        let g = GoalScore {
+            goal: vec![1.0, 2.0],
+            weights: vec![-1.0, -0.5],
+            min_score: -0.3,
+        };
         assert!((g.score(&[1.2, 1.0]) - (-0.2 - 0.5)).abs() < 1e-12);
         assert!(!g.outcome(&[1.2, 1.0]).success);
         assert!(g.outcome(&[1.1, 2.2]).success);
@@ -191,7 +232,12 @@ mod tests {
 
     #[test]
     fn non_finite_score_becomes_invalid_score_failure() {
-        let o = Outcome { success: true, score: Some(f64::NAN), label: None }.sanitized();
+        let o = Outcome {
+            success: true,
+            score: Some(f64::NAN),
+            label: None,
+        }
+        .sanitized();
         assert!(!o.success);
         assert_eq!(o.label.as_deref(), Some(labels::INVALID_SCORE));
     }

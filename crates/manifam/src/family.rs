@@ -156,7 +156,9 @@ struct FamilyJson {
 }
 
 fn rows(m: &DMatrix<f64>) -> Vec<Vec<f64>> {
-    (0..m.nrows()).map(|i| m.row(i).iter().copied().collect()).collect()
+    (0..m.nrows())
+        .map(|i| m.row(i).iter().copied().collect())
+        .collect()
 }
 
 fn bad(msg: impl Into<String>) -> Error {
@@ -166,7 +168,10 @@ fn bad(msg: impl Into<String>) -> Error {
 /// A matrix from rows that must all have `ncols` entries.
 fn matrix(rows: &[Vec<f64>], ncols: usize, what: &str) -> Result<DMatrix<f64>> {
     if let Some(i) = rows.iter().position(|r| r.len() != ncols) {
-        return Err(bad(format!("{what}: row {i} has {} numbers, expected {ncols}", rows[i].len())));
+        return Err(bad(format!(
+            "{what}: row {i} has {} numbers, expected {ncols}",
+            rows[i].len()
+        )));
     }
     Ok(DMatrix::from_fn(rows.len(), ncols, |i, j| rows[i][j]))
 }
@@ -181,7 +186,10 @@ pub(crate) fn canonical_gmm(gmm: &Gmm) -> Result<Gmm> {
     let head: f64 = weights[..last].iter().sum();
     weights[last] = 1.0 - head;
     if weights[last].is_nan() || weights[last] <= 0.0 || weights.iter().sum::<f64>() != 1.0 {
-        return Err(Error::numerical("family weights", "mixture weights cannot be written so that they sum to exactly 1"));
+        return Err(Error::numerical(
+            "family weights",
+            "mixture weights cannot be written so that they sum to exactly 1",
+        ));
     }
     let mut g = Gmm::new(weights, gmm.components().to_vec())?;
     g.mean_log_likelihood = gmm.mean_log_likelihood;
@@ -216,22 +224,32 @@ impl Family {
     /// PCA coordinates z = components (θ − mean) of one θ.
     pub fn project(&self, theta: &[f64]) -> DVector<f64> {
         assert_eq!(theta.len(), self.dim(), "theta has the wrong dimension");
-        let centred = DVector::from_iterator(self.dim(), theta.iter().zip(self.pca_mean.iter()).map(|(t, m)| t - m));
+        let centred = DVector::from_iterator(
+            self.dim(),
+            theta.iter().zip(self.pca_mean.iter()).map(|(t, m)| t - m),
+        );
         &self.pca_components * centred
     }
 
     /// `n` actions θ (rows, n × d), from the whole family or from one strategy.
     /// Errors if `strategy` is out of range.
-    pub fn sample(&self, n: usize, strategy: Option<usize>, rng: &mut crate::rng::Rng) -> Result<DMatrix<f64>> {
+    pub fn sample(
+        &self,
+        n: usize,
+        strategy: Option<usize>,
+        rng: &mut crate::rng::Rng,
+    ) -> Result<DMatrix<f64>> {
         let z = match strategy {
             None => self.gmm.sample(n, self.variance_scale, rng).0,
             Some(i) if i < self.k() => self.gmm.sample_component(i, n, self.variance_scale, rng),
-            Some(i) => {
-                return Err(Error::invalid(
-                    "strategy",
-                    format!("strategy {i} does not exist: the family has {} strategies, numbered 0 to {}", self.k(), self.k() - 1),
-                ))
-            }
+            Some(i) => return Err(Error::invalid(
+                "strategy",
+                format!(
+                    "strategy {i} does not exist: the family has {} strategies, numbered 0 to {}",
+                    self.k(),
+                    self.k() - 1
+                ),
+            )),
         };
         Ok(self.lift(&z))
     }
@@ -278,10 +296,20 @@ impl Family {
     /// Strategies in the order a planner should try them: by measured success rate, highest
     /// first (strategies without samples last), ties by weight. Without measurements, by weight.
     pub fn fallback_order(&self) -> Vec<usize> {
-        let rate = |i: usize| self.strategies.get(i).and_then(StrategyTrials::rate).unwrap_or(-1.0);
+        let rate = |i: usize| {
+            self.strategies
+                .get(i)
+                .and_then(StrategyTrials::rate)
+                .unwrap_or(-1.0)
+        };
         let w = self.gmm.weights();
         let mut order: Vec<usize> = (0..self.k()).collect();
-        order.sort_by(|&i, &j| rate(j).total_cmp(&rate(i)).then(w[j].total_cmp(&w[i])).then(i.cmp(&j)));
+        order.sort_by(|&i, &j| {
+            rate(j)
+                .total_cmp(&rate(i))
+                .then(w[j].total_cmp(&w[i]))
+                .then(i.cmp(&j))
+        });
         order
     }
 
@@ -292,7 +320,10 @@ impl Family {
             format: FORMAT.into(),
             dim: self.dim(),
             names: self.names.clone(),
-            bounds: Bounds { lower: self.lower.clone(), upper: self.upper.clone() },
+            bounds: Bounds {
+                lower: self.lower.clone(),
+                upper: self.upper.clone(),
+            },
             pca: PcaJson {
                 mean: self.pca_mean.iter().copied().collect(),
                 components: rows(&self.pca_components),
@@ -300,8 +331,18 @@ impl Family {
             },
             gmm: GmmJson {
                 weights: self.gmm.weights().iter().copied().collect(),
-                means: self.gmm.components().iter().map(|g| g.mean().iter().copied().collect()).collect(),
-                covariances: self.gmm.components().iter().map(|g| rows(g.cov())).collect(),
+                means: self
+                    .gmm
+                    .components()
+                    .iter()
+                    .map(|g| g.mean().iter().copied().collect())
+                    .collect(),
+                covariances: self
+                    .gmm
+                    .components()
+                    .iter()
+                    .map(|g| rows(g.cov()))
+                    .collect(),
                 mean_log_likelihood: finite(self.gmm.mean_log_likelihood),
                 n_iter: self.gmm.n_iter,
                 converged: self.gmm.converged,
@@ -323,7 +364,8 @@ impl Family {
     /// Parses and validates a `manifam.family.v1` document.
     pub fn from_json(text: &str) -> Result<Family> {
         // Read the format first, so a file of another kind gets that message and not a field error.
-        let value: serde_json::Value = serde_json::from_str(text).map_err(|e| bad(format!("not valid JSON ({e}); the file may be truncated")))?;
+        let value: serde_json::Value = serde_json::from_str(text)
+            .map_err(|e| bad(format!("not valid JSON ({e}); the file may be truncated")))?;
         match value.get("format").and_then(|f| f.as_str()) {
             Some(FORMAT) => {}
             Some(other) => return Err(bad(format!("format is {other:?}, expected {FORMAT:?}: this is not a family file of this version"))),
@@ -347,26 +389,37 @@ impl Family {
         check_len("pca.mean", doc.pca.mean.len(), d)?;
         for (i, (lo, hi)) in doc.bounds.lower.iter().zip(&doc.bounds.upper).enumerate() {
             if lo.is_nan() || hi.is_nan() || lo >= hi {
-                return Err(bad(format!("bounds of dimension {i}: lower {lo} is not below upper {hi}")));
+                return Err(bad(format!(
+                    "bounds of dimension {i}: lower {lo} is not below upper {hi}"
+                )));
             }
         }
         let m = doc.pca.components.len();
         if m == 0 || m > d {
-            return Err(bad(format!("pca.components has {m} rows: expected between 1 and dim = {d}")));
+            return Err(bad(format!(
+                "pca.components has {m} rows: expected between 1 and dim = {d}"
+            )));
         }
         let components = matrix(&doc.pca.components, d, "pca.components")?;
         for i in 0..m {
             let norm = components.row(i).norm();
             if (norm - 1.0).abs() > 1e-6 {
-                return Err(bad(format!("pca.components row {i} has length {norm}, expected a unit vector")));
+                return Err(bad(format!(
+                    "pca.components row {i} has length {norm}, expected a unit vector"
+                )));
             }
         }
         if doc.pca.explained_variance.len() != m {
-            return Err(bad(format!("pca.explained_variance has {} entries for {m} components", doc.pca.explained_variance.len())));
+            return Err(bad(format!(
+                "pca.explained_variance has {} entries for {m} components",
+                doc.pca.explained_variance.len()
+            )));
         }
         let k = doc.gmm.weights.len();
         if k == 0 {
-            return Err(bad("gmm.weights is empty: a family needs at least one strategy"));
+            return Err(bad(
+                "gmm.weights is empty: a family needs at least one strategy",
+            ));
         }
         if doc.gmm.means.len() != k || doc.gmm.covariances.len() != k {
             return Err(bad(format!(
@@ -377,36 +430,59 @@ impl Family {
         }
         let sum: f64 = doc.gmm.weights.iter().sum();
         if doc.gmm.weights.iter().any(|w| w.is_nan() || *w <= 0.0) || (sum - 1.0).abs() > 1e-9 {
-            return Err(bad(format!("gmm.weights must be positive and sum to 1; they sum to {sum}")));
+            return Err(bad(format!(
+                "gmm.weights must be positive and sum to 1; they sum to {sum}"
+            )));
         }
         let mut gaussians = Vec::with_capacity(k);
         for i in 0..k {
             if doc.gmm.means[i].len() != m {
-                return Err(bad(format!("gmm.means[{i}] has {} numbers but the PCA keeps m = {m}", doc.gmm.means[i].len())));
+                return Err(bad(format!(
+                    "gmm.means[{i}] has {} numbers but the PCA keeps m = {m}",
+                    doc.gmm.means[i].len()
+                )));
             }
             if doc.gmm.covariances[i].len() != m {
-                return Err(bad(format!("gmm.covariances[{i}] has {} rows, expected m = {m}", doc.gmm.covariances[i].len())));
+                return Err(bad(format!(
+                    "gmm.covariances[{i}] has {} rows, expected m = {m}",
+                    doc.gmm.covariances[i].len()
+                )));
             }
             let cov = matrix(&doc.gmm.covariances[i], m, &format!("gmm.covariances[{i}]"))?;
-            let g = Gaussian::new(DVector::from_vec(doc.gmm.means[i].clone()), cov)
-                .map_err(|e| bad(format!("gmm.covariances[{i}] is not a valid covariance ({e})")))?;
+            let g =
+                Gaussian::new(DVector::from_vec(doc.gmm.means[i].clone()), cov).map_err(|e| {
+                    bad(format!(
+                        "gmm.covariances[{i}] is not a valid covariance ({e})"
+                    ))
+                })?;
             gaussians.push(g);
         }
-        let mut gmm = Gmm::new(doc.gmm.weights.clone(), gaussians).map_err(|e| bad(format!("gmm: {e}")))?;
+        let mut gmm =
+            Gmm::new(doc.gmm.weights.clone(), gaussians).map_err(|e| bad(format!("gmm: {e}")))?;
         gmm.mean_log_likelihood = doc.gmm.mean_log_likelihood.unwrap_or(f64::NAN);
         gmm.n_iter = doc.gmm.n_iter;
         gmm.converged = doc.gmm.converged;
         if !(doc.variance_scale > 0.0 && doc.variance_scale.is_finite()) {
-            return Err(bad(format!("variance_scale is {}: it must be a positive number", doc.variance_scale)));
+            return Err(bad(format!(
+                "variance_scale is {}: it must be a positive number",
+                doc.variance_scale
+            )));
         }
         if doc.m.is_some_and(|v| v != m) || doc.k.is_some_and(|v| v != k) {
-            return Err(bad(format!("m and k fields disagree with the arrays (m = {m}, k = {k})")));
+            return Err(bad(format!(
+                "m and k fields disagree with the arrays (m = {m}, k = {k})"
+            )));
         }
         if !doc.strategies.is_empty() && doc.strategies.len() != k {
-            return Err(bad(format!("strategies has {} entries for k = {k} strategies", doc.strategies.len())));
+            return Err(bad(format!(
+                "strategies has {} entries for k = {k} strategies",
+                doc.strategies.len()
+            )));
         }
         if let Some(i) = doc.strategies.iter().position(|t| t.successes > t.samples) {
-            return Err(bad(format!("strategies[{i}] has more successes than samples")));
+            return Err(bad(format!(
+                "strategies[{i}] has more successes than samples"
+            )));
         }
         Ok(Family {
             names: doc.names,
@@ -427,8 +503,14 @@ impl Family {
 
     /// Writes atomically (temporary file, then rename), so a crash never leaves half a file.
     pub fn save(&self, path: &Path) -> Result<()> {
-        let name = path.file_name().ok_or_else(|| bad(format!("{} is not a file path", path.display())))?;
-        let tmp = path.with_file_name(format!(".{}.tmp{}", name.to_string_lossy(), std::process::id()));
+        let name = path
+            .file_name()
+            .ok_or_else(|| bad(format!("{} is not a file path", path.display())))?;
+        let tmp = path.with_file_name(format!(
+            ".{}.tmp{}",
+            name.to_string_lossy(),
+            std::process::id()
+        ));
         let io = |e: std::io::Error| bad(format!("cannot write {}: {e}", path.display()));
         std::fs::write(&tmp, self.to_json()).map_err(io)?;
         std::fs::rename(&tmp, path).map_err(|e| {
@@ -439,7 +521,8 @@ impl Family {
 
     /// Reads and validates a family file; errors name the file and the problem.
     pub fn load(path: &Path) -> Result<Family> {
-        let text = std::fs::read_to_string(path).map_err(|e| bad(format!("cannot read {}: {e}", path.display())))?;
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| bad(format!("cannot read {}: {e}", path.display())))?;
         Family::from_json(&text).map_err(|e| match e {
             Error::ModelFile(msg) => bad(format!("{}: {msg}", path.display())),
             other => other,
@@ -454,8 +537,16 @@ mod tests {
     use approx::assert_relative_eq;
 
     fn family() -> Family {
-        let g0 = Gaussian::new(DVector::from_vec(vec![0.1, -0.2]), DMatrix::from_row_slice(2, 2, &[0.04, 0.01, 0.01, 0.02])).unwrap();
-        let g1 = Gaussian::new(DVector::from_vec(vec![-0.3, 0.25]), DMatrix::from_row_slice(2, 2, &[0.01, 0.0, 0.0, 0.03])).unwrap();
+        let g0 = Gaussian::new(
+            DVector::from_vec(vec![0.1, -0.2]),
+            DMatrix::from_row_slice(2, 2, &[0.04, 0.01, 0.01, 0.02]),
+        )
+        .unwrap();
+        let g1 = Gaussian::new(
+            DVector::from_vec(vec![-0.3, 0.25]),
+            DMatrix::from_row_slice(2, 2, &[0.01, 0.0, 0.0, 0.03]),
+        )
+        .unwrap();
         let s = (0.5f64).sqrt();
         let mut gmm = Gmm::new(vec![0.7, 0.3], vec![g0, g1]).unwrap();
         gmm.mean_log_likelihood = -1.234_567_890_123_456_7;
@@ -472,7 +563,16 @@ mod tests {
             squared_distance: Some(123.456),
             seed: u64::MAX,
             task: "test".into(),
-            strategies: vec![StrategyTrials { samples: 70, successes: 66 }, StrategyTrials { samples: 30, successes: 29 }],
+            strategies: vec![
+                StrategyTrials {
+                    samples: 70,
+                    successes: 66,
+                },
+                StrategyTrials {
+                    samples: 30,
+                    successes: 29,
+                },
+            ],
         }
     }
 
@@ -521,14 +621,38 @@ mod tests {
         expect_err(Family::from_json(&text[..text.len() / 2]), "truncated");
         expect_err(edit(|v| v["format"] = "manifam.family.v0".into()), "format");
         expect_err(edit(|v| v["dim"] = 4.into()), "dim is 4");
-        expect_err(edit(|v| v["pca"]["mean"] = serde_json::json!([0.0, 0.0])), "pca.mean");
-        expect_err(edit(|v| v["gmm"]["weights"] = serde_json::json!([0.7, 0.4])), "sum to 1");
-        expect_err(edit(|v| v["gmm"]["covariances"][0] = serde_json::json!([[1.0, 2.0], [2.0, 1.0]])), "covariances[0]");
-        expect_err(edit(|v| v["gmm"]["means"][1] = serde_json::json!([0.0])), "gmm.means[1]");
-        expect_err(edit(|v| v["variance_scale"] = (-1.0).into()), "variance_scale");
-        expect_err(edit(|v| v["pca"]["components"][0] = serde_json::json!([1.0, 1.0, 0.0])), "unit vector");
-        expect_err(edit(|v| v["strategies"] = serde_json::json!([{"samples": 3, "successes": 1}])), "strategies has 1 entries for k = 2");
-        expect_err(edit(|v| v["strategies"][1]["successes"] = 31.into()), "strategies[1]");
+        expect_err(
+            edit(|v| v["pca"]["mean"] = serde_json::json!([0.0, 0.0])),
+            "pca.mean",
+        );
+        expect_err(
+            edit(|v| v["gmm"]["weights"] = serde_json::json!([0.7, 0.4])),
+            "sum to 1",
+        );
+        expect_err(
+            edit(|v| v["gmm"]["covariances"][0] = serde_json::json!([[1.0, 2.0], [2.0, 1.0]])),
+            "covariances[0]",
+        );
+        expect_err(
+            edit(|v| v["gmm"]["means"][1] = serde_json::json!([0.0])),
+            "gmm.means[1]",
+        );
+        expect_err(
+            edit(|v| v["variance_scale"] = (-1.0).into()),
+            "variance_scale",
+        );
+        expect_err(
+            edit(|v| v["pca"]["components"][0] = serde_json::json!([1.0, 1.0, 0.0])),
+            "unit vector",
+        );
+        expect_err(
+            edit(|v| v["strategies"] = serde_json::json!([{"samples": 3, "successes": 1}])),
+            "strategies has 1 entries for k = 2",
+        );
+        expect_err(
+            edit(|v| v["strategies"][1]["successes"] = 31.into()),
+            "strategies[1]",
+        );
     }
 
     #[test]
@@ -539,7 +663,10 @@ mod tests {
         .unwrap();
         assert!(back.strategies.is_empty());
         assert_eq!(back.fallback_order(), vec![0, 1]);
-        assert!(!back.to_json().contains("strategies"), "nothing measured, nothing written");
+        assert!(
+            !back.to_json().contains("strategies"),
+            "nothing measured, nothing written"
+        );
     }
 
     #[test]
@@ -548,9 +675,16 @@ mod tests {
         // Strategy 1 (weight 0.3) succeeded 29 of 30 times, strategy 0 (weight 0.7) 66 of 70.
         assert_eq!(f.fallback_order(), vec![1, 0]);
         assert_eq!(f.strategies[0].rate(), Some(66.0 / 70.0));
-        f.strategies[1] = StrategyTrials { samples: 0, successes: 0 };
+        f.strategies[1] = StrategyTrials {
+            samples: 0,
+            successes: 0,
+        };
         assert_eq!(f.strategies[1].rate(), None);
-        assert_eq!(f.fallback_order(), vec![0, 1], "a strategy never sampled goes last");
+        assert_eq!(
+            f.fallback_order(),
+            vec![0, 1],
+            "a strategy never sampled goes last"
+        );
     }
 
     #[test]
@@ -563,10 +697,13 @@ mod tests {
         .unwrap();
         assert_eq!(back, family());
         // Extra fields do not weaken the checks on the known ones.
-        expect_err(edit(|v| {
-            v["discarded"] = true.into();
-            v["dim"] = 4.into();
-        }), "dim is 4");
+        expect_err(
+            edit(|v| {
+                v["discarded"] = true.into();
+                v["dim"] = 4.into();
+            }),
+            "dim is 4",
+        );
     }
 
     #[test]
@@ -591,16 +728,30 @@ mod tests {
         let t: Vec<f64> = theta.row(0).iter().copied().collect();
         assert_eq!(f.strategy_of(&t), 1);
         let scaled = f.gmm.scaled(f.variance_scale);
-        assert_relative_eq!(f.log_density(&t), scaled.log_density(f.project(&t).as_slice()), epsilon = 1e-10);
+        assert_relative_eq!(
+            f.log_density(&t),
+            scaled.log_density(f.project(&t).as_slice()),
+            epsilon = 1e-10
+        );
     }
 
     #[test]
     fn canonical_weights_survive_a_reload() {
-        let g = || Gaussian::new(DVector::from_vec(vec![0.0]), DMatrix::from_element(1, 1, 1.0)).unwrap();
+        let g = || {
+            Gaussian::new(
+                DVector::from_vec(vec![0.0]),
+                DMatrix::from_element(1, 1, 1.0),
+            )
+            .unwrap()
+        };
         let w = vec![0.1, 0.2, 0.3, 0.4 - 1e-12];
         let gmm = Gmm::new(w, vec![g(), g(), g(), g()]).unwrap();
         let c = canonical_gmm(&gmm).unwrap();
-        let again = Gmm::new(c.weights().iter().copied().collect(), c.components().to_vec()).unwrap();
+        let again = Gmm::new(
+            c.weights().iter().copied().collect(),
+            c.components().to_vec(),
+        )
+        .unwrap();
         assert_eq!(again.weights(), c.weights());
     }
 

@@ -8,7 +8,9 @@ use rand::SeedableRng;
 pub use rand_pcg::Pcg64 as Rng;
 
 /// Where a random stream is used: which pipeline stage, for which model, at which step.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize, serde::Deserialize)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize, serde::Deserialize,
+)]
 pub struct StreamKey {
     /// Stage number (see `pipeline::Stage`).
     pub stage: u64,
@@ -50,7 +52,16 @@ pub fn stream(seed: u64, key: StreamKey) -> Rng {
 
 /// A generator from a plain seed, for callers outside the pipeline (tests, `sample`).
 pub fn from_seed(seed: u64) -> Rng {
-    stream(seed, StreamKey { stage: u64::MAX, m: 0, k: 0, iteration: 0, batch: 0 })
+    stream(
+        seed,
+        StreamKey {
+            stage: u64::MAX,
+            m: 0,
+            k: 0,
+            iteration: 0,
+            batch: 0,
+        },
+    )
 }
 
 #[cfg(test)]
@@ -59,13 +70,25 @@ mod tests {
     use rand::Rng as _;
 
     fn key(batch: u64) -> StreamKey {
-        StreamKey { stage: 1, m: 3, k: 7, iteration: 2, batch }
+        StreamKey {
+            stage: 1,
+            m: 3,
+            k: 7,
+            iteration: 2,
+            batch,
+        }
     }
 
     #[test]
     fn same_key_same_stream() {
-        let a: Vec<u64> = (0..4).map(|_| 0).scan(stream(7, key(0)), |r, _| Some(r.random())).collect();
-        let b: Vec<u64> = (0..4).map(|_| 0).scan(stream(7, key(0)), |r, _| Some(r.random())).collect();
+        let a: Vec<u64> = (0..4)
+            .map(|_| 0)
+            .scan(stream(7, key(0)), |r, _| Some(r.random()))
+            .collect();
+        let b: Vec<u64> = (0..4)
+            .map(|_| 0)
+            .scan(stream(7, key(0)), |r, _| Some(r.random()))
+            .collect();
         assert_eq!(a, b);
     }
 
@@ -74,7 +97,13 @@ mod tests {
         let first = |seed, k| stream(seed, k).random::<u64>();
         assert_ne!(first(7, key(0)), first(7, key(1)));
         assert_ne!(first(7, key(0)), first(8, key(0)));
-        let swapped = StreamKey { stage: 1, m: 7, k: 3, iteration: 2, batch: 0 };
+        let swapped = StreamKey {
+            stage: 1,
+            m: 7,
+            k: 3,
+            iteration: 2,
+            batch: 0,
+        };
         assert_ne!(first(7, key(0)), first(7, swapped));
     }
 }

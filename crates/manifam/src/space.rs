@@ -18,20 +18,33 @@ impl ParamSpace {
     /// number of names and repeated names.
     pub fn new(lower: Vec<f64>, upper: Vec<f64>, names: Option<Vec<String>>) -> Result<Self> {
         if lower.is_empty() {
-            return Err(Error::invalid("space", "dimension d is 0: give at least one lower and upper bound"));
+            return Err(Error::invalid(
+                "space",
+                "dimension d is 0: give at least one lower and upper bound",
+            ));
         }
         if lower.len() != upper.len() {
             return Err(Error::invalid(
                 "space",
-                format!("{} lower bounds but {} upper bounds: give one of each per dimension", lower.len(), upper.len()),
+                format!(
+                    "{} lower bounds but {} upper bounds: give one of each per dimension",
+                    lower.len(),
+                    upper.len()
+                ),
             ));
         }
         for (i, (&lo, &hi)) in lower.iter().zip(&upper).enumerate() {
             if !lo.is_finite() || !hi.is_finite() {
-                return Err(Error::invalid("space", format!("dimension {i}: bounds [{lo}, {hi}] must be finite numbers")));
+                return Err(Error::invalid(
+                    "space",
+                    format!("dimension {i}: bounds [{lo}, {hi}] must be finite numbers"),
+                ));
             }
             if lo >= hi {
-                return Err(Error::invalid("space", format!("dimension {i}: lower bound {lo} must be below upper bound {hi}")));
+                return Err(Error::invalid(
+                    "space",
+                    format!("dimension {i}: lower bound {lo} must be below upper bound {hi}"),
+                ));
             }
         }
         let d = lower.len();
@@ -39,20 +52,36 @@ impl ParamSpace {
             None => (0..d).map(|i| format!("theta{i}")).collect(),
             Some(names) => {
                 if names.len() != d {
-                    return Err(Error::invalid("space", format!("{} names for {d} dimensions: give one name per dimension", names.len())));
+                    return Err(Error::invalid(
+                        "space",
+                        format!(
+                            "{} names for {d} dimensions: give one name per dimension",
+                            names.len()
+                        ),
+                    ));
                 }
                 for (i, n) in names.iter().enumerate() {
                     if n.is_empty() {
-                        return Err(Error::invalid("space", format!("name of dimension {i} is empty")));
+                        return Err(Error::invalid(
+                            "space",
+                            format!("name of dimension {i} is empty"),
+                        ));
                     }
                     if names[..i].contains(n) {
-                        return Err(Error::invalid("space", format!("name {n:?} is used twice: names must be unique")));
+                        return Err(Error::invalid(
+                            "space",
+                            format!("name {n:?} is used twice: names must be unique"),
+                        ));
                     }
                 }
                 names
             }
         };
-        Ok(ParamSpace { lower, upper, names })
+        Ok(ParamSpace {
+            lower,
+            upper,
+            names,
+        })
     }
 
     /// The unit cube [0, 1]ᵈ.
@@ -79,16 +108,28 @@ impl ParamSpace {
     /// Whether θ lies inside Ω (bounds included).
     pub fn contains(&self, theta: &[f64]) -> bool {
         assert_eq!(theta.len(), self.dim(), "theta has the wrong dimension");
-        theta.iter().zip(&self.lower).zip(&self.upper).all(|((&x, &lo), &hi)| x >= lo && x <= hi)
+        theta
+            .iter()
+            .zip(&self.lower)
+            .zip(&self.upper)
+            .all(|((&x, &lo), &hi)| x >= lo && x <= hi)
     }
     /// Maps a point of the unit cube to Ω.
     pub fn from_unit(&self, u: &[f64]) -> Vec<f64> {
         assert_eq!(u.len(), self.dim(), "point has the wrong dimension");
-        u.iter().zip(&self.lower).zip(&self.upper).map(|((&u, &lo), &hi)| lo + u * (hi - lo)).collect()
+        u.iter()
+            .zip(&self.lower)
+            .zip(&self.upper)
+            .map(|((&u, &lo), &hi)| lo + u * (hi - lo))
+            .collect()
     }
     /// Volume of Ω.
     pub fn volume(&self) -> f64 {
-        self.lower.iter().zip(&self.upper).map(|(lo, hi)| hi - lo).product()
+        self.lower
+            .iter()
+            .zip(&self.upper)
+            .map(|(lo, hi)| hi - lo)
+            .product()
     }
 }
 
@@ -117,7 +158,12 @@ mod tests {
     #[test]
     fn rejects_bad_names() {
         assert!(ParamSpace::new(vec![0.0; 2], vec![1.0; 2], Some(vec!["a".into()])).is_err());
-        assert!(ParamSpace::new(vec![0.0; 2], vec![1.0; 2], Some(vec!["a".into(), "a".into()])).is_err());
+        assert!(ParamSpace::new(
+            vec![0.0; 2],
+            vec![1.0; 2],
+            Some(vec!["a".into(), "a".into()])
+        )
+        .is_err());
     }
     #[test]
     fn maps_unit_cube_and_tests_membership() {

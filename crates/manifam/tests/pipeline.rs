@@ -3,7 +3,9 @@
 //! paths (no success, an unreachable target, θ outside Ω, a panicking evaluator).
 
 use manifam::evaluator::labels;
-use manifam::pipeline::{run, Event, NoHooks, PipelineParams, RunHooks, RunResult, StreamKey, Variant};
+use manifam::pipeline::{
+    run, Event, NoHooks, PipelineParams, RunHooks, RunResult, StreamKey, Variant,
+};
 use manifam::rng::from_seed;
 use manifam::testfns::{ellipsoids16, mode_histogram, noisy_ring6, regions12, ring6, KnownAnswer};
 use manifam::{Error, Evaluator, Outcome, ParamSpace, Task};
@@ -23,14 +25,36 @@ fn assert_covers_every_mode(task: &dyn KnownAnswer, params: &PipelineParams, res
     let pts = best.family.sample(n, None, &mut from_seed(12345)).unwrap();
     let hist = mode_histogram(task, &pts);
     for m in 0..task.n_modes() {
-        assert!(hist[m] >= 0.02, "{}: mode {m} gets {:.4} of the samples (m = {}, k = {}): {hist:?}", task.name(), hist[m], best.m, best.k);
+        assert!(
+            hist[m] >= 0.02,
+            "{}: mode {m} gets {:.4} of the samples (m = {}, k = {}): {hist:?}",
+            task.name(),
+            hist[m],
+            best.m,
+            best.k
+        );
     }
-    let rows: Vec<Vec<f64>> = (0..n).map(|i| pts.row(i).iter().copied().collect()).collect();
-    let rate = rows.iter().filter(|t| task.space().contains(t) && task.evaluate(t).success).count() as f64 / n as f64;
+    let rows: Vec<Vec<f64>> = (0..n)
+        .map(|i| pts.row(i).iter().copied().collect())
+        .collect();
+    let rate = rows
+        .iter()
+        .filter(|t| task.space().contains(t) && task.evaluate(t).success)
+        .count() as f64
+        / n as f64;
     let (c, eps) = (params.c_succ_rate, params.eps_succ);
     let slack = 3.0 * (c * (1.0 - c) / n as f64).sqrt();
-    assert!(rate >= c - eps - slack, "{}: fresh success rate {rate:.4} below {c} − {eps}", task.name());
-    assert!(rate <= c + eps + slack || best.r >= params.r_max, "{}: fresh success rate {rate:.4} above {c} + {eps} at r = {}", task.name(), best.r);
+    assert!(
+        rate >= c - eps - slack,
+        "{}: fresh success rate {rate:.4} below {c} − {eps}",
+        task.name()
+    );
+    assert!(
+        rate <= c + eps + slack || best.r >= params.r_max,
+        "{}: fresh success rate {rate:.4} above {c} + {eps} at r = {}",
+        task.name(),
+        best.r
+    );
 }
 
 #[test]
@@ -53,17 +77,29 @@ fn default_finds_every_region_of_regions12() {
 /// apart that single linkage in Ω sees three groups.
 struct Boxes;
 impl Boxes {
-    const BOXES: [[(f64, f64); 2]; 3] = [[(0.05, 0.41), (0.05, 0.45)], [(0.60, 0.72), (0.05, 0.45)], [(0.60, 0.66), (0.80, 0.90)]];
+    const BOXES: [[(f64, f64); 2]; 3] = [
+        [(0.05, 0.41), (0.05, 0.45)],
+        [(0.60, 0.72), (0.05, 0.45)],
+        [(0.60, 0.66), (0.80, 0.90)],
+    ];
     fn mode(theta: &[f64]) -> Option<usize> {
         if theta[2..].iter().any(|v| (v - 0.5).abs() > 0.2) {
             return None;
         }
-        Self::BOXES.iter().position(|b| b.iter().zip(theta).all(|(&(lo, hi), &v)| v >= lo && v <= hi))
+        Self::BOXES.iter().position(|b| {
+            b.iter()
+                .zip(theta)
+                .all(|(&(lo, hi), &v)| v >= lo && v <= hi)
+        })
     }
 }
 impl Evaluator for Boxes {
     fn evaluate(&self, theta: &[f64]) -> Outcome {
-        if Self::mode(theta).is_some() { Outcome::success() } else { Outcome::failure("missed") }
+        if Self::mode(theta).is_some() {
+            Outcome::success()
+        } else {
+            Outcome::failure("missed")
+        }
     }
 }
 
@@ -71,7 +107,10 @@ fn box_shares(params: &PipelineParams, seed: u64) -> ([usize; 3], usize, usize) 
     let space = ParamSpace::unit(5).unwrap();
     let res = run(&space, &Boxes, params, seed, "boxes", &mut NoHooks).unwrap();
     let best = res.require_best(params).unwrap();
-    let pts = best.family.sample(5_000, None, &mut from_seed(12345)).unwrap();
+    let pts = best
+        .family
+        .sample(5_000, None, &mut from_seed(12345))
+        .unwrap();
     let mut hist = [0usize; 3];
     for i in 0..pts.nrows() {
         let row: Vec<f64> = pts.row(i).iter().copied().collect();
@@ -85,10 +124,16 @@ fn box_shares(params: &PipelineParams, seed: u64) -> ([usize; 3], usize, usize) 
 /// Step 2 at full dimension: the inverse model gives the 3 % box at least 2 % of the samples.
 #[test]
 fn a_full_dimension_model_gives_a_small_separate_box_its_share() {
-    let params = PipelineParams { m_set: vec![5], ..PipelineParams::default() };
+    let params = PipelineParams {
+        m_set: vec![5],
+        ..PipelineParams::default()
+    };
     let (hist, m, k) = box_shares(&params, 1);
     for (b, &h) in hist.iter().enumerate() {
-        assert!(h >= 100, "box {b} gets {h} of 5000 samples (m = {m}, k = {k}): {hist:?}");
+        assert!(
+            h >= 100,
+            "box {b} gets {h} of 5000 samples (m = {m}, k = {k}): {hist:?}"
+        );
     }
 }
 
@@ -98,7 +143,10 @@ fn a_full_dimension_model_gives_a_small_separate_box_its_share() {
 fn default_gives_a_small_separate_box_its_share() {
     let (hist, m, k) = box_shares(&PipelineParams::default(), 1);
     for (b, &h) in hist.iter().enumerate() {
-        assert!(h >= 100, "box {b} gets {h} of 5000 samples (m = {m}, k = {k}): {hist:?}");
+        assert!(
+            h >= 100,
+            "box {b} gets {h} of 5000 samples (m = {m}, k = {k}): {hist:?}"
+        );
     }
 }
 
@@ -117,9 +165,16 @@ fn default_covers_the_whole_ring() {
 #[test]
 fn paper_variant_runs_end_to_end() {
     let task = ring6();
-    let params = PipelineParams { variant: Variant::Paper, ..PipelineParams::quick() };
+    let params = PipelineParams {
+        variant: Variant::Paper,
+        ..PipelineParams::quick()
+    };
     let res = run_task(&task, &params, 4);
-    assert_eq!(res.candidates.len(), 2, "quick plan for d = 6: two m values at one k");
+    assert_eq!(
+        res.candidates.len(),
+        2,
+        "quick plan for d = 6: two m values at one k"
+    );
     assert!(res.initial_successes >= params.n_initial);
     for c in &res.candidates {
         assert!(c.m <= 6 && c.k == 5);
@@ -138,10 +193,20 @@ fn when_no_m_reaches_the_target_the_line_over_k_runs_at_the_closest() {
     let res = run_task(&ring6(), &params, 5);
     let k1 = params.first_k();
     let first_line: Vec<_> = res.candidates.iter().filter(|c| c.k == k1).collect();
-    assert!(first_line.iter().all(|c| c.discarded.is_some()), "the seed no longer tests this: some m passes at k = {k1}");
-    let closest = first_line.iter().max_by(|a, b| a.success_rate.total_cmp(&b.success_rate)).unwrap();
+    assert!(
+        first_line.iter().all(|c| c.discarded.is_some()),
+        "the seed no longer tests this: some m passes at k = {k1}"
+    );
+    let closest = first_line
+        .iter()
+        .max_by(|a, b| a.success_rate.total_cmp(&b.success_rate))
+        .unwrap();
     let others: Vec<_> = res.candidates.iter().filter(|c| c.k != k1).collect();
-    assert!(!others.is_empty() && others.iter().all(|c| c.m == closest.m), "the k line runs at m = {}", closest.m);
+    assert!(
+        !others.is_empty() && others.iter().all(|c| c.m == closest.m),
+        "the k line runs at m = {}",
+        closest.m
+    );
     let best = res.best_candidate().expect("another k reaches the target");
     assert_ne!(best.k, k1);
 }
@@ -151,7 +216,11 @@ fn every_validated_family_counts_its_strategies_samples() {
     let task = ring6();
     let params = PipelineParams::default();
     let res = run_task(&task, &params, 0);
-    let validated: Vec<_> = res.candidates.iter().filter(|c| !c.family.strategies.is_empty()).collect();
+    let validated: Vec<_> = res
+        .candidates
+        .iter()
+        .filter(|c| !c.family.strategies.is_empty())
+        .collect();
     assert!(!validated.is_empty(), "some candidate reached validation");
     for c in validated {
         let f = &c.family;
@@ -162,15 +231,23 @@ fn every_validated_family_counts_its_strategies_samples() {
         assert_eq!(samples, params.n_validate);
         assert_eq!(successes as f64 / samples as f64, c.success_rate);
         // Heavier strategies get more of the samples, though not always strictly.
-        let heaviest = (0..f.k()).max_by(|&i, &j| f.gmm.weights()[i].total_cmp(&f.gmm.weights()[j])).unwrap();
+        let heaviest = (0..f.k())
+            .max_by(|&i, &j| f.gmm.weights()[i].total_cmp(&f.gmm.weights()[j]))
+            .unwrap();
         assert!(f.strategies[heaviest].samples > 0);
     }
 }
 
 fn run_json(res: &RunResult) -> Vec<String> {
     let mut out: Vec<String> = res.candidates.iter().map(|c| c.family.to_json()).collect();
-    out.push(format!("{:?}", res.test_set.iter().map(|v| v.to_bits()).collect::<Vec<_>>()));
-    out.push(format!("{:?} {} {}", res.best, res.evaluations, res.successes));
+    out.push(format!(
+        "{:?}",
+        res.test_set.iter().map(|v| v.to_bits()).collect::<Vec<_>>()
+    ));
+    out.push(format!(
+        "{:?} {} {}",
+        res.best, res.evaluations, res.successes
+    ));
     out
 }
 
@@ -179,7 +256,10 @@ fn same_seed_is_bit_identical_with_one_or_two_threads() {
     let task = ellipsoids16();
     let params = PipelineParams::quick();
     let on = |threads: usize| {
-        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
         pool.install(|| run_task(&task, &params, 7))
     };
     let (a, b) = (on(1), on(2));
@@ -196,7 +276,11 @@ struct Store {
 }
 
 impl RunHooks for Store {
-    fn replay(&mut self, key: &StreamKey, thetas: &[Vec<f64>]) -> manifam::Result<Option<Vec<Outcome>>> {
+    fn replay(
+        &mut self,
+        key: &StreamKey,
+        thetas: &[Vec<f64>],
+    ) -> manifam::Result<Option<Vec<Outcome>>> {
         if !self.replaying {
             return Ok(None);
         }
@@ -205,8 +289,18 @@ impl RunHooks for Store {
         self.replayed += 1;
         Ok(Some(outcomes.clone()))
     }
-    fn record(&mut self, key: &StreamKey, thetas: &[Vec<f64>], outcomes: &[Outcome]) -> manifam::Result<()> {
-        assert!(self.batches.insert(*key, (thetas.to_vec(), outcomes.to_vec())).is_none(), "batch key used twice: {key:?}");
+    fn record(
+        &mut self,
+        key: &StreamKey,
+        thetas: &[Vec<f64>],
+        outcomes: &[Outcome],
+    ) -> manifam::Result<()> {
+        assert!(
+            self.batches
+                .insert(*key, (thetas.to_vec(), outcomes.to_vec()))
+                .is_none(),
+            "batch key used twice: {key:?}"
+        );
         Ok(())
     }
 }
@@ -243,11 +337,18 @@ impl Evaluator for NeverSucceeds {
 #[test]
 fn no_success_is_an_error_that_says_what_to_change() {
     let space = ParamSpace::unit(3).unwrap();
-    let params = PipelineParams { n_stratified: 500, max_stratified: 1_000, ..PipelineParams::quick() };
+    let params = PipelineParams {
+        n_stratified: 500,
+        max_stratified: 1_000,
+        ..PipelineParams::quick()
+    };
     let e = run(&space, &NeverSucceeds, &params, 1, "never", &mut NoHooks).unwrap_err();
     assert!(matches!(e, Error::NoSuccess(_)), "{e}");
     let text = e.to_string();
-    assert!(text.contains("no successful sample in 1000") && text.contains("max_stratified"), "{text}");
+    assert!(
+        text.contains("no successful sample in 1000") && text.contains("max_stratified"),
+        "{text}"
+    );
 }
 
 #[test]
@@ -261,14 +362,36 @@ fn an_unreachable_target_gives_no_best_and_a_clear_error() {
             self.0.push(e.clone());
         }
     }
-    let res = run(task.space(), &task, &params, 5, task.name(), &mut Log(&mut events)).unwrap();
+    let res = run(
+        task.space(),
+        &task,
+        &params,
+        5,
+        task.name(),
+        &mut Log(&mut events),
+    )
+    .unwrap();
     assert_eq!(res.best, None);
     assert!(!res.candidates.is_empty() && res.candidates.iter().all(|c| c.discarded.is_some()));
     let seen = res.best_rate_seen();
     assert!(seen > 0.5 && seen < 0.93, "best rate {seen}");
     let text = res.require_best(&params).unwrap_err().to_string();
-    assert!(text.contains(&format!("{seen:.3}")) && text.contains("c_succ_rate"), "{text}");
-    let discarded = events.iter().filter(|e| matches!(e, Event::CandidateFinished { discarded: Some(_), .. })).count();
+    assert!(
+        text.contains(&format!("{seen:.3}")) && text.contains("c_succ_rate"),
+        "{text}"
+    );
+    let discarded = events
+        .iter()
+        .filter(|e| {
+            matches!(
+                e,
+                Event::CandidateFinished {
+                    discarded: Some(_),
+                    ..
+                }
+            )
+        })
+        .count();
     assert_eq!(discarded, res.candidates.len());
 }
 
@@ -281,18 +404,31 @@ impl Evaluator for Edge {
         if theta[1] > 0.97 {
             panic!("simulated crash");
         }
-        if theta[0] < 0.08 && (theta[1] - 0.5).abs() < 0.3 { Outcome::success() } else { Outcome::failure("missed") }
+        if theta[0] < 0.08 && (theta[1] - 0.5).abs() < 0.3 {
+            Outcome::success()
+        } else {
+            Outcome::failure("missed")
+        }
     }
 }
 
 #[derive(Default)]
 struct Labels(BTreeMap<String, usize>, usize);
 impl RunHooks for Labels {
-    fn record(&mut self, _key: &StreamKey, thetas: &[Vec<f64>], outcomes: &[Outcome]) -> manifam::Result<()> {
+    fn record(
+        &mut self,
+        _key: &StreamKey,
+        thetas: &[Vec<f64>],
+        outcomes: &[Outcome],
+    ) -> manifam::Result<()> {
         let space = ParamSpace::unit(2).unwrap();
         for (t, o) in thetas.iter().zip(outcomes) {
             *self.0.entry(o.display_label().to_string()).or_default() += 1;
-            assert_eq!(!space.contains(t), o.label.as_deref() == Some(labels::OUT_OF_BOUNDS), "θ = {t:?}: {o:?}");
+            assert_eq!(
+                !space.contains(t),
+                o.label.as_deref() == Some(labels::OUT_OF_BOUNDS),
+                "θ = {t:?}: {o:?}"
+            );
             if t[1] > 0.97 && space.contains(t) {
                 assert_eq!(o.label.as_deref(), Some(labels::EVALUATOR_PANIC));
                 self.1 += 1;
@@ -306,14 +442,23 @@ impl RunHooks for Labels {
 fn out_of_bounds_and_panics_become_labelled_failures() {
     let space = ParamSpace::unit(2).unwrap();
     let ev = Edge(space.clone());
-    let params = PipelineParams { m_set: vec![2], k_set: vec![2], n_showcase: 0, ..PipelineParams::quick() };
+    let params = PipelineParams {
+        m_set: vec![2],
+        k_set: vec![2],
+        n_showcase: 0,
+        ..PipelineParams::quick()
+    };
     let mut hooks = Labels::default();
     let prev = std::panic::take_hook();
     std::panic::set_hook(Box::new(|_| {}));
     let res = run(&space, &ev, &params, 3, "edge", &mut hooks);
     std::panic::set_hook(prev);
     let res = res.unwrap();
-    assert!(hooks.0.get(labels::OUT_OF_BOUNDS).copied().unwrap_or(0) > 0, "{:?}", hooks.0);
+    assert!(
+        hooks.0.get(labels::OUT_OF_BOUNDS).copied().unwrap_or(0) > 0,
+        "{:?}",
+        hooks.0
+    );
     assert!(hooks.1 > 0, "no θ hit the panicking strip: {:?}", hooks.0);
     assert!(!res.candidates.is_empty());
 }
@@ -321,7 +466,10 @@ fn out_of_bounds_and_panics_become_labelled_failures() {
 #[test]
 fn invalid_parameters_are_rejected_before_any_evaluation() {
     let task = ring6();
-    let params = PipelineParams { m_set: vec![7], ..PipelineParams::quick() };
+    let params = PipelineParams {
+        m_set: vec![7],
+        ..PipelineParams::quick()
+    };
     let never = MustNotRun(AtomicU64::new(0));
     let e = run(task.space(), &never, &params, 1, "ring6", &mut NoHooks).unwrap_err();
     assert!(e.to_string().contains("pipeline.m_set"), "{e}");

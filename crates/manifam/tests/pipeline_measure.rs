@@ -26,7 +26,10 @@ fn report(task: &dyn KnownAnswer, params: &PipelineParams, seed: u64) {
         t.elapsed().as_secs_f64()
     );
     for s in &res.stages {
-        println!("   stage {:?}: {} evals, {} succ, {:.2}s", s.stage, s.evaluations, s.successes, s.seconds);
+        println!(
+            "   stage {:?}: {} evals, {} succ, {:.2}s",
+            s.stage, s.evaluations, s.successes, s.seconds
+        );
     }
     for (i, c) in res.candidates.iter().enumerate() {
         let pts = c.family.sample(4000, None, &mut from_seed(99)).unwrap();
@@ -45,29 +48,71 @@ fn report(task: &dyn KnownAnswer, params: &PipelineParams, seed: u64) {
             h.iter().map(|v| (v * 1000.0).round() / 1000.0).collect::<Vec<_>>(),
             c.discarded
         );
-        let tm: Vec<usize> = (0..res.test_set.nrows()).filter_map(|i| task.true_mode(&res.test_set.row(i).iter().copied().collect::<Vec<_>>())).collect();
+        let tm: Vec<usize> = (0..res.test_set.nrows())
+            .filter_map(|i| {
+                task.true_mode(&res.test_set.row(i).iter().copied().collect::<Vec<_>>())
+            })
+            .collect();
         let mut counts = vec![0; task.n_modes()];
-        for m in tm { counts[m] += 1; }
-        println!("      weights {:?} test-set modes {:?}", c.family.gmm.weights().iter().map(|w| (w * 1000.0).round() / 1000.0).collect::<Vec<_>>(), counts);
+        for m in tm {
+            counts[m] += 1;
+        }
+        println!(
+            "      weights {:?} test-set modes {:?}",
+            c.family
+                .gmm
+                .weights()
+                .iter()
+                .map(|w| (w * 1000.0).round() / 1000.0)
+                .collect::<Vec<_>>(),
+            counts
+        );
     }
 }
 
 #[test]
 #[ignore]
 fn explore() {
-    let seed: u64 = std::env::var("SEED").ok().and_then(|s| s.parse().ok()).unwrap_or(1);
-    let variant = if std::env::var("PAPER").is_ok() { Variant::Paper } else { Variant::Manifam };
-    let n_init: usize = std::env::var("N_INIT").ok().and_then(|s| s.parse().ok()).unwrap_or(1);
-    let base = if std::env::var("QUICK").is_ok() { PipelineParams::quick() } else { PipelineParams::default() };
-    let p = PipelineParams { variant, gmm_n_init: n_init, ..base };
-    for task in [Box::new(ellipsoids16()) as Box<dyn KnownAnswer>, Box::new(regions12()), Box::new(ring6())] {
+    let seed: u64 = std::env::var("SEED")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(1);
+    let variant = if std::env::var("PAPER").is_ok() {
+        Variant::Paper
+    } else {
+        Variant::Manifam
+    };
+    let n_init: usize = std::env::var("N_INIT")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(1);
+    let base = if std::env::var("QUICK").is_ok() {
+        PipelineParams::quick()
+    } else {
+        PipelineParams::default()
+    };
+    let p = PipelineParams {
+        variant,
+        gmm_n_init: n_init,
+        ..base
+    };
+    for task in [
+        Box::new(ellipsoids16()) as Box<dyn KnownAnswer>,
+        Box::new(regions12()),
+        Box::new(ring6()),
+    ] {
         report(task.as_ref(), &p, seed);
     }
 }
 
 struct Collect(Vec<(u64, Vec<f64>)>);
 impl manifam::pipeline::RunHooks for Collect {
-    fn record(&mut self, key: &manifam::pipeline::StreamKey, thetas: &[Vec<f64>], outcomes: &[manifam::Outcome]) -> manifam::Result<()> {
+    fn record(
+        &mut self,
+        key: &manifam::pipeline::StreamKey,
+        thetas: &[Vec<f64>],
+        outcomes: &[manifam::Outcome],
+    ) -> manifam::Result<()> {
         // The segment test's points are not step-1 samples of the success set.
         if key.iteration >= manifam::pipeline::groups::SEGMENT_ITERATION as u64 {
             return Ok(());
@@ -85,18 +130,54 @@ impl manifam::pipeline::RunHooks for Collect {
 #[ignore]
 fn initial_shares() {
     for variant in [Variant::Paper, Variant::Manifam] {
-        for task in [Box::new(ellipsoids16()) as Box<dyn KnownAnswer>, Box::new(regions12()), Box::new(ring6())] {
+        for task in [
+            Box::new(ellipsoids16()) as Box<dyn KnownAnswer>,
+            Box::new(regions12()),
+            Box::new(ring6()),
+        ] {
             for seed in 1..=3 {
-                let p = PipelineParams { variant, m_set: vec![3], k_set: vec![3], n_showcase: 0, ..PipelineParams::default() };
+                let p = PipelineParams {
+                    variant,
+                    m_set: vec![3],
+                    k_set: vec![3],
+                    n_showcase: 0,
+                    ..PipelineParams::default()
+                };
                 let mut hooks = Collect(Vec::new());
-                let res = run(task.space(), task.as_ref(), &p, seed, task.name(), &mut hooks).unwrap();
+                let res = run(
+                    task.space(),
+                    task.as_ref(),
+                    &p,
+                    seed,
+                    task.name(),
+                    &mut hooks,
+                )
+                .unwrap();
                 for stage in [0u64, 1] {
-                    let rows: Vec<&Vec<f64>> = hooks.0.iter().filter(|(s, _)| *s == stage).map(|(_, t)| t).collect();
-                    let m = nalgebra::DMatrix::from_fn(rows.len(), task.space().dim(), |i, j| rows[i][j]);
+                    let rows: Vec<&Vec<f64>> = hooks
+                        .0
+                        .iter()
+                        .filter(|(s, _)| *s == stage)
+                        .map(|(_, t)| t)
+                        .collect();
+                    let m = nalgebra::DMatrix::from_fn(rows.len(), task.space().dim(), |i, j| {
+                        rows[i][j]
+                    });
                     let h = mode_histogram(task.as_ref(), &m);
-                    println!("{:?} {} seed {seed} stage {stage}: {} successes, shares {:?}", variant, task.name(), rows.len(), h.iter().map(|v| (v * 1000.0).round() / 1000.0).collect::<Vec<_>>());
+                    println!(
+                        "{:?} {} seed {seed} stage {stage}: {} successes, shares {:?}",
+                        variant,
+                        task.name(),
+                        rows.len(),
+                        h.iter()
+                            .map(|v| (v * 1000.0).round() / 1000.0)
+                            .collect::<Vec<_>>()
+                    );
                 }
-                println!("   step-1 evaluations {}", res.stages[0].evaluations + res.stages[1].evaluations);
+                println!(
+                    "   step-1 evaluations {}",
+                    res.stages[0].evaluations + res.stages[1].evaluations
+                );
             }
         }
     }
@@ -108,8 +189,17 @@ fn coverage(task: &dyn KnownAnswer, family: &manifam::family::Family) -> (f64, u
     let pts = family.sample(4000, None, &mut from_seed(99)).unwrap();
     let h = mode_histogram(task, &pts);
     let inside: f64 = h[..task.n_modes()].iter().sum();
-    let tv: f64 = task.mode_shares().iter().zip(&h).map(|(p, q)| (p - q / inside.max(1e-12)).abs()).sum::<f64>() / 2.0;
-    (1.0 - tv, h[..task.n_modes()].iter().filter(|&&v| v >= 0.02).count())
+    let tv: f64 = task
+        .mode_shares()
+        .iter()
+        .zip(&h)
+        .map(|(p, q)| (p - q / inside.max(1e-12)).abs())
+        .sum::<f64>()
+        / 2.0;
+    (
+        1.0 - tv,
+        h[..task.n_modes()].iter().filter(|&&v| v >= 0.02).count(),
+    )
 }
 
 /// Downsampler and Σ_lost reading, compared on the test tasks (docs/method.md).
@@ -119,13 +209,37 @@ fn compare_choices() {
     use manifam::stats::Downsampler;
     println!("| task | seed | downsampler | kept | pick (std) m,k | coverage (std) | modes (std) | pick (variance) m,k | coverage (variance) | modes (variance) |");
     println!("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |");
-    for task in [Box::new(ellipsoids16()) as Box<dyn KnownAnswer>, Box::new(regions12()), Box::new(ring6())] {
+    for task in [
+        Box::new(ellipsoids16()) as Box<dyn KnownAnswer>,
+        Box::new(regions12()),
+        Box::new(ring6()),
+    ] {
         for seed in 1..=3u64 {
             for ds in [Downsampler::FarthestPoint, Downsampler::MaxStd] {
-                let p = PipelineParams { downsampler: Some(ds), search: manifam::pipeline::SearchPlan::Grid, k_set: vec![5, 7, 9], n_showcase: 0, ..PipelineParams::default() };
-                let res = run(task.space(), task.as_ref(), &p, seed, task.name(), &mut manifam::pipeline::NoHooks).unwrap();
-                let kept: Vec<&manifam::pipeline::Candidate> = res.candidates.iter().filter(|c| c.discarded.is_none()).collect();
-                let pick = |f: &dyn Fn(&manifam::pipeline::Candidate) -> f64| kept.iter().copied().min_by(|a, b| f(a).total_cmp(&f(b)));
+                let p = PipelineParams {
+                    downsampler: Some(ds),
+                    search: manifam::pipeline::SearchPlan::Grid,
+                    k_set: vec![5, 7, 9],
+                    n_showcase: 0,
+                    ..PipelineParams::default()
+                };
+                let res = run(
+                    task.space(),
+                    task.as_ref(),
+                    &p,
+                    seed,
+                    task.name(),
+                    &mut manifam::pipeline::NoHooks,
+                )
+                .unwrap();
+                let kept: Vec<&manifam::pipeline::Candidate> = res
+                    .candidates
+                    .iter()
+                    .filter(|c| c.discarded.is_none())
+                    .collect();
+                let pick = |f: &dyn Fn(&manifam::pipeline::Candidate) -> f64| {
+                    kept.iter().copied().min_by(|a, b| f(a).total_cmp(&f(b)))
+                };
                 let a = pick(&|c| c.squared_distance_std.unwrap());
                 let b = pick(&|c| c.squared_distance_variance.unwrap());
                 let cell = |c: Option<&manifam::pipeline::Candidate>| match c {
@@ -135,20 +249,32 @@ fn compare_choices() {
                     }
                     None => "none | – | 0".into(),
                 };
-                println!("| {} | {seed} | {ds:?} | {}/{} | {} | {} |", task.name(), kept.len(), res.candidates.len(), cell(a), cell(b));
+                println!(
+                    "| {} | {seed} | {ds:?} | {}/{} | {} | {} |",
+                    task.name(),
+                    kept.len(),
+                    res.candidates.len(),
+                    cell(a),
+                    cell(b)
+                );
             }
         }
     }
 }
-
 
 /// Every candidate of a default run on the 3-mode tasks: (m, k), r, success rate, SS, and the
 /// share of 5 000 fresh samples per true mode (last entry: outside every mode); `*` marks the pick.
 #[test]
 #[ignore]
 fn candidate_modes() {
-    let seeds: Vec<u64> = std::env::var("MANIFAM_SEEDS").ok().map(|s| s.split(',').map(|v| v.parse().unwrap()).collect()).unwrap_or(vec![1, 2, 3]);
-    for task in [Box::new(ellipsoids16()) as Box<dyn KnownAnswer>, Box::new(regions12())] {
+    let seeds: Vec<u64> = std::env::var("MANIFAM_SEEDS")
+        .ok()
+        .map(|s| s.split(',').map(|v| v.parse().unwrap()).collect())
+        .unwrap_or(vec![1, 2, 3]);
+    for task in [
+        Box::new(ellipsoids16()) as Box<dyn KnownAnswer>,
+        Box::new(regions12()),
+    ] {
         for &seed in &seeds {
             let p = PipelineParams::default();
             struct Groups;
@@ -161,11 +287,26 @@ fn candidate_modes() {
                     }
                 }
             }
-            let res = run(task.space(), task.as_ref(), &p, seed, task.name(), &mut Groups).unwrap();
-            println!("{} seed {seed}: {} evaluations", task.name(), res.evaluations);
+            let res = run(
+                task.space(),
+                task.as_ref(),
+                &p,
+                seed,
+                task.name(),
+                &mut Groups,
+            )
+            .unwrap();
+            println!(
+                "{} seed {seed}: {} evaluations",
+                task.name(),
+                res.evaluations
+            );
             for (i, c) in res.candidates.iter().enumerate() {
                 let pts = c.family.sample(5000, None, &mut from_seed(12345)).unwrap();
-                let h: Vec<f64> = mode_histogram(task.as_ref(), &pts).iter().map(|v| (v * 1000.0).round() / 10.0).collect();
+                let h: Vec<f64> = mode_histogram(task.as_ref(), &pts)
+                    .iter()
+                    .map(|v| (v * 1000.0).round() / 10.0)
+                    .collect();
                 let mark = if res.best == Some(i) { "*" } else { " " };
                 println!(
                     "  {mark} m = {:2}, k = {}, r = {:.3}, rate {:.3}, SS {:>10}, shares % {h:?}{}",
@@ -174,7 +315,9 @@ fn candidate_modes() {
                     c.r,
                     c.success_rate,
                     c.squared_distance.map_or("-".into(), |v| format!("{v:.0}")),
-                    c.discarded.as_deref().map_or(String::new(), |d| format!(" discarded: {d}"))
+                    c.discarded
+                        .as_deref()
+                        .map_or(String::new(), |d| format!(" discarded: {d}"))
                 );
             }
         }
@@ -189,15 +332,24 @@ fn candidate_modes() {
 fn mst_groups_of_regions() {
     use manifam::stats::cluster::{mst_groups, MstGroups};
     use manifam::stats::Pca;
-    for task in [Box::new(ellipsoids16()) as Box<dyn KnownAnswer>, Box::new(regions12()), Box::new(ring6())] {
+    for task in [
+        Box::new(ellipsoids16()) as Box<dyn KnownAnswer>,
+        Box::new(regions12()),
+        Box::new(ring6()),
+    ] {
         let pts = task.sample_region(3000, &mut from_seed(1));
         let d = task.space().dim();
         let (lo, hi) = (task.space().lower(), task.space().upper());
-        let norm = nalgebra::DMatrix::from_fn(pts.nrows(), d, |i, j| (pts[(i, j)] - lo[j]) / (hi[j] - lo[j]));
+        let norm = nalgebra::DMatrix::from_fn(pts.nrows(), d, |i, j| {
+            (pts[(i, j)] - lo[j]) / (hi[j] - lo[j])
+        });
         let pca = Pca::fit(&pts).unwrap();
         // The four constrained coordinates of the ellipsoid tasks alone (where their gaps are).
         let constrained = norm.columns(0, 4).into_owned();
-        let mut spaces = vec![("omega".to_string(), norm), ("omega dims 0-3".to_string(), constrained)];
+        let mut spaces = vec![
+            ("omega".to_string(), norm),
+            ("omega dims 0-3".to_string(), constrained),
+        ];
         for m in [3, 5, 9, 13].into_iter().filter(|&m| m <= d) {
             let mut z = pca.project(&pts, m);
             for (j, mut col) in z.column_iter_mut().enumerate() {
@@ -214,7 +366,11 @@ fn mst_groups_of_regions() {
                 let row: Vec<f64> = pts.row(i).iter().copied().collect();
                 table[l][task.true_mode(&row).unwrap()] += 1;
             }
-            println!("{} {name}: {g} groups {table:?} ({:.2} s)", task.name(), t.elapsed().as_secs_f64());
+            println!(
+                "{} {name}: {g} groups {table:?} ({:.2} s)",
+                task.name(),
+                t.elapsed().as_secs_f64()
+            );
         }
     }
 }
@@ -227,19 +383,37 @@ fn mst_groups_of_regions() {
 fn true_group_models() {
     use manifam::stats::cluster::{grouped_start, separating_directions};
     use manifam::stats::{GmmParams, Pca};
-    for task in [Box::new(ellipsoids16()) as Box<dyn KnownAnswer>, Box::new(regions12())] {
+    for task in [
+        Box::new(ellipsoids16()) as Box<dyn KnownAnswer>,
+        Box::new(regions12()),
+    ] {
         let pts = task.sample_region(1500, &mut from_seed(1));
-        let labels: Vec<usize> = (0..pts.nrows()).map(|i| task.true_mode(&pts.row(i).iter().copied().collect::<Vec<_>>()).unwrap()).collect();
+        let labels: Vec<usize> = (0..pts.nrows())
+            .map(|i| {
+                task.true_mode(&pts.row(i).iter().copied().collect::<Vec<_>>())
+                    .unwrap()
+            })
+            .collect();
         let dirs = separating_directions(&pts, &labels, 0.0);
         let pca = Pca::fit_leading(&pts, &dirs).unwrap();
-        for m in [2, 3, 5, 7, 9, 11].into_iter().filter(|&m| m <= task.space().dim()) {
+        for m in [2, 3, 5, 7, 9, 11]
+            .into_iter()
+            .filter(|&m| m <= task.space().dim())
+        {
             let z = pca.project(&pts, m);
             let p = GmmParams::new(7);
             let init = grouped_start(&z, &labels, 7, &p, &mut from_seed(2)).unwrap();
             let g = GmmParams { init, ..p }.fit(&z, &mut from_seed(3)).unwrap();
             let (s, _) = g.sample(5000, 1.0, &mut from_seed(4));
             let h = mode_histogram(task.as_ref(), &pca.lift(&s));
-            println!("{} m {m}: dirs {} shares {:?}", task.name(), dirs.nrows(), h.iter().map(|v| (v * 1000.0).round() / 10.0).collect::<Vec<_>>());
+            println!(
+                "{} m {m}: dirs {} shares {:?}",
+                task.name(),
+                dirs.nrows(),
+                h.iter()
+                    .map(|v| (v * 1000.0).round() / 10.0)
+                    .collect::<Vec<_>>()
+            );
         }
     }
 }

@@ -91,7 +91,10 @@ fn assert_params(fit: &Gmm, sk: &Params, perm: &[usize], tol: f64, name: &str) {
         let g = &fit.components()[j];
         assert_relative_eq!(fit.weights()[j], sk.weights[i], epsilon = tol);
         for (a, b) in g.mean().iter().zip(&sk.means[i]) {
-            assert!((a - b).abs() <= tol, "{name}: component {i} mean {a} vs scikit-learn {b}");
+            assert!(
+                (a - b).abs() <= tol,
+                "{name}: component {i} mean {a} vs scikit-learn {b}"
+            );
         }
         let cov = matrix(&sk.covariances[i]);
         assert!(
@@ -110,8 +113,14 @@ fn permutation(fit: &Gmm, sk: &Params) -> Option<Vec<usize>> {
         .map(|m| {
             (0..fit.k())
                 .min_by(|&a, &b| {
-                    let d =
-                        |j: usize| fit.components()[j].mean().iter().zip(m).map(|(x, y)| (x - y).powi(2)).sum::<f64>();
+                    let d = |j: usize| {
+                        fit.components()[j]
+                            .mean()
+                            .iter()
+                            .zip(m)
+                            .map(|(x, y)| (x - y).powi(2))
+                            .sum::<f64>()
+                    };
                     d(a).total_cmp(&d(b))
                 })
                 .unwrap()
@@ -136,10 +145,20 @@ fn same_start_same_em_path_as_scikit_learn() {
     let mut checked = 0;
     for case in f.cases.iter().filter(|c| c.init.is_some()) {
         let data = matrix(&f.datasets[&case.data]);
-        let fit = params(case).fit(&data, &mut manifam::rng::from_seed(0)).unwrap();
+        let fit = params(case)
+            .fit(&data, &mut manifam::rng::from_seed(0))
+            .unwrap();
         assert_eq!(fit.n_iter, case.result.n_iter, "{}: iterations", case.name);
-        assert_eq!(fit.converged, case.result.converged, "{}: convergence", case.name);
-        assert_relative_eq!(fit.mean_log_likelihood, case.result.score, max_relative = 1e-9);
+        assert_eq!(
+            fit.converged, case.result.converged,
+            "{}: convergence",
+            case.name
+        );
+        assert_relative_eq!(
+            fit.mean_log_likelihood,
+            case.result.score,
+            max_relative = 1e-9
+        );
         // A given start keeps the component order.
         let identity: Vec<usize> = (0..case.k).collect();
         assert_params(&fit, &case.result.params, &identity, 1e-7, &case.name);
@@ -154,7 +173,9 @@ fn default_start_reaches_scikit_learns_likelihood() {
     let mut checked = 0;
     for case in f.cases.iter().filter(|c| c.init.is_none()) {
         let data = matrix(&f.datasets[&case.data]);
-        let fit = params(case).fit(&data, &mut manifam::rng::from_seed(2021)).unwrap();
+        let fit = params(case)
+            .fit(&data, &mut manifam::rng::from_seed(2021))
+            .unwrap();
         let sk = case.result.score;
         assert!(
             fit.mean_log_likelihood >= sk - 1e-4,
@@ -165,26 +186,53 @@ fn default_start_reaches_scikit_learns_likelihood() {
         if (fit.mean_log_likelihood - sk).abs() < 1e-4 {
             // The same optimum, reached to within the stopping rule: polishing both results with
             // a tight tolerance (our EM follows scikit-learn's path, see above) meets one point.
-            let polish = |weights: Vec<f64>, means: Vec<Vec<f64>>, covariances: Vec<DMatrix<f64>>| {
-                let init = GmmInit::Given { weights, means, covariances };
-                GmmParams { tol: 1e-12, max_iter: 10_000, n_init: 1, init, ..params(case) }
+            let polish =
+                |weights: Vec<f64>, means: Vec<Vec<f64>>, covariances: Vec<DMatrix<f64>>| {
+                    let init = GmmInit::Given {
+                        weights,
+                        means,
+                        covariances,
+                    };
+                    GmmParams {
+                        tol: 1e-12,
+                        max_iter: 10_000,
+                        n_init: 1,
+                        init,
+                        ..params(case)
+                    }
                     .fit(&data, &mut manifam::rng::from_seed(0))
                     .unwrap()
-            };
+                };
             let ours = polish(
                 fit.weights().iter().copied().collect(),
-                fit.components().iter().map(|g| g.mean().iter().copied().collect()).collect(),
+                fit.components()
+                    .iter()
+                    .map(|g| g.mean().iter().copied().collect())
+                    .collect(),
                 fit.components().iter().map(|g| g.cov().clone()).collect(),
             );
             let r = &case.result.params;
-            let theirs = polish(r.weights.clone(), r.means.clone(), r.covariances.iter().map(|c| matrix(c)).collect());
+            let theirs = polish(
+                r.weights.clone(),
+                r.means.clone(),
+                r.covariances.iter().map(|c| matrix(c)).collect(),
+            );
             let theirs = Params {
                 weights: theirs.weights().iter().copied().collect(),
-                means: theirs.components().iter().map(|g| g.mean().iter().copied().collect()).collect(),
+                means: theirs
+                    .components()
+                    .iter()
+                    .map(|g| g.mean().iter().copied().collect())
+                    .collect(),
                 covariances: theirs
                     .components()
                     .iter()
-                    .map(|g| g.cov().row_iter().map(|row| row.iter().copied().collect()).collect())
+                    .map(|g| {
+                        g.cov()
+                            .row_iter()
+                            .map(|row| row.iter().copied().collect())
+                            .collect()
+                    })
                     .collect(),
             };
             let perm = permutation(&ours, &theirs).expect("components pair up one to one");
@@ -201,13 +249,25 @@ fn one_start_finds_the_optimum_as_often_as_scikit_learn() {
     for case in f.cases.iter().filter(|c| c.init.is_none()) {
         let data = matrix(&f.datasets[&case.data]);
         let best = case.result.score;
-        let p = GmmParams { n_init: 1, ..params(case) };
+        let p = GmmParams {
+            n_init: 1,
+            ..params(case)
+        };
         let runs = case.single_init_scores.len();
         assert_eq!(runs, 20);
         let ours = (0..runs as u64)
-            .filter(|&s| p.fit(&data, &mut manifam::rng::from_seed(s)).unwrap().mean_log_likelihood >= best - 1e-4)
+            .filter(|&s| {
+                p.fit(&data, &mut manifam::rng::from_seed(s))
+                    .unwrap()
+                    .mean_log_likelihood
+                    >= best - 1e-4
+            })
             .count();
-        let theirs = case.single_init_scores.iter().filter(|&&s| s >= best - 1e-4).count();
+        let theirs = case
+            .single_init_scores
+            .iter()
+            .filter(|&&s| s >= best - 1e-4)
+            .count();
         // Counts out of 20 at a success rate near 0.8 have a standard deviation near 1.8 each, so
         // a shortfall of more than 6 would signal a worse initialisation, not chance.
         assert!(

@@ -26,8 +26,15 @@ pub fn ensure_font() -> Result<()> {
     REGISTERED
         .get_or_init(|| {
             // One face serves every style so that no style request falls through to a missing font.
-            for style in [FontStyle::Normal, FontStyle::Bold, FontStyle::Italic, FontStyle::Oblique] {
-                register_font(FONT, style, FONT_BYTES).map_err(|_| "the shipped DejaVu Sans font is not a valid TrueType file".to_string())?;
+            for style in [
+                FontStyle::Normal,
+                FontStyle::Bold,
+                FontStyle::Italic,
+                FontStyle::Oblique,
+            ] {
+                register_font(FONT, style, FONT_BYTES).map_err(|_| {
+                    "the shipped DejaVu Sans font is not a valid TrueType file".to_string()
+                })?;
             }
             Ok(())
         })
@@ -57,7 +64,11 @@ const FAILURE_PALETTE: [RGBColor; 8] = [
 ];
 
 /// Additional success-label colours (greens), for evaluators that label their successes.
-const SUCCESS_PALETTE: [RGBColor; 3] = [SUCCESS, RGBColor(0x00, 0x6d, 0x2c), RGBColor(0x74, 0xc4, 0x76)];
+const SUCCESS_PALETTE: [RGBColor; 3] = [
+    SUCCESS,
+    RGBColor(0x00, 0x6d, 0x2c),
+    RGBColor(0x74, 0xc4, 0x76),
+];
 
 /// One entry of a [`LabelColours`] legend.
 #[derive(Debug, Clone, PartialEq)]
@@ -84,7 +95,10 @@ impl LabelColours {
     pub fn new<'a>(counts: impl IntoIterator<Item = (&'a str, bool, u64)>) -> LabelColours {
         let mut merged: Vec<(String, bool, u64)> = Vec::new();
         for (label, success, count) in counts {
-            match merged.iter_mut().find(|(l, s, _)| l == label && *s == success) {
+            match merged
+                .iter_mut()
+                .find(|(l, s, _)| l == label && *s == success)
+            {
                 Some(entry) => entry.2 += count,
                 None => merged.push((label.to_string(), success, count)),
             }
@@ -97,12 +111,20 @@ impl LabelColours {
             .map(|(label, success, count)| {
                 let colour = if success {
                     n_success += 1;
-                    SUCCESS_PALETTE.get(n_success - 1).copied().unwrap_or(SUCCESS)
+                    SUCCESS_PALETTE
+                        .get(n_success - 1)
+                        .copied()
+                        .unwrap_or(SUCCESS)
                 } else {
                     n_failure += 1;
                     FAILURE_PALETTE.get(n_failure - 1).copied().unwrap_or(OTHER)
                 };
-                LabelEntry { label, success, count, colour }
+                LabelEntry {
+                    label,
+                    success,
+                    count,
+                    colour,
+                }
             })
             .collect();
         LabelColours { entries }
@@ -115,7 +137,11 @@ impl LabelColours {
 
     /// The colour of a label (grey for labels the map has never seen).
     pub fn colour(&self, label: &str, success: bool) -> RGBColor {
-        self.entries.iter().find(|e| e.label == label && e.success == success).map(|e| e.colour).unwrap_or(if success { SUCCESS } else { OTHER })
+        self.entries
+            .iter()
+            .find(|e| e.label == label && e.success == success)
+            .map(|e| e.colour)
+            .unwrap_or(if success { SUCCESS } else { OTHER })
     }
 }
 
@@ -126,11 +152,19 @@ pub fn hex(c: RGBColor) -> String {
 
 /// Points on the n-σ ellipse of a 2-D Gaussian (`n_points` samples of the closed curve, the
 /// first repeated at the end). Degenerate (non-positive) variances are clamped to zero width.
-pub fn ellipse_outline(mean: [f64; 2], cov: [[f64; 2]; 2], n_sigma: f64, n_points: usize) -> Vec<(f64, f64)> {
+pub fn ellipse_outline(
+    mean: [f64; 2],
+    cov: [[f64; 2]; 2],
+    n_sigma: f64,
+    n_points: usize,
+) -> Vec<(f64, f64)> {
     let (a, b, c) = (cov[0][0], 0.5 * (cov[0][1] + cov[1][0]), cov[1][1]);
     let half_trace = 0.5 * (a + c);
     let radius = (0.25 * (a - c) * (a - c) + b * b).sqrt();
-    let (l1, l2) = ((half_trace + radius).max(0.0), (half_trace - radius).max(0.0));
+    let (l1, l2) = (
+        (half_trace + radius).max(0.0),
+        (half_trace - radius).max(0.0),
+    );
     let phi = 0.5 * (2.0 * b).atan2(a - c);
     let (u1, u2) = ([phi.cos(), phi.sin()], [-phi.sin(), phi.cos()]);
     let (s1, s2) = (n_sigma * l1.sqrt(), n_sigma * l2.sqrt());
@@ -138,7 +172,10 @@ pub fn ellipse_outline(mean: [f64; 2], cov: [[f64; 2]; 2], n_sigma: f64, n_point
         .map(|i| {
             let t = std::f64::consts::TAU * (i % n_points.max(1)) as f64 / n_points.max(1) as f64;
             let (ct, st) = (s1 * t.cos(), s2 * t.sin());
-            (mean[0] + ct * u1[0] + st * u2[0], mean[1] + ct * u1[1] + st * u2[1])
+            (
+                mean[0] + ct * u1[0] + st * u2[0],
+                mean[1] + ct * u1[1] + st * u2[1],
+            )
         })
         .collect()
 }
@@ -206,11 +243,15 @@ pub fn slice_png(plot: &SlicePlot, path: &Path) -> Result<()> {
     ensure_font()?;
     let root = BitMapBackend::new(path, plot.size).into_drawing_area();
     draw_slice(plot, &root).with_context(|| format!("drawing {}", path.display()))?;
-    root.present().with_context(|| format!("writing {}", path.display()))?;
+    root.present()
+        .with_context(|| format!("writing {}", path.display()))?;
     Ok(())
 }
 
-fn draw_slice<DB: DrawingBackend>(plot: &SlicePlot, root: &DrawingArea<DB, plotters::coord::Shift>) -> Result<()>
+fn draw_slice<DB: DrawingBackend>(
+    plot: &SlicePlot,
+    root: &DrawingArea<DB, plotters::coord::Shift>,
+) -> Result<()>
 where
     DB::ErrorType: 'static,
 {
@@ -241,18 +282,36 @@ where
         .map_err(|e| anyhow!("{e}"))?;
     let inside = |x: f64, y: f64| x >= x0 && x <= x1 && y >= y0 && y <= y1;
     chart
-        .draw_series(plot.points.iter().filter(|p| inside(p.x, p.y)).map(|p| Circle::new((p.x, p.y), px(2.2), p.colour.mix(0.75).filled())))
+        .draw_series(
+            plot.points
+                .iter()
+                .filter(|p| inside(p.x, p.y))
+                .map(|p| Circle::new((p.x, p.y), px(2.2), p.colour.mix(0.75).filled())),
+        )
         .map_err(|e| anyhow!("{e}"))?;
     for g in &plot.gaussians {
         let width = if g.highlight { px(3.0) } else { px(1.8) };
-        let colour = if g.highlight { RGBColor(0xc0, 0x10, 0x10) } else { ELLIPSE };
+        let colour = if g.highlight {
+            RGBColor(0xc0, 0x10, 0x10)
+        } else {
+            ELLIPSE
+        };
         for (n_sigma, alpha) in [(1.0, 0.95), (2.0, 0.5)] {
             let outline = ellipse_outline(g.mean, g.cov, n_sigma, 96);
-            chart.draw_series(std::iter::once(PathElement::new(outline, colour.mix(alpha).stroke_width(width)))).map_err(|e| anyhow!("{e}"))?;
+            chart
+                .draw_series(std::iter::once(PathElement::new(
+                    outline,
+                    colour.mix(alpha).stroke_width(width),
+                )))
+                .map_err(|e| anyhow!("{e}"))?;
         }
         if inside(g.mean[0], g.mean[1]) {
             chart
-                .draw_series(std::iter::once(Text::new(g.tag.clone(), (g.mean[0], g.mean[1]), (FONT, px(15.0)).into_font().color(&colour))))
+                .draw_series(std::iter::once(Text::new(
+                    g.tag.clone(),
+                    (g.mean[0], g.mean[1]),
+                    (FONT, px(15.0)).into_font().color(&colour),
+                )))
                 .map_err(|e| anyhow!("{e}"))?;
         }
     }
@@ -268,13 +327,17 @@ mod tests {
     fn ellipse_points_sit_at_the_requested_mahalanobis_distance() {
         let cov = [[2.0, 0.7], [0.7, 0.5]];
         let det = cov[0][0] * cov[1][1] - cov[0][1] * cov[1][0];
-        let inv = [[cov[1][1] / det, -cov[0][1] / det], [-cov[1][0] / det, cov[0][0] / det]];
+        let inv = [
+            [cov[1][1] / det, -cov[0][1] / det],
+            [-cov[1][0] / det, cov[0][0] / det],
+        ];
         for n_sigma in [1.0, 2.0] {
             let pts = ellipse_outline([1.0, -3.0], cov, n_sigma, 64);
             assert_eq!(pts.len(), 65);
             for (x, y) in pts {
                 let (dx, dy) = (x - 1.0, y + 3.0);
-                let d2 = dx * (inv[0][0] * dx + inv[0][1] * dy) + dy * (inv[1][0] * dx + inv[1][1] * dy);
+                let d2 =
+                    dx * (inv[0][0] * dx + inv[0][1] * dy) + dy * (inv[1][0] * dx + inv[1][1] * dy);
                 assert_abs_diff_eq!(d2, n_sigma * n_sigma, epsilon = 1e-9);
             }
         }
@@ -291,8 +354,16 @@ mod tests {
 
     #[test]
     fn label_colours_are_stable_and_distinct() {
-        let a = LabelColours::new([("dropped", false, 5), ("success", true, 9), ("collision", false, 7)]);
-        let b = LabelColours::new([("collision", false, 7), ("dropped", false, 5), ("success", true, 9)]);
+        let a = LabelColours::new([
+            ("dropped", false, 5),
+            ("success", true, 9),
+            ("collision", false, 7),
+        ]);
+        let b = LabelColours::new([
+            ("collision", false, 7),
+            ("dropped", false, 5),
+            ("success", true, 9),
+        ]);
         assert_eq!(a, b);
         let order: Vec<&str> = a.entries().iter().map(|e| e.label.as_str()).collect();
         assert_eq!(order, ["success", "collision", "dropped"]);
@@ -319,8 +390,17 @@ mod tests {
             y_label: "y".into(),
             x_range: (0.0, 1.0),
             y_range: (0.0, 1.0),
-            points: vec![ScatterPoint { x: 0.5, y: 0.5, colour: SUCCESS }],
-            gaussians: vec![SliceGaussian { mean: [0.5, 0.5], cov: [[0.01, 0.0], [0.0, 0.02]], tag: "1".into(), highlight: false }],
+            points: vec![ScatterPoint {
+                x: 0.5,
+                y: 0.5,
+                colour: SUCCESS,
+            }],
+            gaussians: vec![SliceGaussian {
+                mean: [0.5, 0.5],
+                cov: [[0.01, 0.0], [0.0, 0.02]],
+                tag: "1".into(),
+                highlight: false,
+            }],
             size: (300, 300),
         };
         slice_png(&plot, &path).unwrap();

@@ -29,9 +29,27 @@ impl Strategies {
     pub fn new(family: &Family) -> Strategies {
         let r = family.variance_scale;
         let weights = family.gmm.weights().iter().copied().collect();
-        let means: Vec<DVector<f64>> = family.gmm.components().iter().map(|g| g.mean().clone()).collect();
-        let covs: Vec<DMatrix<f64>> = family.gmm.components().iter().map(|g| g.cov().clone()).collect();
-        Strategies { pca_mean: family.pca_mean.clone(), components: family.pca_components.clone(), weights, means, covs, r, family: family.clone() }
+        let means: Vec<DVector<f64>> = family
+            .gmm
+            .components()
+            .iter()
+            .map(|g| g.mean().clone())
+            .collect();
+        let covs: Vec<DMatrix<f64>> = family
+            .gmm
+            .components()
+            .iter()
+            .map(|g| g.cov().clone())
+            .collect();
+        Strategies {
+            pca_mean: family.pca_mean.clone(),
+            components: family.pca_components.clone(),
+            weights,
+            means,
+            covs,
+            r,
+            family: family.clone(),
+        }
     }
 
     /// Number of strategies k.
@@ -68,7 +86,13 @@ impl Strategies {
 
     /// The strategy θ most likely came from ([`Family::strategy_of`]).
     pub fn assign(&self, theta: &[f64]) -> usize {
-        assert_eq!(theta.len(), self.pca_mean.len(), "θ has {} values, the family {}", theta.len(), self.pca_mean.len());
+        assert_eq!(
+            theta.len(),
+            self.pca_mean.len(),
+            "θ has {} values, the family {}",
+            theta.len(),
+            self.pca_mean.len()
+        );
         self.family.strategy_of(theta)
     }
 }

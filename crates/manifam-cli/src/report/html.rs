@@ -47,19 +47,34 @@ impl Page {
         if class.is_empty() {
             let _ = write!(self.body, "<{tag}>{}</{tag}>", escape(text));
         } else {
-            let _ = write!(self.body, "<{tag} class=\"{}\">{}</{tag}>", escape(class), escape(text));
+            let _ = write!(
+                self.body,
+                "<{tag} class=\"{}\">{}</{tag}>",
+                escape(class),
+                escape(text)
+            );
         }
         self
     }
 
     /// An image with a relative source and escaped alternative text.
     pub fn image(&mut self, src: &str, alt: &str, width: u32) -> &mut Self {
-        let _ = write!(self.body, "<img src=\"{}\" alt=\"{}\" width=\"{width}\" loading=\"eager\">", escape(src), escape(alt));
+        let _ = write!(
+            self.body,
+            "<img src=\"{}\" alt=\"{}\" width=\"{width}\" loading=\"eager\">",
+            escape(src),
+            escape(alt)
+        );
         self
     }
 
     /// A table: header cells and rows of already-built cell markup, with an optional class per row.
-    pub fn table(&mut self, class: &str, header: &[&str], rows: &[(String, Vec<String>)]) -> &mut Self {
+    pub fn table(
+        &mut self,
+        class: &str,
+        header: &[&str],
+        rows: &[(String, Vec<String>)],
+    ) -> &mut Self {
         let _ = write!(self.body, "<table class=\"{}\"><thead><tr>", escape(class));
         for h in header {
             let _ = write!(self.body, "<th>{}</th>", escape(h));
@@ -99,7 +114,10 @@ mod tests {
 
     #[test]
     fn escapes_every_markup_character() {
-        assert_eq!(escape(r#"<script>alert('x' & "y")</script>"#), "&lt;script&gt;alert(&#39;x&#39; &amp; &quot;y&quot;)&lt;/script&gt;");
+        assert_eq!(
+            escape(r#"<script>alert('x' & "y")</script>"#),
+            "&lt;script&gt;alert(&#39;x&#39; &amp; &quot;y&quot;)&lt;/script&gt;"
+        );
         assert_eq!(escape("θ₇ plain"), "θ₇ plain");
     }
 

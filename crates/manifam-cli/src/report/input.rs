@@ -137,8 +137,10 @@ pub struct StageSummary {
 impl Summary {
     /// Reads `summary.json`.
     pub fn load(path: &Path) -> Result<Summary> {
-        let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-        serde_json::from_str(&text).with_context(|| format!("{} is not a run summary", path.display()))
+        let text =
+            std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+        serde_json::from_str(&text)
+            .with_context(|| format!("{} is not a run summary", path.display()))
     }
 }
 
@@ -188,31 +190,59 @@ pub struct Samples {
 }
 
 /// The fixed leading columns of `samples.csv`.
-pub const FIXED_COLUMNS: [&str; 9] = ["stage", "m", "k", "iteration", "batch", "index", "success", "score", "label"];
+pub const FIXED_COLUMNS: [&str; 9] = [
+    "stage",
+    "m",
+    "k",
+    "iteration",
+    "batch",
+    "index",
+    "success",
+    "score",
+    "label",
+];
 
 impl Samples {
     /// Reads `samples.csv` with a quoted-field CSV parser (labels are arbitrary user text).
     pub fn load(path: &Path) -> Result<Samples> {
-        let file = std::fs::File::open(path).with_context(|| format!("reading {}", path.display()))?;
+        let file =
+            std::fs::File::open(path).with_context(|| format!("reading {}", path.display()))?;
         Samples::from_reader(file).with_context(|| format!("parsing {}", path.display()))
     }
 
     /// Parses CSV text in the `samples.csv` layout.
     pub fn from_reader(reader: impl std::io::Read) -> Result<Samples> {
-        let mut csv = csv::ReaderBuilder::new().has_headers(true).flexible(false).from_reader(reader);
+        let mut csv = csv::ReaderBuilder::new()
+            .has_headers(true)
+            .flexible(false)
+            .from_reader(reader);
         let header = csv.headers().context("no header line")?.clone();
         let fixed: Vec<&str> = header.iter().take(FIXED_COLUMNS.len()).collect();
         if fixed != FIXED_COLUMNS {
-            bail!("the header must start with {}; found {}", FIXED_COLUMNS.join(","), fixed.join(","));
+            bail!(
+                "the header must start with {}; found {}",
+                FIXED_COLUMNS.join(","),
+                fixed.join(",")
+            );
         }
-        let names: Vec<String> = header.iter().skip(FIXED_COLUMNS.len()).map(str::to_string).collect();
+        let names: Vec<String> = header
+            .iter()
+            .skip(FIXED_COLUMNS.len())
+            .map(str::to_string)
+            .collect();
         let mut rows = Vec::new();
         for (i, record) in csv.records().enumerate() {
             let line = i + 2;
             let record = record.with_context(|| format!("line {line}"))?;
             let field = |j: usize| record.get(j).unwrap_or("");
             let int = |j: usize| -> Result<u64> {
-                field(j).trim().parse::<u64>().with_context(|| format!("line {line}: column {} is not an integer: {:?}", FIXED_COLUMNS[j], field(j)))
+                field(j).trim().parse::<u64>().with_context(|| {
+                    format!(
+                        "line {line}: column {} is not an integer: {:?}",
+                        FIXED_COLUMNS[j],
+                        field(j)
+                    )
+                })
             };
             let success = match field(6).trim() {
                 "true" | "1" => true,
@@ -221,15 +251,21 @@ impl Samples {
             };
             let score = match field(7).trim() {
                 "" => None,
-                s => Some(s.parse::<f64>().with_context(|| format!("line {line}: score {s:?} is not a number"))?),
+                s => Some(
+                    s.parse::<f64>()
+                        .with_context(|| format!("line {line}: score {s:?} is not a number"))?,
+                ),
             };
             let label = Some(field(8)).filter(|l| !l.is_empty()).map(str::to_string);
             let theta = (FIXED_COLUMNS.len()..record.len())
                 .map(|j| {
-                    field(j)
-                        .trim()
-                        .parse::<f64>()
-                        .with_context(|| format!("line {line}: parameter {:?} is not a number: {:?}", header.get(j).unwrap_or(""), field(j)))
+                    field(j).trim().parse::<f64>().with_context(|| {
+                        format!(
+                            "line {line}: parameter {:?} is not a number: {:?}",
+                            header.get(j).unwrap_or(""),
+                            field(j)
+                        )
+                    })
                 })
                 .collect::<Result<Vec<f64>>>()?;
             rows.push(Sample {
@@ -265,14 +301,18 @@ mod tests {
         assert_eq!(s.rows[0].display_label(), "x,\"y\"\n<z>");
         assert_eq!(s.rows[0].theta, [0.5, -1.0]);
         assert_eq!(s.rows[1].display_label(), "success");
-        assert_eq!((s.rows[1].m, s.rows[1].k, s.rows[1].batch, s.rows[1].index), (3, 2, 1, 4));
+        assert_eq!(
+            (s.rows[1].m, s.rows[1].k, s.rows[1].batch, s.rows[1].index),
+            (3, 2, 1, 4)
+        );
         assert_eq!(s.rows[1].score, Some(0.25));
     }
 
     #[test]
     fn a_wrong_header_or_field_is_an_error_naming_the_line() {
         assert!(Samples::from_reader("stage,m\nx,1\n".as_bytes()).is_err());
-        let bad = "stage,m,k,iteration,batch,index,success,score,label,a\nrelaxed,0,0,0,0,0,maybe,,,1\n";
+        let bad =
+            "stage,m,k,iteration,batch,index,success,score,label,a\nrelaxed,0,0,0,0,0,maybe,,,1\n";
         let err = format!("{:#}", Samples::from_reader(bad.as_bytes()).unwrap_err());
         assert!(err.contains("line 2"), "{err}");
     }
@@ -286,7 +326,10 @@ mod tests {
             "evaluations":50,"successes":7,"seconds":1.5,"stages":[],"config":{},"slice_dims":[0,1],"extra":1}"#;
         let s: Summary = serde_json::from_str(json).unwrap();
         assert!(s.candidates[0].discarded.is_discarded());
-        assert_eq!(s.candidates[0].discarded.reason(), Some("r fell below 0.01"));
+        assert_eq!(
+            s.candidates[0].discarded.reason(),
+            Some("r fell below 0.01")
+        );
         assert!(!s.candidates[1].discarded.is_discarded());
         assert!(!s.candidates[2].discarded.is_discarded());
         assert_eq!(s.slice_dims, Some([0, 1]));

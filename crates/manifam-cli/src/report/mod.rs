@@ -47,7 +47,11 @@ pub struct ReportOptions {
 
 impl Default for ReportOptions {
     fn default() -> Self {
-        ReportOptions { slice: None, model_samples: 1000, rollouts_per_strategy: 6 }
+        ReportOptions {
+            slice: None,
+            model_samples: 1000,
+            rollouts_per_strategy: 6,
+        }
     }
 }
 
@@ -57,11 +61,17 @@ pub fn write_report(run_dir: &Path, opts: &ReportOptions) -> Result<PathBuf> {
     let samples = Samples::load(&run_dir.join("samples.csv"))?;
     let model_path = run_dir.join("model.json");
     let family = match (&summary.best, model_path.exists()) {
-        (Some(_), true) => Some(Family::load(&model_path).with_context(|| format!("reading {}", model_path.display()))?),
+        (Some(_), true) => Some(
+            Family::load(&model_path)
+                .with_context(|| format!("reading {}", model_path.display()))?,
+        ),
         _ => None,
     };
     let d = samples.names.len();
-    let slice = opts.slice.or(summary.slice_dims.map(|[a, b]| (a, b))).unwrap_or((0, 1.min(d.saturating_sub(1))));
+    let slice = opts
+        .slice
+        .or(summary.slice_dims.map(|[a, b]| (a, b)))
+        .unwrap_or((0, 1.min(d.saturating_sub(1))));
     if d == 0 {
         bail!("samples.csv has no parameter columns");
     }
@@ -76,11 +86,19 @@ pub fn write_report(run_dir: &Path, opts: &ReportOptions) -> Result<PathBuf> {
 
     let assets = run_dir.join(ASSETS_DIR);
     if assets.exists() {
-        std::fs::remove_dir_all(&assets).with_context(|| format!("clearing {}", assets.display()))?;
+        std::fs::remove_dir_all(&assets)
+            .with_context(|| format!("clearing {}", assets.display()))?;
     }
     std::fs::create_dir_all(&assets).with_context(|| format!("creating {}", assets.display()))?;
 
-    let ctx = Context_ { summary: &summary, samples: &samples, family: family.as_ref(), slice, opts, assets: &assets };
+    let ctx = Context_ {
+        summary: &summary,
+        samples: &samples,
+        family: family.as_ref(),
+        slice,
+        opts,
+        assets: &assets,
+    };
     let page = ctx.render()?;
     let out = run_dir.join("report.html");
     let tmp = run_dir.join("report.html.tmp");
@@ -155,11 +173,13 @@ footer { margin-top: 40px; color: var(--muted); font-size: 12px; }
 "#;
 
 fn fmt_rate(rate: Option<f64>) -> String {
-    rate.map(|r| format!("{:.1}%", 100.0 * r)).unwrap_or_else(|| "–".into())
+    rate.map(|r| format!("{:.1}%", 100.0 * r))
+        .unwrap_or_else(|| "–".into())
 }
 
 fn fmt_opt(v: Option<f64>, digits: usize) -> String {
-    v.map(|x| format!("{x:.digits$}")).unwrap_or_else(|| "–".into())
+    v.map(|x| format!("{x:.digits$}"))
+        .unwrap_or_else(|| "–".into())
 }
 
 fn fmt_seconds(s: f64) -> String {
@@ -187,22 +207,38 @@ impl Context_<'_> {
         self.summary.best.as_ref().map(|b| (b.m, b.k))
     }
 
-    fn rows_of<'s>(&'s self, stage: &'s str, mk: Option<(usize, usize)>) -> impl Iterator<Item = &'s Sample> + 's {
-        self.samples.rows.iter().filter(move |s| s.stage == stage && mk.is_none_or(|(m, k)| s.m == m && s.k == k))
+    fn rows_of<'s>(
+        &'s self,
+        stage: &'s str,
+        mk: Option<(usize, usize)>,
+    ) -> impl Iterator<Item = &'s Sample> + 's {
+        self.samples
+            .rows
+            .iter()
+            .filter(move |s| s.stage == stage && mk.is_none_or(|(m, k)| s.m == m && s.k == k))
     }
 
     /// The validation samples of candidate (m, k) at its final r: the last validation batch (an
     /// earlier one, at a larger r, missed the target and sent the search lower).
     fn final_validation(&self, mk: (usize, usize)) -> Vec<&Sample> {
-        let last = self.rows_of("validate", Some(mk)).map(|s| s.iteration).max();
-        self.rows_of("validate", Some(mk)).filter(|s| Some(s.iteration) == last).collect()
+        let last = self
+            .rows_of("validate", Some(mk))
+            .map(|s| s.iteration)
+            .max();
+        self.rows_of("validate", Some(mk))
+            .filter(|s| Some(s.iteration) == last)
+            .collect()
     }
 
     /// The built-in evaluator the run used: the config's `evaluator.builtin.name`, else the task
     /// name when the config names no evaluator; `None` for external evaluators.
     fn simulator(&self) -> Option<String> {
         match self.summary.config.get("evaluator") {
-            Some(e) => e.get("builtin").and_then(|b| b.get("name")).and_then(|n| n.as_str()).map(str::to_string),
+            Some(e) => e
+                .get("builtin")
+                .and_then(|b| b.get("name"))
+                .and_then(|n| n.as_str())
+                .map(str::to_string),
             None => Some(self.summary.task.clone()),
         }
     }
@@ -213,7 +249,12 @@ impl Context_<'_> {
 
     fn render(&self) -> Result<String> {
         let s = self.summary;
-        let colours = LabelColours::new(self.samples.rows.iter().map(|r| (r.display_label(), r.success, 1)));
+        let colours = LabelColours::new(
+            self.samples
+                .rows
+                .iter()
+                .map(|r| (r.display_label(), r.success, 1)),
+        );
         let mut page = Page::default();
         page.raw("<main>");
         page.element("h1", "", &format!("Manipulation family of “{}”", s.task));
@@ -245,12 +286,19 @@ impl Context_<'_> {
 
     fn facts(&self, page: &mut Page) {
         let s = self.summary;
-        let rate = if s.evaluations > 0 { Some(s.successes as f64 / s.evaluations as f64) } else { None };
+        let rate = if s.evaluations > 0 {
+            Some(s.successes as f64 / s.evaluations as f64)
+        } else {
+            None
+        };
         let mut facts = vec![
             ("Task", s.task.clone()),
             ("Seed", s.seed.to_string()),
             ("Evaluations", fmt_count(s.evaluations)),
-            ("Successes", format!("{} ({})", fmt_count(s.successes), fmt_rate(rate))),
+            (
+                "Successes",
+                format!("{} ({})", fmt_count(s.successes), fmt_rate(rate)),
+            ),
             ("Wall time", fmt_seconds(s.seconds)),
         ];
         match &s.best {
@@ -263,7 +311,10 @@ impl Context_<'_> {
         }
         page.raw("<div class=\"facts\">");
         for (k, v) in facts {
-            page.raw("<div class=\"fact\">").element("div", "k", k).element("div", "v", &v).raw("</div>");
+            page.raw("<div class=\"fact\">")
+                .element("div", "k", k)
+                .element("div", "v", &v)
+                .raw("</div>");
         }
         page.raw("</div>");
         if s.best.is_none() {
@@ -296,7 +347,10 @@ impl Context_<'_> {
                 let status = if is_winner {
                     "<span class=\"tag win\">winner</span>".to_string()
                 } else if c.discarded.is_discarded() {
-                    format!("<span class=\"tag\">discarded</span> {}", escape(c.discarded.reason().unwrap_or("")))
+                    format!(
+                        "<span class=\"tag\">discarded</span> {}",
+                        escape(c.discarded.reason().unwrap_or(""))
+                    )
                 } else {
                     "kept".to_string()
                 };
@@ -324,13 +378,32 @@ impl Context_<'_> {
         if rows.is_empty() {
             page.element("p", "note", "The run built no candidate models.");
         } else {
-            page.table("table2", &["m", "k", "variance scale r", "squared distance", "success rate", "evaluations", "status"], &rows);
+            page.table(
+                "table2",
+                &[
+                    "m",
+                    "k",
+                    "variance scale r",
+                    "squared distance",
+                    "success rate",
+                    "evaluations",
+                    "status",
+                ],
+                &rows,
+            );
         }
     }
 
     /// Plot ranges for the slice: the extent of everything Figure 3 draws, padded, inside Ω.
-    fn ranges(&self, panels: &[&[ScatterPoint]], gaussians: &[SliceGaussian]) -> ((f64, f64), (f64, f64)) {
-        let (mut x, mut y) = ((f64::INFINITY, f64::NEG_INFINITY), (f64::INFINITY, f64::NEG_INFINITY));
+    fn ranges(
+        &self,
+        panels: &[&[ScatterPoint]],
+        gaussians: &[SliceGaussian],
+    ) -> ((f64, f64), (f64, f64)) {
+        let (mut x, mut y) = (
+            (f64::INFINITY, f64::NEG_INFINITY),
+            (f64::INFINITY, f64::NEG_INFINITY),
+        );
         let mut grow = |px: f64, py: f64| {
             if px.is_finite() && py.is_finite() {
                 x = (x.0.min(px), x.1.max(px));
@@ -362,7 +435,11 @@ impl Context_<'_> {
     }
 
     fn point(&self, s: &Sample, colour: plotters::style::RGBColor) -> ScatterPoint {
-        ScatterPoint { x: s.theta[self.slice.0], y: s.theta[self.slice.1], colour }
+        ScatterPoint {
+            x: s.theta[self.slice.0],
+            y: s.theta[self.slice.1],
+            colour,
+        }
     }
 
     fn figure3(&self, page: &mut Page, colours: &LabelColours) -> Result<()> {
@@ -380,29 +457,59 @@ impl Context_<'_> {
             ),
         );
         let success = plot::SUCCESS;
-        let stratified: Vec<&Sample> = self.rows_of("stratified", None).filter(|s| s.success).collect();
-        let relaxed: Vec<&Sample> = self.rows_of("relaxed", None).filter(|s| s.success).collect();
+        let stratified: Vec<&Sample> = self
+            .rows_of("stratified", None)
+            .filter(|s| s.success)
+            .collect();
+        let relaxed: Vec<&Sample> = self
+            .rows_of("relaxed", None)
+            .filter(|s| s.success)
+            .collect();
         let winner = self.winner();
         let refine: Vec<&Sample> = match winner {
-            Some(mk) => self.rows_of("refine", Some(mk)).filter(|s| s.success).collect(),
+            Some(mk) => self
+                .rows_of("refine", Some(mk))
+                .filter(|s| s.success)
+                .collect(),
             None => Vec::new(),
         };
         let showcase: Vec<&Sample> = match winner {
-            Some(mk) => {
-                self.rows_of("showcase", Some(mk)).chain(self.rows_of("showcase", None).filter(|s| s.m == 0)).take(self.opts.model_samples).collect()
-            }
+            Some(mk) => self
+                .rows_of("showcase", Some(mk))
+                .chain(self.rows_of("showcase", None).filter(|s| s.m == 0))
+                .take(self.opts.model_samples)
+                .collect(),
             None => Vec::new(),
         };
         let validate: Vec<&Sample> = match winner {
-            Some(mk) => self.final_validation(mk).into_iter().take(self.opts.model_samples).collect(),
+            Some(mk) => self
+                .final_validation(mk)
+                .into_iter()
+                .take(self.opts.model_samples)
+                .collect(),
             None => Vec::new(),
         };
-        let carried = |rows: &[&Sample]| rows.iter().map(|s| self.point(s, plot::CARRIED)).collect::<Vec<_>>();
-        let fresh = |rows: &[&Sample]| rows.iter().map(|s| self.point(s, success)).collect::<Vec<_>>();
+        let carried = |rows: &[&Sample]| {
+            rows.iter()
+                .map(|s| self.point(s, plot::CARRIED))
+                .collect::<Vec<_>>()
+        };
+        let fresh = |rows: &[&Sample]| {
+            rows.iter()
+                .map(|s| self.point(s, success))
+                .collect::<Vec<_>>()
+        };
         let labelled = |rows: &[&Sample]| {
             // Failures first, successes on top, so the family's shape stays visible.
-            let mut pts: Vec<(bool, ScatterPoint)> =
-                rows.iter().map(|s| (s.success, self.point(s, colours.colour(s.display_label(), s.success)))).collect();
+            let mut pts: Vec<(bool, ScatterPoint)> = rows
+                .iter()
+                .map(|s| {
+                    (
+                        s.success,
+                        self.point(s, colours.colour(s.display_label(), s.success)),
+                    )
+                })
+                .collect();
             pts.sort_by_key(|(ok, _)| *ok);
             pts.into_iter().map(|(_, p)| p).collect::<Vec<_>>()
         };
@@ -415,30 +522,77 @@ impl Context_<'_> {
 
         let strategies = self.family.map(Strategies::new);
         let ellipses = |scale: f64| -> Vec<SliceGaussian> {
-            strategies.as_ref().map(|st| (0..st.len()).map(|i| st.slice(i, self.slice, scale)).collect()).unwrap_or_default()
+            strategies
+                .as_ref()
+                .map(|st| {
+                    (0..st.len())
+                        .map(|i| st.slice(i, self.slice, scale))
+                        .collect()
+                })
+                .unwrap_or_default()
         };
-        let r = strategies.as_ref().map(|s| s.variance_scale()).unwrap_or(1.0);
+        let r = strategies
+            .as_ref()
+            .map(|s| s.variance_scale())
+            .unwrap_or(1.0);
         let (e1, er) = (ellipses(1.0), ellipses(r));
-        let (xr, yr) = self.ranges(&[&row1, &row2, &row3, &row4, &row5], &[e1.clone(), er.clone()].concat());
+        let (xr, yr) = self.ranges(
+            &[&row1, &row2, &row3, &row4, &row5],
+            &[e1.clone(), er.clone()].concat(),
+        );
 
         let n_strat = self.rows_of("stratified", None).count();
         let n_relaxed = self.rows_of("relaxed", None).count();
-        let mk = winner.map(|(m, k)| format!("GMM_{{{m},{k}}}")).unwrap_or_else(|| "no winner".into());
+        let mk = winner
+            .map(|(m, k)| format!("GMM_{{{m},{k}}}"))
+            .unwrap_or_else(|| "no winner".into());
         let specs: Vec<(Vec<ScatterPoint>, Vec<SliceGaussian>, String, String)> = vec![
-            (row1, vec![], "1 · Stratified sampling".into(), format!("{} successes of {} stratified samples of Ω.", stratified.len(), n_strat)),
+            (
+                row1,
+                vec![],
+                "1 · Stratified sampling".into(),
+                format!(
+                    "{} successes of {} stratified samples of Ω.",
+                    stratified.len(),
+                    n_strat
+                ),
+            ),
             (
                 row2,
                 vec![],
                 "2 · Relaxed-Gaussian sampling".into(),
-                format!("{} successes added from {} samples of relaxed Gaussians N(μ, sΣ).", relaxed.len(), n_relaxed),
+                format!(
+                    "{} successes added from {} samples of relaxed Gaussians N(μ, sΣ).",
+                    relaxed.len(),
+                    n_relaxed
+                ),
             ),
-            (row3, e1.clone(), "3 · After refinement".into(), format!("{} successes added by refining {mk} with its inverse model.", refine.len())),
-            (row4, e1, "4 · Final GMM, r = 1".into(), format!("{} fresh samples of {mk} before variance reduction, by label.", showcase.len())),
+            (
+                row3,
+                e1.clone(),
+                "3 · After refinement".into(),
+                format!(
+                    "{} successes added by refining {mk} with its inverse model.",
+                    refine.len()
+                ),
+            ),
+            (
+                row4,
+                e1,
+                "4 · Final GMM, r = 1".into(),
+                format!(
+                    "{} fresh samples of {mk} before variance reduction, by label.",
+                    showcase.len()
+                ),
+            ),
             (
                 row5,
                 er,
                 format!("5 · After variance reduction, r = {r:.3}"),
-                format!("{} fresh samples of {mk} at r = {r:.3}, by label.", validate.len()),
+                format!(
+                    "{} fresh samples of {mk} at r = {r:.3}, by label.",
+                    validate.len()
+                ),
             ),
         ];
         // Without a winner only the sampling stages have anything to show.
@@ -457,7 +611,11 @@ impl Context_<'_> {
                 size: (800, 800),
             };
             plot::slice_png(&plot, &self.assets.join(&file))?;
-            panels.push(Panel { file, title, caption });
+            panels.push(Panel {
+                file,
+                title,
+                caption,
+            });
         }
         legend(page, colours);
         page.raw("<div class=\"grid\">");
@@ -470,8 +628,18 @@ impl Context_<'_> {
         }
         if winner.is_some() {
             // The sixth cell: the outcome mix of rows 4 and 5, the numbers behind their colours.
-            let count = |rows: &[&Sample], label: &str, ok: bool| rows.iter().filter(|s| s.success == ok && s.display_label() == label).count();
-            let pct = |n: usize, of: usize| if of > 0 { format!("{n} ({:.1}%)", 100.0 * n as f64 / of as f64) } else { "–".into() };
+            let count = |rows: &[&Sample], label: &str, ok: bool| {
+                rows.iter()
+                    .filter(|s| s.success == ok && s.display_label() == label)
+                    .count()
+            };
+            let pct = |n: usize, of: usize| {
+                if of > 0 {
+                    format!("{n} ({:.1}%)", 100.0 * n as f64 / of as f64)
+                } else {
+                    "–".into()
+                }
+            };
             let table: Vec<(String, Vec<String>)> = colours
                 .entries()
                 .iter()
@@ -492,8 +660,16 @@ impl Context_<'_> {
                 })
                 .filter(|(_, cells)| !(cells[1].starts_with("0 ") && cells[2].starts_with("0 ")))
                 .collect();
-            page.raw("<div class=\"panel-note\">").element("h3", "", "Outcomes of the fresh samples");
-            page.table("outcomes", &["label", "row 4 (r = 1)", &format!("row 5 (r = {r:.3})")], &table);
+            page.raw("<div class=\"panel-note\">").element(
+                "h3",
+                "",
+                "Outcomes of the fresh samples",
+            );
+            page.table(
+                "outcomes",
+                &["label", "row 4 (r = 1)", &format!("row 5 (r = {r:.3})")],
+                &table,
+            );
             page.element(
                 "p",
                 "note",
@@ -508,7 +684,11 @@ impl Context_<'_> {
     fn strategies(&self, page: &mut Page, colours: &LabelColours) -> Result<()> {
         page.element("h2", "", "Strategies of the winning family");
         let (Some(family), Some((m, k))) = (self.family, self.winner()) else {
-            page.element("p", "note", "There is no winning family, hence no strategies to show.");
+            page.element(
+                "p",
+                "note",
+                "There is no winning family, hence no strategies to show.",
+            );
             return Ok(());
         };
         let st = Strategies::new(family);
@@ -522,21 +702,37 @@ impl Context_<'_> {
             ),
         );
         let validate = self.final_validation((m, k));
-        let showcase: Vec<&Sample> = self.rows_of("showcase", Some((m, k))).chain(self.rows_of("showcase", None).filter(|s| s.m == 0)).collect();
+        let showcase: Vec<&Sample> = self
+            .rows_of("showcase", Some((m, k)))
+            .chain(self.rows_of("showcase", None).filter(|s| s.m == 0))
+            .collect();
         let assigned: Vec<usize> = validate.iter().map(|s| st.assign(&s.theta)).collect();
         let assigned_showcase: Vec<usize> = showcase.iter().map(|s| st.assign(&s.theta)).collect();
-        let all_gaussians: Vec<SliceGaussian> = (0..st.len()).map(|i| st.slice(i, self.slice, r)).collect();
-        let carried: Vec<ScatterPoint> = validate.iter().map(|s| self.point(s, plot::CARRIED)).collect();
+        let all_gaussians: Vec<SliceGaussian> =
+            (0..st.len()).map(|i| st.slice(i, self.slice, r)).collect();
+        let carried: Vec<ScatterPoint> = validate
+            .iter()
+            .map(|s| self.point(s, plot::CARRIED))
+            .collect();
         let (xr, yr) = self.ranges(&[&carried], &all_gaussians);
         let mut order: Vec<usize> = (0..st.len()).collect();
         order.sort_by(|&i, &j| st.weight(j).total_cmp(&st.weight(i)).then(i.cmp(&j)));
 
         let mut rows = Vec::new();
         for &i in &order {
-            let mine: Vec<&Sample> = validate.iter().zip(&assigned).filter(|(_, &a)| a == i).map(|(s, _)| *s).collect();
+            let mine: Vec<&Sample> = validate
+                .iter()
+                .zip(&assigned)
+                .filter(|(_, &a)| a == i)
+                .map(|(s, _)| *s)
+                .collect();
             let ok = mine.iter().filter(|s| s.success).count();
             let mine_show = assigned_showcase.iter().filter(|&&a| a == i).count();
-            let ok_show = showcase.iter().zip(&assigned_showcase).filter(|(s, &a)| a == i && s.success).count();
+            let ok_show = showcase
+                .iter()
+                .zip(&assigned_showcase)
+                .filter(|(s, &a)| a == i && s.success)
+                .count();
             let rate = (!mine.is_empty()).then(|| ok as f64 / mine.len() as f64);
             let rate_show = (mine_show > 0).then(|| ok_show as f64 / mine_show as f64);
             rows.push(((i, mine, ok), rate, rate_show, mine_show));
@@ -555,7 +751,16 @@ impl Context_<'_> {
                 )
             })
             .collect();
-        page.table("strategies", &["strategy", "weight", &format!("success at r = {r:.3}"), "success at r = 1"], &table_rows);
+        page.table(
+            "strategies",
+            &[
+                "strategy",
+                "weight",
+                &format!("success at r = {r:.3}"),
+                "success at r = 1",
+            ],
+            &table_rows,
+        );
 
         // Pictures first, so the layout can depend on whether any strategy has rollouts.
         let mut media = Vec::new();
@@ -563,8 +768,15 @@ impl Context_<'_> {
             let i = *i;
             let stem = format!("strategy-{}", i + 1);
             let mut points = carried.clone();
-            let mut own: Vec<(bool, ScatterPoint)> =
-                mine.iter().map(|s| (s.success, self.point(s, colours.colour(s.display_label(), s.success)))).collect();
+            let mut own: Vec<(bool, ScatterPoint)> = mine
+                .iter()
+                .map(|s| {
+                    (
+                        s.success,
+                        self.point(s, colours.colour(s.display_label(), s.success)),
+                    )
+                })
+                .collect();
             own.sort_by_key(|(ok, _)| *ok);
             points.extend(own.into_iter().map(|(_, p)| p));
             let mut gaussians = all_gaussians.clone();
@@ -582,10 +794,25 @@ impl Context_<'_> {
             };
             plot::slice_png(&plot, &self.assets.join(&scatter))?;
             let success = mine.iter().find(|s| s.success).map(|s| s.theta.as_slice());
-            let sampled: Vec<Vec<f64>> = mine.iter().take(self.opts.rollouts_per_strategy).map(|s| s.theta.clone()).collect();
-            media.push((scatter, rollouts::rollout_media(self.simulator().as_deref(), success, &sampled, self.assets, &stem)?));
+            let sampled: Vec<Vec<f64>> = mine
+                .iter()
+                .take(self.opts.rollouts_per_strategy)
+                .map(|s| s.theta.clone())
+                .collect();
+            media.push((
+                scatter,
+                rollouts::rollout_media(
+                    self.simulator().as_deref(),
+                    success,
+                    &sampled,
+                    self.assets,
+                    &stem,
+                )?,
+            ));
         }
-        let wide = media.iter().any(|(_, m)| matches!(m, RolloutMedia::Pictures { .. }));
+        let wide = media
+            .iter()
+            .any(|(_, m)| matches!(m, RolloutMedia::Pictures { .. }));
         let reasons: Vec<&str> = media
             .iter()
             .filter_map(|(_, m)| match m {
@@ -597,7 +824,11 @@ impl Context_<'_> {
             page.element("p", "note", &format!("No animation: {first}."));
         }
 
-        page.raw(if wide { "<div class=\"cards wide\">" } else { "<div class=\"cards\">" });
+        page.raw(if wide {
+            "<div class=\"cards wide\">"
+        } else {
+            "<div class=\"cards\">"
+        });
         for (((i, mine, ok), rate, _, _), (scatter, media)) in rows.iter().zip(&media) {
             let i = *i;
             page.raw("<div class=\"card\">");
@@ -621,7 +852,11 @@ impl Context_<'_> {
                 let parts: Vec<String> = failures
                     .iter()
                     .map(|(l, n)| {
-                        format!("<span class=\"swatch\" style=\"background:{}\"></span>{} {n}", plot::hex(colours.colour(l, false)), escape(l))
+                        format!(
+                            "<span class=\"swatch\" style=\"background:{}\"></span>{} {n}",
+                            plot::hex(colours.colour(l, false)),
+                            escape(l)
+                        )
                     })
                     .collect();
                 line.push_str(&parts.join(", "));
@@ -630,23 +865,46 @@ impl Context_<'_> {
             page.raw("<div class=\"media\">");
             match media {
                 RolloutMedia::Pictures { filmstrip, overlay } => {
-                    let file =
-                        |p: &PathBuf| p.file_name().and_then(|n| n.to_str()).map(str::to_string).context("rollout picture without a file name");
-                    page.raw("<figure class=\"strip\">").image(&format!("{ASSETS_DIR}/{}", file(filmstrip)?), "filmstrip", 1200);
+                    let file = |p: &PathBuf| {
+                        p.file_name()
+                            .and_then(|n| n.to_str())
+                            .map(str::to_string)
+                            .context("rollout picture without a file name")
+                    };
+                    page.raw("<figure class=\"strip\">").image(
+                        &format!("{ASSETS_DIR}/{}", file(filmstrip)?),
+                        "filmstrip",
+                        1200,
+                    );
                     page.raw("<figcaption>")
                         .text("One successful rollout of this strategy, left to right (as the paper's Figure 5).")
                         .raw("</figcaption></figure>");
-                    page.raw("<figure>").image(&format!("{ASSETS_DIR}/{}", file(overlay)?), "animation", 600);
+                    page.raw("<figure>").image(
+                        &format!("{ASSETS_DIR}/{}", file(overlay)?),
+                        "animation",
+                        600,
+                    );
                     page.raw("<figcaption>")
-                        .text(&format!("{} sampled rollouts of this strategy overlaid.", self.opts.rollouts_per_strategy.min(mine.len())))
+                        .text(&format!(
+                            "{} sampled rollouts of this strategy overlaid.",
+                            self.opts.rollouts_per_strategy.min(mine.len())
+                        ))
                         .raw("</figcaption></figure>");
-                    page.raw("<figure>").image(&format!("{ASSETS_DIR}/{scatter}"), "strategy scatter", 600);
+                    page.raw("<figure>").image(
+                        &format!("{ASSETS_DIR}/{scatter}"),
+                        "strategy scatter",
+                        600,
+                    );
                     page.raw("<figcaption>")
                         .text("Fresh samples of this strategy by outcome; grey: the other strategies.")
                         .raw("</figcaption></figure>");
                 }
                 RolloutMedia::Unavailable(reason) => {
-                    page.raw("<figure>").image(&format!("{ASSETS_DIR}/{scatter}"), "strategy scatter", 400);
+                    page.raw("<figure>").image(
+                        &format!("{ASSETS_DIR}/{scatter}"),
+                        "strategy scatter",
+                        400,
+                    );
                     page.raw("<figcaption>")
                         .text("Fresh samples of this strategy by outcome; grey: the other strategies.")
                         .raw("</figcaption></figure>");
@@ -670,18 +928,29 @@ impl Context_<'_> {
             .iter()
             .map(|s| {
                 let rate = (s.evaluations > 0).then(|| s.successes as f64 / s.evaluations as f64);
-                let share = if total_seconds > 0.0 { format!("{:.0}%", 100.0 * s.seconds / total_seconds) } else { "–".into() };
+                let share = if total_seconds > 0.0 {
+                    format!("{:.0}%", 100.0 * s.seconds / total_seconds)
+                } else {
+                    "–".into()
+                };
                 (
                     String::new(),
                     vec![
-                        format!("<span style=\"display:block;text-align:left\">{}</span>", escape(&s.stage)),
+                        format!(
+                            "<span style=\"display:block;text-align:left\">{}</span>",
+                            escape(&s.stage)
+                        ),
                         fmt_count(s.evaluations),
                         fmt_count(s.successes),
                         fmt_rate(rate),
                         fmt_seconds(s.seconds),
                         share,
-                        s.evaluator_seconds.map(fmt_seconds).unwrap_or_else(|| "–".into()),
-                        s.store_seconds.map(fmt_seconds).unwrap_or_else(|| "–".into()),
+                        s.evaluator_seconds
+                            .map(fmt_seconds)
+                            .unwrap_or_else(|| "–".into()),
+                        s.store_seconds
+                            .map(fmt_seconds)
+                            .unwrap_or_else(|| "–".into()),
                         match (s.evaluator_seconds, s.store_seconds) {
                             (Some(e), Some(st)) => fmt_seconds((s.seconds - e - st).max(0.0)),
                             _ => "–".into(),
@@ -708,7 +977,17 @@ impl Context_<'_> {
         ));
         page.table(
             "stages",
-            &["stage", "evaluations", "successes", "success rate", "wall time", "share of time", "in the evaluator", "in the store", "the rest (fitting, sampling)"],
+            &[
+                "stage",
+                "evaluations",
+                "successes",
+                "success rate",
+                "wall time",
+                "share of time",
+                "in the evaluator",
+                "in the store",
+                "the rest (fitting, sampling)",
+            ],
             &rows,
         );
     }
@@ -717,12 +996,23 @@ impl Context_<'_> {
         let s = self.summary;
         page.element("h2", "", "Configuration");
         let mut p = String::new();
-        let _ = write!(p, "Seed <b>{}</b>; task “{}”. The configuration as the run recorded it:", s.seed, escape(&s.task));
+        let _ = write!(
+            p,
+            "Seed <b>{}</b>; task “{}”. The configuration as the run recorded it:",
+            s.seed,
+            escape(&s.task)
+        );
         page.raw("<p>").raw(&p).raw("</p>");
         let mut text = String::new();
         readable_json(&s.config, 0, &mut text);
         // Long configurations flow into two columns; short ones stay in one.
-        page.raw(if text.lines().count() > 40 { "<pre class=\"config\"><code>" } else { "<pre><code>" }).text(&text).raw("</code></pre>");
+        page.raw(if text.lines().count() > 40 {
+            "<pre class=\"config\"><code>"
+        } else {
+            "<pre><code>"
+        })
+        .text(&text)
+        .raw("</code></pre>");
     }
 }
 
@@ -761,10 +1051,19 @@ fn readable_json(v: &serde_json::Value, indent: usize, out: &mut String) {
 fn legend(page: &mut Page, colours: &LabelColours) {
     page.raw("<div class=\"legend\">");
     for e in colours.entries() {
-        let _ = page.raw(&format!("<span><span class=\"swatch\" style=\"background:{}\"></span>", plot::hex(e.colour)));
-        page.text(&e.label).raw(&format!(" <span style=\"color:#8a909c\">({})</span></span>", fmt_count(e.count)));
+        let _ = page.raw(&format!(
+            "<span><span class=\"swatch\" style=\"background:{}\"></span>",
+            plot::hex(e.colour)
+        ));
+        page.text(&e.label).raw(&format!(
+            " <span style=\"color:#8a909c\">({})</span></span>",
+            fmt_count(e.count)
+        ));
     }
-    page.raw(&format!("<span><span class=\"swatch\" style=\"background:{}\"></span>earlier stages</span>", plot::hex(plot::CARRIED)));
+    page.raw(&format!(
+        "<span><span class=\"swatch\" style=\"background:{}\"></span>earlier stages</span>",
+        plot::hex(plot::CARRIED)
+    ));
     page.raw("</div>");
 }
 
@@ -778,7 +1077,10 @@ mod tests {
         let mut text = String::new();
         readable_json(&v, 0, &mut text);
         assert!(text.contains("\"a\": [1, 2.5, \"x\"]"), "{text}");
-        assert!(text.contains("\n      [1, 2],\n      [3]\n    ],"), "{text}");
+        assert!(
+            text.contains("\n      [1, 2],\n      [3]\n    ],"),
+            "{text}"
+        );
         let back: serde_json::Value = serde_json::from_str(&text).unwrap();
         assert_eq!(back, v);
     }

@@ -32,13 +32,21 @@ const FILMSTRIP_FRAMES: usize = 6;
 /// The simulated task called `simulator`, when there is one.
 fn simulated_task(simulator: Option<&str>) -> Option<Rotate2d> {
     let name = simulator?;
-    Rotate2d::paper_tasks(default_hand()).into_iter().find(|t| t.name() == name)
+    Rotate2d::paper_tasks(default_hand())
+        .into_iter()
+        .find(|t| t.name() == name)
 }
 
 /// Draws the rollout pictures of one strategy into `dir` as `<stem>-filmstrip.png` and
 /// `<stem>-overlay.gif`. `simulator` is the built-in evaluator the run used (`None` for external
 /// evaluators), `success` a successful θ of the strategy, `sampled` several fresh θ of it.
-pub fn rollout_media(simulator: Option<&str>, success: Option<&[f64]>, sampled: &[Vec<f64>], dir: &Path, stem: &str) -> Result<RolloutMedia> {
+pub fn rollout_media(
+    simulator: Option<&str>,
+    success: Option<&[f64]>,
+    sampled: &[Vec<f64>],
+    dir: &Path,
+    stem: &str,
+) -> Result<RolloutMedia> {
     let Some(task) = simulated_task(simulator) else {
         let what = match simulator {
             Some(name) => format!("the evaluator “{name}” is not a simulated hand"),
@@ -53,15 +61,28 @@ pub fn rollout_media(simulator: Option<&str>, success: Option<&[f64]>, sampled: 
     };
     let dim = task.space().dim();
     if success.len() != dim || sampled.iter().any(|t| t.len() != dim) {
-        return Ok(RolloutMedia::Unavailable(format!("θ does not have the {dim} values of “{}”, so it cannot be replayed", task.name())));
+        return Ok(RolloutMedia::Unavailable(format!(
+            "θ does not have the {dim} values of “{}”, so it cannot be replayed",
+            task.name()
+        )));
     }
-    let record = |theta: &[f64]| task.record(theta).1.trajectory.context("the simulator returned no recorded trajectory");
+    let record = |theta: &[f64]| {
+        task.record(theta)
+            .1
+            .trajectory
+            .context("the simulator returned no recorded trajectory")
+    };
     let filmstrip = dir.join(format!("{stem}-filmstrip.png"));
     let overlay = dir.join(format!("{stem}-overlay.gif"));
     manifam_sim::render::filmstrip_png(&record(success)?, &filmstrip, FILMSTRIP_FRAMES)?;
-    let trajectories = sampled.par_iter().map(|t| record(t)).collect::<Result<Vec<_>>>()?;
+    let trajectories = sampled
+        .par_iter()
+        .map(|t| record(t))
+        .collect::<Result<Vec<_>>>()?;
     if trajectories.is_empty() {
-        return Ok(RolloutMedia::Unavailable("the strategy has no fresh samples to animate".into()));
+        return Ok(RolloutMedia::Unavailable(
+            "the strategy has no fresh samples to animate".into(),
+        ));
     }
     manifam_sim::render::overlay_gif(&trajectories, &overlay)?;
     Ok(RolloutMedia::Pictures { filmstrip, overlay })

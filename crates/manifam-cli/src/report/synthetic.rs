@@ -32,7 +32,10 @@ const R: f64 = 0.6;
 
 /// The synthetic evaluator: success, label and score (distance to the nearer mode's edge).
 pub fn evaluate(theta: &[f64]) -> (bool, Option<f64>, Option<&'static str>) {
-    let edge = MODES.iter().map(|(c, radius)| ((theta[0] - c[0]).powi(2) + (theta[1] - c[1]).powi(2)).sqrt() - radius).fold(f64::INFINITY, f64::min);
+    let edge = MODES
+        .iter()
+        .map(|(c, radius)| ((theta[0] - c[0]).powi(2) + (theta[1] - c[1]).powi(2)).sqrt() - radius)
+        .fold(f64::INFINITY, f64::min);
     if theta[2].abs() >= 0.9 {
         (false, Some(edge.max(0.0)), Some(HOSTILE_LABEL))
     } else if edge <= 0.0 {
@@ -50,7 +53,10 @@ pub fn family(seed: u64) -> Result<Family> {
     let cov_b = DMatrix::from_row_slice(2, 2, &[0.010, -0.003, -0.003, 0.009]);
     let gmm = Gmm::new(
         vec![0.62, 0.38],
-        vec![Gaussian::new(DVector::from_column_slice(&MODES[0].0), cov_a)?, Gaussian::new(DVector::from_column_slice(&MODES[1].0), cov_b)?],
+        vec![
+            Gaussian::new(DVector::from_column_slice(&MODES[0].0), cov_a)?,
+            Gaussian::new(DVector::from_column_slice(&MODES[1].0), cov_b)?,
+        ],
     )?;
     let mut components = DMatrix::zeros(2, 4);
     components[(0, 0)] = 1.0;
@@ -81,7 +87,9 @@ fn normal(rng: &mut Rng) -> f64 {
 /// θ from component i of the hand-written family at scale `scale`, by its own Cholesky factor.
 fn draw(family: &Family, i: usize, scale: f64, rng: &mut Rng) -> Vec<f64> {
     let g = &family.gmm.components()[i];
-    let l = nalgebra::Cholesky::new(g.cov() * scale).expect("synthetic covariances are positive definite").l();
+    let l = nalgebra::Cholesky::new(g.cov() * scale)
+        .expect("synthetic covariances are positive definite")
+        .l();
     let z = g.mean() + l * DVector::from_fn(g.dim(), |_, _| normal(rng));
     let theta = &family.pca_mean + family.pca_components.transpose() * z;
     theta.iter().map(|t| t.clamp(-1.0, 1.0)).collect()
@@ -97,7 +105,14 @@ impl Writer {
         self.rows_at(stage, m, k, 0, thetas)
     }
 
-    fn rows_at(&mut self, stage: &str, m: usize, k: usize, iteration: u64, thetas: &[Vec<f64>]) -> Result<(u64, u64)> {
+    fn rows_at(
+        &mut self,
+        stage: &str,
+        m: usize,
+        k: usize,
+        iteration: u64,
+        thetas: &[Vec<f64>],
+    ) -> Result<(u64, u64)> {
         let mut successes = 0;
         for (n, theta) in thetas.iter().enumerate() {
             let (ok, score, label) = evaluate(theta);
@@ -123,7 +138,14 @@ impl Writer {
                 s.successes += successes;
                 s.seconds += 2e-4 * evaluations as f64;
             }
-            None => self.stages.push(StageSummary { stage: stage.into(), evaluations, successes, seconds: 2e-4 * evaluations as f64, evaluator_seconds: None, store_seconds: None }),
+            None => self.stages.push(StageSummary {
+                stage: stage.into(),
+                evaluations,
+                successes,
+                seconds: 2e-4 * evaluations as f64,
+                evaluator_seconds: None,
+                store_seconds: None,
+            }),
         }
         Ok((evaluations, successes))
     }
@@ -134,30 +156,59 @@ impl Writer {
 pub fn write_run(dir: &Path, seed: u64) -> Result<()> {
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     let fam = family(seed)?;
-    let key = |stage: u64| StreamKey { stage, m: 0, k: 0, iteration: 0, batch: 0 };
+    let key = |stage: u64| StreamKey {
+        stage,
+        m: 0,
+        k: 0,
+        iteration: 0,
+        batch: 0,
+    };
     let file = std::fs::File::create(dir.join("samples.csv"))?;
-    let mut w = Writer { csv: csv::Writer::from_writer(file), stages: Vec::new() };
-    let mut header: Vec<String> = super::input::FIXED_COLUMNS.iter().map(|s| s.to_string()).collect();
+    let mut w = Writer {
+        csv: csv::Writer::from_writer(file),
+        stages: Vec::new(),
+    };
+    let mut header: Vec<String> = super::input::FIXED_COLUMNS
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
     header.extend(NAMES.iter().map(|s| s.to_string()));
     w.csv.write_record(&header)?;
 
     let mut rng = stream(seed, key(0));
-    let stratified: Vec<Vec<f64>> = (0..600).map(|_| (0..4).map(|_| rng.random_range(-1.0..1.0)).collect()).collect();
+    let stratified: Vec<Vec<f64>> = (0..600)
+        .map(|_| (0..4).map(|_| rng.random_range(-1.0..1.0)).collect())
+        .collect();
     w.rows("stratified", 0, 0, &stratified)?;
     let found: Vec<&Vec<f64>> = stratified.iter().filter(|t| evaluate(t).0).collect();
     let mut rng = stream(seed, key(1));
     let relaxed: Vec<Vec<f64>> = (0..300)
         .map(|n| {
             let base = found[n % found.len().max(1)];
-            base.iter().map(|b| (b + 0.15 * normal(&mut rng)).clamp(-1.0, 1.0)).collect()
+            base.iter()
+                .map(|b| (b + 0.15 * normal(&mut rng)).clamp(-1.0, 1.0))
+                .collect()
         })
         .collect();
     w.rows("relaxed", 0, 0, &relaxed)?;
 
     // Three candidates: (1, 1) is discarded, (2, 2) wins, (2, 3) is kept but covers less.
     let mut candidates = Vec::new();
-    for (m, k, discarded) in [(1, 1, Some("r fell below 0.05 before reaching 90% success")), (2, 2, None), (2, 3, None)] {
-        let mut rng = stream(seed, StreamKey { stage: 2, m, k: k as u64, iteration: 0, batch: 0 });
+    for (m, k, discarded) in [
+        (1, 1, Some("r fell below 0.05 before reaching 90% success")),
+        (2, 2, None),
+        (2, 3, None),
+    ] {
+        let mut rng = stream(
+            seed,
+            StreamKey {
+                stage: 2,
+                m,
+                k: k as u64,
+                iteration: 0,
+                batch: 0,
+            },
+        );
         // Refinement evens out the modes: half the samples in each.
         let refine: Vec<Vec<f64>> = (0..240).map(|n| draw(&fam, n % 2, 2.0, &mut rng)).collect();
         let (e1, _) = w.rows("refine", m as usize, k, &refine)?;
@@ -167,23 +218,35 @@ pub fn write_run(dir: &Path, seed: u64) -> Result<()> {
         // The winner's first validation, at a larger r, missed the target; the second is at R.
         let mut validation_iteration = 0;
         if (m, k) == (2, 2) {
-            let wide: Vec<Vec<f64>> = (0..200).map(|n| draw(&fam, n % 2, 3.0 * R, &mut rng)).collect();
+            let wide: Vec<Vec<f64>> = (0..200)
+                .map(|n| draw(&fam, n % 2, 3.0 * R, &mut rng))
+                .collect();
             w.rows_at("validate", m as usize, k, 0, &wide)?;
             validation_iteration = 1;
         }
-        let validate: Vec<Vec<f64>> = (0..n_validate).map(|n| draw(&fam, usize::from(n % 8 >= 5), R, &mut rng)).collect();
+        let validate: Vec<Vec<f64>> = (0..n_validate)
+            .map(|n| draw(&fam, usize::from(n % 8 >= 5), R, &mut rng))
+            .collect();
         let (e3, s3) = w.rows_at("validate", m as usize, k, validation_iteration, &validate)?;
         if (m, k) == (2, 2) {
-            let showcase: Vec<Vec<f64>> = (0..500).map(|n| draw(&fam, usize::from(n % 8 >= 5), 1.0, &mut rng)).collect();
+            let showcase: Vec<Vec<f64>> = (0..500)
+                .map(|n| draw(&fam, usize::from(n % 8 >= 5), 1.0, &mut rng))
+                .collect();
             w.rows("showcase", m as usize, k, &showcase)?;
         }
         candidates.push(CandidateSummary {
             m: m as usize,
             k,
             r: Some(if discarded.is_some() { 0.04 } else { R }),
-            squared_distance: if discarded.is_some() { None } else { Some(if k == 2 { 12.5 } else { 17.25 }) },
+            squared_distance: if discarded.is_some() {
+                None
+            } else {
+                Some(if k == 2 { 12.5 } else { 17.25 })
+            },
             success_rate: Some(s3 as f64 / e3 as f64),
-            discarded: discarded.map(|d| Discarded::Reason(d.into())).unwrap_or(Discarded::Flag(false)),
+            discarded: discarded
+                .map(|d| Discarded::Reason(d.into()))
+                .unwrap_or(Discarded::Flag(false)),
             evaluations: e1 + e2 + e3,
         });
     }
@@ -192,7 +255,13 @@ pub fn write_run(dir: &Path, seed: u64) -> Result<()> {
     let summary = Summary {
         task: TASK.into(),
         seed,
-        best: Some(BestSummary { m: 2, k: 2, r: R, squared_distance: winner.squared_distance, success_rate: winner.success_rate }),
+        best: Some(BestSummary {
+            m: 2,
+            k: 2,
+            r: R,
+            squared_distance: winner.squared_distance,
+            success_rate: winner.success_rate,
+        }),
         evaluations: w.stages.iter().map(|s| s.evaluations).sum(),
         successes: w.stages.iter().map(|s| s.successes).sum(),
         seconds: w.stages.iter().map(|s| s.seconds).sum(),
@@ -208,7 +277,10 @@ pub fn write_run(dir: &Path, seed: u64) -> Result<()> {
         manifam_version: Some(env!("CARGO_PKG_VERSION").into()),
         threads: Some(1),
     };
-    std::fs::write(dir.join("summary.json"), serde_json::to_string_pretty(&summary)?)?;
+    std::fs::write(
+        dir.join("summary.json"),
+        serde_json::to_string_pretty(&summary)?,
+    )?;
     fam.save(&dir.join("model.json"))?;
     Ok(())
 }

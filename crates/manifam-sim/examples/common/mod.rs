@@ -21,7 +21,9 @@ pub fn hand_params_from_env() -> HandParams {
     }
     let params: HandParams = serde_json::from_value(v).expect("valid HandParams");
     match std::env::var("ROD").as_deref() {
-        Ok("fit") => params.with_fitted_rod().expect("a rod fits the changed hand"),
+        Ok("fit") => params
+            .with_fitted_rod()
+            .expect("a rod fits the changed hand"),
         _ => params,
     }
 }

@@ -95,9 +95,15 @@ impl Chain {
         let n = spec.segments;
         assert!(n >= 2, "a chain needs at least 2 segments");
         let ell = spec.length / n as f64;
-        let len: Vec<f64> = (0..n).map(|i| if i + 1 == n { 0.5 * ell } else { ell }).collect();
+        let len: Vec<f64> = (0..n)
+            .map(|i| if i + 1 == n { 0.5 * ell } else { ell })
+            .collect();
         let mass: Vec<f64> = len.iter().map(|l| spec.linear_density * l).collect();
-        let inertia: Vec<f64> = len.iter().zip(&mass).map(|(l, m)| m * (l * l + spec.thickness * spec.thickness) / 12.0).collect();
+        let inertia: Vec<f64> = len
+            .iter()
+            .zip(&mass)
+            .map(|(l, m)| m * (l * l + spec.thickness * spec.thickness) / 12.0)
+            .collect();
         let mut c = Chain {
             spec,
             n,
@@ -178,7 +184,11 @@ impl Chain {
 
     /// Elastic energy ½ Σ k (q − q₀)² (J).
     pub fn elastic_energy(&self) -> f64 {
-        self.q.iter().zip(&self.q0).map(|(q, q0)| 0.5 * self.k * (q - q0) * (q - q0)).sum()
+        self.q
+            .iter()
+            .zip(&self.q0)
+            .map(|(q, q0)| 0.5 * self.k * (q - q0) * (q - q0))
+            .sum()
     }
 
     /// Kinetic energy ½ Σ m|ċ|² + I φ̇² (J), valid after [`Chain::kinematics`].
@@ -198,7 +208,11 @@ impl Chain {
 
     /// Gravitational potential energy Σ −m g·c (J).
     pub fn potential_energy(&self, g: Vector2<f64>) -> f64 {
-        self.com.iter().zip(&self.mass).map(|(c, m)| -m * g.dot(c)).sum()
+        self.com
+            .iter()
+            .zip(&self.mass)
+            .map(|(c, m)| -m * g.dot(c))
+            .sum()
     }
 
     /// Builds A = M + hD + h²K, factors it, and replaces q̇ by the free velocity
@@ -287,9 +301,19 @@ impl Chain {
     }
 
     /// Row Jacobian of n·ṗ for a point p fixed to link `link`: J_j = (p − o_j) × n for j ≤ link.
-    pub(crate) fn point_jacobian(&self, link: usize, p: Vector2<f64>, nrm: Vector2<f64>, out: &mut [f64]) {
+    pub(crate) fn point_jacobian(
+        &self,
+        link: usize,
+        p: Vector2<f64>,
+        nrm: Vector2<f64>,
+        out: &mut [f64],
+    ) {
         for (j, o) in out[..self.n].iter_mut().enumerate() {
-            *o = if j <= link { cross(p - self.o[j], nrm) } else { 0.0 };
+            *o = if j <= link {
+                cross(p - self.o[j], nrm)
+            } else {
+                0.0
+            };
         }
     }
 

@@ -33,7 +33,11 @@ pub fn closest_segment_segment(
         } else {
             let b = d1.dot(&d2);
             let denom = a * e - b * b;
-            let mut s0 = if denom > EPS * a * e { ((b * f - c * e) / denom).clamp(0.0, 1.0) } else { 0.0 };
+            let mut s0 = if denom > EPS * a * e {
+                ((b * f - c * e) / denom).clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
             let mut t0 = (b * s0 + f) / e;
             if t0 < 0.0 {
                 t0 = 0.0;
@@ -64,12 +68,19 @@ mod tests {
     #[test]
     fn crossing_and_parallel_segments() {
         let v = Vector2::new;
-        let (_, _, c1, c2) = closest_segment_segment(v(-1.0, 0.0), v(1.0, 0.0), v(0.0, -1.0), v(0.0, 1.0));
+        let (_, _, c1, c2) =
+            closest_segment_segment(v(-1.0, 0.0), v(1.0, 0.0), v(0.0, -1.0), v(0.0, 1.0));
         assert_relative_eq!((c1 - c2).norm(), 0.0, epsilon = 1e-12);
-        let (_, _, c1, c2) = closest_segment_segment(v(0.0, 0.0), v(1.0, 0.0), v(2.0, 1.0), v(3.0, 1.0));
+        let (_, _, c1, c2) =
+            closest_segment_segment(v(0.0, 0.0), v(1.0, 0.0), v(2.0, 1.0), v(3.0, 1.0));
         assert_relative_eq!((c1 - c2).norm(), 2f64.sqrt(), epsilon = 1e-12);
-        let (_, _, c1, c2) = closest_segment_segment(v(0.0, 0.0), v(2.0, 0.0), v(1.0, 0.5), v(3.0, 0.5));
+        let (_, _, c1, c2) =
+            closest_segment_segment(v(0.0, 0.0), v(2.0, 0.0), v(1.0, 0.5), v(3.0, 0.5));
         assert_relative_eq!((c1 - c2).norm(), 0.5, epsilon = 1e-12);
-        assert_relative_eq!(point_segment_dist2(v(0.5, 2.0), v(0.0, 0.0), v(1.0, 0.0)), 4.0, epsilon = 1e-12);
+        assert_relative_eq!(
+            point_segment_dist2(v(0.5, 2.0), v(0.0, 0.0), v(1.0, 0.0)),
+            4.0,
+            epsilon = 1e-12
+        );
     }
 }

@@ -191,7 +191,10 @@ impl HandParams {
         ];
         for (field, v) in positive {
             if !(v.is_finite() && v > 0.0) {
-                return Err(SimError::InvalidParam { field, message: format!("{v} must be a positive finite number") });
+                return Err(SimError::InvalidParam {
+                    field,
+                    message: format!("{v} must be a positive finite number"),
+                });
             }
         }
         let non_negative = [
@@ -208,25 +211,42 @@ impl HandParams {
         ];
         for (field, v) in non_negative {
             if !(v.is_finite() && v >= 0.0) {
-                return Err(SimError::InvalidParam { field, message: format!("{v} must be a finite number ≥ 0") });
+                return Err(SimError::InvalidParam {
+                    field,
+                    message: format!("{v} must be a finite number ≥ 0"),
+                });
             }
         }
         if self.segments < 2 || self.segments > world::MAX_SEGMENTS {
             return Err(SimError::InvalidParam {
                 field: "segments",
-                message: format!("{} joints per finger: use 2 to {}", self.segments, world::MAX_SEGMENTS),
+                message: format!(
+                    "{} joints per finger: use 2 to {}",
+                    self.segments,
+                    world::MAX_SEGMENTS
+                ),
             });
         }
         if self.solver_sweeps == 0 {
-            return Err(SimError::InvalidParam { field: "solver_sweeps", message: "use at least 1 sweep".into() });
+            return Err(SimError::InvalidParam {
+                field: "solver_sweeps",
+                message: "use at least 1 sweep".into(),
+            });
         }
         if self.frame_interval == 0 {
-            return Err(SimError::InvalidParam { field: "frame_interval", message: "use at least 1 step per frame".into() });
+            return Err(SimError::InvalidParam {
+                field: "frame_interval",
+                message: "use at least 1 step per frame".into(),
+            });
         }
         if self.rod_length <= 2.0 * self.rod_radius {
             return Err(SimError::InvalidParam {
                 field: "rod_length",
-                message: format!("{} m is not longer than the rod's diameter {} m", self.rod_length, 2.0 * self.rod_radius),
+                message: format!(
+                    "{} m is not longer than the rod's diameter {} m",
+                    self.rod_length,
+                    2.0 * self.rod_radius
+                ),
             });
         }
         if self.middle_finger_length >= self.side_finger_length {
@@ -236,7 +256,10 @@ impl HandParams {
             });
         }
         if 2.0 * self.finger_spacing <= 2.0 * self.finger_thickness {
-            return Err(SimError::InvalidParam { field: "finger_spacing", message: "fingers would overlap at the palm".into() });
+            return Err(SimError::InvalidParam {
+                field: "finger_spacing",
+                message: "fingers would overlap at the palm".into(),
+            });
         }
         Ok(())
     }
@@ -248,14 +271,22 @@ impl HandParams {
     pub fn with_fitted_rod(&self) -> Result<HandParams> {
         const CLEARANCE: f64 = 0.001;
         // Every field but the length being fitted must be valid.
-        HandParams { rod_length: 2.0 * (self.rod_radius + CLEARANCE), ..self.clone() }.validate()?;
+        HandParams {
+            rod_length: 2.0 * (self.rod_radius + CLEARANCE),
+            ..self.clone()
+        }
+        .validate()?;
         let overlaps = |len: f64| {
-            let world = unsettled_world(&HandParams { rod_length: len, ..self.clone() });
+            let world = unsettled_world(&HandParams {
+                rod_length: len,
+                ..self.clone()
+            });
             [LEFT, RIGHT].iter().any(|&f| world.finger_rod_gap(f) < 0.0)
         };
         // The longest rod that fits is between its own diameter and the distance between the
         // side fingers' bases: bisect on "overlaps a side finger".
-        let (mut fits, mut overlapping) = (2.0 * self.rod_radius + CLEARANCE, 2.0 * self.finger_spacing);
+        let (mut fits, mut overlapping) =
+            (2.0 * self.rod_radius + CLEARANCE, 2.0 * self.finger_spacing);
         if overlaps(fits) || !overlaps(overlapping) {
             return Err(SimError::InvalidParam {
                 field: "rod_length",
@@ -273,7 +304,10 @@ impl HandParams {
                 fits = mid;
             }
         }
-        let fitted = HandParams { rod_length: fits - 2.0 * CLEARANCE, ..self.clone() };
+        let fitted = HandParams {
+            rod_length: fits - 2.0 * CLEARANCE,
+            ..self.clone()
+        };
         fitted.validate()?;
         Ok(fitted)
     }
@@ -307,7 +341,10 @@ impl HandParams {
         let a = 0.5 * self.rod_length - self.rod_radius;
         let len = self.rod_length;
         Rod {
-            pos: Vector2::new(0.0, self.middle_finger_length + self.finger_radius() + self.rod_radius),
+            pos: Vector2::new(
+                0.0,
+                self.middle_finger_length + self.finger_radius() + self.rod_radius,
+            ),
             angle: 0.0,
             vel: Vector2::zeros(),
             omega: 0.0,
@@ -318,14 +355,23 @@ impl HandParams {
             radius: self.rod_radius,
         }
     }
-
 }
 
 /// Cubic Bézier point and derivative dB/dτ for control points p[0..4].
 pub fn bezier(p: &[[f64; 2]; 4], tau: f64) -> ([f64; 2], [f64; 2]) {
     let u = 1.0 - tau;
-    let b = [u * u * u, 3.0 * u * u * tau, 3.0 * u * tau * tau, tau * tau * tau];
-    let db = [-3.0 * u * u, 3.0 * u * u - 6.0 * u * tau, 6.0 * u * tau - 3.0 * tau * tau, 3.0 * tau * tau];
+    let b = [
+        u * u * u,
+        3.0 * u * u * tau,
+        3.0 * u * tau * tau,
+        tau * tau * tau,
+    ];
+    let db = [
+        -3.0 * u * u,
+        3.0 * u * u - 6.0 * u * tau,
+        6.0 * u * tau - 3.0 * tau * tau,
+        3.0 * tau * tau,
+    ];
     let mut pt = [0.0; 2];
     let mut d = [0.0; 2];
     for k in 0..4 {
@@ -341,12 +387,19 @@ pub fn bezier(p: &[[f64; 2]; 4], tau: f64) -> ([f64; 2], [f64; 2]) {
 /// at both ends, so the approach neither yanks the finger nor the rod.
 pub fn ease(a: f64) -> (f64, f64) {
     let a = a.clamp(0.0, 1.0);
-    (a * a * a * (10.0 + a * (-15.0 + 6.0 * a)), 30.0 * a * a * (1.0 - a) * (1.0 - a))
+    (
+        a * a * a * (10.0 + a * (-15.0 + 6.0 * a)),
+        30.0 * a * a * (1.0 - a) * (1.0 - a),
+    )
 }
 
 /// Splits θ ∈ ℝ¹⁶ into the left and right control points.
 pub fn control_points(theta: &[f64]) -> ([[f64; 2]; 4], [[f64; 2]; 4]) {
-    assert_eq!(theta.len(), 16, "theta must hold 16 numbers: 4 control points (x, y) per driven finger");
+    assert_eq!(
+        theta.len(),
+        16,
+        "theta must hold 16 numbers: 4 control points (x, y) per driven finger"
+    );
     let pts = |o: usize| std::array::from_fn(|k| [theta[o + 2 * k], theta[o + 2 * k + 1]]);
     (pts(0), pts(8))
 }
@@ -428,9 +481,17 @@ impl Rollout {
                 let ok = b >= range_deg.0 && b <= range_deg.1;
                 let score = Some(-(b - 0.5 * (range_deg.0 + range_deg.1)).abs());
                 if ok {
-                    Outcome { success: true, score, label: Some(labels::SUCCESS.into()) }
+                    Outcome {
+                        success: true,
+                        score,
+                        label: Some(labels::SUCCESS.into()),
+                    }
                 } else {
-                    Outcome { success: false, score, label: Some(labels::ANGLE_OUT_OF_RANGE.into()) }
+                    Outcome {
+                        success: false,
+                        score,
+                        label: Some(labels::ANGLE_OUT_OF_RANGE.into()),
+                    }
                 }
             }
             (l, _) => Outcome::failure(l),
@@ -467,7 +528,11 @@ fn unsettled_world(params: &HandParams) -> World {
     World::new(
         fingers,
         vec![r; 3],
-        vec![Some(drive(rest_l.x + params.pinch_depth)), None, Some(drive(-rest_l.x - params.pinch_depth))],
+        vec![
+            Some(drive(rest_l.x + params.pinch_depth)),
+            None,
+            Some(drive(-rest_l.x - params.pinch_depth)),
+        ],
         params.initial_rod(),
         Vector2::new(0.0, -params.gravity),
         Some(0.0),
@@ -520,12 +585,18 @@ impl Hand2d {
         }
         for f in [LEFT, MIDDLE, RIGHT] {
             if world.finger_rod_gap(f) > params.touch_tolerance {
-                return Err(SimError::Unsettled(format!("finger {f} does not touch the rod in the initial grasp")));
+                return Err(SimError::Unsettled(format!(
+                    "finger {f} does not touch the rod in the initial grasp"
+                )));
             }
         }
         world.time = 0.0;
         let start_angle = world.rod.angle;
-        Ok(Hand2d { params, start: world, start_angle })
+        Ok(Hand2d {
+            params,
+            start: world,
+            start_angle,
+        })
     }
 
     /// The scene's parameters.
@@ -550,16 +621,38 @@ impl Hand2d {
         let l = w.fingers[LEFT].tip();
         let r = w.fingers[RIGHT].tip();
         let rod = &w.rod;
-        [l.x, l.y, r.x, r.y, rod.pos.x, rod.pos.y, rod.vel.x, rod.vel.y, rod.angle - self.start_angle]
+        [
+            l.x,
+            l.y,
+            r.x,
+            r.y,
+            rod.pos.x,
+            rod.pos.y,
+            rod.vel.x,
+            rod.vel.y,
+            rod.angle - self.start_angle,
+        ]
     }
 
     fn frame(&self, w: &World, time: f64) -> Frame {
         Frame {
             time,
-            fingers: w.fingers.iter().map(|c| c.polyline().map(|p| [p.x, p.y]).collect()).collect(),
+            fingers: w
+                .fingers
+                .iter()
+                .map(|c| c.polyline().map(|p| [p.x, p.y]).collect())
+                .collect(),
             rod: [w.rod.pos.x, w.rod.pos.y, w.rod.angle],
-            contacts: w.contact_points().iter().map(|c| [c.point.x, c.point.y]).collect(),
-            targets: [0, 2].map(|f| w.drives[f].map(|d| [d.target.x, d.target.y]).unwrap_or([0.0; 2])),
+            contacts: w
+                .contact_points()
+                .iter()
+                .map(|c| [c.point.x, c.point.y])
+                .collect(),
+            targets: [0, 2].map(|f| {
+                w.drives[f]
+                    .map(|d| [d.target.x, d.target.y])
+                    .unwrap_or([0.0; 2])
+            }),
         }
     }
 
@@ -604,7 +697,11 @@ impl Hand2d {
                     let tau = ((step - n_app) as f64 * h / p.action_time).min(1.0);
                     let (u, du) = bezier(cp, tau);
                     d.target = Vector2::new(u[0], u[1]);
-                    d.target_vel = if step < n_app + n_act { Vector2::new(du[0], du[1]) / p.action_time } else { Vector2::zeros() };
+                    d.target_vel = if step < n_app + n_act {
+                        Vector2::new(du[0], du[1]) / p.action_time
+                    } else {
+                        Vector2::zeros()
+                    };
                 }
             }
             if let Some(tr) = traj.as_mut() {
@@ -625,13 +722,18 @@ impl Hand2d {
                 label = Some(labels::DROPPED);
                 break;
             }
-            if w.fingers_touch(LEFT, MIDDLE, 0.0) || w.fingers_touch(MIDDLE, RIGHT, 0.0) || w.fingers_touch(LEFT, RIGHT, 0.0) {
+            if w.fingers_touch(LEFT, MIDDLE, 0.0)
+                || w.fingers_touch(MIDDLE, RIGHT, 0.0)
+                || w.fingers_touch(LEFT, RIGHT, 0.0)
+            {
                 label = Some(labels::FINGER_COLLISION);
                 break;
             }
         }
         let final_state = self.state(&w);
-        let all_touching = [LEFT, MIDDLE, RIGHT].iter().all(|&f| w.finger_rod_gap(f) <= p.touch_tolerance);
+        let all_touching = [LEFT, MIDDLE, RIGHT]
+            .iter()
+            .all(|&f| w.finger_rod_gap(f) <= p.touch_tolerance);
         let (label, final_angle_deg) = match label {
             Some(l) => (l, None),
             None if !all_touching => (labels::LOST_CONTACT, Some(final_state[8].to_degrees())),
@@ -642,7 +744,14 @@ impl Hand2d {
             tr.frames.push(self.frame(&w, steps as f64 * h));
             tr.label = label.to_string();
         }
-        Rollout { label, final_angle_deg, all_touching, steps, final_state, trajectory: traj }
+        Rollout {
+            label,
+            final_angle_deg,
+            all_touching,
+            steps,
+            final_state,
+            trajectory: traj,
+        }
     }
 }
 
@@ -650,7 +759,10 @@ impl Hand2d {
 /// rollout; to run many θ build a [`Hand2d`] once and call [`Hand2d::rollout`].
 pub fn rollout(params: &HandParams, theta: &[f64], record: bool) -> Result<Rollout> {
     if theta.len() != 16 || theta.iter().any(|x| !x.is_finite()) {
-        return Err(SimError::InvalidTheta(format!("expected 16 finite numbers, got {} values", theta.len())));
+        return Err(SimError::InvalidTheta(format!(
+            "expected 16 finite numbers, got {} values",
+            theta.len()
+        )));
     }
     Ok(Hand2d::new(params.clone())?.rollout(theta, record))
 }
@@ -673,59 +785,247 @@ mod tests {
     fn the_default_rod_is_the_fitted_rod() {
         // The default rod was chosen by the rule `with_fitted_rod` implements.
         let fitted = HandParams::default().with_fitted_rod().unwrap();
-        assert_abs_diff_eq!(fitted.rod_length, HandParams::default().rod_length, epsilon = 0.0005);
+        assert_abs_diff_eq!(
+            fitted.rod_length,
+            HandParams::default().rod_length,
+            epsilon = 0.0005
+        );
     }
 
     #[test]
     fn a_fitted_rod_settles_into_the_grasp_of_a_changed_hand() {
         // A shorter middle finger holds the rod lower, where the curled side fingers are further
         // apart: the fitted rod is longer, settles into the pinch, and 2.5 mm longer overlaps the fingers.
-        let low = HandParams { middle_finger_length: 0.030, ..HandParams::default() };
+        let low = HandParams {
+            middle_finger_length: 0.030,
+            ..HandParams::default()
+        };
         let fitted = low.with_fitted_rod().unwrap();
-        assert!(fitted.rod_length > low.rod_length + 0.003, "{} m", fitted.rod_length);
+        assert!(
+            fitted.rod_length > low.rod_length + 0.003,
+            "{} m",
+            fitted.rod_length
+        );
         Hand2d::new(fitted.clone()).unwrap();
-        let longer = HandParams { rod_length: fitted.rod_length + 0.0025, ..fitted };
-        assert!(matches!(Hand2d::new(longer), Err(SimError::InvalidParam { field: "rod_length", .. })));
+        let longer = HandParams {
+            rod_length: fitted.rod_length + 0.0025,
+            ..fitted
+        };
+        assert!(matches!(
+            Hand2d::new(longer),
+            Err(SimError::InvalidParam {
+                field: "rod_length",
+                ..
+            })
+        ));
     }
 
     #[test]
     fn no_rod_fits_when_its_diameter_fills_the_gap() {
-        let closed = HandParams { rod_radius: 0.04, ..HandParams::default() };
+        let closed = HandParams {
+            rod_radius: 0.04,
+            ..HandParams::default()
+        };
         let err = closed.with_fitted_rod().unwrap_err().to_string();
-        assert!(err.contains("rod_length") && err.contains("finger_spacing"), "{err}");
+        assert!(
+            err.contains("rod_length") && err.contains("finger_spacing"),
+            "{err}"
+        );
     }
 
     #[test]
     fn rejects_each_non_positive_physical_field() {
         let base = HandParams::default();
         let cases: Vec<(&str, HandParams)> = vec![
-            ("finger_spacing", HandParams { finger_spacing: 0.0, ..base.clone() }),
-            ("side_finger_length", HandParams { side_finger_length: -1.0, ..base.clone() }),
-            ("middle_finger_length", HandParams { middle_finger_length: 0.0, ..base.clone() }),
-            ("finger_thickness", HandParams { finger_thickness: f64::NAN, ..base.clone() }),
-            ("finger_depth", HandParams { finger_depth: 0.0, ..base.clone() }),
-            ("foam_modulus", HandParams { foam_modulus: 0.0, ..base.clone() }),
-            ("foam_density", HandParams { foam_density: -60.0, ..base.clone() }),
-            ("rod_length", HandParams { rod_length: 0.0, ..base.clone() }),
-            ("rod_radius", HandParams { rod_radius: 0.0, ..base.clone() }),
-            ("rod_mass", HandParams { rod_mass: 0.0, ..base.clone() }),
-            ("contact_stiffness", HandParams { contact_stiffness: 0.0, ..base.clone() }),
-            ("drive_stiffness", HandParams { drive_stiffness: f64::INFINITY, ..base.clone() }),
-            ("drive_max_force", HandParams { drive_max_force: 0.0, ..base.clone() }),
-            ("time_step", HandParams { time_step: 0.0, ..base.clone() }),
-            ("action_time", HandParams { action_time: 0.0, ..base.clone() }),
-            ("touch_tolerance", HandParams { touch_tolerance: 0.0, ..base.clone() }),
-            ("contact_margin", HandParams { contact_margin: 0.0, ..base.clone() }),
-            ("foam_damping_time", HandParams { foam_damping_time: -0.1, ..base.clone() }),
-            ("friction", HandParams { friction: -0.5, ..base.clone() }),
-            ("contact_damping", HandParams { contact_damping: f64::NAN, ..base.clone() }),
-            ("drive_damping", HandParams { drive_damping: -1.0, ..base.clone() }),
-            ("pinch_depth", HandParams { pinch_depth: -0.001, ..base.clone() }),
-            ("side_finger_curl", HandParams { side_finger_curl: -0.1, ..base.clone() }),
-            ("gravity", HandParams { gravity: -9.81, ..base.clone() }),
-            ("settle_time", HandParams { settle_time: -1.0, ..base.clone() }),
-            ("hold_time", HandParams { hold_time: f64::NAN, ..base.clone() }),
-            ("approach_time", HandParams { approach_time: -0.3, ..base.clone() }),
+            (
+                "finger_spacing",
+                HandParams {
+                    finger_spacing: 0.0,
+                    ..base.clone()
+                },
+            ),
+            (
+                "side_finger_length",
+                HandParams {
+                    side_finger_length: -1.0,
+                    ..base.clone()
+                },
+            ),
+            (
+                "middle_finger_length",
+                HandParams {
+                    middle_finger_length: 0.0,
+                    ..base.clone()
+                },
+            ),
+            (
+                "finger_thickness",
+                HandParams {
+                    finger_thickness: f64::NAN,
+                    ..base.clone()
+                },
+            ),
+            (
+                "finger_depth",
+                HandParams {
+                    finger_depth: 0.0,
+                    ..base.clone()
+                },
+            ),
+            (
+                "foam_modulus",
+                HandParams {
+                    foam_modulus: 0.0,
+                    ..base.clone()
+                },
+            ),
+            (
+                "foam_density",
+                HandParams {
+                    foam_density: -60.0,
+                    ..base.clone()
+                },
+            ),
+            (
+                "rod_length",
+                HandParams {
+                    rod_length: 0.0,
+                    ..base.clone()
+                },
+            ),
+            (
+                "rod_radius",
+                HandParams {
+                    rod_radius: 0.0,
+                    ..base.clone()
+                },
+            ),
+            (
+                "rod_mass",
+                HandParams {
+                    rod_mass: 0.0,
+                    ..base.clone()
+                },
+            ),
+            (
+                "contact_stiffness",
+                HandParams {
+                    contact_stiffness: 0.0,
+                    ..base.clone()
+                },
+            ),
+            (
+                "drive_stiffness",
+                HandParams {
+                    drive_stiffness: f64::INFINITY,
+                    ..base.clone()
+                },
+            ),
+            (
+                "drive_max_force",
+                HandParams {
+                    drive_max_force: 0.0,
+                    ..base.clone()
+                },
+            ),
+            (
+                "time_step",
+                HandParams {
+                    time_step: 0.0,
+                    ..base.clone()
+                },
+            ),
+            (
+                "action_time",
+                HandParams {
+                    action_time: 0.0,
+                    ..base.clone()
+                },
+            ),
+            (
+                "touch_tolerance",
+                HandParams {
+                    touch_tolerance: 0.0,
+                    ..base.clone()
+                },
+            ),
+            (
+                "contact_margin",
+                HandParams {
+                    contact_margin: 0.0,
+                    ..base.clone()
+                },
+            ),
+            (
+                "foam_damping_time",
+                HandParams {
+                    foam_damping_time: -0.1,
+                    ..base.clone()
+                },
+            ),
+            (
+                "friction",
+                HandParams {
+                    friction: -0.5,
+                    ..base.clone()
+                },
+            ),
+            (
+                "contact_damping",
+                HandParams {
+                    contact_damping: f64::NAN,
+                    ..base.clone()
+                },
+            ),
+            (
+                "drive_damping",
+                HandParams {
+                    drive_damping: -1.0,
+                    ..base.clone()
+                },
+            ),
+            (
+                "pinch_depth",
+                HandParams {
+                    pinch_depth: -0.001,
+                    ..base.clone()
+                },
+            ),
+            (
+                "side_finger_curl",
+                HandParams {
+                    side_finger_curl: -0.1,
+                    ..base.clone()
+                },
+            ),
+            (
+                "gravity",
+                HandParams {
+                    gravity: -9.81,
+                    ..base.clone()
+                },
+            ),
+            (
+                "settle_time",
+                HandParams {
+                    settle_time: -1.0,
+                    ..base.clone()
+                },
+            ),
+            (
+                "hold_time",
+                HandParams {
+                    hold_time: f64::NAN,
+                    ..base.clone()
+                },
+            ),
+            (
+                "approach_time",
+                HandParams {
+                    approach_time: -0.3,
+                    ..base.clone()
+                },
+            ),
         ];
         for (field, p) in cases {
             let msg = rejected(p);
@@ -736,16 +1036,53 @@ mod tests {
     #[test]
     fn rejects_bad_counts_and_geometry() {
         let base = HandParams::default();
-        assert!(rejected(HandParams { segments: 1, ..base.clone() }).contains("segments"));
-        assert!(rejected(HandParams { segments: world::MAX_SEGMENTS + 1, ..base.clone() }).contains("segments"));
-        assert!(rejected(HandParams { solver_sweeps: 0, ..base.clone() }).contains("solver_sweeps"));
-        assert!(rejected(HandParams { frame_interval: 0, ..base.clone() }).contains("frame_interval"));
-        assert!(rejected(HandParams { rod_length: 0.007, ..base.clone() }).contains("rod_length"));
-        assert!(rejected(HandParams { middle_finger_length: base.side_finger_length, ..base.clone() }).contains("middle_finger_length"));
-        assert!(rejected(HandParams { finger_spacing: 0.01, ..base.clone() }).contains("finger_spacing"));
+        assert!(rejected(HandParams {
+            segments: 1,
+            ..base.clone()
+        })
+        .contains("segments"));
+        assert!(rejected(HandParams {
+            segments: world::MAX_SEGMENTS + 1,
+            ..base.clone()
+        })
+        .contains("segments"));
+        assert!(rejected(HandParams {
+            solver_sweeps: 0,
+            ..base.clone()
+        })
+        .contains("solver_sweeps"));
+        assert!(rejected(HandParams {
+            frame_interval: 0,
+            ..base.clone()
+        })
+        .contains("frame_interval"));
+        assert!(rejected(HandParams {
+            rod_length: 0.007,
+            ..base.clone()
+        })
+        .contains("rod_length"));
+        assert!(rejected(HandParams {
+            middle_finger_length: base.side_finger_length,
+            ..base.clone()
+        })
+        .contains("middle_finger_length"));
+        assert!(rejected(HandParams {
+            finger_spacing: 0.01,
+            ..base.clone()
+        })
+        .contains("finger_spacing"));
         // A rod longer than the gap between the side fingers is caught when the scene is built.
-        let long = HandParams { rod_length: 0.095, ..base };
-        assert!(matches!(Hand2d::new(long), Err(SimError::InvalidParam { field: "rod_length", .. })));
+        let long = HandParams {
+            rod_length: 0.095,
+            ..base
+        };
+        assert!(matches!(
+            Hand2d::new(long),
+            Err(SimError::InvalidParam {
+                field: "rod_length",
+                ..
+            })
+        ));
     }
 
     #[test]
@@ -765,7 +1102,19 @@ mod tests {
         let hand = crate::tasks::default_hand();
         let p = hand.params();
         let grasp = [0, 2].map(|f| hand.initial_world().drives[f].unwrap().target);
-        let theta: Vec<f64> = (0..16).map(|i| if i % 2 == 0 { if i < 8 { -0.03 } else { 0.03 } } else { 0.09 }).collect();
+        let theta: Vec<f64> = (0..16)
+            .map(|i| {
+                if i % 2 == 0 {
+                    if i < 8 {
+                        -0.03
+                    } else {
+                        0.03
+                    }
+                } else {
+                    0.09
+                }
+            })
+            .collect();
         let tr = hand.rollout(&theta, true).trajectory.unwrap();
         // The first command is the grasp's own target: no jump at t = 0.
         for (k, g) in grasp.iter().enumerate() {
@@ -774,7 +1123,11 @@ mod tests {
         }
         // At the end of the approach the targets are p_l1 and p_r1, where the Bézier starts.
         let n_app = (p.approach_time / p.time_step).round() as usize;
-        assert_eq!(n_app % p.frame_interval, 0, "a frame falls on the approach's end");
+        assert_eq!(
+            n_app % p.frame_interval,
+            0,
+            "a frame falls on the approach's end"
+        );
         let f = &tr.frames[n_app / p.frame_interval];
         assert_abs_diff_eq!(f.time, p.approach_time, epsilon = 1e-9);
         assert_eq!(f.targets, [[theta[0], theta[1]], [theta[8], theta[9]]]);
@@ -782,8 +1135,15 @@ mod tests {
         let span = (Vector2::new(theta[0], theta[1]) - grasp[0]).norm();
         let per_frame = 1.875 * span / n_app as f64 * p.frame_interval as f64;
         for w in tr.frames[..=n_app / p.frame_interval].windows(2) {
-            let d = Vector2::new(w[1].targets[0][0] - w[0].targets[0][0], w[1].targets[0][1] - w[0].targets[0][1]).norm();
-            assert!(d <= per_frame * 1.0001, "target jumped {d} m in one frame (limit {per_frame})");
+            let d = Vector2::new(
+                w[1].targets[0][0] - w[0].targets[0][0],
+                w[1].targets[0][1] - w[0].targets[0][1],
+            )
+            .norm();
+            assert!(
+                d <= per_frame * 1.0001,
+                "target jumped {d} m in one frame (limit {per_frame})"
+            );
         }
         assert_eq!(ease(0.0), (0.0, 0.0));
         assert_eq!(ease(1.0), (1.0, 0.0));
@@ -809,7 +1169,8 @@ mod tests {
         assert!(out.all_touching);
         assert_abs_diff_eq!(out.final_angle_deg.unwrap(), 0.0, epsilon = 0.5);
         let p = hand.params();
-        let steps = ((p.approach_time + p.action_time + p.hold_time) / p.time_step).round() as usize;
+        let steps =
+            ((p.approach_time + p.action_time + p.hold_time) / p.time_step).round() as usize;
         let tr = out.trajectory.unwrap();
         assert_eq!(tr.states.len(), steps);
         assert_eq!(out.steps, steps);
@@ -823,11 +1184,23 @@ mod tests {
         let [l, _] = hand.rest_tips();
         // The right tip swings far outwards and down: the pinch opens and the rod falls.
         let away = [0.09, 0.03];
-        let theta: Vec<f64> = [l, l, l, l, away, away, away, away].iter().flatten().copied().collect();
+        let theta: Vec<f64> = [l, l, l, l, away, away, away, away]
+            .iter()
+            .flatten()
+            .copied()
+            .collect();
         let out = hand.rollout(&theta, false);
-        assert!(out.label == labels::DROPPED || out.label == labels::LOST_CONTACT, "{}", out.label);
+        assert!(
+            out.label == labels::DROPPED || out.label == labels::LOST_CONTACT,
+            "{}",
+            out.label
+        );
         if out.label == labels::DROPPED {
-            assert!(out.steps < ((hand.params().action_time + hand.params().hold_time) / hand.params().time_step) as usize);
+            assert!(
+                out.steps
+                    < ((hand.params().action_time + hand.params().hold_time)
+                        / hand.params().time_step) as usize
+            );
         }
     }
 

@@ -194,7 +194,10 @@ impl World {
     ) -> Self {
         assert_eq!(fingers.len(), radii.len(), "one radius per finger");
         assert_eq!(fingers.len(), drives.len(), "one drive slot per finger");
-        assert!(fingers.iter().all(|f| f.segments() <= MAX_SEGMENTS), "at most {MAX_SEGMENTS} segments per finger");
+        assert!(
+            fingers.iter().all(|f| f.segments() <= MAX_SEGMENTS),
+            "at most {MAX_SEGMENTS} segments per finger"
+        );
         let mut slot_base = Vec::with_capacity(fingers.len());
         let mut total = 0;
         for f in &fingers {
@@ -240,7 +243,15 @@ impl World {
     }
 
     /// Fills the finger part of row `ri` for a point on link `link` (NONE = fixed stub).
-    fn set_finger_part(&mut self, ri: usize, f: usize, link: usize, p: Vector2<f64>, dirn: Vector2<f64>, sign: f64) {
+    fn set_finger_part(
+        &mut self,
+        ri: usize,
+        f: usize,
+        link: usize,
+        p: Vector2<f64>,
+        dirn: Vector2<f64>,
+        sign: f64,
+    ) {
         let row = &mut self.rows[ri];
         row.finger = f;
         let chain = &self.fingers[f];
@@ -263,12 +274,22 @@ impl World {
         let row = &mut self.rows[ri];
         row.rod = true;
         row.jr = [dirn.x, dirn.y, cross(p - rod.pos, dirn)];
-        row.wr = [row.jr[0] / rod.mass, row.jr[1] / rod.mass, row.jr[2] / rod.inertia];
+        row.wr = [
+            row.jr[0] / rod.mass,
+            row.jr[1] / rod.mass,
+            row.jr[2] / rod.inertia,
+        ];
     }
 
     /// Makes row `ri` a one-sided non-penetration row for a contact with signed gap `gap`: a
     /// separated pair may close the gap within one step; a penetrating one is pushed out softly.
-    fn set_contact_normal(&mut self, ri: usize, gap: f64, (gamma_c, beta_c): (f64, f64), slot: usize) {
+    fn set_contact_normal(
+        &mut self,
+        ri: usize,
+        gap: f64,
+        (gamma_c, beta_c): (f64, f64),
+        slot: usize,
+    ) {
         let h = self.h;
         let row = &mut self.rows[ri];
         if gap > 0.0 {
@@ -361,7 +382,11 @@ impl World {
                         dvec / dist
                     } else {
                         let e = Vector2::new(-self.rod.angle.sin(), self.rod.angle.cos());
-                        if e.dot(&(self.rod.pos - 0.5 * (p + q))) >= 0.0 { e } else { -e }
+                        if e.dot(&(self.rod.pos - 0.5 * (p + q))) >= 0.0 {
+                            e
+                        } else {
+                            -e
+                        }
                     };
                     let pf = c1 + nrm * rf;
                     let pr = c2 - nrm * rr;
@@ -426,7 +451,9 @@ impl World {
             s = row.jf[..row.nf].iter().zip(v).map(|(j, v)| j * v).sum();
         }
         if row.rod {
-            s += row.jr[0] * self.rod.vel.x + row.jr[1] * self.rod.vel.y + row.jr[2] * self.rod.omega;
+            s += row.jr[0] * self.rod.vel.x
+                + row.jr[1] * self.rod.vel.y
+                + row.jr[2] * self.rod.omega;
         }
         s
     }
@@ -457,7 +484,11 @@ impl World {
         // first: the mirrored scene gives the mirrored answer up to round-off.
         for sweep in 0..self.sweeps {
             for k in 0..self.n_rows {
-                let ri = if sweep % 2 == 0 { k } else { self.n_rows - 1 - k };
+                let ri = if sweep % 2 == 0 {
+                    k
+                } else {
+                    self.n_rows - 1 - k
+                };
                 let (lo, hi) = self.bounds(ri);
                 let row = &self.rows[ri];
                 let old = row.lambda;
@@ -520,7 +551,12 @@ impl World {
                 } else {
                     self.fingers[f].o[piece] - Vector2::new(0.0, self.radii[f])
                 };
-                out.push(ContactPoint { finger: f, point, force: r.lambda / self.h, with_rod });
+                out.push(ContactPoint {
+                    finger: f,
+                    point,
+                    force: r.lambda / self.h,
+                    with_rod,
+                });
             }
         }
         out
@@ -554,7 +590,8 @@ impl World {
         };
         let (la, ha) = bbox(fa);
         let (lb, hb) = bbox(fb);
-        if la.x > hb.x + reach || lb.x > ha.x + reach || la.y > hb.y + reach || lb.y > ha.y + reach {
+        if la.x > hb.x + reach || lb.x > ha.x + reach || la.y > hb.y + reach || lb.y > ha.y + reach
+        {
             return false;
         }
         let r2 = reach * reach;
@@ -598,12 +635,20 @@ impl World {
             && self.rod.angle.is_finite()
             && self.rod.vel.norm() < 50.0
             && self.rod.omega.abs() < 1e3;
-        rod_ok && self.fingers.iter().all(|c| c.max_speed() < 1e3 && c.q.iter().all(|q| q.is_finite()))
+        rod_ok
+            && self
+                .fingers
+                .iter()
+                .all(|c| c.max_speed() < 1e3 && c.q.iter().all(|q| q.is_finite()))
     }
 
     /// Generalised rod momentum [p_x, p_y, L_z about the origin] (for tests).
     pub fn rod_momentum(&self) -> Vector3<f64> {
         let p = self.rod.vel * self.rod.mass;
-        Vector3::new(p.x, p.y, self.rod.inertia * self.rod.omega + cross(self.rod.pos, p))
+        Vector3::new(
+            p.x,
+            p.y,
+            self.rod.inertia * self.rod.omega + cross(self.rod.pos, p),
+        )
     }
 }

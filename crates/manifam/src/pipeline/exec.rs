@@ -38,7 +38,9 @@ pub(crate) struct Ctx<'a> {
 
 /// θ of a batch as rows.
 pub(crate) fn rows_of(m: &DMatrix<f64>) -> Vec<Vec<f64>> {
-    (0..m.nrows()).map(|i| m.row(i).iter().copied().collect()).collect()
+    (0..m.nrows())
+        .map(|i| m.row(i).iter().copied().collect())
+        .collect()
 }
 
 /// Rows back into a matrix (n × d).
@@ -47,10 +49,23 @@ pub(crate) fn matrix_of(rows: &[Vec<f64>], d: usize) -> DMatrix<f64> {
 }
 
 pub(crate) fn key(stage: Stage, m: usize, k: usize, iteration: usize, batch: u64) -> StreamKey {
-    StreamKey { stage: stage as u64, m: m as u64, k: k as u64, iteration: iteration as u64, batch }
+    StreamKey {
+        stage: stage as u64,
+        m: m as u64,
+        k: k as u64,
+        iteration: iteration as u64,
+        batch,
+    }
 }
 
-const ALL_STAGES: [Stage; 6] = [Stage::Stratified, Stage::Relaxed, Stage::Refine, Stage::VarianceSearch, Stage::Validate, Stage::Showcase];
+const ALL_STAGES: [Stage; 6] = [
+    Stage::Stratified,
+    Stage::Relaxed,
+    Stage::Refine,
+    Stage::VarianceSearch,
+    Stage::Validate,
+    Stage::Showcase,
+];
 
 impl<'a> Ctx<'a> {
     pub fn new(
@@ -61,8 +76,27 @@ impl<'a> Ctx<'a> {
         task: &'a str,
         hooks: &'a mut dyn RunHooks,
     ) -> Self {
-        let stages = ALL_STAGES.iter().map(|&stage| StageSummary { stage, evaluations: 0, successes: 0, seconds: 0.0 }).collect();
-        Ctx { space, evaluator, params, seed, task, hooks, evaluations: 0, successes: 0, stages, all_successes: Vec::new() }
+        let stages = ALL_STAGES
+            .iter()
+            .map(|&stage| StageSummary {
+                stage,
+                evaluations: 0,
+                successes: 0,
+                seconds: 0.0,
+            })
+            .collect();
+        Ctx {
+            space,
+            evaluator,
+            params,
+            seed,
+            task,
+            hooks,
+            evaluations: 0,
+            successes: 0,
+            stages,
+            all_successes: Vec::new(),
+        }
     }
 
     pub fn d(&self) -> usize {
@@ -118,7 +152,11 @@ impl<'a> Ctx<'a> {
             let key = key(stage, m, k, iteration, b);
             let mut rng = stream(self.seed, key);
             let batch = gen(&mut rng, first, size);
-            assert_eq!(batch.len(), size, "a batch generator returned the wrong number of θ");
+            assert_eq!(
+                batch.len(),
+                size,
+                "a batch generator returned the wrong number of θ"
+            );
             let out = self.batch(stage, key, &batch)?;
             thetas.extend(batch);
             outcomes.extend(out);
@@ -179,7 +217,9 @@ impl<'a> Ctx<'a> {
 
     /// Evaluates the θ inside Ω; the others are `out_of_bounds` failures.
     fn evaluate(&self, thetas: &[Vec<f64>]) -> Result<Vec<Outcome>> {
-        let inside: Vec<usize> = (0..thetas.len()).filter(|&i| self.space.contains(&thetas[i])).collect();
+        let inside: Vec<usize> = (0..thetas.len())
+            .filter(|&i| self.space.contains(&thetas[i]))
+            .collect();
         let mut out: Vec<Outcome> = vec![Outcome::failure(labels::OUT_OF_BOUNDS); thetas.len()];
         if inside.is_empty() {
             return Ok(out);
@@ -191,7 +231,10 @@ impl<'a> Ctx<'a> {
             // Find the θ that panic one by one; the others keep their outcomes.
             Err(_) => todo
                 .par_iter()
-                .map(|t| catch_unwind(AssertUnwindSafe(|| ev.evaluate(t))).unwrap_or_else(|_| Outcome::failure(labels::EVALUATOR_PANIC)))
+                .map(|t| {
+                    catch_unwind(AssertUnwindSafe(|| ev.evaluate(t)))
+                        .unwrap_or_else(|_| Outcome::failure(labels::EVALUATOR_PANIC))
+                })
                 .collect(),
         };
         if results.len() != todo.len() {

@@ -98,10 +98,19 @@ fn segments(ctx: &mut Ctx, iteration: usize, ends: &[(Vec<f64>, Vec<f64>)]) -> R
     if pts.is_empty() {
         return Ok(Vec::new());
     }
-    ctx.event(Event::StageStarted { stage: Stage::Relaxed, m: 0, k: 0, planned: Some(pts.len() as u64) });
-    let mut gen = |_rng: &mut crate::rng::Rng, first: usize, size: usize| pts[first..first + size].to_vec();
+    ctx.event(Event::StageStarted {
+        stage: Stage::Relaxed,
+        m: 0,
+        k: 0,
+        planned: Some(pts.len() as u64),
+    });
+    let mut gen =
+        |_rng: &mut crate::rng::Rng, first: usize, size: usize| pts[first..first + size].to_vec();
     let (_, outcomes) = ctx.run(Stage::Relaxed, 0, 0, iteration, pts.len(), &mut gen)?;
-    Ok(outcomes.chunks(SEGMENT_POINTS).map(|c| c.iter().all(|o| o.success)).collect())
+    Ok(outcomes
+        .chunks(SEGMENT_POINTS)
+        .map(|c| c.iter().all(|o| o.success))
+        .collect())
 }
 
 /// Iteration number of the segment test's batches in stage `relaxed` (the Metropolis
@@ -131,7 +140,9 @@ impl Groups {
             .map(|i| {
                 let mut best = (f64::INFINITY, 0);
                 for a in 0..c {
-                    let dist: f64 = (0..q).map(|j| (y[(i, j)] - self.centres[(a, j)]).powi(2)).sum();
+                    let dist: f64 = (0..q)
+                        .map(|j| (y[(i, j)] - self.centres[(a, j)]).powi(2))
+                        .sum();
                     if dist < best.0 {
                         best = (dist, a);
                     }
@@ -167,7 +178,10 @@ pub(crate) fn find(ctx: &mut Ctx, initial: &[Vec<f64>]) -> Result<Option<Groups>
     let dist2 = |a: usize, b: usize| (0..d).map(|j| (u[(a, j)] - u[(b, j)]).powi(2)).sum::<f64>();
     let mut edges = BTreeSet::new();
     for a in 0..nc {
-        let mut others: Vec<(f64, usize)> = (0..nc).filter(|&b| b != a).map(|b| (dist2(centres[a], centres[b]), b)).collect();
+        let mut others: Vec<(f64, usize)> = (0..nc)
+            .filter(|&b| b != a)
+            .map(|b| (dist2(centres[a], centres[b]), b))
+            .collect();
         others.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)));
         for &(_, b) in others.iter().take(NEIGHBOURS) {
             edges.insert((a.min(b), a.max(b)));
@@ -175,10 +189,15 @@ pub(crate) fn find(ctx: &mut Ctx, initial: &[Vec<f64>]) -> Result<Option<Groups>
     }
     let edges: Vec<(usize, usize)> = edges.into_iter().collect();
     let point = |i: usize| -> Vec<f64> { (0..d).map(|j| x[(i, j)]).collect() };
-    let ends_of = |idx: &[usize]| -> Vec<(Vec<f64>, Vec<f64>)> { idx.iter().map(|&e| (point(centres[edges[e].0]), point(centres[edges[e].1]))).collect() };
+    let ends_of = |idx: &[usize]| -> Vec<(Vec<f64>, Vec<f64>)> {
+        idx.iter()
+            .map(|&e| (point(centres[edges[e].0]), point(centres[edges[e].1])))
+            .collect()
+    };
     // Every FIRST_STRIDE-th edge first: when those already show that clearly fewer than half of
     // the segments pass, the answer is "no groups" and the rest would be evaluated for nothing.
-    let (first, rest): (Vec<usize>, Vec<usize>) = (0..edges.len()).partition(|e| e % FIRST_STRIDE == 0);
+    let (first, rest): (Vec<usize>, Vec<usize>) =
+        (0..edges.len()).partition(|e| e % FIRST_STRIDE == 0);
     let first_passed = segments(ctx, SEGMENT_ITERATION, &ends_of(&first))?;
     let first_linked = first_passed.iter().filter(|&&v| v).count();
     if clearly_below_half(first_linked, first.len()) {
@@ -192,7 +211,11 @@ pub(crate) fn find(ctx: &mut Ctx, initial: &[Vec<f64>]) -> Result<Option<Groups>
     }
     let rest_passed = segments(ctx, SEGMENT_ITERATION + 2, &ends_of(&rest))?;
     let mut passed = vec![false; edges.len()];
-    for (&e, &ok) in first.iter().zip(&first_passed).chain(rest.iter().zip(&rest_passed)) {
+    for (&e, &ok) in first
+        .iter()
+        .zip(&first_passed)
+        .chain(rest.iter().zip(&rest_passed))
+    {
         passed[e] = ok;
     }
     let linked = passed.iter().filter(|&&v| v).count();
@@ -214,7 +237,13 @@ pub(crate) fn find(ctx: &mut Ctx, initial: &[Vec<f64>]) -> Result<Option<Groups>
     }
     let mut uf: Vec<usize> = (0..nc).collect();
     for (&(a, b), &ok) in edges.iter().zip(&passed) {
-        if ok && adjacent[a].intersection(&adjacent[b]).take(TRIANGLES).count() >= TRIANGLES {
+        if ok
+            && adjacent[a]
+                .intersection(&adjacent[b])
+                .take(TRIANGLES)
+                .count()
+                >= TRIANGLES
+        {
             let (ra, rb) = (find_root(&mut uf, a), find_root(&mut uf, b));
             uf[ra.max(rb)] = ra.min(rb);
         }
@@ -228,7 +257,11 @@ pub(crate) fn find(ctx: &mut Ctx, initial: &[Vec<f64>]) -> Result<Option<Groups>
         }
         let mut reach: Vec<usize> = adjacent[a].iter().map(|&b| find_root(&mut uf, b)).collect();
         reach.sort_unstable();
-        if let Some(target) = reach.chunk_by(|x, y| x == y).find(|c| c.len() >= SINGLE_LINKS).map(|c| c[0]) {
+        if let Some(target) = reach
+            .chunk_by(|x, y| x == y)
+            .find(|c| c.len() >= SINGLE_LINKS)
+            .map(|c| c[0])
+        {
             let ra = find_root(&mut uf, a);
             uf[ra.max(target)] = ra.min(target);
         }
@@ -239,21 +272,34 @@ pub(crate) fn find(ctx: &mut Ctx, initial: &[Vec<f64>]) -> Result<Option<Groups>
     // rule below).
     let all_roots: Vec<usize> = (0..nc).filter(|&a| find_root(&mut uf, a) == a).collect();
     let components = all_roots.len();
-    let mut sized: Vec<(usize, usize)> = all_roots.iter().map(|&r| ((0..nc).filter(|&a| find_root(&mut uf, a) == r).count(), r)).collect();
+    let mut sized: Vec<(usize, usize)> = all_roots
+        .iter()
+        .map(|&r| ((0..nc).filter(|&a| find_root(&mut uf, a) == r).count(), r))
+        .collect();
     sized.sort_by(|x, y| y.0.cmp(&x.0).then(x.1.cmp(&y.1)));
     sized.truncate(MERGE_COMPONENTS);
     let roots: Vec<usize> = sized.iter().map(|&(_, r)| r).collect();
-    let members: Vec<Vec<usize>> = roots.iter().map(|&r| (0..nc).filter(|&a| find_root(&mut uf, a) == r).collect()).collect();
+    let members: Vec<Vec<usize>> = roots
+        .iter()
+        .map(|&r| (0..nc).filter(|&a| find_root(&mut uf, a) == r).collect())
+        .collect();
     let mut pairs = Vec::new();
     let mut tests: Vec<(Vec<f64>, Vec<f64>)> = Vec::new();
     for ga in 0..roots.len() {
         for gb in ga + 1..roots.len() {
-            let mut close: Vec<(f64, usize, usize)> =
-                members[ga].iter().flat_map(|&a| members[gb].iter().map(move |&b| (a, b))).map(|(a, b)| (dist2(centres[a], centres[b]), a, b)).collect();
+            let mut close: Vec<(f64, usize, usize)> = members[ga]
+                .iter()
+                .flat_map(|&a| members[gb].iter().map(move |&b| (a, b)))
+                .map(|(a, b)| (dist2(centres[a], centres[b]), a, b))
+                .collect();
             close.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)).then(x.2.cmp(&y.2)));
             close.truncate(MERGE_SEGMENTS);
             pairs.push((ga, gb, close.len()));
-            tests.extend(close.iter().map(|&(_, a, b)| (point(centres[a]), point(centres[b]))));
+            tests.extend(
+                close
+                    .iter()
+                    .map(|&(_, a, b)| (point(centres[a]), point(centres[b]))),
+            );
         }
     }
     let joined = segments(ctx, SEGMENT_ITERATION + 1, &tests)?;
@@ -289,7 +335,12 @@ pub(crate) fn find(ctx: &mut Ctx, initial: &[Vec<f64>]) -> Result<Option<Groups>
     if q == 0 {
         return Ok(None);
     }
-    let groups = Groups { centres: &xc * directions.transpose(), centre_labels, directions, count };
+    let groups = Groups {
+        centres: &xc * directions.transpose(),
+        centre_labels,
+        directions,
+        count,
+    };
     let labels = groups.labels(&x);
     let mut points = vec![0usize; groups.count];
     for &l in &labels {
@@ -308,7 +359,9 @@ mod tests {
 
     fn groups_of(task: &dyn KnownAnswer, n: usize) -> (Option<Groups>, Vec<Vec<f64>>) {
         let pts = task.sample_region(n, &mut from_seed(3));
-        let rows: Vec<Vec<f64>> = (0..n).map(|i| pts.row(i).iter().copied().collect()).collect();
+        let rows: Vec<Vec<f64>> = (0..n)
+            .map(|i| pts.row(i).iter().copied().collect())
+            .collect();
         let params = PipelineParams::default();
         let mut hooks = NoHooks;
         let mut ctx = Ctx::new(task.space(), task, &params, 1, task.name(), &mut hooks);
@@ -330,10 +383,21 @@ mod tests {
         for (t, &l) in rows.iter().zip(&labels) {
             table[l][task.true_mode(t).unwrap()] += 1;
         }
-        let mixed: usize = table.iter().map(|r| r.iter().sum::<usize>() - r.iter().max().unwrap()).sum();
-        assert!(mixed * 10 <= rows.len(), "{mixed} points in groups of another region: {table:?}");
+        let mixed: usize = table
+            .iter()
+            .map(|r| r.iter().sum::<usize>() - r.iter().max().unwrap())
+            .sum();
+        assert!(
+            mixed * 10 <= rows.len(),
+            "{mixed} points in groups of another region: {table:?}"
+        );
         for region in 0..3 {
-            assert!(table.iter().any(|r| (0..3).all(|o| r[region] >= r[o]) && r[region] > 0), "region {region} leads no group: {table:?}");
+            assert!(
+                table
+                    .iter()
+                    .any(|r| (0..3).all(|o| r[region] >= r[o]) && r[region] > 0),
+                "region {region} leads no group: {table:?}"
+            );
         }
     }
 
@@ -356,7 +420,11 @@ mod tests {
         if let (Some(groups), rows) = groups_of(&ring6(), 1000) {
             let labels = groups.labels(&matrix_of(&rows, 6));
             let largest = labels.iter().filter(|&&l| l == 0).count();
-            assert!(largest * 10 >= 9 * rows.len(), "largest group {largest} of {}", rows.len());
+            assert!(
+                largest * 10 >= 9 * rows.len(),
+                "largest group {largest} of {}",
+                rows.len()
+            );
         }
     }
 }

@@ -63,7 +63,8 @@ fn sobol(first: usize, n: usize, d: usize, scramble: u32, rng: &mut Rng) -> Vec<
         .map(|i| {
             (0..d)
                 .map(|j| {
-                    let u = sobol_burley::sample(i as u32, j as u32, scramble) as f64 + rng.random::<f64>() * 2f64.powi(-24);
+                    let u = sobol_burley::sample(i as u32, j as u32, scramble) as f64
+                        + rng.random::<f64>() * 2f64.powi(-24);
                     u.min(1.0 - f64::EPSILON)
                 })
                 .collect()
@@ -83,13 +84,21 @@ impl Proposal {
         let (n, d) = successes.shape();
         let nc = (n / 4).clamp(1, ctx.params.relaxed_centres);
         let centres = Downsampler::FarthestPoint.select(successes, nc);
-        let widths: Vec<f64> = ctx.space.lower().iter().zip(ctx.space.upper()).map(|(l, u)| u - l).collect();
+        let widths: Vec<f64> = ctx
+            .space
+            .lower()
+            .iter()
+            .zip(ctx.space.upper())
+            .map(|(l, u)| u - l)
+            .collect();
         // Voronoi cells of the centres in Ω-scaled coordinates (ties to the first centre).
         let mut cells: Vec<Vec<usize>> = vec![Vec::new(); centres.len()];
         for i in 0..n {
             let mut best = (f64::INFINITY, 0);
             for (c, &ci) in centres.iter().enumerate() {
-                let dist: f64 = (0..d).map(|j| ((successes[(i, j)] - successes[(ci, j)]) / widths[j]).powi(2)).sum();
+                let dist: f64 = (0..d)
+                    .map(|j| ((successes[(i, j)] - successes[(ci, j)]) / widths[j]).powi(2))
+                    .sum();
                 if dist < best.0 {
                     best = (dist, c);
                 }
@@ -125,7 +134,9 @@ impl Proposal {
 
     /// Whether θ is explained by one of the proposal's Gaussians at scale s.
     fn explains(&self, theta: &[f64], s: f64, threshold: f64) -> bool {
-        self.gaussians.iter().any(|g| g.mahalanobis_sq(theta) / s <= threshold)
+        self.gaussians
+            .iter()
+            .any(|g| g.mahalanobis_sq(theta) / s <= threshold)
     }
 }
 
@@ -164,14 +175,23 @@ fn regularised(mean: DVector<f64>, cov: DMatrix<f64>, reg: f64) -> Result<Gaussi
         extra = step;
         step *= 10.0;
     }
-    Err(Error::numerical("relaxed Gaussian", "the successes' covariance cannot be made positive definite"))
+    Err(Error::numerical(
+        "relaxed Gaussian",
+        "the successes' covariance cannot be made positive definite",
+    ))
 }
 
 /// Runs step 1; returns Θ_initial (every success of step 1, in order).
 pub(crate) fn collect(ctx: &mut Ctx) -> Result<Vec<Vec<f64>>> {
     let p = ctx.params;
     let d = ctx.d();
-    let widths: Vec<f64> = ctx.space.lower().iter().zip(ctx.space.upper()).map(|(l, u)| u - l).collect();
+    let widths: Vec<f64> = ctx
+        .space
+        .lower()
+        .iter()
+        .zip(ctx.space.upper())
+        .map(|(l, u)| u - l)
+        .collect();
     let mean_w2 = widths.iter().map(|w| w * w).sum::<f64>() / d as f64;
     let reg = p.reg_covar * mean_w2;
     let start = Instant::now();
@@ -179,13 +199,22 @@ pub(crate) fn collect(ctx: &mut Ctx) -> Result<Vec<Vec<f64>>> {
     let counted_before = ctx.stage_seconds(Stage::Stratified);
 
     // Stratified rounds.
-    let scramble: u32 = stream(ctx.seed, super::exec::key(Stage::Stratified, 0, 0, 0, super::exec::FIT_STREAM)).random();
+    let scramble: u32 = stream(
+        ctx.seed,
+        super::exec::key(Stage::Stratified, 0, 0, 0, super::exec::FIT_STREAM),
+    )
+    .random();
     let mut initial: Vec<Vec<f64>> = Vec::new();
     let mut done = 0usize;
     let mut round = 0usize;
     loop {
         let n = p.n_stratified.min(p.max_stratified - done);
-        ctx.event(Event::StageStarted { stage: Stage::Stratified, m: 0, k: 0, planned: Some(n as u64) });
+        ctx.event(Event::StageStarted {
+            stage: Stage::Stratified,
+            m: 0,
+            k: 0,
+            planned: Some(n as u64),
+        });
         let space = ctx.space;
         let design = p.design;
         let offset = done;
@@ -198,12 +227,19 @@ pub(crate) fn collect(ctx: &mut Ctx) -> Result<Vec<Vec<f64>>> {
         };
         let known = initial.len();
         let (thetas, outcomes) = ctx.run(Stage::Stratified, 0, 0, round, n, &mut gen)?;
-        let new: Vec<Vec<f64>> = thetas.into_iter().zip(outcomes).filter(|(_, o)| o.success).map(|(t, _)| t).collect();
+        let new: Vec<Vec<f64>> = thetas
+            .into_iter()
+            .zip(outcomes)
+            .filter(|(_, o)| o.success)
+            .map(|(t, _)| t)
+            .collect();
         done += n;
         let novel = if p.variant == Variant::Manifam && known >= 2 && !new.is_empty() {
             let proposal = Proposal::build(&matrix_of(&initial, d), ctx, reg)?;
             let thr = chi2_999(d);
-            new.iter().filter(|t| !proposal.explains(t, p.s, thr)).count()
+            new.iter()
+                .filter(|t| !proposal.explains(t, p.s, thr))
+                .count()
         } else {
             new.len()
         };
@@ -215,14 +251,19 @@ pub(crate) fn collect(ctx: &mut Ctx) -> Result<Vec<Vec<f64>>> {
             p.variant == Variant::Manifam && (round == 1 || novel > 0)
         };
         if round > 1 && novel > 0 && p.variant == Variant::Manifam {
-            ctx.message(format!("stratified round {round} found {novel} successes in new regions"));
+            ctx.message(format!(
+                "stratified round {round} found {novel} successes in new regions"
+            ));
         }
         if !more || done >= p.max_stratified || ctx.evaluations >= p.max_initial_evaluations {
             break;
         }
     }
     let in_batches = ctx.stage_seconds(Stage::Stratified) - counted_before;
-    ctx.add_seconds(Stage::Stratified, (start.elapsed().as_secs_f64() - in_batches).max(0.0));
+    ctx.add_seconds(
+        Stage::Stratified,
+        (start.elapsed().as_secs_f64() - in_batches).max(0.0),
+    );
     if initial.is_empty() {
         return Err(Error::NoSuccess(format!(
             "no successful sample in {done} stratified evaluations: widen the parameter space, relax the success criteria, \
@@ -257,14 +298,23 @@ pub(crate) fn collect(ctx: &mut Ctx) -> Result<Vec<Vec<f64>>> {
             ));
             break;
         }
-        let n = p.n_sample.min((p.max_initial_evaluations - ctx.evaluations) as usize);
-        ctx.event(Event::StageStarted { stage: Stage::Relaxed, m: 0, k: 0, planned: Some(n as u64) });
+        let n = p
+            .n_sample
+            .min((p.max_initial_evaluations - ctx.evaluations) as usize);
+        ctx.event(Event::StageStarted {
+            stage: Stage::Relaxed,
+            m: 0,
+            k: 0,
+            planned: Some(n as u64),
+        });
         let data = matrix_of(&initial, d);
         let s = p.s;
         let (thetas, outcomes) = match p.variant {
             Variant::Paper => {
                 let g = regularised(data.row_mean().transpose(), covariance(&data, reg), reg)?;
-                let mut gen = |rng: &mut Rng, _first: usize, size: usize| super::exec::rows_of(&g.sample_n(size, s, rng));
+                let mut gen = |rng: &mut Rng, _first: usize, size: usize| {
+                    super::exec::rows_of(&g.sample_n(size, s, rng))
+                };
                 ctx.run(Stage::Relaxed, 0, 0, iteration, n, &mut gen)?
             }
             Variant::Manifam => {
@@ -272,15 +322,23 @@ pub(crate) fn collect(ctx: &mut Ctx) -> Result<Vec<Vec<f64>>> {
                 let proposal = Proposal::build(&data, ctx, reg)?;
                 let step = regularised(DVector::zeros(d), proposal.prior.clone() * lambda, reg)?;
                 if chains.is_empty() {
-                    chains = (0..n_chains).map(|j| initial[j % initial.len()].clone()).collect();
+                    chains = (0..n_chains)
+                        .map(|j| initial[j % initial.len()].clone())
+                        .collect();
                 }
                 let states = chains.clone();
                 let n = n.min(states.len());
                 let mut gen = |rng: &mut Rng, first: usize, size: usize| {
-                    (first..first + size).map(|j| {
-                        let dz = step.sample(1.0, rng);
-                        states[j].iter().zip(dz.iter()).map(|(a, b)| a + b).collect()
-                    }).collect()
+                    (first..first + size)
+                        .map(|j| {
+                            let dz = step.sample(1.0, rng);
+                            states[j]
+                                .iter()
+                                .zip(dz.iter())
+                                .map(|(a, b)| a + b)
+                                .collect()
+                        })
+                        .collect()
                 };
                 let (thetas, outcomes) = ctx.run(Stage::Relaxed, 0, 0, iteration, n, &mut gen)?;
                 let accepted = outcomes.iter().filter(|o| o.success).count() as f64 / n as f64;
@@ -290,15 +348,30 @@ pub(crate) fn collect(ctx: &mut Ctx) -> Result<Vec<Vec<f64>>> {
                     }
                 }
                 // Keep the acceptance rate near the random-walk optimum of about 1/4.
-                lambda *= if accepted < 0.15 { 0.6 } else if accepted > 0.4 { 1.6 } else { 1.0 };
+                lambda *= if accepted < 0.15 {
+                    0.6
+                } else if accepted > 0.4 {
+                    1.6
+                } else {
+                    1.0
+                };
                 (thetas, outcomes)
             }
         };
-        initial.extend(thetas.into_iter().zip(outcomes).filter(|(_, o)| o.success).map(|(t, _)| t));
+        initial.extend(
+            thetas
+                .into_iter()
+                .zip(outcomes)
+                .filter(|(_, o)| o.success)
+                .map(|(t, _)| t),
+        );
         iteration += 1;
     }
     let in_batches = ctx.stage_seconds(Stage::Relaxed) - counted_before;
-    ctx.add_seconds(Stage::Relaxed, (start.elapsed().as_secs_f64() - in_batches).max(0.0));
+    ctx.add_seconds(
+        Stage::Relaxed,
+        (start.elapsed().as_secs_f64() - in_batches).max(0.0),
+    );
     Ok(initial)
 }
 

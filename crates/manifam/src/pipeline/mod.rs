@@ -49,16 +49,18 @@ pub mod refine;
 pub mod select;
 pub mod variance;
 
-pub use params::{DistanceReading, Design, PipelineParams, SearchPlan, Variant};
+pub use params::{Design, DistanceReading, PipelineParams, SearchPlan, Variant};
 pub use select::{squared_distance, squared_distance_terms};
 
 use crate::error::{Error, Result};
 use crate::evaluator::{Evaluator, Outcome};
-use crate::space::ParamSpace;
 pub use crate::rng::StreamKey;
+use crate::space::ParamSpace;
 
 /// Stages of a run; the number is `StreamKey::stage`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, serde::Serialize, serde::Deserialize)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, serde::Serialize, serde::Deserialize,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum Stage {
     /// Step 1a: stratified sampling of Ω.
@@ -228,7 +230,10 @@ impl RunResult {
 
     /// The highest success rate any candidate reached (0 without candidates).
     pub fn best_rate_seen(&self) -> f64 {
-        self.candidates.iter().map(|c| c.success_rate).fold(0.0, f64::max)
+        self.candidates
+            .iter()
+            .map(|c| c.success_rate)
+            .fold(0.0, f64::max)
     }
 
     /// The winner, or an error that says no model reached the target, the best rate seen and

@@ -210,7 +210,10 @@ fn invalid(key: &str, msg: String) -> Error {
 impl PipelineParams {
     /// The paper's algorithm with the other defaults.
     pub fn paper() -> Self {
-        PipelineParams { variant: Variant::Paper, ..Default::default() }
+        PipelineParams {
+            variant: Variant::Paper,
+            ..Default::default()
+        }
     }
 
     /// A small, fast configuration for smoke tests: two m values, k = 5, fewer samples
@@ -256,7 +259,11 @@ impl PipelineParams {
         if !self.m_set.is_empty() {
             return self.m_set.clone();
         }
-        let all: Vec<usize> = if d >= 10 { (3..=d - 3).step_by(2).collect() } else { (d.saturating_sub(5).max(1)..=d).collect() };
+        let all: Vec<usize> = if d >= 10 {
+            (3..=d - 3).step_by(2).collect()
+        } else {
+            (d.saturating_sub(5).max(1)..=d).collect()
+        };
         let n = self.max_m_values.max(1);
         if all.len() <= n {
             return all;
@@ -264,7 +271,9 @@ impl PipelineParams {
         if n == 1 {
             return vec![all[all.len() / 2]];
         }
-        let mut out: Vec<usize> = (0..n).map(|i| all[(i * (all.len() - 1) + (n - 1) / 2) / (n - 1)]).collect();
+        let mut out: Vec<usize> = (0..n)
+            .map(|i| all[(i * (all.len() - 1) + (n - 1) / 2) / (n - 1)])
+            .collect();
         out.dedup();
         out
     }
@@ -281,7 +290,11 @@ impl PipelineParams {
     /// k of the line search over m.
     pub fn first_k(&self) -> usize {
         let ks = self.k_values();
-        self.k_first.unwrap_or(if ks.contains(&7) { 7 } else { ks[(ks.len() - 1) / 2] })
+        self.k_first.unwrap_or(if ks.contains(&7) {
+            7
+        } else {
+            ks[(ks.len() - 1) / 2]
+        })
     }
 
     /// Checks every field for a space of dimension `d`; each rejected value gives an
@@ -302,37 +315,66 @@ impl PipelineParams {
             ));
         }
         if self.max_stratified > u32::MAX as usize {
-            return Err(invalid("max_stratified", format!("max_stratified = {}: at most {}", self.max_stratified, u32::MAX)));
+            return Err(invalid(
+                "max_stratified",
+                format!(
+                    "max_stratified = {}: at most {}",
+                    self.max_stratified,
+                    u32::MAX
+                ),
+            ));
         }
         at_least("n_initial", self.n_initial as u64, 2)?;
         at_least("n_sample", self.n_sample as u64, 1)?;
         if !(self.s.is_finite() && self.s >= 1.0) {
-            return Err(invalid("s", format!("s = {}: the relaxation must be a number ≥ 1 (the paper uses 2)", self.s)));
+            return Err(invalid(
+                "s",
+                format!(
+                    "s = {}: the relaxation must be a number ≥ 1 (the paper uses 2)",
+                    self.s
+                ),
+            ));
         }
         if self.max_initial_evaluations < self.n_stratified as u64 {
             return Err(invalid(
                 "max_initial_evaluations",
-                format!("max_initial_evaluations = {} is below n_stratified = {}", self.max_initial_evaluations, self.n_stratified),
+                format!(
+                    "max_initial_evaluations = {} is below n_stratified = {}",
+                    self.max_initial_evaluations, self.n_stratified
+                ),
             ));
         }
         at_least("relaxed_centres", self.relaxed_centres as u64, 1)?;
         if self.group_centres == 1 {
-            return Err(invalid("group_centres", "group_centres = 1: a segment test needs at least 2 centres (0 turns it off)".into()));
+            return Err(invalid(
+                "group_centres",
+                "group_centres = 1: a segment test needs at least 2 centres (0 turns it off)"
+                    .into(),
+            ));
         }
         for &m in &self.m_set {
             if m == 0 || m > d {
-                return Err(invalid("m_set", format!("m_set holds {m}: every m must lie in 1..={d} (the dimension of Ω)")));
+                return Err(invalid(
+                    "m_set",
+                    format!("m_set holds {m}: every m must lie in 1..={d} (the dimension of Ω)"),
+                ));
             }
         }
         for &k in &self.k_set {
             if k == 0 {
-                return Err(invalid("k_set", "k_set holds 0: every k must be at least 1".into()));
+                return Err(invalid(
+                    "k_set",
+                    "k_set holds 0: every k must be at least 1".into(),
+                ));
             }
         }
         for (key, set) in [("m_set", &self.m_set), ("k_set", &self.k_set)] {
             for (i, v) in set.iter().enumerate() {
                 if set[..i].contains(v) {
-                    return Err(invalid(key, format!("{key} holds {v} twice: list each value once")));
+                    return Err(invalid(
+                        key,
+                        format!("{key} holds {v} twice: list each value once"),
+                    ));
                 }
             }
         }
@@ -346,28 +388,59 @@ impl PipelineParams {
         if self.max_fit_points < self.n_sub {
             return Err(invalid(
                 "max_fit_points",
-                format!("max_fit_points = {} is below n_sub = {}: raise it to at least n_sub", self.max_fit_points, self.n_sub),
+                format!(
+                    "max_fit_points = {} is below n_sub = {}: raise it to at least n_sub",
+                    self.max_fit_points, self.n_sub
+                ),
             ));
         }
         at_least("n_refine", self.n_refine as u64, 1)?;
-        at_least("max_refine_iterations", self.max_refine_iterations as u64, 1)?;
+        at_least(
+            "max_refine_iterations",
+            self.max_refine_iterations as u64,
+            1,
+        )?;
         if !(self.eps_w_std > 0.0 && self.eps_w_std < 1.0) {
-            return Err(invalid("eps_w_std", format!("eps_w_std = {}: must lie in (0, 1)", self.eps_w_std)));
+            return Err(invalid(
+                "eps_w_std",
+                format!("eps_w_std = {}: must lie in (0, 1)", self.eps_w_std),
+            ));
         }
         if !(self.eps_w_diff >= 0.0 && self.eps_w_diff < 2.0) {
-            return Err(invalid("eps_w_diff", format!("eps_w_diff = {}: must lie in [0, 2)", self.eps_w_diff)));
+            return Err(invalid(
+                "eps_w_diff",
+                format!("eps_w_diff = {}: must lie in [0, 2)", self.eps_w_diff),
+            ));
         }
         if !(self.c_succ_rate > 0.0 && self.c_succ_rate <= 1.0) {
-            return Err(invalid("c_succ_rate", format!("c_succ_rate = {}: must lie in (0, 1]", self.c_succ_rate)));
+            return Err(invalid(
+                "c_succ_rate",
+                format!("c_succ_rate = {}: must lie in (0, 1]", self.c_succ_rate),
+            ));
         }
         if !(self.eps_succ > 0.0 && self.eps_succ < self.c_succ_rate) {
-            return Err(invalid("eps_succ", format!("eps_succ = {}: must lie in (0, c_succ_rate = {})", self.eps_succ, self.c_succ_rate)));
+            return Err(invalid(
+                "eps_succ",
+                format!(
+                    "eps_succ = {}: must lie in (0, c_succ_rate = {})",
+                    self.eps_succ, self.c_succ_rate
+                ),
+            ));
         }
         if !(self.r_max.is_finite() && self.r_max > 0.0) {
-            return Err(invalid("r_max", format!("r_max = {}: must be a positive number", self.r_max)));
+            return Err(invalid(
+                "r_max",
+                format!("r_max = {}: must be a positive number", self.r_max),
+            ));
         }
         if !(self.r_min > 0.0 && self.r_min <= self.r_max) {
-            return Err(invalid("r_min", format!("r_min = {}: must lie in (0, r_max = {}]", self.r_min, self.r_max)));
+            return Err(invalid(
+                "r_min",
+                format!(
+                    "r_min = {}: must lie in (0, r_max = {}]",
+                    self.r_min, self.r_max
+                ),
+            ));
         }
         at_least("n_probe", self.n_probe as u64, 1)?;
         at_least("max_probes", self.max_probes as u64, 2)?;
@@ -377,10 +450,19 @@ impl PipelineParams {
         at_least("gmm_max_iter", self.gmm_max_iter as u64, 1)?;
         at_least("gmm_n_init", self.gmm_n_init as u64, 1)?;
         if !(self.reg_covar >= 0.0 && self.reg_covar.is_finite()) {
-            return Err(invalid("reg_covar", format!("reg_covar = {}: must be a finite number ≥ 0", self.reg_covar)));
+            return Err(invalid(
+                "reg_covar",
+                format!(
+                    "reg_covar = {}: must be a finite number ≥ 0",
+                    self.reg_covar
+                ),
+            ));
         }
         if self.design == Design::Sobol && d > 256 {
-            return Err(invalid("design", format!("design = \"sobol\" supports d ≤ 256, Ω has d = {d}: use \"lhs\"")));
+            return Err(invalid(
+                "design",
+                format!("design = \"sobol\" supports d ≤ 256, Ω has d = {d}: use \"lhs\""),
+            ));
         }
         Ok(())
     }
@@ -414,12 +496,17 @@ mod tests {
 
     #[test]
     fn toml_style_tables_deserialise_and_reject_unknown_keys() {
-        let p: PipelineParams = serde_json::from_str(r#"{"variant": "paper", "m_set": [3, 5], "downsampler": "farthest_point"}"#).unwrap();
+        let p: PipelineParams = serde_json::from_str(
+            r#"{"variant": "paper", "m_set": [3, 5], "downsampler": "farthest_point"}"#,
+        )
+        .unwrap();
         assert_eq!(p.variant, Variant::Paper);
         assert_eq!(p.downsampler(), Downsampler::FarthestPoint);
         assert_eq!(p.n_initial, 1_000);
         assert!(serde_json::from_str::<PipelineParams>(r#"{"n_intial": 5}"#).is_err());
-        let back: PipelineParams = serde_json::from_str(&serde_json::to_string(&PipelineParams::quick()).unwrap()).unwrap();
+        let back: PipelineParams =
+            serde_json::from_str(&serde_json::to_string(&PipelineParams::quick()).unwrap())
+                .unwrap();
         assert_eq!(back, PipelineParams::quick());
     }
 
@@ -558,7 +645,10 @@ mod tests {
     }
     #[test]
     fn rejects_design() {
-        let p = PipelineParams { design: Design::Sobol, ..Default::default() };
+        let p = PipelineParams {
+            design: Design::Sobol,
+            ..Default::default()
+        };
         let e = p.validate(300).unwrap_err().to_string();
         assert!(e.contains("pipeline.design"), "{e}");
     }

@@ -17,7 +17,13 @@ struct Built {
     model: Model,
 }
 
-fn build(ctx: &mut Ctx, initial: &[Vec<f64>], groups: Option<&Groups>, m: usize, k: usize) -> Result<Option<Built>> {
+fn build(
+    ctx: &mut Ctx,
+    initial: &[Vec<f64>],
+    groups: Option<&Groups>,
+    m: usize,
+    k: usize,
+) -> Result<Option<Built>> {
     let before = ctx.evaluations;
     let refined = match refine(ctx, initial, groups, m, k) {
         Ok(r) => r,
@@ -26,15 +32,32 @@ fn build(ctx: &mut Ctx, initial: &[Vec<f64>], groups: Option<&Groups>, m: usize,
         Err(e @ (Error::Numerical { .. } | Error::Invalid { .. })) => {
             let reason = format!("model could not be fitted: {e}");
             ctx.message(format!("candidate m = {m}, k = {k} skipped: {reason}"));
-            ctx.event(Event::CandidateFinished { m, k, r: f64::NAN, success_rate: 0.0, discarded: Some(reason) });
+            ctx.event(Event::CandidateFinished {
+                m,
+                k,
+                r: f64::NAN,
+                success_rate: 0.0,
+                discarded: Some(reason),
+            });
             return Ok(None);
         }
         Err(e) => return Err(e),
     };
     let model = refined.model;
-    ctx.event(Event::StageStarted { stage: Stage::VarianceSearch, m, k, planned: Some((ctx.params.max_probes * ctx.params.n_probe) as u64) });
+    ctx.event(Event::StageStarted {
+        stage: Stage::VarianceSearch,
+        m,
+        k,
+        planned: Some((ctx.params.max_probes * ctx.params.n_probe) as u64),
+    });
     let scaled = search(ctx, &model)?;
-    ctx.event(Event::CandidateFinished { m, k, r: scaled.r, success_rate: scaled.success_rate, discarded: scaled.discarded.clone() });
+    ctx.event(Event::CandidateFinished {
+        m,
+        k,
+        r: scaled.r,
+        success_rate: scaled.success_rate,
+        discarded: scaled.discarded.clone(),
+    });
     if let Some(why) = &scaled.discarded {
         ctx.message(format!("candidate m = {m}, k = {k} discarded: {why}"));
     }
@@ -76,7 +99,13 @@ fn strategy_trials(family: &Family, validation: &[(Vec<f64>, bool)]) -> Vec<Stra
     if validation.is_empty() {
         return Vec::new();
     }
-    let mut trials = vec![StrategyTrials { samples: 0, successes: 0 }; family.k()];
+    let mut trials = vec![
+        StrategyTrials {
+            samples: 0,
+            successes: 0
+        };
+        family.k()
+    ];
     for (theta, ok) in validation {
         let t = &mut trials[family.strategy_of(theta)];
         t.samples += 1;
@@ -93,7 +122,14 @@ fn test_set(ctx: &Ctx) -> DMatrix<f64> {
 }
 
 fn score(b: &Built, test: &DMatrix<f64>, reading: DistanceReading) -> f64 {
-    squared_distance(&b.model.pca, b.model.m, &b.model.gmm, b.candidate.r, test, reading)
+    squared_distance(
+        &b.model.pca,
+        b.model.m,
+        &b.model.gmm,
+        b.candidate.r,
+        test,
+        reading,
+    )
 }
 
 /// Index of the candidate with the highest success rate (first on ties); `None` without any.
@@ -128,7 +164,11 @@ fn over_budget(ctx: &mut Ctx) -> bool {
     }
 }
 
-pub(crate) fn run_plan(mut ctx: Ctx, initial: Vec<Vec<f64>>, groups: Option<Groups>) -> Result<RunResult> {
+pub(crate) fn run_plan(
+    mut ctx: Ctx,
+    initial: Vec<Vec<f64>>,
+    groups: Option<Groups>,
+) -> Result<RunResult> {
     let p = ctx.params;
     let d = ctx.d();
     let mut ms = p.m_values(d);
@@ -212,10 +252,16 @@ pub(crate) fn run_plan(mut ctx: Ctx, initial: Vec<Vec<f64>>, groups: Option<Grou
     match best {
         Some(i) => {
             let c = &built[i].candidate;
-            ctx.message(format!("best model: m = {}, k = {}, r = {:.4}, success rate {:.3}", c.m, c.k, c.r, c.success_rate));
+            ctx.message(format!(
+                "best model: m = {}, k = {}, r = {:.4}, success rate {:.3}",
+                c.m, c.k, c.r, c.success_rate
+            ));
         }
         None => {
-            let seen = built.iter().map(|b| b.candidate.success_rate).fold(0.0, f64::max);
+            let seen = built
+                .iter()
+                .map(|b| b.candidate.success_rate)
+                .fold(0.0, f64::max);
             ctx.message(format!(
                 "no model reached the target success rate {:.3} ± {:.3}: the best rate seen was {seen:.3}",
                 p.c_succ_rate, p.eps_succ
@@ -225,9 +271,15 @@ pub(crate) fn run_plan(mut ctx: Ctx, initial: Vec<Vec<f64>>, groups: Option<Grou
     if let (Some(i), true) = (best, p.n_showcase > 0) {
         let b = &built[i];
         let (m, k) = (b.candidate.m, b.candidate.k);
-        ctx.event(Event::StageStarted { stage: Stage::Showcase, m, k, planned: Some(p.n_showcase as u64) });
+        ctx.event(Event::StageStarted {
+            stage: Stage::Showcase,
+            m,
+            k,
+            planned: Some(p.n_showcase as u64),
+        });
         let model = &b.model;
-        let mut gen = |rng: &mut Rng, _first: usize, size: usize| model.draw(&model.gmm, size, 1.0, rng);
+        let mut gen =
+            |rng: &mut Rng, _first: usize, size: usize| model.draw(&model.gmm, size, 1.0, rng);
         ctx.run(Stage::Showcase, m, k, 0, p.n_showcase, &mut gen)?;
     }
     let (evaluations, successes) = (ctx.evaluations, ctx.successes);

@@ -16,11 +16,11 @@
 //! components of its own for every group.
 
 use super::exec::{matrix_of, rows_of, Ctx};
+use super::groups::Groups;
+use super::params::Variant;
 use super::{Event, Stage};
 use crate::error::Result;
 use crate::rng::Rng;
-use super::params::Variant;
-use super::groups::Groups;
 use crate::stats::cluster::grouped_start;
 use crate::stats::{Gaussian, Gmm, GmmParams, Pca};
 use nalgebra::DMatrix;
@@ -59,14 +59,23 @@ fn select(data: &DMatrix<f64>, idx: &[usize]) -> DMatrix<f64> {
 ///
 /// With group `labels` (one per row) the EM starts from [`grouped_start`]: every group has
 /// components of its own (k-means++ over the whole set when that start cannot be made).
-fn fit_whitened(fit: &GmmParams, z: &DMatrix<f64>, var: &[f64], labels: Option<&[usize]>, rng: &mut Rng) -> Result<Gmm> {
+fn fit_whitened(
+    fit: &GmmParams,
+    z: &DMatrix<f64>,
+    var: &[f64],
+    labels: Option<&[usize]>,
+    rng: &mut Rng,
+) -> Result<Gmm> {
     let sd: Vec<f64> = var.iter().map(|v| v.sqrt().max(1e-300)).collect();
     let mut zw = z.clone();
     for (j, mut col) in zw.column_iter_mut().enumerate() {
         col /= sd[j];
     }
     let mean_var = var.iter().sum::<f64>() / var.len() as f64;
-    let mut fit = GmmParams { reg_covar: fit.reg_covar / mean_var.max(f64::MIN_POSITIVE), ..fit.clone() };
+    let mut fit = GmmParams {
+        reg_covar: fit.reg_covar / mean_var.max(f64::MIN_POSITIVE),
+        ..fit.clone()
+    };
     if let Some(labels) = labels.filter(|l| l.iter().any(|&g| g > 0)) {
         if let Ok(init) = grouped_start(&zw, labels, fit.k, &fit, rng) {
             fit.init = init;
@@ -78,7 +87,9 @@ fn fit_whitened(fit: &GmmParams, z: &DMatrix<f64>, var: &[f64], labels: Option<&
         .components()
         .iter()
         .map(|c| {
-            let mean = c.mean().component_mul(&nalgebra::DVector::from_vec(sd.clone()));
+            let mean = c
+                .mean()
+                .component_mul(&nalgebra::DVector::from_vec(sd.clone()));
             let cov = &dm * c.cov() * &dm;
             Gaussian::new(mean, (&cov + cov.transpose()) * 0.5)
         })
@@ -97,11 +108,21 @@ fn sorted(w: &[f64]) -> Vec<f64> {
 }
 
 /// Refines GMM_{m,k} from Θ_initial; errors are numerical failures of the fit.
-pub(crate) fn refine(ctx: &mut Ctx, initial: &[Vec<f64>], groups: Option<&Groups>, m: usize, k: usize) -> Result<Refined> {
+pub(crate) fn refine(
+    ctx: &mut Ctx,
+    initial: &[Vec<f64>],
+    groups: Option<&Groups>,
+    m: usize,
+    k: usize,
+) -> Result<Refined> {
     let p = ctx.params;
     let d = ctx.d();
     let ds = p.downsampler();
-    let fit = GmmParams { max_iter: p.gmm_max_iter, n_init: p.gmm_n_init, ..GmmParams::new(k) };
+    let fit = GmmParams {
+        max_iter: p.gmm_max_iter,
+        n_init: p.gmm_n_init,
+        ..GmmParams::new(k)
+    };
     let mut old = DMatrix::<f64>::zeros(0, d);
     let mut new = matrix_of(initial, d);
     let mut w_old: Option<Vec<f64>> = None;
@@ -111,7 +132,9 @@ pub(crate) fn refine(ctx: &mut Ctx, initial: &[Vec<f64>], groups: Option<&Groups
         let newred = select(&new, &ds.select(&new, p.n_sub));
         let mut theta = DMatrix::zeros(old.nrows() + newred.nrows(), d);
         theta.rows_mut(0, old.nrows()).copy_from(&old);
-        theta.rows_mut(old.nrows(), newred.nrows()).copy_from(&newred);
+        theta
+            .rows_mut(old.nrows(), newred.nrows())
+            .copy_from(&newred);
         if theta.nrows() > p.max_fit_points {
             theta = select(&theta, &ds.select(&theta, p.max_fit_points));
         }
@@ -122,34 +145,66 @@ pub(crate) fn refine(ctx: &mut Ctx, initial: &[Vec<f64>], groups: Option<&Groups
         let z = pca.project(&theta, m);
         // EM's covariance regulariser in PCA units: the same relative size in every direction.
         let scale = pca.explained_variance.iter().take(m).sum::<f64>() / m as f64;
-        let fit = GmmParams { reg_covar: p.reg_covar * scale.max(f64::MIN_POSITIVE), ..fit.clone() };
+        let fit = GmmParams {
+            reg_covar: p.reg_covar * scale.max(f64::MIN_POSITIVE),
+            ..fit.clone()
+        };
         let mut rng = ctx.fit_rng(Stage::Refine, m, k, iteration);
         let gmm = match p.variant {
             Variant::Paper => fit.fit(&z, &mut rng)?,
             Variant::Manifam => {
                 let labels = groups.map(|g| g.labels(&theta));
-                fit_whitened(&fit, &z, &pca.explained_variance.as_slice()[..m], labels.as_deref(), &mut rng)?
+                fit_whitened(
+                    &fit,
+                    &z,
+                    &pca.explained_variance.as_slice()[..m],
+                    labels.as_deref(),
+                    &mut rng,
+                )?
             }
         };
         let model = Model { pca, m, gmm };
         ctx.add_seconds(Stage::Refine, t0.elapsed().as_secs_f64());
-        ctx.event(Event::StageStarted { stage: Stage::Refine, m, k, planned: Some(p.n_refine as u64) });
+        ctx.event(Event::StageStarted {
+            stage: Stage::Refine,
+            m,
+            k,
+            planned: Some(p.n_refine as u64),
+        });
 
         let inverse = model.gmm.inverse();
-        let mut gen = |rng: &mut Rng, _first: usize, size: usize| model.draw(&inverse, size, 1.0, rng);
+        let mut gen =
+            |rng: &mut Rng, _first: usize, size: usize| model.draw(&inverse, size, 1.0, rng);
         let (thetas, outcomes) = ctx.run(Stage::Refine, m, k, iteration, p.n_refine, &mut gen)?;
-        let succ: Vec<Vec<f64>> = thetas.into_iter().zip(outcomes).filter(|(_, o)| o.success).map(|(t, _)| t).collect();
+        let succ: Vec<Vec<f64>> = thetas
+            .into_iter()
+            .zip(outcomes)
+            .filter(|(_, o)| o.success)
+            .map(|(t, _)| t)
+            .collect();
         new = matrix_of(&succ, d);
         old = theta;
         iteration += 1;
 
         let w_new: Vec<f64> = model.gmm.weights().iter().copied().collect();
-        let even = w_new.iter().map(|w| (w - 1.0 / k as f64).abs()).fold(0.0, f64::max) < p.eps_w_std;
+        let even = w_new
+            .iter()
+            .map(|w| (w - 1.0 / k as f64).abs())
+            .fold(0.0, f64::max)
+            < p.eps_w_std;
         let stalled = w_old.as_ref().is_some_and(|w_old| {
-            sorted(w_old).iter().zip(sorted(&w_new)).map(|(a, b)| (a - b).abs()).sum::<f64>() <= p.eps_w_diff
+            sorted(w_old)
+                .iter()
+                .zip(sorted(&w_new))
+                .map(|(a, b)| (a - b).abs())
+                .sum::<f64>()
+                <= p.eps_w_diff
         });
         if even || stalled || iteration >= p.max_refine_iterations || new.nrows() == 0 {
-            return Ok(Refined { model, iterations: iteration });
+            return Ok(Refined {
+                model,
+                iterations: iteration,
+            });
         }
         w_old = Some(w_new);
     }

@@ -17,7 +17,14 @@ use nalgebra::DMatrix;
 
 /// The in-model and out-of-model sums of SS, for a candidate (PCA kept to `m`, unscaled `gmm`,
 /// scale `r`) and the test set (rows of d).
-pub fn squared_distance_terms(pca: &Pca, m: usize, gmm: &Gmm, r: f64, test: &DMatrix<f64>, reading: DistanceReading) -> (f64, f64) {
+pub fn squared_distance_terms(
+    pca: &Pca,
+    m: usize,
+    gmm: &Gmm,
+    r: f64,
+    test: &DMatrix<f64>,
+    reading: DistanceReading,
+) -> (f64, f64) {
     let f = pca.project(test, m);
     let mut inside = 0.0;
     let mut row = vec![0.0; m];
@@ -25,7 +32,11 @@ pub fn squared_distance_terms(pca: &Pca, m: usize, gmm: &Gmm, r: f64, test: &DMa
         for (j, v) in row.iter_mut().enumerate() {
             *v = f[(i, j)];
         }
-        let best = gmm.components().iter().map(|g| g.mahalanobis_sq(&row)).fold(f64::INFINITY, f64::min);
+        let best = gmm
+            .components()
+            .iter()
+            .map(|g| g.mahalanobis_sq(&row))
+            .fold(f64::INFINITY, f64::min);
         inside += best / r;
     }
     let d = pca.dim();
@@ -50,7 +61,14 @@ pub fn squared_distance_terms(pca: &Pca, m: usize, gmm: &Gmm, r: f64, test: &DMa
 }
 
 /// SS of §3.5.1 (the sum of [`squared_distance_terms`]).
-pub fn squared_distance(pca: &Pca, m: usize, gmm: &Gmm, r: f64, test: &DMatrix<f64>, reading: DistanceReading) -> f64 {
+pub fn squared_distance(
+    pca: &Pca,
+    m: usize,
+    gmm: &Gmm,
+    r: f64,
+    test: &DMatrix<f64>,
+    reading: DistanceReading,
+) -> f64 {
     let (a, b) = squared_distance_terms(pca, m, gmm, r, test, reading);
     a + b
 }
@@ -71,26 +89,46 @@ mod tests {
             explained_variance: DVector::from_vec(vec![2.0, 1.0]),
         };
         // Two components on the kept axis: N(−1, 0.5) and N(2, 2).
-        let g = |m: f64, v: f64| Gaussian::new(DVector::from_vec(vec![m]), DMatrix::from_element(1, 1, v)).unwrap();
+        let g = |m: f64, v: f64| {
+            Gaussian::new(DVector::from_vec(vec![m]), DMatrix::from_element(1, 1, v)).unwrap()
+        };
         let gmm = Gmm::new(vec![0.5, 0.5], vec![g(-1.0, 0.5), g(2.0, 2.0)]).unwrap();
         let test = DMatrix::from_row_slice(3, 2, &[0.0, 1.0, 2.0, -1.0, -1.0, 3.0]);
         // In-model at r = 0.5: x = 0 → min(1/0.5, 4/2) = 2, x = 2 → min(9/0.5, 0) = 0,
         // x = −1 → min(0, 9/2) = 0; divided by r: (2 + 0 + 0) / 0.5 = 4.
         // Lost coordinates g = (1, −1, 3): mean 1, deviations² (0, 4, 4), variance 8/3.
         // Std reading: 8 / √(8/3); variance reading: 8 / (8/3) = 3 = n·(d − m).
-        let (inside, out_std) = squared_distance_terms(&pca, 1, &gmm, 0.5, &test, DistanceReading::Std);
+        let (inside, out_std) =
+            squared_distance_terms(&pca, 1, &gmm, 0.5, &test, DistanceReading::Std);
         assert_relative_eq!(inside, 4.0, epsilon = 1e-12);
         assert_relative_eq!(out_std, 8.0 / (8.0f64 / 3.0).sqrt(), epsilon = 1e-12);
-        let (_, out_var) = squared_distance_terms(&pca, 1, &gmm, 0.5, &test, DistanceReading::Variance);
+        let (_, out_var) =
+            squared_distance_terms(&pca, 1, &gmm, 0.5, &test, DistanceReading::Variance);
         assert_relative_eq!(out_var, 3.0, epsilon = 1e-12);
-        assert_relative_eq!(squared_distance(&pca, 1, &gmm, 0.5, &test, DistanceReading::Variance), 7.0, epsilon = 1e-12);
+        assert_relative_eq!(
+            squared_distance(&pca, 1, &gmm, 0.5, &test, DistanceReading::Variance),
+            7.0,
+            epsilon = 1e-12
+        );
     }
 
     #[test]
     fn full_dimension_has_no_out_of_model_term() {
-        let pca = Pca { mean: DVector::zeros(1), components: DMatrix::identity(1, 1), explained_variance: DVector::from_vec(vec![1.0]) };
-        let gmm = Gmm::new(vec![1.0], vec![Gaussian::new(DVector::zeros(1), DMatrix::identity(1, 1)).unwrap()]).unwrap();
+        let pca = Pca {
+            mean: DVector::zeros(1),
+            components: DMatrix::identity(1, 1),
+            explained_variance: DVector::from_vec(vec![1.0]),
+        };
+        let gmm = Gmm::new(
+            vec![1.0],
+            vec![Gaussian::new(DVector::zeros(1), DMatrix::identity(1, 1)).unwrap()],
+        )
+        .unwrap();
         let test = DMatrix::from_row_slice(2, 1, &[1.0, -2.0]);
-        assert_relative_eq!(squared_distance(&pca, 1, &gmm, 1.0, &test, DistanceReading::Std), 5.0, epsilon = 1e-12);
+        assert_relative_eq!(
+            squared_distance(&pca, 1, &gmm, 1.0, &test, DistanceReading::Std),
+            5.0,
+            epsilon = 1e-12
+        );
     }
 }

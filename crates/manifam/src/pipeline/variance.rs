@@ -26,19 +26,37 @@ pub(crate) struct Scaled {
 }
 
 /// Evaluates `n` fresh samples at r; their θ and successes.
-fn trial(ctx: &mut Ctx, model: &Model, stage: Stage, iteration: usize, n: usize, r: f64) -> Result<Vec<(Vec<f64>, bool)>> {
+fn trial(
+    ctx: &mut Ctx,
+    model: &Model,
+    stage: Stage,
+    iteration: usize,
+    n: usize,
+    r: f64,
+) -> Result<Vec<(Vec<f64>, bool)>> {
     let gmm = &model.gmm;
     let mut gen = |rng: &mut Rng, _first: usize, size: usize| model.draw(gmm, size, r, rng);
     let k = model.gmm.k();
     let (thetas, outcomes) = ctx.run(stage, model.m, k, iteration, n, &mut gen)?;
-    Ok(thetas.into_iter().zip(outcomes).map(|(t, o)| (t, o.success)).collect())
+    Ok(thetas
+        .into_iter()
+        .zip(outcomes)
+        .map(|(t, o)| (t, o.success))
+        .collect())
 }
 
 fn success_rate(batch: &[(Vec<f64>, bool)]) -> f64 {
     batch.iter().filter(|(_, ok)| *ok).count() as f64 / batch.len() as f64
 }
 
-fn rate(ctx: &mut Ctx, model: &Model, stage: Stage, iteration: usize, n: usize, r: f64) -> Result<f64> {
+fn rate(
+    ctx: &mut Ctx,
+    model: &Model,
+    stage: Stage,
+    iteration: usize,
+    n: usize,
+    r: f64,
+) -> Result<f64> {
     Ok(success_rate(&trial(ctx, model, stage, iteration, n, r)?))
 }
 
@@ -92,7 +110,12 @@ pub(crate) fn search(ctx: &mut Ctx, model: &Model) -> Result<Scaled> {
             let discarded = (v < c - eps).then(|| {
                 format!("validated success rate {v:.3} at r = {r:.4} is below c_succ_rate − eps_succ = {:.3}", c - eps)
             });
-            return Ok(Scaled { r, success_rate: v, discarded, validation: batch });
+            return Ok(Scaled {
+                r,
+                success_rate: v,
+                discarded,
+                validation: batch,
+            });
         }
         // The probe was lucky: search below r.
         hi = r;

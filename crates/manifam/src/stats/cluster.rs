@@ -55,12 +55,19 @@ pub struct MstGroups {
 
 impl Default for MstGroups {
     fn default() -> Self {
-        MstGroups { ratio: 3.0, quantile: 0.9, min_size: 5, min_fraction: 0.005 }
+        MstGroups {
+            ratio: 3.0,
+            quantile: 0.9,
+            min_size: 5,
+            min_fraction: 0.005,
+        }
     }
 }
 
 fn dist2(data: &DMatrix<f64>, i: usize, j: usize) -> f64 {
-    (0..data.ncols()).map(|c| (data[(i, c)] - data[(j, c)]).powi(2)).sum()
+    (0..data.ncols())
+        .map(|c| (data[(i, c)] - data[(j, c)]).powi(2))
+        .sum()
 }
 
 /// The Euclidean minimum spanning tree of the rows, by Prim's algorithm from row 0: n − 1 edges
@@ -71,7 +78,9 @@ pub fn minimum_spanning_tree(data: &DMatrix<f64>) -> Vec<(usize, usize, f64)> {
         return Vec::new();
     }
     // Rows as contiguous slices: the O(n²) loop is over them.
-    let rows: Vec<Vec<f64>> = (0..n).map(|i| data.row(i).iter().copied().collect()).collect();
+    let rows: Vec<Vec<f64>> = (0..n)
+        .map(|i| data.row(i).iter().copied().collect())
+        .collect();
     let d2 = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum::<f64>();
     let mut in_tree = vec![false; n];
     let mut best = vec![f64::INFINITY; n];
@@ -137,7 +146,11 @@ fn absorb(data: &DMatrix<f64>, labels: &mut [usize], keep: &[bool]) {
     let moved: Vec<(usize, usize)> = (0..n)
         .filter(|&i| !keep[labels[i]])
         .map(|i| {
-            let j = kept.iter().copied().min_by(|&a, &b| dist2(data, i, a).total_cmp(&dist2(data, i, b))).expect("one group is kept");
+            let j = kept
+                .iter()
+                .copied()
+                .min_by(|&a, &b| dist2(data, i, a).total_cmp(&dist2(data, i, b)))
+                .expect("one group is kept");
             (i, labels[j])
         })
         .collect();
@@ -204,7 +217,11 @@ pub fn allocate(sizes: &[usize], k: usize) -> Vec<usize> {
         given += f;
     }
     let mut order: Vec<usize> = (0..g).collect();
-    order.sort_by(|&a, &b| (exact[b] - exact[b].floor()).total_cmp(&(exact[a] - exact[a].floor())).then(a.cmp(&b)));
+    order.sort_by(|&a, &b| {
+        (exact[b] - exact[b].floor())
+            .total_cmp(&(exact[a] - exact[a].floor()))
+            .then(a.cmp(&b))
+    });
     for &i in order.iter().take(rest - given) {
         out[i] += 1;
     }
@@ -215,7 +232,13 @@ pub fn allocate(sizes: &[usize], k: usize) -> Vec<usize> {
 /// `labels` (from [`mst_groups`], 0 = largest) its own components (see the module docs).
 /// `fit` supplies the within-group EM settings (its `k` and `init` are replaced).
 /// Errors when a within-group fit fails (a group with fewer rows than its components).
-pub fn grouped_start(data: &DMatrix<f64>, labels: &[usize], k: usize, fit: &GmmParams, rng: &mut Rng) -> Result<GmmInit> {
+pub fn grouped_start(
+    data: &DMatrix<f64>,
+    labels: &[usize],
+    k: usize,
+    fit: &GmmParams,
+    rng: &mut Rng,
+) -> Result<GmmInit> {
     assert_eq!(labels.len(), data.nrows(), "one label per row");
     let groups = labels.iter().max().map_or(0, |g| g + 1);
     let mut labels = labels.to_vec();
@@ -231,7 +254,11 @@ pub fn grouped_start(data: &DMatrix<f64>, labels: &[usize], k: usize, fit: &GmmP
     let sizes: Vec<usize> = members.iter().map(Vec::len).collect();
     let mut share = allocate(&sizes, k);
     // A group cannot hold more components than rows: the excess goes to the largest groups.
-    let mut excess: usize = share.iter().zip(&sizes).map(|(s, n)| s.saturating_sub(*n)).sum();
+    let mut excess: usize = share
+        .iter()
+        .zip(&sizes)
+        .map(|(s, n)| s.saturating_sub(*n))
+        .sum();
     for (s, n) in share.iter_mut().zip(&sizes) {
         *s = (*s).min(*n);
     }
@@ -241,13 +268,27 @@ pub fn grouped_start(data: &DMatrix<f64>, labels: &[usize], k: usize, fit: &GmmP
         excess -= add;
     }
     if excess > 0 {
-        return Err(crate::error::Error::invalid("data", format!("{} rows cannot support k = {k} components: lower k", data.nrows())));
+        return Err(crate::error::Error::invalid(
+            "data",
+            format!(
+                "{} rows cannot support k = {k} components: lower k",
+                data.nrows()
+            ),
+        ));
     }
     let n = data.nrows() as f64;
-    let (mut weights, mut means, mut covariances) = (Vec::with_capacity(k), Vec::with_capacity(k), Vec::with_capacity(k));
+    let (mut weights, mut means, mut covariances) = (
+        Vec::with_capacity(k),
+        Vec::with_capacity(k),
+        Vec::with_capacity(k),
+    );
     for (g, idx) in members.iter().enumerate() {
         let sub = data.select_rows(idx);
-        let inner = GmmParams { k: share[g], init: GmmInit::KMeansPlusPlus, ..fit.clone() };
+        let inner = GmmParams {
+            k: share[g],
+            init: GmmInit::KMeansPlusPlus,
+            ..fit.clone()
+        };
         let gmm = inner.fit(&sub, rng)?;
         for (w, c) in gmm.weights().iter().zip(gmm.components()) {
             weights.push(w * idx.len() as f64 / n);
@@ -259,7 +300,11 @@ pub fn grouped_start(data: &DMatrix<f64>, labels: &[usize], k: usize, fit: &GmmP
     for w in weights.iter_mut() {
         *w /= sum;
     }
-    Ok(GmmInit::Given { weights, means, covariances })
+    Ok(GmmInit::Given {
+        weights,
+        means,
+        covariances,
+    })
 }
 
 /// The directions that separate the groups of `labels` (0, 1, …) among the rows of `data`
@@ -272,7 +317,11 @@ pub fn grouped_start(data: &DMatrix<f64>, labels: &[usize], k: usize, fit: &GmmP
 /// while a direction it loses is filled in at the overall mean, which for a small group may lie
 /// outside it. (Fisher's discriminants W⁻¹B span a different space in general and lose that.)
 /// Deterministic; each row's largest coefficient is positive.
-pub fn separating_directions(data: &DMatrix<f64>, labels: &[usize], min_ratio: f64) -> DMatrix<f64> {
+pub fn separating_directions(
+    data: &DMatrix<f64>,
+    labels: &[usize],
+    min_ratio: f64,
+) -> DMatrix<f64> {
     assert_eq!(labels.len(), data.nrows(), "one label per row");
     let (n, d) = data.shape();
     let groups = labels.iter().max().map_or(0, |g| g + 1);
@@ -308,7 +357,11 @@ pub fn separating_directions(data: &DMatrix<f64>, labels: &[usize], min_ratio: f
         .map(|&i| {
             let v = eig.eigenvectors.column(i).into_owned();
             let pivot = (0..d).fold(0, |p, j| if v[j].abs() > v[p].abs() { j } else { p });
-            if v[pivot] < 0.0 { -v } else { v }
+            if v[pivot] < 0.0 {
+                -v
+            } else {
+                v
+            }
         })
         .collect();
     DMatrix::from_fn(rows.len(), d, |r, j| rows[r][j])
@@ -354,7 +407,10 @@ mod tests {
         // 600 / 300 / 40 points, 0.05 apart inside a blob, blobs 1 apart.
         let (data, truth) = blobs(&[(0.0, 0.0, 600), (1.0, 0.0, 300), (0.5, 1.0, 40)], 0.05, 1);
         let labels = mst_groups(&data, &MstGroups::default());
-        assert_eq!(labels, truth, "labels follow decreasing size, so they equal the truth");
+        assert_eq!(
+            labels, truth,
+            "labels follow decreasing size, so they equal the truth"
+        );
     }
 
     #[test]
@@ -370,7 +426,11 @@ mod tests {
             data[(i, 1)] = r * a.sin();
         }
         let labels = mst_groups(&data, &MstGroups::default());
-        assert!(labels.iter().all(|&g| g == 0), "{} groups", labels.iter().max().unwrap() + 1);
+        assert!(
+            labels.iter().all(|&g| g == 0),
+            "{} groups",
+            labels.iter().max().unwrap() + 1
+        );
     }
 
     #[test]
@@ -393,14 +453,28 @@ mod tests {
         approx::assert_relative_eq!(dirs[(0, 1)], 1.0, epsilon = 0.02);
         assert_eq!(separating_directions(&data, &vec![0; n], 0.0).nrows(), 0);
         // Three groups give two orthonormal directions.
-        let labels3: Vec<usize> = (0..n).map(|i| if i < 3000 { 0 } else if i < 3500 { 1 } else { 2 }).collect();
+        let labels3: Vec<usize> = (0..n)
+            .map(|i| {
+                if i < 3000 {
+                    0
+                } else if i < 3500 {
+                    1
+                } else {
+                    2
+                }
+            })
+            .collect();
         let mut data3 = data.clone();
         for i in 3500..n {
             data3[(i, 2)] += 2.0;
         }
         let d3 = separating_directions(&data3, &labels3, 0.0);
         assert_eq!(d3.nrows(), 2);
-        approx::assert_relative_eq!(&d3 * d3.transpose(), DMatrix::identity(2, 2), epsilon = 1e-10);
+        approx::assert_relative_eq!(
+            &d3 * d3.transpose(),
+            DMatrix::identity(2, 2),
+            epsilon = 1e-10
+        );
         // A group of 2 points whose mean sits 0.01 from the rest adds nothing above a 5 % ratio.
         let mut labels4 = labels.clone();
         labels4[0] = 2;
@@ -441,13 +515,25 @@ mod tests {
         let (data, truth) = blobs(&[(0.0, 0.0, 600), (1.0, 0.0, 300), (0.5, 1.0, 40)], 0.05, 4);
         let p = GmmParams::new(5);
         let init = grouped_start(&data, &truth, 5, &p, &mut from_seed(5)).unwrap();
-        let GmmInit::Given { weights, means, .. } = &init else { panic!("a given start") };
+        let GmmInit::Given { weights, means, .. } = &init else {
+            panic!("a given start")
+        };
         assert_eq!(weights.len(), 5);
         approx::assert_relative_eq!(weights.iter().sum::<f64>(), 1.0, epsilon = 1e-12);
-        let near_small = means.iter().zip(weights).filter(|(m, _)| (m[0] - 0.5).abs() < 0.1 && (m[1] - 1.0).abs() < 0.1).map(|(_, w)| *w).sum::<f64>();
+        let near_small = means
+            .iter()
+            .zip(weights)
+            .filter(|(m, _)| (m[0] - 0.5).abs() < 0.1 && (m[1] - 1.0).abs() < 0.1)
+            .map(|(_, w)| *w)
+            .sum::<f64>();
         approx::assert_relative_eq!(near_small, 40.0 / 940.0, epsilon = 1e-3);
-        let fitted = GmmParams { init, ..p }.fit(&data, &mut from_seed(6)).unwrap();
-        let kept = fitted.components().iter().any(|c| (c.mean()[0] - 0.5).abs() < 0.1 && (c.mean()[1] - 1.0).abs() < 0.1);
+        let fitted = GmmParams { init, ..p }
+            .fit(&data, &mut from_seed(6))
+            .unwrap();
+        let kept = fitted
+            .components()
+            .iter()
+            .any(|c| (c.mean()[0] - 0.5).abs() < 0.1 && (c.mean()[1] - 1.0).abs() < 0.1);
         assert!(kept, "EM keeps a component on the small group");
     }
 }

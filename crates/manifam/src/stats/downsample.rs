@@ -99,7 +99,13 @@ fn par_argmax(values: &[f64]) -> usize {
         })
         .collect::<Vec<_>>()
         .into_iter()
-        .fold((0usize, f64::NEG_INFINITY), |best, cand| if cand.1 > best.1 { cand } else { best })
+        .fold((0usize, f64::NEG_INFINITY), |best, cand| {
+            if cand.1 > best.1 {
+                cand
+            } else {
+                best
+            }
+        })
         .0
 }
 
@@ -118,26 +124,32 @@ fn max_std(data: &DMatrix<f64>, n_sub: usize, first: usize) -> Vec<usize> {
         let c = kept.len() as f64;
         let w = c / (c + 1.0);
         let inv = 1.0 / (c + 1.0);
-        score.par_chunks_mut(CHUNK).enumerate().for_each(|(ci, chunk)| {
-            let (start, len) = (ci * CHUNK, chunk.len());
-            crate::stats::vectorised(#[inline(always)] || {
-                chunk.fill(0.0);
-                // Column-major data: each dimension's values are contiguous, so this loop vectorises.
-                for j in 0..d {
-                    let col = &all[j * n + start..j * n + start + len];
-                    let (mj, m2j) = (mean[j], m2[j]);
-                    for (s, &x) in chunk.iter_mut().zip(col) {
-                        let dx = x - mj;
-                        *s += ((m2j + w * dx * dx) * inv).sqrt();
-                    }
-                }
-                for (s, &t) in chunk.iter_mut().zip(&taken[start..start + len]) {
-                    if t {
-                        *s = f64::NEG_INFINITY;
-                    }
-                }
+        score
+            .par_chunks_mut(CHUNK)
+            .enumerate()
+            .for_each(|(ci, chunk)| {
+                let (start, len) = (ci * CHUNK, chunk.len());
+                crate::stats::vectorised(
+                    #[inline(always)]
+                    || {
+                        chunk.fill(0.0);
+                        // Column-major data: each dimension's values are contiguous, so this loop vectorises.
+                        for j in 0..d {
+                            let col = &all[j * n + start..j * n + start + len];
+                            let (mj, m2j) = (mean[j], m2[j]);
+                            for (s, &x) in chunk.iter_mut().zip(col) {
+                                let dx = x - mj;
+                                *s += ((m2j + w * dx * dx) * inv).sqrt();
+                            }
+                        }
+                        for (s, &t) in chunk.iter_mut().zip(&taken[start..start + len]) {
+                            if t {
+                                *s = f64::NEG_INFINITY;
+                            }
+                        }
+                    },
+                );
             });
-        });
         let p = par_argmax(&score);
         for j in 0..d {
             let x = data[(p, j)];
@@ -165,24 +177,30 @@ fn farthest_point(data: &DMatrix<f64>, n_sub: usize, first: usize) -> Vec<usize>
         }
         let centre: Vec<f64> = (0..d).map(|j| data[(p, j)]).collect();
         min_dist[p] = f64::NEG_INFINITY;
-        min_dist.par_chunks_mut(CHUNK).enumerate().for_each(|(ci, chunk)| {
-            let (start, len) = (ci * CHUNK, chunk.len());
-            crate::stats::vectorised(#[inline(always)] || {
-                let mut dist = vec![0.0; len];
-                for (j, &cj) in centre.iter().enumerate() {
-                    let col = &all[j * n + start..j * n + start + len];
-                    for (s, &x) in dist.iter_mut().zip(col) {
-                        *s += (x - cj) * (x - cj);
-                    }
-                }
-                // Kept points hold −∞ and stay there.
-                for (m, &s) in chunk.iter_mut().zip(&dist) {
-                    if s < *m {
-                        *m = s;
-                    }
-                }
+        min_dist
+            .par_chunks_mut(CHUNK)
+            .enumerate()
+            .for_each(|(ci, chunk)| {
+                let (start, len) = (ci * CHUNK, chunk.len());
+                crate::stats::vectorised(
+                    #[inline(always)]
+                    || {
+                        let mut dist = vec![0.0; len];
+                        for (j, &cj) in centre.iter().enumerate() {
+                            let col = &all[j * n + start..j * n + start + len];
+                            for (s, &x) in dist.iter_mut().zip(col) {
+                                *s += (x - cj) * (x - cj);
+                            }
+                        }
+                        // Kept points hold −∞ and stay there.
+                        for (m, &s) in chunk.iter_mut().zip(&dist) {
+                            if s < *m {
+                                *m = s;
+                            }
+                        }
+                    },
+                );
             });
-        });
         p = par_argmax(&min_dist);
     }
 }
@@ -244,7 +262,10 @@ mod tests {
             for p in (0..200).filter(|p| !prefix.contains(p)) {
                 let mut with = prefix.to_vec();
                 with.push(p);
-                assert!(total_std(&data, &with) <= chosen + 1e-12, "step {step}: row {p} beats the chosen row");
+                assert!(
+                    total_std(&data, &with) <= chosen + 1e-12,
+                    "step {step}: row {p} beats the chosen row"
+                );
             }
         }
     }
@@ -253,10 +274,19 @@ mod tests {
     fn farthest_point_is_maximin_by_brute_force() {
         let data = cloud(300, 2, 4);
         let kept = Downsampler::FarthestPoint.select(&data, 15);
-        let dist = |a: usize, b: usize| (0..2).map(|j| (data[(a, j)] - data[(b, j)]).powi(2)).sum::<f64>();
+        let dist = |a: usize, b: usize| {
+            (0..2)
+                .map(|j| (data[(a, j)] - data[(b, j)]).powi(2))
+                .sum::<f64>()
+        };
         for step in 1..kept.len() {
             let prefix = &kept[..step];
-            let to_set = |p: usize| prefix.iter().map(|&q| dist(p, q)).fold(f64::INFINITY, f64::min);
+            let to_set = |p: usize| {
+                prefix
+                    .iter()
+                    .map(|&q| dist(p, q))
+                    .fold(f64::INFINITY, f64::min)
+            };
             let chosen = to_set(kept[step]);
             for p in (0..300).filter(|p| !prefix.contains(p)) {
                 assert!(to_set(p) <= chosen + 1e-15);
@@ -297,10 +327,16 @@ mod tests {
     fn independent_of_thread_count() {
         let data = cloud(9000, 5, 6);
         for rule in [Downsampler::MaxStd, Downsampler::FarthestPoint] {
-            let one =
-                rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap().install(|| rule.select(&data, 80));
-            let three =
-                rayon::ThreadPoolBuilder::new().num_threads(3).build().unwrap().install(|| rule.select(&data, 80));
+            let one = rayon::ThreadPoolBuilder::new()
+                .num_threads(1)
+                .build()
+                .unwrap()
+                .install(|| rule.select(&data, 80));
+            let three = rayon::ThreadPoolBuilder::new()
+                .num_threads(3)
+                .build()
+                .unwrap()
+                .install(|| rule.select(&data, 80));
             assert_eq!(one, three);
         }
     }

@@ -104,7 +104,14 @@ pub struct GmmParams {
 impl GmmParams {
     /// Defaults for `k` components.
     pub fn new(k: usize) -> Self {
-        GmmParams { k, max_iter: 100, tol: 1e-3, reg_covar: 1e-6, n_init: 1, init: GmmInit::KMeansPlusPlus }
+        GmmParams {
+            k,
+            max_iter: 100,
+            tol: 1e-3,
+            reg_covar: 1e-6,
+            n_init: 1,
+            init: GmmInit::KMeansPlusPlus,
+        }
     }
     /// Checks every field; one error per rejected value.
     pub fn validate(&self) -> Result<()> {
@@ -115,25 +122,45 @@ impl GmmParams {
             return Err(Error::invalid("max_iter", "EM needs at least 1 iteration"));
         }
         if !(self.tol > 0.0 && self.tol.is_finite()) {
-            return Err(Error::invalid("tol", format!("tolerance must be finite and > 0, got {}", self.tol)));
+            return Err(Error::invalid(
+                "tol",
+                format!("tolerance must be finite and > 0, got {}", self.tol),
+            ));
         }
         if !(self.reg_covar >= 0.0 && self.reg_covar.is_finite()) {
-            return Err(Error::invalid("reg_covar", format!("must be finite and ≥ 0, got {}", self.reg_covar)));
+            return Err(Error::invalid(
+                "reg_covar",
+                format!("must be finite and ≥ 0, got {}", self.reg_covar),
+            ));
         }
         if self.n_init == 0 {
             return Err(Error::invalid("n_init", "at least 1 restart is needed"));
         }
-        if let GmmInit::Given { weights, means, covariances } = &self.init {
+        if let GmmInit::Given {
+            weights,
+            means,
+            covariances,
+        } = &self.init
+        {
             let k = self.k;
-            for (name, len) in [("weights", weights.len()), ("means", means.len()), ("covariances", covariances.len())]
-            {
+            for (name, len) in [
+                ("weights", weights.len()),
+                ("means", means.len()),
+                ("covariances", covariances.len()),
+            ] {
                 if len != k {
-                    return Err(Error::invalid(format!("init.{name}"), format!("{len} given for k = {k} components")));
+                    return Err(Error::invalid(
+                        format!("init.{name}"),
+                        format!("{len} given for k = {k} components"),
+                    ));
                 }
             }
             let m = means[0].len();
             if m == 0 {
-                return Err(Error::invalid("init.means", "means must have at least one coordinate"));
+                return Err(Error::invalid(
+                    "init.means",
+                    "means must have at least one coordinate",
+                ));
             }
             if let Some(i) = means.iter().position(|mu| mu.len() != m) {
                 return Err(Error::invalid(
@@ -143,14 +170,23 @@ impl GmmParams {
             }
             if let Some(i) = covariances.iter().position(|c| c.shape() != (m, m)) {
                 let (r, c) = covariances[i].shape();
-                return Err(Error::invalid("init.covariances", format!("covariance {i} is {r}×{c}, expected {m}×{m}")));
+                return Err(Error::invalid(
+                    "init.covariances",
+                    format!("covariance {i} is {r}×{c}, expected {m}×{m}"),
+                ));
             }
             if weights.iter().any(|w| !(*w > 0.0 && w.is_finite())) {
-                return Err(Error::invalid("init.weights", "weights must be finite and > 0"));
+                return Err(Error::invalid(
+                    "init.weights",
+                    "weights must be finite and > 0",
+                ));
             }
             let sum: f64 = weights.iter().sum();
             if (sum - 1.0).abs() > 1e-6 {
-                return Err(Error::invalid("init.weights", format!("weights sum to {sum}, not 1")));
+                return Err(Error::invalid(
+                    "init.weights",
+                    format!("weights sum to {sum}, not 1"),
+                ));
             }
         }
         Ok(())
@@ -163,35 +199,56 @@ impl GmmParams {
             return Err(Error::invalid("data", "data has no columns"));
         }
         if n < self.k {
-            return Err(Error::invalid("data", format!("{n} rows cannot support k = {} components: lower k", self.k)));
+            return Err(Error::invalid(
+                "data",
+                format!("{n} rows cannot support k = {} components: lower k", self.k),
+            ));
         }
         if data.iter().any(|v| !v.is_finite()) {
             return Err(Error::invalid("data", "data has a NaN or infinite entry"));
         }
         match &self.init {
-            GmmInit::Given { weights, means, covariances } => {
+            GmmInit::Given {
+                weights,
+                means,
+                covariances,
+            } => {
                 if means[0].len() != m {
                     return Err(Error::invalid(
                         "init.means",
-                        format!("given means have {} coordinates but the data has {m} columns", means[0].len()),
+                        format!(
+                            "given means have {} coordinates but the data has {m} columns",
+                            means[0].len()
+                        ),
                     ));
                 }
                 let sum: f64 = weights.iter().sum();
                 let mut comps = Vec::with_capacity(self.k);
                 for (i, (mu, cov)) in means.iter().zip(covariances).enumerate() {
                     let chol = cholesky_lower(cov).ok_or_else(|| {
-                        Error::invalid("init.covariances", format!("covariance {i} is not positive definite"))
+                        Error::invalid(
+                            "init.covariances",
+                            format!("covariance {i} is not positive definite"),
+                        )
                     })?;
-                    comps.push(Gaussian::from_parts(DVector::from_column_slice(mu), cov.clone(), chol));
+                    comps.push(Gaussian::from_parts(
+                        DVector::from_column_slice(mu),
+                        cov.clone(),
+                        chol,
+                    ));
                 }
-                let start = State { weights: weights.iter().map(|w| w / sum).collect(), comps };
+                let start = State {
+                    weights: weights.iter().map(|w| w / sum).collect(),
+                    comps,
+                };
                 // The same start gives the same result: restarts would repeat it.
                 self.em(data, start)
             }
             GmmInit::KMeansPlusPlus => {
                 // k-means works on one sample per column.
                 let xt = data.transpose();
-                let mut rngs: Vec<Rng> = (0..self.n_init).map(|_| Rng::from_rng(&mut *rng)).collect();
+                let mut rngs: Vec<Rng> =
+                    (0..self.n_init).map(|_| Rng::from_rng(&mut *rng)).collect();
                 let fits: Vec<Result<Gmm>> = rngs
                     .par_iter_mut()
                     .map(|r| {
@@ -205,7 +262,10 @@ impl GmmParams {
                 for fit in fits {
                     match fit {
                         Ok(g) => {
-                            if best.as_ref().is_none_or(|b| g.mean_log_likelihood > b.mean_log_likelihood) {
+                            if best
+                                .as_ref()
+                                .is_none_or(|b| g.mean_log_likelihood > b.mean_log_likelihood)
+                            {
                                 best = Some(g);
                             }
                         }
@@ -227,7 +287,8 @@ impl GmmParams {
         for it in 1..=self.max_iter {
             let prev = lower;
             let chunks = em::e_step(x, &state.weights, &state.comps);
-            let (weights, comps) = em::m_step(x, &chunks, self.reg_covar).map_err(|j| collapse_error(j, it, self))?;
+            let (weights, comps) =
+                em::m_step(x, &chunks, self.reg_covar).map_err(|j| collapse_error(j, it, self))?;
             state = State { weights, comps };
             lower = em::mean_log_likelihood(&chunks);
             n_iter = it;
@@ -291,11 +352,13 @@ fn kmeans_plus_plus(xt: &DMatrix<f64>, k: usize, rng: &mut Rng) -> DMatrix<f64> 
         let cv = col(c);
         let cs = cv.as_slice();
         let mut out = vec![0.0; n];
-        out.par_chunks_mut(CHUNK).enumerate().for_each(|(ci, chunk)| {
-            for (t, o) in chunk.iter_mut().enumerate() {
-                *o = sq_dist(xt.column(ci * CHUNK + t).as_slice(), cs);
-            }
-        });
+        out.par_chunks_mut(CHUNK)
+            .enumerate()
+            .for_each(|(ci, chunk)| {
+                for (t, o) in chunk.iter_mut().enumerate() {
+                    *o = sq_dist(xt.column(ci * CHUNK + t).as_slice(), cs);
+                }
+            });
         out
     };
     let mut closest = dists_to(first);
@@ -334,20 +397,24 @@ fn assign(xt: &DMatrix<f64>, centres: &DMatrix<f64>) -> (Vec<usize>, Vec<f64>) {
     let n = xt.ncols();
     let mut labels = vec![0usize; n];
     let mut dist = vec![0.0; n];
-    labels.par_chunks_mut(CHUNK).zip(dist.par_chunks_mut(CHUNK)).enumerate().for_each(|(ci, (ls, ds))| {
-        for (t, (l, dd)) in ls.iter_mut().zip(ds.iter_mut()).enumerate() {
-            let x = xt.column(ci * CHUNK + t);
-            let mut best = (0, f64::INFINITY);
-            for (j, c) in centres.column_iter().enumerate() {
-                let v = sq_dist(x.as_slice(), c.as_slice());
-                if v < best.1 {
-                    best = (j, v);
+    labels
+        .par_chunks_mut(CHUNK)
+        .zip(dist.par_chunks_mut(CHUNK))
+        .enumerate()
+        .for_each(|(ci, (ls, ds))| {
+            for (t, (l, dd)) in ls.iter_mut().zip(ds.iter_mut()).enumerate() {
+                let x = xt.column(ci * CHUNK + t);
+                let mut best = (0, f64::INFINITY);
+                for (j, c) in centres.column_iter().enumerate() {
+                    let v = sq_dist(x.as_slice(), c.as_slice());
+                    if v < best.1 {
+                        best = (j, v);
+                    }
                 }
+                *l = best.0;
+                *dd = best.1;
             }
-            *l = best.0;
-            *dd = best.1;
-        }
-    });
+        });
     (labels, dist)
 }
 
@@ -437,12 +504,19 @@ impl Gmm {
     /// then renormalised) or the components differ in dimension.
     pub fn new(weights: Vec<f64>, components: Vec<Gaussian>) -> Result<Gmm> {
         if components.is_empty() {
-            return Err(Error::invalid("components", "a mixture needs at least one Gaussian"));
+            return Err(Error::invalid(
+                "components",
+                "a mixture needs at least one Gaussian",
+            ));
         }
         if weights.len() != components.len() {
             return Err(Error::invalid(
                 "weights",
-                format!("{} weights for {} components", weights.len(), components.len()),
+                format!(
+                    "{} weights for {} components",
+                    weights.len(),
+                    components.len()
+                ),
             ));
         }
         if weights.iter().any(|w| !(*w > 0.0 && w.is_finite())) {
@@ -450,13 +524,19 @@ impl Gmm {
         }
         let sum: f64 = weights.iter().sum();
         if (sum - 1.0).abs() > 1e-9 {
-            return Err(Error::invalid("weights", format!("weights sum to {sum}, not 1")));
+            return Err(Error::invalid(
+                "weights",
+                format!("weights sum to {sum}, not 1"),
+            ));
         }
         let d = components[0].dim();
         if let Some(i) = components.iter().position(|g| g.dim() != d) {
             return Err(Error::invalid(
                 "components",
-                format!("component {i} has dimension {} but component 0 has {d}", components[i].dim()),
+                format!(
+                    "component {i} has dimension {} but component 0 has {d}",
+                    components[i].dim()
+                ),
             ));
         }
         Ok(Gmm {
@@ -484,7 +564,11 @@ impl Gmm {
         &self.components
     }
     fn weighted_log_pdfs(&self, x: &[f64]) -> Vec<f64> {
-        self.components.iter().zip(self.weights.iter()).map(|(g, w)| w.ln() + g.log_pdf(x)).collect()
+        self.components
+            .iter()
+            .zip(self.weights.iter())
+            .map(|(g, w)| w.ln() + g.log_pdf(x))
+            .collect()
     }
     /// log p(x) by log-sum-exp.
     pub fn log_density(&self, x: &[f64]) -> f64 {
@@ -511,7 +595,10 @@ impl Gmm {
             return DVector::zeros(0);
         }
         let chunks = em::e_step(data, self.weights.as_slice(), &self.components);
-        DVector::from_iterator(data.nrows(), chunks.iter().flat_map(|c| c.norm.iter().copied()))
+        DVector::from_iterator(
+            data.nrows(),
+            chunks.iter().flat_map(|c| c.norm.iter().copied()),
+        )
     }
     /// Responsibilities p(i | x), n × k.
     pub fn responsibilities(&self, data: &DMatrix<f64>) -> DMatrix<f64> {
@@ -567,7 +654,12 @@ impl Gmm {
     /// `n` draws (rows) from the mixture with covariances scaled by `scale`, and the component
     /// each came from. Component counts are drawn first, so the result is deterministic per rng.
     /// Rows are grouped by component, in component order.
-    pub fn sample(&self, n: usize, scale: f64, rng: &mut crate::rng::Rng) -> (DMatrix<f64>, Vec<usize>) {
+    pub fn sample(
+        &self,
+        n: usize,
+        scale: f64,
+        rng: &mut crate::rng::Rng,
+    ) -> (DMatrix<f64>, Vec<usize>) {
         let k = self.k();
         let mut counts = vec![0usize; k];
         let mut left = n as u64;
@@ -599,7 +691,13 @@ impl Gmm {
         (out, labels)
     }
     /// `n` draws from component `i` alone, covariance scaled by `scale`.
-    pub fn sample_component(&self, i: usize, n: usize, scale: f64, rng: &mut crate::rng::Rng) -> DMatrix<f64> {
+    pub fn sample_component(
+        &self,
+        i: usize,
+        n: usize,
+        scale: f64,
+        rng: &mut crate::rng::Rng,
+    ) -> DMatrix<f64> {
         assert!(i < self.k(), "component {i} of a mixture of {}", self.k());
         self.components[i].sample_n(n, scale, rng)
     }

@@ -55,7 +55,10 @@ impl Gaussian {
     pub fn new(mean: DVector<f64>, cov: DMatrix<f64>) -> Result<Self> {
         let d = mean.len();
         if d == 0 {
-            return Err(Error::invalid("mean", "a Gaussian needs dimension at least 1"));
+            return Err(Error::invalid(
+                "mean",
+                "a Gaussian needs dimension at least 1",
+            ));
         }
         if cov.shape() != (d, d) {
             return Err(Error::invalid(
@@ -68,7 +71,10 @@ impl Gaussian {
             ));
         }
         if mean.iter().any(|v| !v.is_finite()) {
-            return Err(Error::invalid("mean", "the mean has a NaN or infinite entry"));
+            return Err(Error::invalid(
+                "mean",
+                "the mean has a NaN or infinite entry",
+            ));
         }
         let scale = cov.amax().max(f64::MIN_POSITIVE);
         for i in 0..d {
@@ -101,13 +107,19 @@ impl Gaussian {
     pub fn fit(data: &DMatrix<f64>, reg: f64) -> Result<Self> {
         let (n, d) = data.shape();
         if n < 2 {
-            return Err(Error::invalid("data", format!("fitting a Gaussian needs at least 2 rows, got {n}")));
+            return Err(Error::invalid(
+                "data",
+                format!("fitting a Gaussian needs at least 2 rows, got {n}"),
+            ));
         }
         if d == 0 {
             return Err(Error::invalid("data", "data has no columns"));
         }
         if !(reg >= 0.0 && reg.is_finite()) {
-            return Err(Error::invalid("reg", format!("regulariser must be finite and ≥ 0, got {reg}")));
+            return Err(Error::invalid(
+                "reg",
+                format!("regulariser must be finite and ≥ 0, got {reg}"),
+            ));
         }
         if data.iter().any(|v| !v.is_finite()) {
             return Err(Error::invalid("data", "data has a NaN or infinite entry"));
@@ -154,7 +166,12 @@ impl Gaussian {
     /// (x − μ)ᵀ Σ⁻¹ (x − μ).
     pub fn mahalanobis_sq(&self, x: &[f64]) -> f64 {
         let d = self.dim();
-        assert_eq!(x.len(), d, "point has length {} but the Gaussian has dimension {d}", x.len());
+        assert_eq!(
+            x.len(),
+            d,
+            "point has length {} but the Gaussian has dimension {d}",
+            x.len()
+        );
         // Forward substitution L y = x − μ, without allocating a matrix.
         let mut y = vec![0.0; d];
         let mut acc = 0.0;
@@ -174,12 +191,22 @@ impl Gaussian {
     }
     /// N(μ, scale · Σ) (scale > 0).
     pub fn scaled(&self, scale: f64) -> Gaussian {
-        assert!(scale > 0.0 && scale.is_finite(), "covariance scale must be finite and > 0, got {scale}");
-        Gaussian { mean: self.mean.clone(), cov: &self.cov * scale, chol: &self.chol * scale.sqrt() }
+        assert!(
+            scale > 0.0 && scale.is_finite(),
+            "covariance scale must be finite and > 0, got {scale}"
+        );
+        Gaussian {
+            mean: self.mean.clone(),
+            cov: &self.cov * scale,
+            chol: &self.chol * scale.sqrt(),
+        }
     }
     /// One draw from N(μ, scale · Σ).
     pub fn sample(&self, scale: f64, rng: &mut crate::rng::Rng) -> DVector<f64> {
-        assert!(scale > 0.0 && scale.is_finite(), "covariance scale must be finite and > 0, got {scale}");
+        assert!(
+            scale > 0.0 && scale.is_finite(),
+            "covariance scale must be finite and > 0, got {scale}"
+        );
         let d = self.dim();
         let z = DVector::from_fn(d, |_, _| rng.sample::<f64, _>(StandardNormal));
         let mut x = self.mean.clone();
@@ -196,7 +223,10 @@ impl Gaussian {
     }
     /// `n` draws from N(μ, scale · Σ), one per row.
     pub fn sample_n(&self, n: usize, scale: f64, rng: &mut crate::rng::Rng) -> DMatrix<f64> {
-        assert!(scale > 0.0 && scale.is_finite(), "covariance scale must be finite and > 0, got {scale}");
+        assert!(
+            scale > 0.0 && scale.is_finite(),
+            "covariance scale must be finite and > 0, got {scale}"
+        );
         let d = self.dim();
         // z is d × n, one draw per column, filled column by column: row r of the result uses the
         // r-th group of d normals, the same as n calls of `sample`.
@@ -237,25 +267,40 @@ mod tests {
         let inv = g.cov().clone().try_inverse().unwrap();
         let maha = (diff.transpose() * &inv * &diff)[0];
         assert_relative_eq!(g.mahalanobis_sq(&x), maha, max_relative = 1e-12);
-        let expected = -0.5 * (3.0 * (2.0 * std::f64::consts::PI).ln() + g.cov().determinant().ln() + maha);
+        let expected =
+            -0.5 * (3.0 * (2.0 * std::f64::consts::PI).ln() + g.cov().determinant().ln() + maha);
         assert_relative_eq!(g.log_pdf(&x), expected, max_relative = 1e-12);
     }
 
     #[test]
     fn standard_normal_density_at_zero() {
         let g = Gaussian::new(DVector::zeros(2), DMatrix::identity(2, 2)).unwrap();
-        assert_relative_eq!(g.log_pdf(&[0.0, 0.0]), -(2.0 * std::f64::consts::PI).ln(), max_relative = 1e-14);
+        assert_relative_eq!(
+            g.log_pdf(&[0.0, 0.0]),
+            -(2.0 * std::f64::consts::PI).ln(),
+            max_relative = 1e-14
+        );
     }
 
     #[test]
     fn rejects_bad_covariances() {
         let m = DVector::zeros(2);
         assert!(Gaussian::new(m.clone(), DMatrix::identity(3, 3)).is_err());
-        assert!(Gaussian::new(m.clone(), DMatrix::from_row_slice(2, 2, &[1.0, 0.5, 0.4, 1.0])).is_err());
+        assert!(Gaussian::new(
+            m.clone(),
+            DMatrix::from_row_slice(2, 2, &[1.0, 0.5, 0.4, 1.0])
+        )
+        .is_err());
         let singular = DMatrix::from_row_slice(2, 2, &[1.0, 1.0, 1.0, 1.0]);
-        assert!(matches!(Gaussian::new(m.clone(), singular), Err(Error::Numerical { .. })));
+        assert!(matches!(
+            Gaussian::new(m.clone(), singular),
+            Err(Error::Numerical { .. })
+        ));
         let indefinite = DMatrix::from_row_slice(2, 2, &[1.0, 2.0, 2.0, 1.0]);
-        assert!(matches!(Gaussian::new(m, indefinite), Err(Error::Numerical { .. })));
+        assert!(matches!(
+            Gaussian::new(m, indefinite),
+            Err(Error::Numerical { .. })
+        ));
     }
 
     #[test]
@@ -263,7 +308,11 @@ mod tests {
         // Four points with known mean (1, 2) and covariance: x ∈ {0, 2}, y = x + {±1}.
         let data = DMatrix::from_row_slice(4, 2, &[0.0, 0.0, 0.0, 2.0, 2.0, 2.0, 2.0, 4.0]);
         let g = Gaussian::fit(&data, 0.0).unwrap();
-        assert_relative_eq!(g.mean().clone(), DVector::from_vec(vec![1.0, 2.0]), epsilon = 1e-15);
+        assert_relative_eq!(
+            g.mean().clone(),
+            DVector::from_vec(vec![1.0, 2.0]),
+            epsilon = 1e-15
+        );
         let expected = DMatrix::from_row_slice(2, 2, &[1.0, 1.0, 1.0, 2.0]);
         assert_relative_eq!(g.cov().clone(), expected, epsilon = 1e-15);
         let reg = Gaussian::fit(&data, 0.5).unwrap();
@@ -272,7 +321,10 @@ mod tests {
         assert!(Gaussian::fit(&DMatrix::zeros(1, 2), 0.0).is_err());
         // Collinear points: singular without a regulariser.
         let line = DMatrix::from_row_slice(3, 2, &[0.0, 0.0, 1.0, 1.0, 2.0, 2.0]);
-        assert!(matches!(Gaussian::fit(&line, 0.0), Err(Error::Numerical { .. })));
+        assert!(matches!(
+            Gaussian::fit(&line, 0.0),
+            Err(Error::Numerical { .. })
+        ));
         assert!(Gaussian::fit(&line, 1e-6).is_ok());
     }
 
@@ -288,7 +340,11 @@ mod tests {
         for i in 0..3 {
             assert_relative_eq!(fitted.mean()[i], g.mean()[i], epsilon = 0.015);
             for j in 0..3 {
-                assert_relative_eq!(fitted.cov()[(i, j)], scale * g.cov()[(i, j)], epsilon = 0.02);
+                assert_relative_eq!(
+                    fitted.cov()[(i, j)],
+                    scale * g.cov()[(i, j)],
+                    epsilon = 0.02
+                );
             }
         }
     }
@@ -305,7 +361,10 @@ mod tests {
             }
         }
         let again = g.sample_n(5, 2.0, &mut crate::rng::from_seed(3));
-        assert!(many.iter().zip(again.iter()).all(|(a, b)| a.to_bits() == b.to_bits()));
+        assert!(many
+            .iter()
+            .zip(again.iter())
+            .all(|(a, b)| a.to_bits() == b.to_bits()));
     }
 
     #[test]
@@ -313,9 +372,17 @@ mod tests {
         let g = example();
         let s = g.scaled(0.25);
         assert_relative_eq!(s.cov().clone(), g.cov() * 0.25, epsilon = 1e-15);
-        assert_relative_eq!(s.chol() * s.chol().transpose(), s.cov().clone(), epsilon = 1e-12);
+        assert_relative_eq!(
+            s.chol() * s.chol().transpose(),
+            s.cov().clone(),
+            epsilon = 1e-12
+        );
         // Mahalanobis distance under sΣ is the distance under Σ divided by s.
         let x = [2.0, 0.0, 0.0];
-        assert_relative_eq!(s.mahalanobis_sq(&x), g.mahalanobis_sq(&x) / 0.25, max_relative = 1e-12);
+        assert_relative_eq!(
+            s.mahalanobis_sq(&x),
+            g.mahalanobis_sq(&x) / 0.25,
+            max_relative = 1e-12
+        );
     }
 }

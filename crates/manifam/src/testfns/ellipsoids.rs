@@ -51,7 +51,10 @@ impl EllipsoidMode {
     }
 
     fn volume(&self, d: usize) -> f64 {
-        let boxes: f64 = (0..d).filter(|j| !self.dims.contains(j)).map(|j| self.upper[j] - self.lower[j]).product();
+        let boxes: f64 = (0..d)
+            .filter(|j| !self.dims.contains(j))
+            .map(|j| self.upper[j] - self.lower[j])
+            .product();
         unit_ball_volume(self.dims.len()) * self.axes.iter().product::<f64>() * boxes
     }
 
@@ -59,7 +62,10 @@ impl EllipsoidMode {
     fn bounding_box(&self, d: usize) -> (Vec<f64>, Vec<f64>) {
         let (mut lo, mut hi) = (self.lower.clone(), self.upper.clone());
         for (r, &j) in self.dims.iter().enumerate() {
-            let half = (0..self.dims.len()).map(|i| (self.rotation[(r, i)] * self.axes[i]).powi(2)).sum::<f64>().sqrt();
+            let half = (0..self.dims.len())
+                .map(|i| (self.rotation[(r, i)] * self.axes[i]).powi(2))
+                .sum::<f64>()
+                .sqrt();
             lo[j] = self.centre[r] - half;
             hi[j] = self.centre[r] + half;
         }
@@ -71,7 +77,11 @@ impl EllipsoidMode {
     /// Support function of the ellipsoid in S: h(u) = max over the ellipsoid of uᵀ(θ_S − c).
     fn support(&self, u: &DVector<f64>) -> f64 {
         let v = self.rotation.transpose() * u;
-        v.iter().zip(self.axes.iter()).map(|(v, a)| (v * a).powi(2)).sum::<f64>().sqrt()
+        v.iter()
+            .zip(self.axes.iter())
+            .map(|(v, a)| (v * a).powi(2))
+            .sum::<f64>()
+            .sqrt()
     }
 
     /// Whether the hyperplane normal to the centre difference separates the two ellipsoids
@@ -93,7 +103,9 @@ impl EllipsoidMode {
         }
         // Uniform in the unit ball: a normal direction, radius u^(1/n).
         let n = self.dims.len();
-        let x: Vec<f64> = (0..n).map(|_| rng.sample::<f64, _>(StandardNormal)).collect();
+        let x: Vec<f64> = (0..n)
+            .map(|_| rng.sample::<f64, _>(StandardNormal))
+            .collect();
         let norm = x.iter().map(|v| v * v).sum::<f64>().sqrt();
         let radius = rng.random::<f64>().powf(1.0 / n as f64);
         for (r, &j) in self.dims.iter().enumerate() {
@@ -122,11 +134,18 @@ impl EllipsoidUnion {
     pub fn new(name: &str, description: &str, d: usize, modes: Vec<EllipsoidMode>) -> Self {
         let boxes: Vec<_> = modes.iter().map(|m| m.bounding_box(d)).collect();
         for (i, (lo, hi)) in boxes.iter().enumerate() {
-            assert!(lo.iter().all(|&v| v >= 0.0) && hi.iter().all(|&v| v <= 1.0), "{name}: mode {i} leaves the unit cube");
+            assert!(
+                lo.iter().all(|&v| v >= 0.0) && hi.iter().all(|&v| v <= 1.0),
+                "{name}: mode {i} leaves the unit cube"
+            );
             let rtr = modes[i].rotation.transpose() * &modes[i].rotation;
-            assert!((rtr - DMatrix::identity(modes[i].dims.len(), modes[i].dims.len())).amax() < 1e-12, "{name}: rotation {i}");
+            assert!(
+                (rtr - DMatrix::identity(modes[i].dims.len(), modes[i].dims.len())).amax() < 1e-12,
+                "{name}: rotation {i}"
+            );
             for (k, (lo2, hi2)) in boxes.iter().enumerate().take(i) {
-                let separated = (0..d).any(|j| hi[j] < lo2[j] || hi2[j] < lo[j]) || modes[i].separated_from(&modes[k]);
+                let separated = (0..d).any(|j| hi[j] < lo2[j] || hi2[j] < lo[j])
+                    || modes[i].separated_from(&modes[k]);
                 assert!(separated, "{name}: modes {k} and {i} may overlap");
             }
         }
@@ -172,7 +191,11 @@ impl Task for EllipsoidUnion {
 
 impl KnownAnswer for EllipsoidUnion {
     fn true_mode(&self, theta: &[f64]) -> Option<usize> {
-        assert_eq!(theta.len(), self.space.dim(), "theta has the wrong dimension");
+        assert_eq!(
+            theta.len(),
+            self.space.dim(),
+            "theta has the wrong dimension"
+        );
         self.modes.iter().position(|m| m.contains(theta))
     }
     fn n_modes(&self) -> usize {
@@ -224,13 +247,23 @@ fn rotation4(a: f64, b: f64, c: f64) -> DMatrix<f64> {
 }
 
 /// Three modes with volume shares `shares`, constrained in dimensions 0–3 and boxed elsewhere.
-fn three_modes(d: usize, shares: [f64; 3], loose: &dyn Fn(usize, usize) -> (f64, f64)) -> Vec<EllipsoidMode> {
+fn three_modes(
+    d: usize,
+    shares: [f64; 3],
+    loose: &dyn Fn(usize, usize) -> (f64, f64),
+) -> Vec<EllipsoidMode> {
     let base = [0.27, 0.18, 0.14, 0.12];
-    let centres = [[0.29, 0.30, 0.50, 0.50], [0.76, 0.30, 0.50, 0.48], [0.50, 0.80, 0.52, 0.50]];
+    let centres = [
+        [0.29, 0.30, 0.50, 0.50],
+        [0.76, 0.30, 0.50, 0.48],
+        [0.50, 0.80, 0.52, 0.50],
+    ];
     let angles = [(0.6, -0.4, 0.35), (-0.5, 0.3, 0.6), (0.9, 0.5, -0.3)];
     (0..3)
         .map(|i| {
-            let (lower, upper): (Vec<f64>, Vec<f64>) = (0..d).map(|j| if j < 4 { (0.0, 1.0) } else { loose(i, j) }).unzip();
+            let (lower, upper): (Vec<f64>, Vec<f64>) = (0..d)
+                .map(|j| if j < 4 { (0.0, 1.0) } else { loose(i, j) })
+                .unzip();
             // The same box volume for every mode, so axis scales set the shares exactly.
             let box0: f64 = (4..d).map(|j| loose(0, j)).map(|(l, u)| u - l).product();
             let boxi: f64 = (4..d).map(|j| upper[j] - lower[j]).product();

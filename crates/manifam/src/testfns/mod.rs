@@ -51,12 +51,22 @@ pub trait KnownAnswer: Task {
 
 /// Every built-in test task as a [`Task`], for the command line to list and run by name.
 pub fn builtin_tasks() -> Vec<Box<dyn Task>> {
-    vec![Box::new(ellipsoids16()), Box::new(regions12()), Box::new(ring6()), Box::new(noisy_ring6())]
+    vec![
+        Box::new(ellipsoids16()),
+        Box::new(regions12()),
+        Box::new(ring6()),
+        Box::new(noisy_ring6()),
+    ]
 }
 
 /// Every built-in test task with its known answer.
 pub fn builtin_known() -> Vec<Box<dyn KnownAnswer>> {
-    vec![Box::new(ellipsoids16()), Box::new(regions12()), Box::new(ring6()), Box::new(noisy_ring6())]
+    vec![
+        Box::new(ellipsoids16()),
+        Box::new(regions12()),
+        Box::new(ring6()),
+        Box::new(noisy_ring6()),
+    ]
 }
 
 /// Volume of the unit ball in ℝⁿ: V₀ = 1, V₁ = 2, Vₙ = 2π/n · Vₙ₋₂.
@@ -107,7 +117,11 @@ mod tests {
     fn volumes_and_shares_agree_with_monte_carlo() {
         for task in builtin_known() {
             let f = task.success_volume_fraction();
-            assert!((0.001..=0.01).contains(&f), "{}: success fraction {f} outside [0.1 %, 1 %]", task.name());
+            assert!(
+                (0.001..=0.01).contains(&f),
+                "{}: success fraction {f} outside [0.1 %, 1 %]",
+                task.name()
+            );
             let shares = task.mode_shares();
             assert_relative_eq!(shares.iter().sum::<f64>(), 1.0, epsilon = 1e-12);
             let d = task.space().dim();
@@ -127,11 +141,19 @@ mod tests {
             let est = hits as f64 / n as f64;
             // 5 binomial standard errors.
             let se = (f * (1.0 - f) / n as f64).sqrt();
-            assert!((est - f).abs() < 5.0 * se, "{}: MC fraction {est}, closed form {f}", task.name());
+            assert!(
+                (est - f).abs() < 5.0 * se,
+                "{}: MC fraction {est}, closed form {f}",
+                task.name()
+            );
             for (m, &c) in in_region.iter().enumerate() {
                 let p = shares[m];
                 let se = (p * (1.0 - p) / hits as f64).sqrt();
-                assert!((c as f64 / hits as f64 - p).abs() < 5.0 * se + 1e-3, "{} mode {m}", task.name());
+                assert!(
+                    (c as f64 / hits as f64 - p).abs() < 5.0 * se + 1e-3,
+                    "{} mode {m}",
+                    task.name()
+                );
             }
         }
     }
@@ -143,14 +165,31 @@ mod tests {
             let mut rng = from_seed(5);
             let pts = task.sample_region(20_000, &mut rng);
             let hist = mode_histogram(task.as_ref(), &pts);
-            assert_eq!(hist[task.n_modes()], 0.0, "{}: region sample outside the region", task.name());
+            assert_eq!(
+                hist[task.n_modes()],
+                0.0,
+                "{}: region sample outside the region",
+                task.name()
+            );
             for (m, p) in task.mode_shares().iter().enumerate() {
-                assert!((hist[m] - p).abs() < 0.02, "{} mode {m}: {} vs {p}", task.name(), hist[m]);
+                assert!(
+                    (hist[m] - p).abs() < 0.02,
+                    "{} mode {m}: {} vs {p}",
+                    task.name(),
+                    hist[m]
+                );
             }
-            let thetas: Vec<Vec<f64>> = (0..pts.nrows()).map(|i| pts.row(i).iter().copied().collect()).collect();
-            let rate = thetas.iter().filter(|t| task.evaluate(t).success).count() as f64 / thetas.len() as f64;
+            let thetas: Vec<Vec<f64>> = (0..pts.nrows())
+                .map(|i| pts.row(i).iter().copied().collect())
+                .collect();
+            let rate = thetas.iter().filter(|t| task.evaluate(t).success).count() as f64
+                / thetas.len() as f64;
             if task.name().starts_with("noisy") {
-                assert!((rate - 0.9).abs() < 0.02, "{}: success rate in region {rate}", task.name());
+                assert!(
+                    (rate - 0.9).abs() < 0.02,
+                    "{}: success rate in region {rate}",
+                    task.name()
+                );
             } else {
                 assert_eq!(rate, 1.0, "{}", task.name());
             }
@@ -159,10 +198,15 @@ mod tests {
 
     #[test]
     fn builtin_names_are_unique() {
-        let names: Vec<String> = builtin_tasks().iter().map(|t| t.name().to_string()).collect();
+        let names: Vec<String> = builtin_tasks()
+            .iter()
+            .map(|t| t.name().to_string())
+            .collect();
         for (i, n) in names.iter().enumerate() {
             assert!(!names[..i].contains(n), "{n} twice");
         }
-        assert!(names.contains(&"ellipsoids16".to_string()) && names.contains(&"ring6".to_string()));
+        assert!(
+            names.contains(&"ellipsoids16".to_string()) && names.contains(&"ring6".to_string())
+        );
     }
 }

@@ -25,8 +25,17 @@ impl<T: KnownAnswer> Noisy<T> {
     pub fn new(inner: T, p_max: f64) -> Self {
         assert!(p_max > 0.0 && p_max <= 1.0, "p_max must lie in (0, 1]");
         let name = format!("noisy-{}", inner.name());
-        let description = format!("{}; at most {:.0} % of it succeeds", inner.description(), 100.0 * p_max);
-        Noisy { inner, p_max, name, description }
+        let description = format!(
+            "{}; at most {:.0} % of it succeeds",
+            inner.description(),
+            100.0 * p_max
+        );
+        Noisy {
+            inner,
+            p_max,
+            name,
+            description,
+        }
     }
 }
 

@@ -27,7 +27,14 @@ pub struct Ring {
 
 /// `ring6`: R = 0.3, w = 0.04, b = 0.25, h = 0.08 in d = 6, six sectors; success fraction ≈ 0.62 %.
 pub fn ring6() -> Ring {
-    Ring { space: ParamSpace::unit(6).expect("d > 0"), radius: 0.3, half_width: 0.04, bend: 0.25, band: 0.08, sectors: 6 }
+    Ring {
+        space: ParamSpace::unit(6).expect("d > 0"),
+        radius: 0.3,
+        half_width: 0.04,
+        bend: 0.25,
+        band: 0.08,
+        sectors: 6,
+    }
 }
 
 impl Ring {
@@ -90,7 +97,8 @@ impl KnownAnswer for Ring {
             out[(i, 1)] = 0.5 + rho * phi.sin();
             out[(i, 2)] = 0.1 + 0.8 * rng.random::<f64>();
             out[(i, 3)] = 0.1 + 0.8 * rng.random::<f64>();
-            out[(i, 4)] = 0.5 + self.bend * phi.sin() + self.band * (2.0 * rng.random::<f64>() - 1.0);
+            out[(i, 4)] =
+                0.5 + self.bend * phi.sin() + self.band * (2.0 * rng.random::<f64>() - 1.0);
             out[(i, 5)] = 0.3 + 0.4 * rng.random::<f64>();
         }
         out

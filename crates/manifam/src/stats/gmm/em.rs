@@ -39,7 +39,11 @@ fn prepare(weights: &[f64], comps: &[Gaussian]) -> Vec<Prepared> {
                 .expect("a Cholesky factor has a positive diagonal");
             let shift = (&linv * g.mean()).iter().copied().collect();
             let constant = w.ln() - 0.5 * d as f64 * LN_2PI - g.half_log_det();
-            Prepared { linv: linv.transpose().as_slice().to_vec(), shift, constant }
+            Prepared {
+                linv: linv.transpose().as_slice().to_vec(),
+                shift,
+                constant,
+            }
         })
         .collect()
 }
@@ -105,9 +109,17 @@ pub(super) fn e_step(x: &DMatrix<f64>, weights: &[f64], comps: &[Gaussian]) -> V
             }
             let mut sum = vec![0.0; len];
             for i in 0..k {
-                for ((r, &m), sv) in resp[i * len..(i + 1) * len].iter_mut().zip(&norm).zip(sum.iter_mut()) {
+                for ((r, &m), sv) in resp[i * len..(i + 1) * len]
+                    .iter_mut()
+                    .zip(&norm)
+                    .zip(sum.iter_mut())
+                {
                     // A point infinitely far from every component: share it evenly.
-                    *r = if m == f64::NEG_INFINITY { 1.0 } else { (*r - m).exp() };
+                    *r = if m == f64::NEG_INFINITY {
+                        1.0
+                    } else {
+                        (*r - m).exp()
+                    };
                     *sv += *r;
                 }
             }
@@ -142,14 +154,21 @@ pub(super) fn hard_chunks(labels: &[usize], k: usize) -> Vec<EChunk> {
             for (p, &l) in ls.iter().enumerate() {
                 resp[l * len + p] = 1.0;
             }
-            EChunk { resp, norm: vec![0.0; len] }
+            EChunk {
+                resp,
+                norm: vec![0.0; len],
+            }
         })
         .collect()
 }
 
 /// The M-step (scikit-learn's `_estimate_gaussian_parameters` for full covariances);
 /// `Err(i)` names a component whose covariance is not positive definite.
-pub(super) fn m_step(x: &DMatrix<f64>, chunks: &[EChunk], reg: f64) -> Result<(Vec<f64>, Vec<Gaussian>), usize> {
+pub(super) fn m_step(
+    x: &DMatrix<f64>,
+    chunks: &[EChunk],
+    reg: f64,
+) -> Result<(Vec<f64>, Vec<Gaussian>), usize> {
     let d = x.ncols();
     let k = chunks[0].resp.len() / chunks[0].norm.len();
     // Pass 1: Σ r and Σ r x per component.
@@ -181,8 +200,12 @@ pub(super) fn m_step(x: &DMatrix<f64>, chunks: &[EChunk], reg: f64) -> Result<(V
         }
     }
     // scikit-learn adds 10ε so that an emptied component divides by a positive number.
-    let nk: Vec<f64> = (0..k).map(|i| tot[i * (d + 1)] + 10.0 * f64::EPSILON).collect();
-    let means: Vec<Vec<f64>> = (0..k).map(|i| (0..d).map(|j| tot[i * (d + 1) + 1 + j] / nk[i]).collect()).collect();
+    let nk: Vec<f64> = (0..k)
+        .map(|i| tot[i * (d + 1)] + 10.0 * f64::EPSILON)
+        .collect();
+    let means: Vec<Vec<f64>> = (0..k)
+        .map(|i| (0..d).map(|j| tot[i * (d + 1) + 1 + j] / nk[i]).collect())
+        .collect();
     // Pass 2: Σ r (x − μ)(x − μ)ᵀ, lower triangle, per component.
     let tri = d * (d + 1) / 2;
     let partial: Vec<Vec<f64>> = chunks
@@ -200,8 +223,15 @@ pub(super) fn m_step(x: &DMatrix<f64>, chunks: &[EChunk], reg: f64) -> Result<(V
                         let r = &ch.resp[i * len..(i + 1) * len];
                         for j in 0..d {
                             let mu = means[i][j];
-                            let (cj, wj) = (&mut c[j * len..(j + 1) * len], &mut w[j * len..(j + 1) * len]);
-                            for (((cv, wv), &xv), &rv) in cj.iter_mut().zip(wj.iter_mut()).zip(dim(x, j, s, len)).zip(r)
+                            let (cj, wj) = (
+                                &mut c[j * len..(j + 1) * len],
+                                &mut w[j * len..(j + 1) * len],
+                            );
+                            for (((cv, wv), &xv), &rv) in cj
+                                .iter_mut()
+                                .zip(wj.iter_mut())
+                                .zip(dim(x, j, s, len))
+                                .zip(r)
                             {
                                 *cv = xv - mu;
                                 *wv = rv * *cv;
@@ -243,7 +273,11 @@ pub(super) fn m_step(x: &DMatrix<f64>, chunks: &[EChunk], reg: f64) -> Result<(V
             cov[(a, a)] += reg;
         }
         let chol = cholesky_lower(&cov).ok_or(i)?;
-        comps.push(Gaussian::from_parts(DVector::from_vec(means[i].clone()), cov, chol));
+        comps.push(Gaussian::from_parts(
+            DVector::from_vec(means[i].clone()),
+            cov,
+            chol,
+        ));
     }
     Ok((nk.iter().map(|v| v / total).collect(), comps))
 }
