@@ -52,7 +52,7 @@ pub struct RunArgs {
     /// Run seed (default: the config's `seed`, else 0).
     #[arg(long)]
     pub seed: Option<u64>,
-    /// A small, fast configuration for smoke tests and demos; [pipeline] keys still apply on top.
+    /// A small, fast configuration for smoke tests and demos; keys of the config's pipeline table still apply on top.
     #[arg(long)]
     pub quick: bool,
     /// Start over in --out even if it holds a finished or different run (its outputs are replaced).

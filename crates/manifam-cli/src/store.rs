@@ -73,7 +73,7 @@ fn theta_blob(theta: &[f64]) -> Vec<u8> {
 
 fn blob_theta(blob: &[u8]) -> Result<Vec<f64>> {
     anyhow::ensure!(
-        blob.len() % 8 == 0,
+        blob.len().is_multiple_of(8),
         "stored θ of {} bytes is not a whole number of f64",
         blob.len()
     );

@@ -845,7 +845,7 @@ fn faulty_chunks_fail_alone_and_the_batch_goes_on() {
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let errors = v["labels"]["evaluator_error"].as_u64().unwrap_or(0);
     assert!(
-        errors % 10 == 0 && errors > 0 && errors < 40,
+        errors.is_multiple_of(10) && errors > 0 && errors < 40,
         "whole chunks fail, not the batch: {v}"
     );
     assert_eq!(v["evaluations"], 40);

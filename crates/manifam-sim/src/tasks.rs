@@ -175,7 +175,7 @@ impl Task for Rotate2d {
     fn space(&self) -> &ParamSpace {
         &self.space
     }
-    /// θ[6], θ[7] = p_l4: the left tip's end point (the paper's "dimensions 7 and 8").
+    /// θ₆, θ₇ (0-based) = p_l4: the left tip's end point (the paper's "dimensions 7 and 8").
     fn slice_dims(&self) -> (usize, usize) {
         (6, 7)
     }

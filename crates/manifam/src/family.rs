@@ -242,14 +242,16 @@ impl Family {
         let z = match strategy {
             None => self.gmm.sample(n, self.variance_scale, rng).0,
             Some(i) if i < self.k() => self.gmm.sample_component(i, n, self.variance_scale, rng),
-            Some(i) => return Err(Error::invalid(
-                "strategy",
-                format!(
+            Some(i) => {
+                return Err(Error::invalid(
+                    "strategy",
+                    format!(
                     "strategy {i} does not exist: the family has {} strategies, numbered 0 to {}",
                     self.k(),
                     self.k() - 1
                 ),
-            )),
+                ))
+            }
         };
         Ok(self.lift(&z))
     }

@@ -541,7 +541,7 @@ impl World {
                 let f = r.finger;
                 let local = r.slot - self.slot_base[f];
                 let piece = local / 4;
-                let with_rod = local % 4 == 0;
+                let with_rod = local.is_multiple_of(4);
                 let point = if with_rod {
                     let (p, q, _) = self.piece(f, piece);
                     let (ra, rb) = self.rod.segment();
