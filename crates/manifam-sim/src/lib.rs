@@ -3,6 +3,8 @@
 //! - [`hand2d`]: the planar three-finger soft hand of Sun, King and Pollard (2021), §4.1: foam
 //!   fingers as implicit pseudo-rigid-body chains, a rigid rod, Coulomb contact, fingertip drives
 //!   following cubic Bézier curves.
+//! - [`hand3d`]: the 3-D tendon-driven soft hand of §4.2: foam fingers as discrete Kirchhoff
+//!   rods in joint coordinates, tendons along their surface.
 //! - [`tasks`]: the rotation tasks `rotate2d-a`, `rotate2d-b`, `rotate2d-c` as [`manifam::Task`]s.
 //! - [`render`]: filmstrips and animations of rollouts.
 //!
@@ -19,6 +21,7 @@
 
 pub mod error;
 pub mod hand2d;
+pub mod hand3d;
 pub mod render;
 pub mod tasks;
 

@@ -1,0 +1,515 @@
+//! A soft 3-D finger as a discrete Kirchhoff rod in joint coordinates: N rigid cylindrical links,
+//! each joint a ball joint followed by an axial slide, stepped with linearly implicit Euler.
+//!
+//! # Model
+//! A solid cylinder of length L, radius R, Young's modulus E and Poisson ratio ν is cut into N
+//! pieces of length ℓ = L/N, with one joint at the middle of each piece (the midpoint-joint chain
+//! of [`crate::hand2d::chain`]): a rigid stub of ℓ/2 fixed to the base, N − 1 links of length ℓ
+//! and a last half link of ℓ/2 ending at the tip. Joint i holds
+//! - a relative rotation Rᵢ = exp([φᵢ]×) of link i against its parent, with the rotation vector
+//!   φᵢ (the log map of q₀⁻¹q, as MuJoCo's cable; the rest shape is straight, q₀ = 1) in the
+//!   parent's frame, whose z axis is the rod axis;
+//! - a slide sᵢ, the stretch of piece i, split about the joint as the piece is: half along the
+//!   parent's axis up to the pivot, half along link i's axis after it. (All on one side would
+//!   shift every pivot by sᵢ/2 and bend the polygon off the arc by 0.24 % under a common-mode
+//!   tendon pull, an error that does not shrink with N.)
+//!
+//! Its elastic energy is ½ φᵢᵀ diag(EI, EI, GJ) φᵢ / ℓ + ½ EA sᵢ² / ℓ, the Kirchhoff rod energy
+//! of the piece at constant curvature φᵢ/ℓ and strain sᵢ/ℓ (I = πR⁴/4, J = 2I, G = E/2(1 + ν)).
+//! The slide matters: three tendons pulled together shorten the finger, which an inextensible
+//! rod could only resist by locking.
+//!
+//! # Step
+//! Generalised velocities u = (wᵢ, ṡᵢ) per joint, wᵢ the angular velocity of link i relative to
+//! its parent in the parent's frame (Ṙᵢ = [wᵢ]× Rᵢ). With mass matrix M(q) (composite rigid
+//! bodies, O(N²)), bias c(q, u) (recursive Newton–Euler with gravity, O(N)), elastic force
+//! Q_e = −(J_l⁻ᵀ K φ, K_a s) (J_l the left Jacobian of SO(3)), Kelvin–Voigt damping D = τ_v K and
+//! constraint impulses Jᵀλ:
+//!
+//! (M + hD + h²K) u⁺ = M u + h (Q_e + Q_ext − c) + Jᵀλ,  Rᵢ⁺ = exp(h [wᵢ⁺]×) Rᵢ,  sᵢ⁺ = sᵢ + h ṡᵢ⁺.
+//!
+//! A = M + hD + h²K is factored once per step and reused for every constraint row; every buffer
+//! is allocated in [`Finger::new`], so stepping allocates nothing.
+
+use super::linalg::{cholesky_in_place, cholesky_solve, left_jacobian_inv};
+use nalgebra::{Matrix3, UnitQuaternion, Vector3};
+
+/// Unknowns per joint: three rotation rates and one slide rate.
+pub const DOF_PER_JOINT: usize = 4;
+
+/// Physical description of one finger, SI units.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FingerSpec {
+    /// Base point (m): the centre of the finger's root section, where it leaves the palm.
+    pub base: Vector3<f64>,
+    /// Orientation of the base frame: its z axis is the undeformed finger's axis, its x axis the
+    /// reference direction of the section (tendon angles are measured from it).
+    pub base_rotation: UnitQuaternion<f64>,
+    /// Length L (m) from the base to the tip point (the centre of the tip section).
+    pub length: f64,
+    /// Radius R of the circular section (m).
+    pub radius: f64,
+    /// Number of joints N.
+    pub segments: usize,
+    /// Young's modulus E (Pa).
+    pub young: f64,
+    /// Poisson ratio ν.
+    pub poisson: f64,
+    /// Density ρ (kg/m³).
+    pub density: f64,
+    /// Kelvin–Voigt retardation time τ_v (s): joint damping = τ_v · joint stiffness.
+    pub damping_time: f64,
+}
+
+impl FingerSpec {
+    /// Section area A = πR² (m²).
+    pub fn area(&self) -> f64 {
+        std::f64::consts::PI * self.radius * self.radius
+    }
+    /// Bending stiffness EI = EπR⁴/4 (N·m²).
+    pub fn ei(&self) -> f64 {
+        self.young * std::f64::consts::PI * self.radius.powi(4) / 4.0
+    }
+    /// Torsional stiffness GJ = E/(2(1 + ν)) · πR⁴/2 (N·m²).
+    pub fn gj(&self) -> f64 {
+        self.young / (2.0 * (1.0 + self.poisson)) * std::f64::consts::PI * self.radius.powi(4) / 2.0
+    }
+    /// Axial stiffness EA (N).
+    pub fn ea(&self) -> f64 {
+        self.young * self.area()
+    }
+}
+
+/// The state and scratch buffers of one finger.
+#[derive(Debug, Clone)]
+pub struct Finger {
+    spec: FingerSpec,
+    n: usize,
+    ell: f64,
+    base_rot: Matrix3<f64>,
+    len: Vec<f64>,
+    mass: Vec<f64>,
+    /// Principal inertia of each link about its centre: (transverse, transverse, axial) (kg·m²).
+    inertia: Vec<Vector3<f64>>,
+    /// Joint stiffnesses (EI/ℓ, EI/ℓ, GJ/ℓ, EA/ℓ).
+    k: [f64; 4],
+    /// Relative rotation of each link against its parent.
+    pub rel: Vec<UnitQuaternion<f64>>,
+    /// Axial slide of each joint (m).
+    pub slide: Vec<f64>,
+    /// Generalised velocities, 4 per joint: (wₓ, w_y, w_z) (rad/s, parent frame), ṡ (m/s).
+    pub u: Vec<f64>,
+    /// External force on the tip point (N), constant in direction (a dead load).
+    pub tip_force: Vector3<f64>,
+    /// External moment on the last link (N·m, world frame, dead).
+    pub tip_moment: Vector3<f64>,
+    /// External generalised force (one entry per unknown), e.g. tendon tension under force
+    /// control; added to the step's load and left unchanged.
+    pub load: Vec<f64>,
+    // Kinematics, valid after `kinematics`: parent frame of each joint (world), link frames,
+    // rotation vectors, ends of the rigid parts o₀ … o_N (o₀ the stub's end, o_N the tip), pivots
+    // Pᵢ = oᵢ + (sᵢ/2) d_{i−1}, link starts Pᵢ + (sᵢ/2) dᵢ, slide directions mᵢ = (d_{i−1} + dᵢ)/2,
+    // centres, angular velocities.
+    pub(crate) parent: Vec<Matrix3<f64>>,
+    pub(crate) frame: Vec<Matrix3<f64>>,
+    pub(crate) phi: Vec<Vector3<f64>>,
+    pub(crate) o: Vec<Vector3<f64>>,
+    pub(crate) pivot: Vec<Vector3<f64>>,
+    pub(crate) sdir: Vec<Vector3<f64>>,
+    vpivot: Vec<Vector3<f64>>,
+    pub(crate) start: Vec<Vector3<f64>>,
+    pub(crate) com: Vec<Vector3<f64>>,
+    omega: Vec<Vector3<f64>>,
+    vcom: Vec<Vector3<f64>>,
+    alpha: Vec<Vector3<f64>>,
+    acom: Vec<Vector3<f64>>,
+    a: Vec<f64>,
+    inv_diag: Vec<f64>,
+    rhs: Vec<f64>,
+    cols: Vec<[f64; 6]>,
+}
+
+impl Finger {
+    /// A straight finger at rest.
+    pub fn new(spec: FingerSpec) -> Self {
+        let n = spec.segments;
+        assert!(n >= 2, "a finger needs at least 2 segments");
+        let ell = spec.length / n as f64;
+        let len: Vec<f64> = (0..n)
+            .map(|i| if i + 1 == n { 0.5 * ell } else { ell })
+            .collect();
+        let rho_a = spec.density * spec.area();
+        let mass: Vec<f64> = len.iter().map(|l| rho_a * l).collect();
+        let r2 = spec.radius * spec.radius;
+        let inertia = len
+            .iter()
+            .zip(&mass)
+            .map(|(l, m)| {
+                let t = m * (3.0 * r2 + l * l) / 12.0;
+                Vector3::new(t, t, 0.5 * m * r2)
+            })
+            .collect();
+        let d = DOF_PER_JOINT * n;
+        let mut f = Finger {
+            spec,
+            n,
+            ell,
+            base_rot: spec.base_rotation.to_rotation_matrix().into_inner(),
+            len,
+            mass,
+            inertia,
+            k: [
+                spec.ei() / ell,
+                spec.ei() / ell,
+                spec.gj() / ell,
+                spec.ea() / ell,
+            ],
+            rel: vec![UnitQuaternion::identity(); n],
+            slide: vec![0.0; n],
+            u: vec![0.0; d],
+            tip_force: Vector3::zeros(),
+            tip_moment: Vector3::zeros(),
+            load: vec![0.0; d],
+            parent: vec![Matrix3::identity(); n],
+            frame: vec![Matrix3::identity(); n],
+            phi: vec![Vector3::zeros(); n],
+            o: vec![Vector3::zeros(); n + 1],
+            pivot: vec![Vector3::zeros(); n],
+            sdir: vec![Vector3::zeros(); n],
+            vpivot: vec![Vector3::zeros(); n],
+            start: vec![Vector3::zeros(); n],
+            com: vec![Vector3::zeros(); n],
+            omega: vec![Vector3::zeros(); n],
+            vcom: vec![Vector3::zeros(); n],
+            alpha: vec![Vector3::zeros(); n],
+            acom: vec![Vector3::zeros(); n],
+            a: vec![0.0; d * d],
+            inv_diag: vec![0.0; d],
+            rhs: vec![0.0; d],
+            cols: vec![[0.0; 6]; d],
+        };
+        f.kinematics();
+        f
+    }
+
+    /// Number of joints N.
+    pub fn segments(&self) -> usize {
+        self.n
+    }
+    /// Number of unknowns 4N.
+    pub fn dof(&self) -> usize {
+        DOF_PER_JOINT * self.n
+    }
+    /// The specification the finger was built from.
+    pub fn spec(&self) -> &FingerSpec {
+        &self.spec
+    }
+    /// Piece length ℓ = L/N (m).
+    pub fn piece_length(&self) -> f64 {
+        self.ell
+    }
+    /// Joint stiffnesses (EI/ℓ, EI/ℓ, GJ/ℓ in N·m/rad; EA/ℓ in N/m).
+    pub fn joint_stiffness(&self) -> [f64; 4] {
+        self.k
+    }
+    /// Total mass of the moving links (kg).
+    pub fn moving_mass(&self) -> f64 {
+        self.mass.iter().sum()
+    }
+    /// The tip point (m).
+    pub fn tip(&self) -> Vector3<f64> {
+        self.o[self.n]
+    }
+    /// World frame of the last link: its z column is the tip tangent.
+    pub fn tip_frame(&self) -> Matrix3<f64> {
+        self.frame[self.n - 1]
+    }
+    /// World frame of the base: its z column is the undeformed axis.
+    pub fn base_frame(&self) -> Matrix3<f64> {
+        self.base_rot
+    }
+    /// Base point (m).
+    pub fn base(&self) -> Vector3<f64> {
+        self.spec.base
+    }
+    /// Joint pivots P₀ … P_{N−1} (m).
+    pub fn joints(&self) -> &[Vector3<f64>] {
+        &self.pivot
+    }
+    /// World frame of link i.
+    pub fn link_frame(&self, i: usize) -> Matrix3<f64> {
+        self.frame[i]
+    }
+    /// Rotation vector φᵢ of joint i (rad, parent frame).
+    pub fn joint_rotation(&self, i: usize) -> Vector3<f64> {
+        self.phi[i]
+    }
+    /// The centre line as a polyline: base, pivots, link starts (after each slide) and the tip.
+    pub fn polyline(&self) -> impl Iterator<Item = Vector3<f64>> + '_ {
+        std::iter::once(self.spec.base)
+            .chain((0..self.n).flat_map(move |i| [self.o[i], self.pivot[i], self.start[i]]))
+            .chain(std::iter::once(self.o[self.n]))
+    }
+    /// Centre segment (start, end) of the capsule of piece `i`: 0 is the fixed stub, i ≥ 1 is
+    /// link i − 1.
+    pub fn capsule(&self, i: usize) -> (Vector3<f64>, Vector3<f64>) {
+        if i == 0 {
+            (self.spec.base, self.o[0])
+        } else {
+            (self.start[i - 1], self.o[i])
+        }
+    }
+
+    /// Updates frames, positions and velocities of every link from the joint state.
+    pub fn kinematics(&mut self) {
+        let z = Vector3::z();
+        let mut prev = self.base_rot;
+        let mut om = Vector3::zeros();
+        // Velocity of the point of the previous link at the previous pivot (zero on the base).
+        let mut vp = Vector3::zeros();
+        let mut p_prev = self.spec.base;
+        self.o[0] = self.spec.base + prev * z * (0.5 * self.ell);
+        for i in 0..self.n {
+            let w = Vector3::new(self.u[4 * i], self.u[4 * i + 1], self.u[4 * i + 2]);
+            let sdot = self.u[4 * i + 3];
+            self.parent[i] = prev;
+            let r = prev * self.rel[i].to_rotation_matrix().into_inner();
+            self.frame[i] = r;
+            self.phi[i] = self.rel[i].scaled_axis();
+            let d_prev = prev * z;
+            let d = r * z;
+            let half = 0.5 * self.slide[i];
+            self.pivot[i] = self.o[i] + d_prev * half;
+            self.sdir[i] = (d_prev + d) * 0.5;
+            // Vᵢ = V_{i−1} + Ω_{i−1} × (Pᵢ − P_{i−1}) + ṡᵢ mᵢ.
+            vp += om.cross(&(self.pivot[i] - p_prev)) + self.sdir[i] * sdot;
+            self.vpivot[i] = vp;
+            om += prev * w;
+            self.omega[i] = om;
+            self.start[i] = self.pivot[i] + d * half;
+            self.com[i] = self.start[i] + d * (0.5 * self.len[i]);
+            self.o[i + 1] = self.start[i] + d * self.len[i];
+            self.vcom[i] = vp + om.cross(&(self.com[i] - self.pivot[i]));
+            p_prev = self.pivot[i];
+            prev = r;
+        }
+    }
+
+    /// Velocity of a point fixed to link `link` (m/s), valid after [`Finger::kinematics`].
+    pub fn point_velocity(&self, link: usize, p: Vector3<f64>) -> Vector3<f64> {
+        self.vpivot[link] + self.omega[link].cross(&(p - self.pivot[link]))
+    }
+
+    /// Elastic energy ½ Σ φᵀ K φ + K_a s² (J).
+    pub fn elastic_energy(&self) -> f64 {
+        let k = self.k;
+        (0..self.n)
+            .map(|i| {
+                let p = self.phi[i];
+                let s = self.slide[i];
+                0.5 * (k[0] * p.x * p.x + k[1] * p.y * p.y + k[2] * p.z * p.z + k[3] * s * s)
+            })
+            .sum()
+    }
+
+    /// Kinetic energy (J), valid after [`Finger::kinematics`].
+    pub fn kinetic_energy(&self) -> f64 {
+        (0..self.n)
+            .map(|i| {
+                let wl = self.frame[i].transpose() * self.omega[i];
+                0.5 * self.mass[i] * self.vcom[i].norm_squared()
+                    + 0.5 * wl.component_mul(&self.inertia[i]).dot(&wl)
+            })
+            .sum()
+    }
+
+    /// Gravitational potential energy −Σ m g·c (J).
+    pub fn potential_energy(&self, g: Vector3<f64>) -> f64 {
+        self.com
+            .iter()
+            .zip(&self.mass)
+            .map(|(c, m)| -m * g.dot(c))
+            .sum()
+    }
+
+    /// Rotation (ω) and translation-at-base (v) parts of the motion column of unknown `c`:
+    /// the velocity of a point p on a moved link is ω × (p − base) + v.
+    fn motion_column(&self, c: usize) -> [f64; 6] {
+        let j = c / 4;
+        let a = c % 4;
+        if a == 3 {
+            let d = self.sdir[j];
+            [0.0, 0.0, 0.0, d.x, d.y, d.z]
+        } else {
+            let ax = self.parent[j].column(a).into_owned();
+            // ω × (p − Pⱼ) = ω × (p − b) + (Pⱼ − b) × ω.
+            let v = (self.pivot[j] - self.spec.base).cross(&ax);
+            [ax.x, ax.y, ax.z, v.x, v.y, v.z]
+        }
+    }
+
+    /// Builds A = M + hD + h²K, factors it, and replaces u by the free velocity
+    /// A⁻¹ (M u + h (Q_e + Q_ext − c(q, u))). Call after [`Finger::kinematics`].
+    pub(crate) fn prepare(&mut self, h: f64, g: Vector3<f64>) {
+        let n = self.n;
+        let d = self.dof();
+        let b = self.spec.base;
+        for c in 0..d {
+            self.cols[c] = self.motion_column(c);
+        }
+        // Composite rigid-body mass matrix: M_jk = S_jᵀ I_c(k) S_k for j ≤ k, with I_c(k) the
+        // spatial inertia (about the base point) of the links moved by unknown k's joint.
+        let mut mt = 0.0;
+        let mut mc = Vector3::zeros();
+        let mut jo = Matrix3::zeros();
+        for jn in (0..n).rev() {
+            let m = self.mass[jn];
+            let c = self.com[jn] - b;
+            let r = self.frame[jn];
+            let ic = r * Matrix3::from_diagonal(&self.inertia[jn]) * r.transpose();
+            let sc = super::linalg::skew(c);
+            mt += m;
+            mc += c * m;
+            jo += ic - sc * sc * m;
+            for ka in 0..4 {
+                let k = 4 * jn + ka;
+                let col = self.cols[k];
+                let w = Vector3::new(col[0], col[1], col[2]);
+                let v = Vector3::new(col[3], col[4], col[5]);
+                let f_ang = jo * w + mc.cross(&v);
+                let f_lin = v * mt - mc.cross(&w);
+                for j in 0..=k {
+                    let s = self.cols[j];
+                    let mjk = s[0] * f_ang.x
+                        + s[1] * f_ang.y
+                        + s[2] * f_ang.z
+                        + s[3] * f_lin.x
+                        + s[4] * f_lin.y
+                        + s[5] * f_lin.z;
+                    self.a[k * d + j] = mjk;
+                    self.a[j * d + k] = mjk;
+                }
+            }
+        }
+        for i in 0..d {
+            let row = &self.a[i * d..(i + 1) * d];
+            self.rhs[i] = row.iter().zip(&self.u).map(|(a, v)| a * v).sum();
+        }
+        // Recursive Newton–Euler with zero joint accelerations and base acceleration −g gives
+        // the Coriolis, centrifugal and gravity load c(q, u).
+        // Aᵢ = A_{i−1} + α_{i−1} × r + Ω_{i−1} × (Ω_{i−1} × r + ½(ṡᵢ + ṡ_{i−1}) d_{i−1}) + ṡᵢ ṁᵢ
+        // for the pivot point of link i (r = Pᵢ − P_{i−1}), ṁᵢ = ½(Ω_{i−1} × d_{i−1} + Ωᵢ × dᵢ).
+        let z = Vector3::z();
+        let mut om_prev = Vector3::zeros();
+        let mut al_prev = Vector3::zeros();
+        let mut a_p = -g;
+        let mut p_prev = self.spec.base;
+        let mut sdot_prev = 0.0;
+        for i in 0..n {
+            let w =
+                self.parent[i] * Vector3::new(self.u[4 * i], self.u[4 * i + 1], self.u[4 * i + 2]);
+            let sdot = self.u[4 * i + 3];
+            let om = self.omega[i];
+            let al = al_prev + om_prev.cross(&w);
+            self.alpha[i] = al;
+            let d_prev = self.parent[i] * z;
+            let d = self.frame[i] * z;
+            let r = self.pivot[i] - p_prev;
+            let mdot = (om_prev.cross(&d_prev) + om.cross(&d)) * 0.5;
+            a_p += al_prev.cross(&r)
+                + om_prev.cross(&(om_prev.cross(&r) + d_prev * (0.5 * (sdot + sdot_prev))))
+                + mdot * sdot;
+            let rc = self.com[i] - self.pivot[i];
+            self.acom[i] = a_p + al.cross(&rc) + om.cross(&om.cross(&rc));
+            om_prev = om;
+            al_prev = al;
+            p_prev = self.pivot[i];
+            sdot_prev = sdot;
+        }
+        let tip = self.o[n];
+        let mut f_sub = Vector3::zeros();
+        let mut n_sub = Vector3::zeros(); // about P_{i+1}
+        for i in (0..n).rev() {
+            let r = self.frame[i];
+            let om_l = r.transpose() * self.omega[i];
+            let al_l = r.transpose() * self.alpha[i];
+            let ii = self.inertia[i];
+            let n_i = r * (al_l.component_mul(&ii) + om_l.cross(&om_l.component_mul(&ii)));
+            let f_i = self.acom[i] * self.mass[i];
+            let lever = if i + 1 < n {
+                self.pivot[i + 1] - self.pivot[i]
+            } else {
+                Vector3::zeros()
+            };
+            n_sub += lever.cross(&f_sub) + n_i + (self.com[i] - self.pivot[i]).cross(&f_i);
+            f_sub += f_i;
+            let pt = self.parent[i].transpose();
+            let tau = pt * n_sub;
+            let ext = pt * ((tip - self.pivot[i]).cross(&self.tip_force) + self.tip_moment);
+            let el = left_jacobian_inv(self.phi[i]).transpose()
+                * Vector3::new(
+                    self.k[0] * self.phi[i].x,
+                    self.k[1] * self.phi[i].y,
+                    self.k[2] * self.phi[i].z,
+                );
+            let dvec = self.sdir[i];
+            for a in 0..3 {
+                self.rhs[4 * i + a] += h * (ext[a] - tau[a] - el[a] + self.load[4 * i + a]);
+            }
+            self.rhs[4 * i + 3] += h
+                * (dvec.dot(&self.tip_force) - dvec.dot(&f_sub) - self.k[3] * self.slide[i]
+                    + self.load[4 * i + 3]);
+        }
+        let tv = self.spec.damping_time;
+        for i in 0..d {
+            self.a[i * d + i] += (h * tv + h * h) * self.k[i % 4];
+        }
+        cholesky_in_place(&mut self.a, d, &mut self.inv_diag);
+        let mut u = std::mem::take(&mut self.u);
+        u.copy_from_slice(&self.rhs);
+        self.solve(&mut u);
+        self.u = u;
+    }
+
+    /// Solves A x = b in place with the factor from the last [`Finger::prepare`].
+    pub(crate) fn solve(&self, x: &mut [f64]) {
+        cholesky_solve(&self.a, &self.inv_diag, self.dof(), x);
+    }
+
+    /// Row Jacobian of n·ṗ for a point p fixed to link `link`, written into `out[..4N]`.
+    pub fn point_jacobian(&self, link: usize, p: Vector3<f64>, nrm: Vector3<f64>, out: &mut [f64]) {
+        for j in 0..self.n {
+            if j <= link {
+                let t = self.parent[j].transpose() * (p - self.pivot[j]).cross(&nrm);
+                out[4 * j] = t.x;
+                out[4 * j + 1] = t.y;
+                out[4 * j + 2] = t.z;
+                out[4 * j + 3] = self.sdir[j].dot(&nrm);
+            } else {
+                out[4 * j..4 * j + 4].fill(0.0);
+            }
+        }
+    }
+
+    /// Advances the joint state with the end-of-step velocity and updates the kinematics.
+    pub(crate) fn integrate(&mut self, h: f64) {
+        for i in 0..self.n {
+            let w = Vector3::new(self.u[4 * i], self.u[4 * i + 1], self.u[4 * i + 2]);
+            let q = UnitQuaternion::from_scaled_axis(w * h) * self.rel[i];
+            self.rel[i] = UnitQuaternion::new_normalize(q.into_inner());
+            self.slide[i] += h * self.u[4 * i + 3];
+        }
+        self.kinematics();
+    }
+
+    /// One unconstrained step: external loads, gravity, springs and damping only.
+    pub fn step_free(&mut self, h: f64, g: Vector3<f64>) {
+        self.prepare(h, g);
+        self.integrate(h);
+    }
+
+    /// Largest generalised speed, for instability checks.
+    pub fn max_speed(&self) -> f64 {
+        self.u.iter().fold(0.0_f64, |m, v| m.max(v.abs()))
+    }
+}

@@ -1,0 +1,103 @@
+//! Small dense linear algebra and SO(3) helpers shared by the 3-D finger and its solver.
+
+use nalgebra::{Matrix3, Vector3};
+
+/// The cross-product matrix [v]× with [v]× u = v × u.
+#[inline]
+pub fn skew(v: Vector3<f64>) -> Matrix3<f64> {
+    Matrix3::new(0.0, -v.z, v.y, v.z, 0.0, -v.x, -v.y, v.x, 0.0)
+}
+
+/// Inverse of the left Jacobian of SO(3) at the rotation vector φ: for R = exp([φ]×) and
+/// Ṙ Rᵀ = [w]×, the rotation vector moves as φ̇ = J_l⁻¹(φ) w.
+pub fn left_jacobian_inv(phi: Vector3<f64>) -> Matrix3<f64> {
+    let t2 = phi.norm_squared();
+    let s = skew(phi);
+    // Coefficient of [φ]×²: 1/θ² − (1 + cos θ)/(2θ sin θ), which tends to 1/12 as θ → 0.
+    let c = if t2 < 1e-8 {
+        1.0 / 12.0 + t2 / 720.0
+    } else {
+        let t = t2.sqrt();
+        1.0 / t2 - (1.0 + t.cos()) / (2.0 * t * t.sin())
+    };
+    Matrix3::identity() - 0.5 * s + c * s * s
+}
+
+/// In-place Cholesky factor L (lower triangle, row-major) of a symmetric positive definite n × n
+/// matrix; the reciprocals of L's diagonal go to `inv_diag`. Row-oriented (Banachiewicz), so
+/// every inner product runs over contiguous row prefixes.
+pub fn cholesky_in_place(a: &mut [f64], n: usize, inv_diag: &mut [f64]) {
+    for i in 0..n {
+        let (done, rest) = a.split_at_mut(i * n);
+        let row_i = &mut rest[..n];
+        for j in 0..i {
+            let row_j = &done[j * n..j * n + j];
+            let s: f64 = row_i[..j].iter().zip(row_j).map(|(x, y)| x * y).sum();
+            row_i[j] = (row_i[j] - s) * inv_diag[j];
+        }
+        let s: f64 = row_i[..i].iter().map(|x| x * x).sum();
+        // A = M + hD + h²K is positive definite; the floor only guards against round-off.
+        let d = (row_i[i] - s).max(1e-300).sqrt();
+        row_i[i] = d;
+        inv_diag[i] = 1.0 / d;
+    }
+}
+
+/// Solves L Lᵀ x = b in place with a factor from [`cholesky_in_place`].
+pub fn cholesky_solve(l: &[f64], inv_diag: &[f64], n: usize, x: &mut [f64]) {
+    let x = &mut x[..n];
+    for i in 0..n {
+        let row = &l[i * n..i * n + i];
+        let (done, rest) = x.split_at_mut(i);
+        let s: f64 = row.iter().zip(done.iter()).map(|(a, y)| a * y).sum();
+        rest[0] = (rest[0] - s) * inv_diag[i];
+    }
+    for i in (0..n).rev() {
+        x[i] *= inv_diag[i];
+        let xi = x[i];
+        let row = &l[i * n..i * n + i];
+        for (xj, a) in x[..i].iter_mut().zip(row) {
+            *xj -= a * xi;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{Rotation3, UnitQuaternion};
+
+    #[test]
+    fn cholesky_solves_a_spd_system() {
+        let n = 5;
+        let mut a = vec![0.0; n * n];
+        for i in 0..n {
+            for j in 0..n {
+                a[i * n + j] = 1.0 / (1.0 + (i + j) as f64) + if i == j { 1.0 } else { 0.0 };
+            }
+        }
+        let b: Vec<f64> = (0..n).map(|i| i as f64 - 1.5).collect();
+        let orig = a.clone();
+        let mut inv = vec![0.0; n];
+        cholesky_in_place(&mut a, n, &mut inv);
+        let mut x = b.clone();
+        cholesky_solve(&a, &inv, n, &mut x);
+        for i in 0..n {
+            let r: f64 = (0..n).map(|j| orig[i * n + j] * x[j]).sum();
+            assert!((r - b[i]).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn left_jacobian_inverse_matches_finite_differences() {
+        let phi = Vector3::new(0.3, -0.7, 0.5);
+        let r = UnitQuaternion::from_scaled_axis(phi);
+        let w = Vector3::new(0.2, 0.1, -0.4);
+        let eps = 1e-6;
+        let r2 = UnitQuaternion::from_scaled_axis(w * eps) * r;
+        let dphi = (r2.scaled_axis() - phi) / eps;
+        let pred = left_jacobian_inv(phi) * w;
+        assert!((dphi - pred).norm() < 1e-5, "{dphi} vs {pred}");
+        let _ = Rotation3::identity();
+    }
+}
