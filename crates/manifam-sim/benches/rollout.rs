@@ -1,4 +1,4 @@
-//! Rollouts per second of the 2-D hand on one thread.
+//! Rollouts per second of the 2-D hand on one thread, and the 3-D finger's step cost.
 //!
 //! `cargo bench -p manifam-sim --bench rollout`
 //!
@@ -45,4 +45,35 @@ fn recorded_rollout(bencher: divan::Bencher) {
     let hand = default_hand();
     let ts = thetas(8);
     bencher.bench_local(|| hand.rollout(divan::black_box(&ts[0]), true).steps);
+}
+
+/// One step of one 3-D finger with its three tendons taut (the 3-D hand's per-finger cost), at
+/// the production joint count and at half and twice it.
+#[divan::bench(args = [8, 16, 32], sample_count = 20, sample_size = 200)]
+fn hand3d_finger_step(bencher: divan::Bencher, segments: usize) {
+    use manifam_sim::hand3d::{finger::Finger, reference, rig::Rig, tendon::Tendon};
+    use nalgebra::{UnitQuaternion, Vector3};
+    let f = Finger::new(reference::finger(
+        segments,
+        Vector3::zeros(),
+        UnitQuaternion::identity(),
+    ));
+    let tendons = (0..3)
+        .map(|k| {
+            let mut t = Tendon::new(
+                reference::tendon(2.0 * std::f64::consts::PI * k as f64 / 3.0),
+                &f,
+            );
+            t.shortening = 0.002 + 0.001 * k as f64;
+            t
+        })
+        .collect();
+    let mut rig = Rig::new(f, tendons, Vector3::new(0.0, 0.0, -9.81), 1e-3, 8);
+    for _ in 0..300 {
+        rig.step();
+    }
+    bencher.bench_local(|| {
+        rig.step();
+        divan::black_box(rig.finger.tip())
+    });
 }

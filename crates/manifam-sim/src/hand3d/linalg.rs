@@ -65,7 +65,7 @@ pub fn cholesky_solve(l: &[f64], inv_diag: &[f64], n: usize, x: &mut [f64]) {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use nalgebra::{Rotation3, UnitQuaternion};
+    use nalgebra::UnitQuaternion;
 
     #[test]
     fn cholesky_solves_a_spd_system() {
@@ -98,6 +98,5 @@ mod tests {
         let dphi = (r2.scaled_axis() - phi) / eps;
         let pred = left_jacobian_inv(phi) * w;
         assert!((dphi - pred).norm() < 1e-5, "{dphi} vs {pred}");
-        let _ = Rotation3::identity();
     }
 }
