@@ -6,7 +6,7 @@
 //! pieces of length ℓ = L/N, with one joint at the middle of each piece (the midpoint-joint chain
 //! of [`crate::hand2d::chain`]): a rigid stub of ℓ/2 fixed to the base, N − 1 links of length ℓ
 //! and a last half link of ℓ/2 ending at the tip. Joint i holds
-//! - a relative rotation Rᵢ = exp([φᵢ]×) of link i against its parent, with the rotation vector
+//! - a relative rotation Rᵢ = exp(\[φᵢ\]×) of link i against its parent, with the rotation vector
 //!   φᵢ (the log map of q₀⁻¹q, as MuJoCo's cable; the rest shape is straight, q₀ = 1) in the
 //!   parent's frame, whose z axis is the rod axis;
 //! - a slide sᵢ, the stretch of piece i, split about the joint as the piece is: half along the
@@ -21,12 +21,12 @@
 //!
 //! # Step
 //! Generalised velocities u = (wᵢ, ṡᵢ) per joint, wᵢ the angular velocity of link i relative to
-//! its parent in the parent's frame (Ṙᵢ = [wᵢ]× Rᵢ). With mass matrix M(q) (composite rigid
+//! its parent in the parent's frame (Ṙᵢ = \[wᵢ\]× Rᵢ). With mass matrix M(q) (composite rigid
 //! bodies, O(N²)), bias c(q, u) (recursive Newton–Euler with gravity, O(N)), elastic force
 //! Q_e = −(J_l⁻ᵀ K φ, K_a s) (J_l the left Jacobian of SO(3)), Kelvin–Voigt damping D = τ_v K and
 //! constraint impulses Jᵀλ:
 //!
-//! (M + hD + h²K) u⁺ = M u + h (Q_e + Q_ext − c) + Jᵀλ,  Rᵢ⁺ = exp(h [wᵢ⁺]×) Rᵢ,  sᵢ⁺ = sᵢ + h ṡᵢ⁺.
+//! (M + hD + h²K) u⁺ = M u + h (Q_e + Q_ext − c) + Jᵀλ,  Rᵢ⁺ = exp(h \[wᵢ⁺\]×) Rᵢ,  sᵢ⁺ = sᵢ + h ṡᵢ⁺.
 //!
 //! A = M + hD + h²K is factored once per step and reused for every constraint row; every buffer
 //! is allocated in [`Finger::new`], so stepping allocates nothing.

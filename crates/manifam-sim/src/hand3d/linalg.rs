@@ -2,14 +2,14 @@
 
 use nalgebra::{Matrix3, Vector3};
 
-/// The cross-product matrix [v]× with [v]× u = v × u.
+/// The cross-product matrix \[v\]× with \[v\]× u = v × u.
 #[inline]
 pub fn skew(v: Vector3<f64>) -> Matrix3<f64> {
     Matrix3::new(0.0, -v.z, v.y, v.z, 0.0, -v.x, -v.y, v.x, 0.0)
 }
 
-/// Inverse of the left Jacobian of SO(3) at the rotation vector φ: for R = exp([φ]×) and
-/// Ṙ Rᵀ = [w]×, the rotation vector moves as φ̇ = J_l⁻¹(φ) w.
+/// Inverse of the left Jacobian of SO(3) at the rotation vector φ: for R = exp(\[φ\]×) and
+/// Ṙ Rᵀ = \[w\]×, the rotation vector moves as φ̇ = J_l⁻¹(φ) w.
 pub fn left_jacobian_inv(phi: Vector3<f64>) -> Matrix3<f64> {
     let t2 = phi.norm_squared();
     let s = skew(phi);

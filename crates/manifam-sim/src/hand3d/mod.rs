@@ -7,7 +7,7 @@
 //!   pull-only, displacement-controlled.
 //! - [`rig`]: a finger with its tendons stepped together (soft pull-only rows, projected
 //!   Gauss–Seidel).
-//! - [`reference`]: the reference finger of the validation tests.
+//! - [`mod@reference`]: the reference finger of the validation tests.
 
 pub mod finger;
 pub mod linalg;
