@@ -7,12 +7,14 @@
 //!   pull-only, displacement-controlled.
 //! - [`rig`]: a finger with its tendons stepped together (soft pull-only rows, projected
 //!   Gauss–Seidel).
+//! - [`world`]: fingers, a rigid cuboid and a platform with Coulomb contact, one PGS solve.
 //! - [`mod@reference`]: the reference finger of the validation tests.
 
 pub mod finger;
 pub mod linalg;
 pub mod rig;
 pub mod tendon;
+pub mod world;
 
 /// Joints per finger in the hand. The chain converges to the extensible elastica as 1/N²; its
 /// tip deflection at α = PL²/EI = 10 is 0.0030 L short at N = 12 and 0.0017 L at N = 16, which

@@ -1,0 +1,641 @@
+//! The 3-D contact world: fingers with their tendons, one rigid cuboid and a platform plane, with
+//! Coulomb friction, solved together by projected Gauss–Seidel.
+//!
+//! # Rows
+//! Every interaction is one row with Jacobian J (relative velocity Ċ = J v) and an impulse λ per
+//! step. Soft rows are implicitly stepped spring–dampers on their error C (as in the 2-D hand and
+//! [`super::rig`]): Ċ⁺ + (β/h) C + γ λ = 0, γ = 1/(h(c + hk)), β = hk/(c + hk).
+//! - tendon: C = slack of the line, λ ≥ 0 (see [`super::rig`]);
+//! - contact normal, λ ≥ 0: a finger capsule against the cuboid (exact segment–box signed
+//!   distance, minimised along the capsule's centre segment), or a point of the cuboid against
+//!   the platform (the 26 points of a 3 × 3 × 3 lattice on the cuboid's surface, so a face
+//!   resting on the platform carries a 3 × 3 grid and pivot friction comes out right); a pair
+//!   still apart may close its gap within the step (speculative), no more;
+//! - friction: two tangent rows per contact, the pair projected onto the Coulomb disc
+//!   |λ_t| ≤ μ λ_n after each update (isotropic 3-D friction, no pyramid bias).
+//!
+//! Fixed sweep count, fixed row order, warm start from the last step's impulses by contact slot:
+//! a rollout is bitwise reproducible.
+
+use super::finger::Finger;
+use super::tendon::Tendon;
+use nalgebra::{Matrix3, UnitQuaternion, Vector3};
+
+const NONE: usize = usize::MAX;
+
+/// A rigid cuboid.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Cuboid {
+    /// Centre of mass (m).
+    pub pos: Vector3<f64>,
+    /// Orientation (body to world).
+    pub rot: UnitQuaternion<f64>,
+    /// Velocity of the centre (m/s).
+    pub vel: Vector3<f64>,
+    /// Angular velocity (rad/s, world frame).
+    pub omega: Vector3<f64>,
+    /// Mass (kg).
+    pub mass: f64,
+    /// Half extents along the body axes (m).
+    pub half: Vector3<f64>,
+}
+
+impl Cuboid {
+    /// Principal moments of inertia of a solid cuboid (kg·m², body axes).
+    pub fn inertia_body(&self) -> Vector3<f64> {
+        let h2 = self.half.component_mul(&self.half);
+        Vector3::new(h2.y + h2.z, h2.x + h2.z, h2.x + h2.y) * (self.mass / 3.0)
+    }
+
+    fn inv_inertia_world(&self) -> Matrix3<f64> {
+        let r = self.rot.to_rotation_matrix().into_inner();
+        let i = self.inertia_body();
+        r * Matrix3::from_diagonal(&Vector3::new(1.0 / i.x, 1.0 / i.y, 1.0 / i.z)) * r.transpose()
+    }
+
+    /// Signed distance from p to the cuboid's surface (m, negative inside), the outward normal
+    /// there, and the surface point closest to p.
+    pub fn signed_distance(&self, p: Vector3<f64>) -> (f64, Vector3<f64>, Vector3<f64>) {
+        let q = self.rot.inverse_transform_vector(&(p - self.pos));
+        let d = q.abs() - self.half;
+        let out = d.map(|x| x.max(0.0));
+        let (sd, n_local) = if out.norm_squared() > 0.0 {
+            let len = out.norm();
+            (len, out.component_mul(&q.map(f64::signum)) / len)
+        } else {
+            // Inside: the nearest face.
+            let a = if d.x >= d.y && d.x >= d.z {
+                0
+            } else if d.y >= d.z {
+                1
+            } else {
+                2
+            };
+            let mut n = Vector3::zeros();
+            n[a] = q[a].signum();
+            (d[a], n)
+        };
+        let n = self.rot.transform_vector(&n_local);
+        (sd, n, p - n * sd)
+    }
+
+    /// Kinetic energy (J).
+    pub fn kinetic_energy(&self) -> f64 {
+        let wl = self.rot.inverse_transform_vector(&self.omega);
+        0.5 * self.mass * self.vel.norm_squared()
+            + 0.5 * wl.component_mul(&self.inertia_body()).dot(&wl)
+    }
+}
+
+/// The point of segment a–b that minimises the signed distance to `c`, by golden-section search
+/// (the signed distance to a convex set is convex along a line, so the search is exact to its
+/// bracket, 1e-9 of the segment after 44 fixed iterations). Returns (t, signed distance).
+pub fn segment_box_closest(c: &Cuboid, a: Vector3<f64>, b: Vector3<f64>) -> (f64, f64) {
+    let f = |t: f64| c.signed_distance(a + (b - a) * t).0;
+    let g = 0.5 * (5f64.sqrt() - 1.0);
+    let (mut lo, mut hi) = (0.0, 1.0);
+    let mut x1 = hi - g * (hi - lo);
+    let mut x2 = lo + g * (hi - lo);
+    let (mut f1, mut f2) = (f(x1), f(x2));
+    for _ in 0..44 {
+        if f1 <= f2 {
+            hi = x2;
+            x2 = x1;
+            f2 = f1;
+            x1 = hi - g * (hi - lo);
+            f1 = f(x1);
+        } else {
+            lo = x1;
+            x1 = x2;
+            f1 = f2;
+            x2 = lo + g * (hi - lo);
+            f2 = f(x2);
+        }
+    }
+    let mut best = (0.5 * (lo + hi), f(0.5 * (lo + hi)));
+    for t in [0.0, 1.0] {
+        let v = f(t);
+        if v < best.1 {
+            best = (t, v);
+        }
+    }
+    best
+}
+
+/// Contact material and solver settings.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ContactParams {
+    /// Normal stiffness of a finger–cuboid contact (N/m).
+    pub finger_stiffness: f64,
+    /// Normal damping of a finger–cuboid contact (N·s/m).
+    pub finger_damping: f64,
+    /// Coulomb friction between foam fingers and the cuboid.
+    pub finger_friction: f64,
+    /// Normal stiffness of one platform contact point (N/m).
+    pub platform_stiffness: f64,
+    /// Normal damping of one platform contact point (N·s/m).
+    pub platform_damping: f64,
+    /// Coulomb friction between the cuboid and the platform.
+    pub platform_friction: f64,
+    /// Gap below which a contact row is made (m).
+    pub margin: f64,
+}
+
+#[derive(Debug, Clone)]
+struct Row {
+    finger: usize,
+    jf: Vec<f64>,
+    wf: Vec<f64>,
+    body: bool,
+    jb: [f64; 6],
+    wb: [f64; 6],
+    bias: f64,
+    gamma: f64,
+    inv_m: f64,
+    lambda: f64,
+    /// For the first tangent row of a pair: the normal row and μ; NONE for other rows.
+    normal_row: usize,
+    mu: f64,
+    /// Second tangent row of a pair (skipped in the sweep, solved with the first).
+    second: bool,
+    slot: usize,
+}
+
+/// One finger with its tendons, as held by the world.
+#[derive(Debug, Clone)]
+pub struct FingerUnit {
+    /// The finger.
+    pub finger: Finger,
+    /// Its tendons.
+    pub tendons: Vec<Tendon>,
+    /// Radius of its capsules (m).
+    pub radius: f64,
+}
+
+/// Fingers, a cuboid, a platform plane z = `platform_height` and gravity.
+#[derive(Debug, Clone)]
+pub struct World {
+    /// The fingers and their tendons.
+    pub fingers: Vec<FingerUnit>,
+    /// The cuboid.
+    pub cuboid: Cuboid,
+    /// Height of the platform plane (m); its normal is +z.
+    pub platform_height: Option<f64>,
+    /// Gravity (m/s²).
+    pub gravity: Vector3<f64>,
+    /// Contact material.
+    pub contact: ContactParams,
+    /// Time step h (s).
+    pub h: f64,
+    /// Gauss–Seidel sweeps per step.
+    pub sweeps: usize,
+    /// Time (s).
+    pub time: f64,
+    rows: Vec<Row>,
+    n_rows: usize,
+    cache: Vec<f64>,
+    slot_base: Vec<usize>,
+}
+
+// Warm-start slots: per finger, one per tendon and 3 per capsule; then 3 per platform point.
+const PLATFORM_POINTS: usize = 26;
+
+impl World {
+    /// A world from its parts; allocates every buffer the steps use.
+    pub fn new(
+        fingers: Vec<FingerUnit>,
+        cuboid: Cuboid,
+        platform_height: Option<f64>,
+        gravity: Vector3<f64>,
+        contact: ContactParams,
+        h: f64,
+        sweeps: usize,
+    ) -> Self {
+        let mut slot_base = Vec::with_capacity(fingers.len() + 1);
+        let mut total = 0;
+        let mut max_rows = 3 * PLATFORM_POINTS;
+        let mut max_dof = 0;
+        for f in &fingers {
+            slot_base.push(total);
+            let per = f.tendons.len() + 3 * (f.finger.segments() + 1);
+            total += per;
+            max_rows += per;
+            max_dof = max_dof.max(f.finger.dof());
+        }
+        slot_base.push(total);
+        total += 3 * PLATFORM_POINTS;
+        let row = Row {
+            finger: NONE,
+            jf: vec![0.0; max_dof],
+            wf: vec![0.0; max_dof],
+            body: false,
+            jb: [0.0; 6],
+            wb: [0.0; 6],
+            bias: 0.0,
+            gamma: 0.0,
+            inv_m: 0.0,
+            lambda: 0.0,
+            normal_row: NONE,
+            mu: 0.0,
+            second: false,
+            slot: 0,
+        };
+        World {
+            fingers,
+            cuboid,
+            platform_height,
+            gravity,
+            contact,
+            h,
+            sweeps,
+            time: 0.0,
+            rows: vec![row; max_rows],
+            n_rows: 0,
+            cache: vec![0.0; total],
+            slot_base,
+        }
+    }
+
+    fn soft(&self, k: f64, c: f64) -> (f64, f64) {
+        let d = c + self.h * k;
+        (1.0 / (self.h * d), self.h * k / d)
+    }
+
+    fn push_row(&mut self, slot: usize) -> usize {
+        let i = self.n_rows;
+        self.n_rows += 1;
+        let r = &mut self.rows[i];
+        r.finger = NONE;
+        r.body = false;
+        r.bias = 0.0;
+        r.gamma = 0.0;
+        r.normal_row = NONE;
+        r.second = false;
+        r.mu = 0.0;
+        r.slot = slot;
+        i
+    }
+
+    fn set_finger_part(
+        &mut self,
+        ri: usize,
+        f: usize,
+        link: usize,
+        p: Vector3<f64>,
+        n: Vector3<f64>,
+    ) {
+        let fin = &self.fingers[f].finger;
+        let d = fin.dof();
+        let row = &mut self.rows[ri];
+        row.finger = f;
+        fin.point_jacobian(link, p, n, &mut row.jf[..d]);
+        row.wf[..d].copy_from_slice(&row.jf[..d]);
+        fin.solve(&mut row.wf[..d]);
+    }
+
+    /// Body part for a force +λ n on the cuboid at p (row velocity n·v_body(p) · sign).
+    fn set_body_part(&mut self, ri: usize, p: Vector3<f64>, n: Vector3<f64>, sign: f64) {
+        let c = self.cuboid;
+        let inv_i = c.inv_inertia_world();
+        let ang = (p - c.pos).cross(&n) * sign;
+        let lin = n * sign;
+        let wa = inv_i * ang;
+        let row = &mut self.rows[ri];
+        row.body = true;
+        row.jb = [lin.x, lin.y, lin.z, ang.x, ang.y, ang.z];
+        row.wb = [
+            lin.x / c.mass,
+            lin.y / c.mass,
+            lin.z / c.mass,
+            wa.x,
+            wa.y,
+            wa.z,
+        ];
+    }
+
+    fn finish_row(&mut self, ri: usize) {
+        let d = if self.rows[ri].finger == NONE {
+            0
+        } else {
+            self.fingers[self.rows[ri].finger].finger.dof()
+        };
+        let row = &mut self.rows[ri];
+        let mut jw: f64 = row.jf[..d]
+            .iter()
+            .zip(&row.wf[..d])
+            .map(|(a, b)| a * b)
+            .sum();
+        if row.body {
+            jw += row.jb.iter().zip(&row.wb).map(|(a, b)| a * b).sum::<f64>();
+        }
+        row.inv_m = 1.0 / (jw + row.gamma);
+    }
+
+    fn set_normal(&mut self, ri: usize, gap: f64, (gamma, beta): (f64, f64)) {
+        let h = self.h;
+        let row = &mut self.rows[ri];
+        if gap > 0.0 {
+            row.bias = gap / h;
+        } else {
+            row.bias = beta * gap / h;
+            row.gamma = gamma;
+        }
+    }
+
+    /// A contact with normal `n` at `p`: a normal row and two tangent rows. `finger` is
+    /// (finger, link) for a finger contact (the cuboid is pushed along −n) or None for the
+    /// platform (the cuboid is pushed along +n).
+    fn add_contact(
+        &mut self,
+        finger: Option<(usize, usize)>,
+        p: Vector3<f64>,
+        n: Vector3<f64>,
+        gap: f64,
+        (soft, mu): ((f64, f64), f64),
+        slot: usize,
+    ) {
+        // Tangent basis from the normal, deterministic.
+        let a = if n.x.abs() < 0.6 {
+            Vector3::x()
+        } else {
+            Vector3::y()
+        };
+        let t1 = n.cross(&a).normalize();
+        let t2 = n.cross(&t1);
+        let mut first = NONE;
+        for (k, dir) in [n, t1, t2].into_iter().enumerate() {
+            let ri = self.push_row(slot + k);
+            match finger {
+                Some((f, link)) => {
+                    self.set_finger_part(ri, f, link, p, dir);
+                    self.set_body_part(ri, p, dir, -1.0);
+                }
+                None => self.set_body_part(ri, p, dir, 1.0),
+            }
+            if k == 0 {
+                first = ri;
+                self.set_normal(ri, gap, soft);
+            } else if k == 1 {
+                self.rows[ri].normal_row = first;
+                self.rows[ri].mu = mu;
+            } else {
+                self.rows[ri].second = true;
+            }
+            self.finish_row(ri);
+        }
+    }
+
+    fn build_rows(&mut self) {
+        self.n_rows = 0;
+        let h = self.h;
+        let cp = self.contact;
+        for f in 0..self.fingers.len() {
+            let base = self.slot_base[f];
+            for k in 0..self.fingers[f].tendons.len() {
+                let ri = self.push_row(base + k);
+                let unit = &self.fingers[f];
+                let t = &unit.tendons[k];
+                let d = unit.finger.dof();
+                let slack = t.rest_length - t.shortening - t.length(&unit.finger);
+                let (kt, ct) = (t.stiffness(), t.spec.line_damping);
+                let row = &mut self.rows[ri];
+                row.finger = f;
+                t.jacobian(&unit.finger, &mut row.jf[..d]);
+                row.jf[..d].iter_mut().for_each(|x| *x = -*x);
+                row.wf[..d].copy_from_slice(&row.jf[..d]);
+                unit.finger.solve(&mut row.wf[..d]);
+                if slack > 0.0 {
+                    row.bias = slack / h;
+                } else {
+                    let den = ct + h * kt;
+                    row.bias = kt / den * slack;
+                    row.gamma = 1.0 / (h * den);
+                }
+                self.finish_row(ri);
+            }
+            let soft = self.soft(cp.finger_stiffness, cp.finger_damping);
+            let n_t = self.fingers[f].tendons.len();
+            for i in 0..=self.fingers[f].finger.segments() {
+                let (a, b) = self.fingers[f].finger.capsule(i);
+                let (t, sd) = segment_box_closest(&self.cuboid, a, b);
+                let gap = sd - self.fingers[f].radius;
+                if gap > cp.margin || i == 0 {
+                    // The stub is fixed to the palm; the cuboid never reaches it in the scene.
+                    continue;
+                }
+                let c = a + (b - a) * t;
+                let (_, n, _) = self.cuboid.signed_distance(c);
+                let p = c - n * self.fingers[f].radius;
+                self.add_contact(
+                    Some((f, i - 1)),
+                    p,
+                    n,
+                    gap,
+                    (soft, cp.finger_friction),
+                    base + n_t + 3 * i,
+                );
+            }
+        }
+        if let Some(z0) = self.platform_height {
+            let soft = self.soft(cp.platform_stiffness, cp.platform_damping);
+            let base = self.slot_base[self.fingers.len()];
+            let mut k = 0;
+            for ix in -1..=1 {
+                for iy in -1..=1 {
+                    for iz in -1..=1 {
+                        if ix == 0 && iy == 0 && iz == 0 {
+                            continue;
+                        }
+                        let local = Vector3::new(ix as f64, iy as f64, iz as f64)
+                            .component_mul(&self.cuboid.half);
+                        let p = self.cuboid.pos + self.cuboid.rot.transform_vector(&local);
+                        let gap = p.z - z0;
+                        if gap < cp.margin {
+                            self.add_contact(
+                                None,
+                                p,
+                                Vector3::z(),
+                                gap,
+                                (soft, cp.platform_friction),
+                                base + 3 * k,
+                            );
+                        }
+                        k += 1;
+                    }
+                }
+            }
+        }
+    }
+
+    fn row_velocity(&self, ri: usize) -> f64 {
+        let row = &self.rows[ri];
+        let mut s = 0.0;
+        if row.finger != NONE {
+            let u = &self.fingers[row.finger].finger.u;
+            s += row.jf[..u.len()]
+                .iter()
+                .zip(u)
+                .map(|(a, b)| a * b)
+                .sum::<f64>();
+        }
+        if row.body {
+            let c = &self.cuboid;
+            let v = [c.vel.x, c.vel.y, c.vel.z, c.omega.x, c.omega.y, c.omega.z];
+            s += row.jb.iter().zip(&v).map(|(a, b)| a * b).sum::<f64>();
+        }
+        s
+    }
+
+    fn apply(&mut self, ri: usize, dl: f64) {
+        let row = &self.rows[ri];
+        if row.finger != NONE {
+            let u = &mut self.fingers[row.finger].finger.u;
+            let d = u.len();
+            for (x, w) in u.iter_mut().zip(&row.wf[..d]) {
+                *x += w * dl;
+            }
+        }
+        if row.body {
+            let w = row.wb;
+            let c = &mut self.cuboid;
+            c.vel += Vector3::new(w[0], w[1], w[2]) * dl;
+            c.omega += Vector3::new(w[3], w[4], w[5]) * dl;
+        }
+    }
+
+    /// Advances the world by one step h.
+    pub fn step(&mut self) {
+        let h = self.h;
+        let g = self.gravity;
+        for u in &mut self.fingers {
+            u.finger.prepare(h, g);
+        }
+        {
+            let c = &mut self.cuboid;
+            c.vel += g * h;
+            // Gyroscopic torque, explicit.
+            let r = c.rot.to_rotation_matrix().into_inner();
+            let iw = r * Matrix3::from_diagonal(&c.inertia_body()) * r.transpose();
+            let inv = c.inv_inertia_world();
+            c.omega -= inv * c.omega.cross(&(iw * c.omega)) * h;
+        }
+        self.build_rows();
+        // Warm start from the last step's impulses (zero for new contacts); a friction pair is
+        // kept inside the disc of its warm-started normal impulse.
+        for ri in 0..self.n_rows {
+            if self.rows[ri].second {
+                continue;
+            }
+            let slot = self.rows[ri].slot;
+            let nr = self.rows[ri].normal_row;
+            if nr == NONE {
+                let l = self.cache[slot].max(0.0);
+                self.cache[slot] = 0.0;
+                self.rows[ri].lambda = l;
+                if l != 0.0 {
+                    self.apply(ri, l);
+                }
+            } else {
+                let (l1, l2) = (self.cache[slot], self.cache[slot + 1]);
+                self.cache[slot] = 0.0;
+                self.cache[slot + 1] = 0.0;
+                let lim = self.rows[ri].mu * self.rows[nr].lambda;
+                let norm = (l1 * l1 + l2 * l2).sqrt();
+                let s = if norm > lim { lim / norm } else { 1.0 };
+                self.rows[ri].lambda = l1 * s;
+                self.rows[ri + 1].lambda = l2 * s;
+                if norm > 0.0 {
+                    self.apply(ri, l1 * s);
+                    self.apply(ri + 1, l2 * s);
+                }
+            }
+        }
+        for _ in 0..self.sweeps {
+            for ri in 0..self.n_rows {
+                if self.rows[ri].second {
+                    continue;
+                }
+                let nr = self.rows[ri].normal_row;
+                if nr == NONE {
+                    let vel = self.row_velocity(ri);
+                    let row = &self.rows[ri];
+                    let old = row.lambda;
+                    let new = (old - (vel + row.bias + row.gamma * old) * row.inv_m).max(0.0);
+                    self.rows[ri].lambda = new;
+                    self.apply(ri, new - old);
+                } else {
+                    let lim = self.rows[ri].mu * self.rows[nr].lambda;
+                    let (o1, o2) = (self.rows[ri].lambda, self.rows[ri + 1].lambda);
+                    if lim == 0.0 && o1 == 0.0 && o2 == 0.0 {
+                        continue;
+                    }
+                    let v1 = self.row_velocity(ri);
+                    let v2 = self.row_velocity(ri + 1);
+                    let mut n1 = o1 - v1 * self.rows[ri].inv_m;
+                    let mut n2 = o2 - v2 * self.rows[ri + 1].inv_m;
+                    let norm = (n1 * n1 + n2 * n2).sqrt();
+                    if norm > lim {
+                        let s = lim / norm;
+                        n1 *= s;
+                        n2 *= s;
+                    }
+                    self.rows[ri].lambda = n1;
+                    self.apply(ri, n1 - o1);
+                    self.rows[ri + 1].lambda = n2;
+                    self.apply(ri + 1, n2 - o2);
+                }
+            }
+        }
+        for ri in 0..self.n_rows {
+            let r = &self.rows[ri];
+            self.cache[r.slot] = r.lambda;
+        }
+        for f in 0..self.fingers.len() {
+            let base = self.slot_base[f];
+            let unit = &mut self.fingers[f];
+            for (k, t) in unit.tendons.iter_mut().enumerate() {
+                t.tension = self.cache[base + k] / h;
+            }
+            unit.finger.integrate(h);
+        }
+        let c = &mut self.cuboid;
+        c.pos += c.vel * h;
+        c.rot = UnitQuaternion::from_scaled_axis(c.omega * h) * c.rot;
+        c.rot.renormalize();
+        self.time += h;
+    }
+
+    /// Sum of the normal forces of the last step's platform contacts (N).
+    pub fn platform_force(&self) -> f64 {
+        (0..self.n_rows)
+            .filter(|&ri| {
+                let r = &self.rows[ri];
+                r.finger == NONE && r.body && r.normal_row == NONE && !r.second
+            })
+            .map(|ri| self.rows[ri].lambda / self.h)
+            .sum()
+    }
+
+    /// Mean force of the last step on the cuboid from finger `f`'s contacts, or from the
+    /// platform for `None` (N).
+    pub fn cuboid_force(&self, f: Option<usize>) -> Vector3<f64> {
+        let want = f.unwrap_or(NONE);
+        (0..self.n_rows)
+            .filter(|&ri| self.rows[ri].body && self.rows[ri].finger == want)
+            .map(|ri| {
+                let r = &self.rows[ri];
+                Vector3::new(r.jb[0], r.jb[1], r.jb[2]) * (r.lambda / self.h)
+            })
+            .sum()
+    }
+
+    /// Number of finger–cuboid contacts in the last step.
+    pub fn finger_contacts(&self) -> usize {
+        (0..self.n_rows)
+            .filter(|&ri| {
+                let r = &self.rows[ri];
+                r.finger != NONE && r.body && r.normal_row == NONE && !r.second
+            })
+            .count()
+    }
+}
