@@ -40,6 +40,7 @@ fn rollout(theta: [f64; 3]) -> Vec<u64> {
         platform_stiffness: 2.0e4,
         platform_damping: 5.0,
         platform_friction: 0.4,
+        self_friction: 1.0,
         margin: 0.001,
     };
     let unit = FingerUnit {

@@ -30,6 +30,7 @@ fn contact(mu_platform: f64, mu_finger: f64) -> ContactParams {
         platform_stiffness: 2.0e4,
         platform_damping: 5.0,
         platform_friction: mu_platform,
+        self_friction: 1.0,
         margin: 0.001,
     }
 }
@@ -58,6 +59,11 @@ fn cuboid_sticks_below_the_friction_angle_and_slides_above() {
     for _ in 0..200 {
         w.step();
     }
+    println!(
+        "resting: platform force {:.6} N, mg = {:.6} N",
+        w.platform_force(),
+        0.03 * G
+    );
     assert_abs_diff_eq!(w.platform_force(), 0.03 * G, epsilon = 1e-3 * 0.03 * G);
     for phi_deg in [10.0, 20.0, 25.0] {
         let mut w = incline(f64::to_radians(phi_deg), mu);

@@ -1,5 +1,5 @@
-//! The 3-D contact world: fingers with their tendons, one rigid cuboid and a platform plane, with
-//! Coulomb friction, solved together by projected Gauss–Seidel.
+//! The 3-D contact world: fingers with their tendons, one rigid cuboid, a platform plane and the
+//! palm's planes, with Coulomb friction, solved together by projected Gauss–Seidel.
 //!
 //! # Rows
 //! Every interaction is one row with Jacobian J (relative velocity Ċ = J v) and an impulse λ per
@@ -9,7 +9,9 @@
 //! - contact normal, λ ≥ 0: a finger capsule against the cuboid (exact segment–box signed
 //!   distance, minimised along the capsule's centre segment), or a point of the cuboid against
 //!   the platform (the 26 points of a 3 × 3 × 3 lattice on the cuboid's surface, so a face
-//!   resting on the platform carries a 3 × 3 grid and pivot friction comes out right); a pair
+//!   resting on the platform carries a 3 × 3 grid and pivot friction comes out right), a
+//!   finger capsule against another finger's (exact segment–segment distance), or a finger
+//!   capsule against a palm plane (only links clear of the palm at rest: the root is glued); a pair
 //!   still apart may close its gap within the step (speculative), no more;
 //! - friction: two tangent rows per contact, the pair projected onto the Coulomb disc
 //!   |λ_t| ≤ μ λ_n after each update (isotropic 3-D friction, no pyramid bias).
@@ -22,6 +24,67 @@ use super::tendon::Tendon;
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 
 const NONE: usize = usize::MAX;
+
+/// What a contact row acts on; finger parts are (finger, link), `None` for a fixed stub.
+#[derive(Debug, Clone, Copy)]
+enum Parts {
+    FingerCuboid(usize, usize),
+    CuboidPlatform,
+    FingerPalm(usize, usize),
+    FingerFinger(Option<(usize, usize)>, Option<(usize, usize)>),
+}
+
+/// A plane through `point` with unit normal `normal` pointing out of the solid (m).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Plane {
+    /// A point of the plane (m).
+    pub point: Vector3<f64>,
+    /// Unit outward normal.
+    pub normal: Vector3<f64>,
+}
+
+/// Closest points of segments p1–q1 and p2–q2: parameters (s, t) in [0, 1] (Ericson,
+/// Real-Time Collision Detection, §5.1.9).
+pub fn closest_segment_segment(
+    p1: Vector3<f64>,
+    q1: Vector3<f64>,
+    p2: Vector3<f64>,
+    q2: Vector3<f64>,
+) -> (f64, f64) {
+    let d1 = q1 - p1;
+    let d2 = q2 - p2;
+    let r = p1 - p2;
+    let a = d1.norm_squared();
+    let e = d2.norm_squared();
+    let f = d2.dot(&r);
+    let eps = 1e-18;
+    if a <= eps && e <= eps {
+        return (0.0, 0.0);
+    }
+    if a <= eps {
+        return (0.0, (f / e).clamp(0.0, 1.0));
+    }
+    let c = d1.dot(&r);
+    if e <= eps {
+        return ((-c / a).clamp(0.0, 1.0), 0.0);
+    }
+    let b = d1.dot(&d2);
+    let denom = a * e - b * b;
+    let mut s = if denom > eps {
+        ((b * f - c * e) / denom).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    let mut t = (b * s + f) / e;
+    if t < 0.0 {
+        t = 0.0;
+        s = (-c / a).clamp(0.0, 1.0);
+    } else if t > 1.0 {
+        t = 1.0;
+        s = ((b - c) / a).clamp(0.0, 1.0);
+    }
+    (s, t)
+}
 
 /// A rigid cuboid.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -137,6 +200,9 @@ pub struct ContactParams {
     pub platform_damping: f64,
     /// Coulomb friction between the cuboid and the platform.
     pub platform_friction: f64,
+    /// Coulomb friction of a finger against another finger or the palm (the normal stiffness
+    /// and damping are the finger–cuboid ones: the foam is the compliant side of all three).
+    pub self_friction: f64,
     /// Gap below which a contact row is made (m).
     pub margin: f64,
 }
@@ -146,6 +212,10 @@ struct Row {
     finger: usize,
     jf: Vec<f64>,
     wf: Vec<f64>,
+    /// A second finger part, for finger–finger contacts.
+    finger2: usize,
+    jf2: Vec<f64>,
+    wf2: Vec<f64>,
     body: bool,
     jb: [f64; 6],
     wb: [f64; 6],
@@ -191,17 +261,22 @@ pub struct World {
     pub sweeps: usize,
     /// Time (s).
     pub time: f64,
+    /// The palm's planes (set with [`World::set_palm`]).
+    pub palm: Vec<Plane>,
+    palm_ok: Vec<Vec<bool>>,
     rows: Vec<Row>,
     n_rows: usize,
     cache: Vec<f64>,
     slot_base: Vec<usize>,
+    pair_base: Vec<usize>,
 }
 
 // Warm-start slots: per finger, one per tendon and 3 per capsule; then 3 per platform point.
 const PLATFORM_POINTS: usize = 26;
 
 impl World {
-    /// A world from its parts; allocates every buffer the steps use.
+    /// A world from its parts (no palm planes; see [`World::set_palm`]); allocates every
+    /// buffer the steps use.
     pub fn new(
         fingers: Vec<FingerUnit>,
         cuboid: Cuboid,
@@ -211,23 +286,83 @@ impl World {
         h: f64,
         sweeps: usize,
     ) -> Self {
-        let mut slot_base = Vec::with_capacity(fingers.len() + 1);
+        let mut w = World {
+            fingers,
+            cuboid,
+            platform_height,
+            palm: Vec::new(),
+            palm_ok: Vec::new(),
+            gravity,
+            contact,
+            h,
+            sweeps,
+            time: 0.0,
+            rows: Vec::new(),
+            n_rows: 0,
+            cache: Vec::new(),
+            slot_base: Vec::new(),
+            pair_base: Vec::new(),
+        };
+        w.layout();
+        w
+    }
+
+    /// Sets the palm's planes. A link touches a plane only if its capsule is clear of it in the
+    /// current (rest) shape: the finger's root is glued into the palm.
+    pub fn set_palm(&mut self, planes: Vec<Plane>) {
+        self.palm = planes;
+        self.palm_ok = self
+            .fingers
+            .iter()
+            .map(|u| {
+                let mut ok = Vec::new();
+                for i in 0..=u.finger.segments() {
+                    let (a, b) = u.finger.capsule(i);
+                    for pl in &self.palm {
+                        let gap = (a - pl.point)
+                            .dot(&pl.normal)
+                            .min((b - pl.point).dot(&pl.normal))
+                            - u.radius;
+                        ok.push(i > 0 && gap > self.contact.margin);
+                    }
+                }
+                ok
+            })
+            .collect();
+        self.layout();
+    }
+
+    /// Warm-start slots: per finger, one per tendon, 3 per capsule against the cuboid and 3 per
+    /// capsule and palm plane; 3 per capsule pair of every finger pair; 3 per platform point.
+    fn layout(&mut self) {
+        let np = self.palm.len();
         let mut total = 0;
-        let mut max_rows = 3 * PLATFORM_POINTS;
         let mut max_dof = 0;
-        for f in &fingers {
-            slot_base.push(total);
-            let per = f.tendons.len() + 3 * (f.finger.segments() + 1);
-            total += per;
-            max_rows += per;
-            max_dof = max_dof.max(f.finger.dof());
+        self.slot_base.clear();
+        for u in &self.fingers {
+            self.slot_base.push(total);
+            total += u.tendons.len() + 3 * (u.finger.segments() + 1) * (1 + np);
+            max_dof = max_dof.max(u.finger.dof());
         }
-        slot_base.push(total);
+        self.pair_base.clear();
+        let nf = self.fingers.len();
+        for a in 0..nf {
+            for b in a + 1..nf {
+                self.pair_base.push(total);
+                total += 3
+                    * (self.fingers[a].finger.segments() + 1)
+                    * (self.fingers[b].finger.segments() + 1);
+            }
+        }
+        self.slot_base.push(total);
         total += 3 * PLATFORM_POINTS;
         let row = Row {
             finger: NONE,
             jf: vec![0.0; max_dof],
             wf: vec![0.0; max_dof],
+            finger2: NONE,
+            jf2: vec![0.0; max_dof],
+            wf2: vec![0.0; max_dof],
             body: false,
             jb: [0.0; 6],
             wb: [0.0; 6],
@@ -240,20 +375,9 @@ impl World {
             second: false,
             slot: 0,
         };
-        World {
-            fingers,
-            cuboid,
-            platform_height,
-            gravity,
-            contact,
-            h,
-            sweeps,
-            time: 0.0,
-            rows: vec![row; max_rows],
-            n_rows: 0,
-            cache: vec![0.0; total],
-            slot_base,
-        }
+        // Every slot can hold at most one row.
+        self.rows = vec![row; total];
+        self.cache = vec![0.0; total];
     }
 
     fn soft(&self, k: f64, c: f64) -> (f64, f64) {
@@ -266,6 +390,7 @@ impl World {
         self.n_rows += 1;
         let r = &mut self.rows[i];
         r.finger = NONE;
+        r.finger2 = NONE;
         r.body = false;
         r.bias = 0.0;
         r.gamma = 0.0;
@@ -287,10 +412,15 @@ impl World {
         let fin = &self.fingers[f].finger;
         let d = fin.dof();
         let row = &mut self.rows[ri];
-        row.finger = f;
-        fin.point_jacobian(link, p, n, &mut row.jf[..d]);
-        row.wf[..d].copy_from_slice(&row.jf[..d]);
-        fin.solve(&mut row.wf[..d]);
+        let (slot, jf, wf) = if row.finger == NONE {
+            (&mut row.finger, &mut row.jf, &mut row.wf)
+        } else {
+            (&mut row.finger2, &mut row.jf2, &mut row.wf2)
+        };
+        *slot = f;
+        fin.point_jacobian(link, p, n, &mut jf[..d]);
+        wf[..d].copy_from_slice(&jf[..d]);
+        fin.solve(&mut wf[..d]);
     }
 
     /// Body part for a force +λ n on the cuboid at p (row velocity n·v_body(p) · sign).
@@ -325,6 +455,14 @@ impl World {
             .zip(&row.wf[..d])
             .map(|(a, b)| a * b)
             .sum();
+        if row.finger2 != NONE {
+            let d2 = self.fingers[row.finger2].finger.dof();
+            jw += row.jf2[..d2]
+                .iter()
+                .zip(&row.wf2[..d2])
+                .map(|(a, b)| a * b)
+                .sum::<f64>();
+        }
         if row.body {
             jw += row.jb.iter().zip(&row.wb).map(|(a, b)| a * b).sum::<f64>();
         }
@@ -347,7 +485,7 @@ impl World {
     /// platform (the cuboid is pushed along +n).
     fn add_contact(
         &mut self,
-        finger: Option<(usize, usize)>,
+        parts: Parts,
         p: Vector3<f64>,
         n: Vector3<f64>,
         gap: f64,
@@ -365,12 +503,22 @@ impl World {
         let mut first = NONE;
         for (k, dir) in [n, t1, t2].into_iter().enumerate() {
             let ri = self.push_row(slot + k);
-            match finger {
-                Some((f, link)) => {
+            match parts {
+                Parts::FingerCuboid(f, link) => {
                     self.set_finger_part(ri, f, link, p, dir);
                     self.set_body_part(ri, p, dir, -1.0);
                 }
-                None => self.set_body_part(ri, p, dir, 1.0),
+                Parts::CuboidPlatform => self.set_body_part(ri, p, dir, 1.0),
+                Parts::FingerPalm(f, link) => self.set_finger_part(ri, f, link, p, dir),
+                Parts::FingerFinger(a, b) => {
+                    // Normal from b to a: a is pushed along +n, b along −n.
+                    if let Some((f, link)) = a {
+                        self.set_finger_part(ri, f, link, p, dir);
+                    }
+                    if let Some((f, link)) = b {
+                        self.set_finger_part(ri, f, link, p, -dir);
+                    }
+                }
             }
             if k == 0 {
                 first = ri;
@@ -427,13 +575,96 @@ impl World {
                 let (_, n, _) = self.cuboid.signed_distance(c);
                 let p = c - n * self.fingers[f].radius;
                 self.add_contact(
-                    Some((f, i - 1)),
+                    Parts::FingerCuboid(f, i - 1),
                     p,
                     n,
                     gap,
                     (soft, cp.finger_friction),
                     base + n_t + 3 * i,
                 );
+            }
+        }
+        // Palm planes.
+        let soft = self.soft(cp.finger_stiffness, cp.finger_damping);
+        let np = self.palm.len();
+        for f in 0..self.fingers.len() {
+            let base = self.slot_base[f]
+                + self.fingers[f].tendons.len()
+                + 3 * (self.fingers[f].finger.segments() + 1);
+            for i in 1..=self.fingers[f].finger.segments() {
+                for k in 0..np {
+                    if !self.palm_ok[f][i * np + k] {
+                        continue;
+                    }
+                    let pl = self.palm[k];
+                    let (a, b) = self.fingers[f].finger.capsule(i);
+                    let (da, db) = (
+                        (a - pl.point).dot(&pl.normal),
+                        (b - pl.point).dot(&pl.normal),
+                    );
+                    let (c, d) = if da <= db { (a, da) } else { (b, db) };
+                    let r = self.fingers[f].radius;
+                    let gap = d - r;
+                    if gap < cp.margin {
+                        self.add_contact(
+                            Parts::FingerPalm(f, i - 1),
+                            c - pl.normal * r,
+                            pl.normal,
+                            gap,
+                            (soft, cp.self_friction),
+                            base + 3 * (i * np + k),
+                        );
+                    }
+                }
+            }
+        }
+        // Finger pairs: capsule against capsule, stubs included (they are fixed).
+        let nf = self.fingers.len();
+        let mut pair = 0;
+        for fa in 0..nf {
+            for fb in fa + 1..nf {
+                let base = self.pair_base[pair];
+                pair += 1;
+                let (na, nb) = (
+                    self.fingers[fa].finger.segments(),
+                    self.fingers[fb].finger.segments(),
+                );
+                let (ra, rb) = (self.fingers[fa].radius, self.fingers[fb].radius);
+                for i in 0..=na {
+                    let (a0, a1) = self.fingers[fa].finger.capsule(i);
+                    for j in 0..=nb {
+                        if i == 0 && j == 0 {
+                            continue;
+                        }
+                        let (b0, b1) = self.fingers[fb].finger.capsule(j);
+                        // Bounding spheres first: most pairs are far apart.
+                        let (ca, cb) = ((a0 + a1) * 0.5, (b0 + b1) * 0.5);
+                        let reach = 0.5 * ((a1 - a0).norm() + (b1 - b0).norm()) + ra + rb;
+                        if (ca - cb).norm() > reach + cp.margin {
+                            continue;
+                        }
+                        let (s_, t_) = closest_segment_segment(a0, a1, b0, b1);
+                        let (pa, pb) = (a0 + (a1 - a0) * s_, b0 + (b1 - b0) * t_);
+                        let dvec = pa - pb;
+                        let dist = dvec.norm();
+                        let gap = dist - ra - rb;
+                        if gap >= cp.margin || dist < 1e-12 {
+                            continue;
+                        }
+                        let n = dvec / dist;
+                        let p = pb + n * (rb + 0.5 * gap);
+                        let part_a = (i > 0).then(|| (fa, i - 1));
+                        let part_b = (j > 0).then(|| (fb, j - 1));
+                        self.add_contact(
+                            Parts::FingerFinger(part_a, part_b),
+                            p,
+                            n,
+                            gap,
+                            (soft, cp.self_friction),
+                            base + 3 * (i * (nb + 1) + j),
+                        );
+                    }
+                }
             }
         }
         if let Some(z0) = self.platform_height {
@@ -452,7 +683,7 @@ impl World {
                         let gap = p.z - z0;
                         if gap < cp.margin {
                             self.add_contact(
-                                None,
+                                Parts::CuboidPlatform,
                                 p,
                                 Vector3::z(),
                                 gap,
@@ -478,6 +709,14 @@ impl World {
                 .map(|(a, b)| a * b)
                 .sum::<f64>();
         }
+        if row.finger2 != NONE {
+            let u = &self.fingers[row.finger2].finger.u;
+            s += row.jf2[..u.len()]
+                .iter()
+                .zip(u)
+                .map(|(a, b)| a * b)
+                .sum::<f64>();
+        }
         if row.body {
             let c = &self.cuboid;
             let v = [c.vel.x, c.vel.y, c.vel.z, c.omega.x, c.omega.y, c.omega.z];
@@ -492,6 +731,13 @@ impl World {
             let u = &mut self.fingers[row.finger].finger.u;
             let d = u.len();
             for (x, w) in u.iter_mut().zip(&row.wf[..d]) {
+                *x += w * dl;
+            }
+        }
+        if row.finger2 != NONE {
+            let u = &mut self.fingers[row.finger2].finger.u;
+            let d = u.len();
+            for (x, w) in u.iter_mut().zip(&row.wf2[..d]) {
                 *x += w * dl;
             }
         }
