@@ -28,11 +28,15 @@
 //!
 //! (M + hD + h²K) u⁺ = M u + h (Q_e + Q_ext − c) + Jᵀλ,  Rᵢ⁺ = exp(h \[wᵢ⁺\]×) Rᵢ,  sᵢ⁺ = sᵢ + h ṡᵢ⁺.
 //!
-//! A = M + hD + h²K is factored once per step and reused for every constraint row; every buffer
-//! is allocated in [`Finger::new`], so stepping allocates nothing.
+//! A = M + hD + h²K is factored once per step and reused for every constraint row. Since D and
+//! K are diagonal in joint space they enter as joint "armature", so the factorisation and each
+//! solve are Featherstone's articulated-body recursion in O(N), with spatial quantities in the
+//! world frame about the base point (no frame changes between links); M u for the right-hand
+//! side is an O(N) product too. Every buffer is allocated in [`Finger::new`], so stepping
+//! allocates nothing.
 
-use super::linalg::{cholesky_in_place, cholesky_solve, left_jacobian_inv};
-use nalgebra::{Matrix3, UnitQuaternion, Vector3};
+use super::linalg::{left_jacobian_inv, skew};
+use nalgebra::{Matrix3, Matrix4, Matrix6, Matrix6x4, UnitQuaternion, Vector3, Vector4, Vector6};
 
 /// Unknowns per joint: three rotation rates and one slide rate.
 pub const DOF_PER_JOINT: usize = 4;
@@ -123,10 +127,15 @@ pub struct Finger {
     vcom: Vec<Vector3<f64>>,
     alpha: Vec<Vector3<f64>>,
     acom: Vec<Vector3<f64>>,
-    a: Vec<f64>,
-    inv_diag: Vec<f64>,
     rhs: Vec<f64>,
-    cols: Vec<[f64; 6]>,
+    /// Motion subspace of each joint (6 × 4, world frame about the base point).
+    motion: Vec<Matrix6x4<f64>>,
+    /// Spatial inertia of each link about the base point.
+    spatial: Vec<Matrix6<f64>>,
+    /// Articulated-body factor: Uᵢ = I^Aᵢ Sᵢ and Dᵢ⁻¹ = (Sᵢᵀ Uᵢ + armature)⁻¹.
+    aba_u: Vec<Matrix6x4<f64>>,
+    aba_dinv: Vec<Matrix4<f64>>,
+    vel6: Vec<Vector6<f64>>,
 }
 
 impl Finger {
@@ -183,10 +192,12 @@ impl Finger {
             vcom: vec![Vector3::zeros(); n],
             alpha: vec![Vector3::zeros(); n],
             acom: vec![Vector3::zeros(); n],
-            a: vec![0.0; d * d],
-            inv_diag: vec![0.0; d],
             rhs: vec![0.0; d],
-            cols: vec![[0.0; 6]; d],
+            motion: vec![Matrix6x4::zeros(); n],
+            spatial: vec![Matrix6::zeros(); n],
+            aba_u: vec![Matrix6x4::zeros(); n],
+            aba_dinv: vec![Matrix4::zeros(); n],
+            vel6: vec![Vector6::zeros(); n],
         };
         f.kinematics();
         f
@@ -332,69 +343,67 @@ impl Finger {
             .sum()
     }
 
-    /// Rotation (ω) and translation-at-base (v) parts of the motion column of unknown `c`:
-    /// the velocity of a point p on a moved link is ω × (p − base) + v.
-    fn motion_column(&self, c: usize) -> [f64; 6] {
-        let j = c / 4;
-        let a = c % 4;
-        if a == 3 {
-            let d = self.sdir[j];
-            [0.0, 0.0, 0.0, d.x, d.y, d.z]
-        } else {
+    /// Motion subspace of joint j: columns (ω; v) such that a point p on a moved link moves at
+    /// ω × (p − base) + v per unit rate.
+    fn motion_subspace(&self, j: usize) -> Matrix6x4<f64> {
+        let mut m = Matrix6x4::zeros();
+        for a in 0..3 {
             let ax = self.parent[j].column(a).into_owned();
             // ω × (p − Pⱼ) = ω × (p − b) + (Pⱼ − b) × ω.
             let v = (self.pivot[j] - self.spec.base).cross(&ax);
-            [ax.x, ax.y, ax.z, v.x, v.y, v.z]
+            m.fixed_view_mut::<3, 1>(0, a).copy_from(&ax);
+            m.fixed_view_mut::<3, 1>(3, a).copy_from(&v);
+        }
+        m.fixed_view_mut::<3, 1>(3, 3).copy_from(&self.sdir[j]);
+        m
+    }
+
+    /// Spatial inertia of link i about the base point, acting on (ω; v).
+    fn spatial_inertia(&self, i: usize) -> Matrix6<f64> {
+        let m = self.mass[i];
+        let c = self.com[i] - self.spec.base;
+        let r = self.frame[i];
+        let ic = r * Matrix3::from_diagonal(&self.inertia[i]) * r.transpose();
+        let sc = skew(c);
+        let mut out = Matrix6::zeros();
+        out.fixed_view_mut::<3, 3>(0, 0)
+            .copy_from(&(ic - sc * sc * m));
+        out.fixed_view_mut::<3, 3>(0, 3).copy_from(&(sc * m));
+        out.fixed_view_mut::<3, 3>(3, 0).copy_from(&(-sc * m));
+        out.fixed_view_mut::<3, 3>(3, 3)
+            .copy_from(&(Matrix3::identity() * m));
+        out
+    }
+
+    /// out = M(q) x in O(N): link velocities from x, then momenta summed from the tip.
+    /// Valid after [`Finger::prepare`] has built the motion subspaces and inertias.
+    pub(crate) fn mass_times(&mut self, x: &[f64], out: &mut [f64]) {
+        let mut v = Vector6::zeros();
+        for i in 0..self.n {
+            v += self.motion[i] * Vector4::from_column_slice(&x[4 * i..4 * i + 4]);
+            self.vel6[i] = v;
+        }
+        let mut f = Vector6::zeros();
+        for i in (0..self.n).rev() {
+            f += self.spatial[i] * self.vel6[i];
+            let t = self.motion[i].transpose() * f;
+            out[4 * i..4 * i + 4].copy_from_slice(t.as_slice());
         }
     }
 
-    /// Builds A = M + hD + h²K, factors it, and replaces u by the free velocity
-    /// A⁻¹ (M u + h (Q_e + Q_ext − c(q, u))). Call after [`Finger::kinematics`].
+    /// Builds A = M + hD + h²K (as the articulated-body factor), and replaces u by the free
+    /// velocity A⁻¹ (M u + h (Q_e + Q_ext − c(q, u))). Call after [`Finger::kinematics`].
     pub(crate) fn prepare(&mut self, h: f64, g: Vector3<f64>) {
         let n = self.n;
-        let d = self.dof();
-        let b = self.spec.base;
-        for c in 0..d {
-            self.cols[c] = self.motion_column(c);
+        for i in 0..n {
+            self.motion[i] = self.motion_subspace(i);
+            self.spatial[i] = self.spatial_inertia(i);
         }
-        // Composite rigid-body mass matrix: M_jk = S_jᵀ I_c(k) S_k for j ≤ k, with I_c(k) the
-        // spatial inertia (about the base point) of the links moved by unknown k's joint.
-        let mut mt = 0.0;
-        let mut mc = Vector3::zeros();
-        let mut jo = Matrix3::zeros();
-        for jn in (0..n).rev() {
-            let m = self.mass[jn];
-            let c = self.com[jn] - b;
-            let r = self.frame[jn];
-            let ic = r * Matrix3::from_diagonal(&self.inertia[jn]) * r.transpose();
-            let sc = super::linalg::skew(c);
-            mt += m;
-            mc += c * m;
-            jo += ic - sc * sc * m;
-            for ka in 0..4 {
-                let k = 4 * jn + ka;
-                let col = self.cols[k];
-                let w = Vector3::new(col[0], col[1], col[2]);
-                let v = Vector3::new(col[3], col[4], col[5]);
-                let f_ang = jo * w + mc.cross(&v);
-                let f_lin = v * mt - mc.cross(&w);
-                for j in 0..=k {
-                    let s = self.cols[j];
-                    let mjk = s[0] * f_ang.x
-                        + s[1] * f_ang.y
-                        + s[2] * f_ang.z
-                        + s[3] * f_lin.x
-                        + s[4] * f_lin.y
-                        + s[5] * f_lin.z;
-                    self.a[k * d + j] = mjk;
-                    self.a[j * d + k] = mjk;
-                }
-            }
-        }
-        for i in 0..d {
-            let row = &self.a[i * d..(i + 1) * d];
-            self.rhs[i] = row.iter().zip(&self.u).map(|(a, v)| a * v).sum();
-        }
+        let mut rhs = std::mem::take(&mut self.rhs);
+        let u = std::mem::take(&mut self.u);
+        self.mass_times(&u, &mut rhs);
+        self.u = u;
+        self.rhs = rhs;
         // Recursive Newton–Euler with zero joint accelerations and base acceleration −g gives
         // the Coriolis, centrifugal and gravity load c(q, u).
         // Aᵢ = A_{i−1} + α_{i−1} × r + Ω_{i−1} × (Ω_{i−1} × r + ½(ṡᵢ + ṡ_{i−1}) d_{i−1}) + ṡᵢ ṁᵢ
@@ -460,20 +469,47 @@ impl Finger {
                 * (dvec.dot(&self.tip_force) - dvec.dot(&f_sub) - self.k[3] * self.slide[i]
                     + self.load[4 * i + 3]);
         }
-        let tv = self.spec.damping_time;
-        for i in 0..d {
-            self.a[i * d + i] += (h * tv + h * h) * self.k[i % 4];
+        let c = h * self.spec.damping_time + h * h;
+        let armature = Matrix4::from_diagonal(&Vector4::from_column_slice(&self.k)) * c;
+        let mut carry = Matrix6::zeros();
+        for i in (0..n).rev() {
+            let ia = self.spatial[i] + carry;
+            let s_i = self.motion[i];
+            let u_i = ia * s_i;
+            let d_i = s_i.transpose() * u_i + armature;
+            // D is symmetric positive definite (a principal block of an SPD matrix plus a
+            // positive diagonal).
+            let dinv = d_i
+                .cholesky()
+                .expect("the articulated joint inertia is positive definite")
+                .inverse();
+            carry = ia - u_i * dinv * u_i.transpose();
+            self.aba_u[i] = u_i;
+            self.aba_dinv[i] = dinv;
         }
-        cholesky_in_place(&mut self.a, d, &mut self.inv_diag);
         let mut u = std::mem::take(&mut self.u);
         u.copy_from_slice(&self.rhs);
         self.solve(&mut u);
         self.u = u;
     }
 
-    /// Solves A x = b in place with the factor from the last [`Finger::prepare`].
+    /// Solves A x = b in place with the factor from the last [`Finger::prepare`]: the
+    /// articulated-body recursion's bias pass from the tip, then its acceleration pass.
     pub(crate) fn solve(&self, x: &mut [f64]) {
-        cholesky_solve(&self.a, &self.inv_diag, self.dof(), x);
+        let mut p = Vector6::zeros();
+        for i in (0..self.n).rev() {
+            let b = Vector4::from_column_slice(&x[4 * i..4 * i + 4]);
+            let u = b - self.motion[i].transpose() * p;
+            x[4 * i..4 * i + 4].copy_from_slice(u.as_slice());
+            p += self.aba_u[i] * (self.aba_dinv[i] * u);
+        }
+        let mut a = Vector6::zeros();
+        for i in 0..self.n {
+            let u = Vector4::from_column_slice(&x[4 * i..4 * i + 4]);
+            let xi = self.aba_dinv[i] * (u - self.aba_u[i].transpose() * a);
+            x[4 * i..4 * i + 4].copy_from_slice(xi.as_slice());
+            a += self.motion[i] * xi;
+        }
     }
 
     /// Row Jacobian of n·ṗ for a point p fixed to link `link`, written into `out[..4N]`.
@@ -511,5 +547,77 @@ impl Finger {
     /// Largest generalised speed, for instability checks.
     pub fn max_speed(&self) -> f64 {
         self.u.iter().fold(0.0_f64, |m, v| m.max(v.abs()))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::linalg::{cholesky_in_place, cholesky_solve};
+    use super::*;
+
+    /// The articulated-body solve against a dense Cholesky solve of the same A = M + armature,
+    /// with M assembled column by column from the O(N) product, on a bent, twisted, stretched
+    /// and moving finger.
+    #[test]
+    fn articulated_body_solve_matches_the_dense_solve() {
+        let spec = FingerSpec {
+            base: Vector3::new(0.01, 0.02, -0.03),
+            base_rotation: UnitQuaternion::from_scaled_axis(Vector3::new(0.3, -0.5, 0.2)),
+            length: 0.08,
+            radius: 0.01,
+            segments: 7,
+            young: 0.15e6,
+            poisson: 0.3,
+            density: 60.0,
+            damping_time: 2e-3,
+        };
+        let mut f = Finger::new(spec);
+        for i in 0..f.n {
+            let x = i as f64;
+            f.rel[i] = UnitQuaternion::from_scaled_axis(Vector3::new(
+                0.1 * x.sin(),
+                0.2 - 0.03 * x,
+                0.05 * x.cos(),
+            ));
+            f.slide[i] = 1e-4 * (x - 3.0);
+        }
+        for (k, u) in f.u.iter_mut().enumerate() {
+            *u = ((k * 7919) % 13) as f64 * 0.1 - 0.6;
+        }
+        f.kinematics();
+        let (h, d) = (1e-3, f.dof());
+        f.prepare(h, Vector3::new(0.0, 0.0, -9.81));
+        let mut dense = vec![0.0; d * d];
+        let mut e = vec![0.0; d];
+        let mut col = vec![0.0; d];
+        for j in 0..d {
+            e.fill(0.0);
+            e[j] = 1.0;
+            f.mass_times(&e, &mut col);
+            for i in 0..d {
+                dense[i * d + j] = col[i];
+            }
+        }
+        for i in 0..d {
+            for j in 0..i {
+                let (a, b) = (dense[i * d + j], dense[j * d + i]);
+                assert!(
+                    (a - b).abs() <= 1e-12 * (a.abs() + b.abs() + 1e-9),
+                    "M not symmetric"
+                );
+            }
+            dense[i * d + i] += (h * spec.damping_time + h * h) * f.k[i % 4];
+        }
+        let mut inv = vec![0.0; d];
+        cholesky_in_place(&mut dense, d, &mut inv);
+        let b: Vec<f64> = (0..d).map(|k| ((k * 31) % 17) as f64 - 8.0).collect();
+        let mut x_dense = b.clone();
+        cholesky_solve(&dense, &inv, d, &mut x_dense);
+        let mut x_aba = b.clone();
+        f.solve(&mut x_aba);
+        let scale = x_dense.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+        for (a, b) in x_aba.iter().zip(&x_dense) {
+            assert!((a - b).abs() <= 1e-9 * scale, "{a} vs {b}");
+        }
     }
 }
