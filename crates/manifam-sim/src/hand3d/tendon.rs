@@ -13,8 +13,9 @@
 //! exactly linear in bending and stretch (a tendon at offset r on a rod bent to curvature κ
 //! shortens by rκ per unit length) and becomes helical under twist. The tendon's generalised
 //! force −T ∂L/∂u is the sum of the forces it exerts at every eyelet and along its channel. A
-//! straight chord between eyelets would instead add a moment-arm error ℓφ/(4r) per joint: 3.5 %
-//! at N = 10 for the reference finger bent to π/2, converging only as 1/N².
+//! straight chord between eyelets at the link centres would instead pass (ℓ/2) sin(φ/2) further
+//! from each joint than r, a moment-arm error of about ℓφ/(4r): by that geometry 1.4 % at N = 16
+//! for the reference finger bent to π/2, converging as 1/N².
 //!
 //! # Actuation
 //! Displacement control, as SOFA's cable actuator: the motor shortens the tendon's free length by
