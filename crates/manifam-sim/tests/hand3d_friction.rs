@@ -1,6 +1,6 @@
 //! Validation of the 3-D contact world's Coulomb friction: a cuboid on a tilted platform sticks
-//! below the friction angle and slides above it at g(sin φ − μ cos φ); two foam fingers pinching
-//! it hold it iff 2μF_n ≥ mg.
+//! below the friction angle and slides above it at g(sin φ − μ cos φ); spinning flat, it is braked
+//! by the pivot friction μ m g ⟨r⟩; two probes pinching it hold it iff 2μF_n ≥ mg.
 
 use approx::assert_abs_diff_eq;
 use manifam_sim::hand3d::finger::{Finger, FingerSpec};
@@ -27,6 +27,7 @@ fn contact(mu_platform: f64, mu_finger: f64) -> ContactParams {
         finger_stiffness: 2000.0,
         finger_damping: 2.0,
         finger_friction: mu_finger,
+        platform_spacing: 0.01,
         platform_stiffness: 2.0e4,
         platform_damping: 5.0,
         platform_friction: mu_platform,
@@ -186,4 +187,42 @@ fn a_two_finger_pinch_holds_iff_two_mu_fn_exceeds_mg() {
             assert!(az < -0.2 * G * (1.0 - ratio), "a_z = {az}");
         }
     }
+}
+
+/// Mean distance from the centre over a 2a × 2b rectangle:
+/// ∫₀ᵃ∫₀ᵇ √(x² + y²) dy dx = [2ab·d + a³ ln((b + d)/a) + b³ ln((a + d)/b)] / 6, d = √(a² + b²).
+fn mean_radius(a: f64, b: f64) -> f64 {
+    let d = a.hypot(b);
+    (2.0 * a * b * d + a.powi(3) * ((b + d) / a).ln() + b.powi(3) * ((a + d) / b).ln())
+        / (6.0 * a * b)
+}
+
+#[test]
+fn a_spinning_cuboid_is_braked_by_pivot_friction() {
+    // Spinning flat on the platform about the vertical (the task's rotation), every point of the
+    // bottom face slides, so the friction torque is μ (mg/A) ∫|r| dA = μ m g ⟨r⟩ and the cuboid
+    // decelerates at α = μ m g ⟨r⟩ / I_z, I_z = m (a² + b²)/3.
+    let mu = 0.5;
+    let mut w = incline(0.0, mu);
+    for _ in 0..50 {
+        w.step();
+    }
+    w.cuboid.omega = Vector3::new(0.0, 0.0, 5.0);
+    for _ in 0..5 {
+        w.step();
+    }
+    let w0 = w.cuboid.omega.z;
+    for _ in 0..20 {
+        w.step();
+    }
+    let alpha = (w0 - w.cuboid.omega.z) / 0.02;
+    let (a, b) = (w.cuboid.half.x, w.cuboid.half.y);
+    let expected = mu * G * mean_radius(a, b) * 3.0 / (a * a + b * b);
+    println!(
+        "α = {alpha:.3} rad/s², μ g ⟨r⟩ / (I_z/m) = {expected:.3} rad/s² (⟨r⟩ = {:.5} m)",
+        mean_radius(a, b)
+    );
+    // The 12 × 2 contact cells of the bottom face put ⟨r⟩ 0.7 % below the continuum's.
+    assert_abs_diff_eq!(alpha, expected, epsilon = 0.01 * expected);
+    assert!(w.cuboid.vel.norm() < 1e-3, "a pure spin stays a spin");
 }

@@ -8,8 +8,9 @@
 //! - tendon: C = slack of the line, λ ≥ 0 (see [`super::rig`]);
 //! - contact normal, λ ≥ 0: a finger capsule against the cuboid (exact segment–box signed
 //!   distance, minimised along the capsule's centre segment), or a point of the cuboid against
-//!   the platform (the 26 points of a 3 × 3 × 3 lattice on the cuboid's surface, so a face
-//!   resting on the platform carries a 3 × 3 grid and pivot friction comes out right), a
+//!   the platform (the centres of a grid of cells no wider than `platform_spacing` on each of
+//!   the cuboid's faces, so a face resting on the platform carries a uniform pressure and the
+//!   friction torque against twisting it, μ ∫ p |r| dA, comes out right), a
 //!   finger capsule against another finger's (exact segment–segment distance), or a finger
 //!   capsule against a palm plane (only links clear of the palm at rest: the root is glued); a pair
 //!   still apart may close its gap within the step (speculative), no more;
@@ -194,6 +195,9 @@ pub struct ContactParams {
     pub finger_damping: f64,
     /// Coulomb friction between foam fingers and the cuboid.
     pub finger_friction: f64,
+    /// Largest cell size of the platform contact grid on the cuboid's faces (m): each face is cut
+    /// into cells no wider than this and one contact point sits at each cell centre.
+    pub platform_spacing: f64,
     /// Normal stiffness of one platform contact point (N/m).
     pub platform_stiffness: f64,
     /// Normal damping of one platform contact point (N·s/m).
@@ -271,8 +275,17 @@ pub struct World {
     pair_base: Vec<usize>,
 }
 
-// Warm-start slots: per finger, one per tendon and 3 per capsule; then 3 per platform point.
-const PLATFORM_POINTS: usize = 26;
+/// Cells of the face grid along a half extent h: ⌈2h/spacing⌉, at least 1.
+fn cells(h: f64, spacing: f64) -> usize {
+    ((2.0 * h / spacing).ceil() as usize).max(1)
+}
+
+/// Number of platform contact points on a cuboid's faces.
+fn platform_points(half: Vector3<f64>, spacing: f64) -> usize {
+    (0..3)
+        .map(|a| 2 * cells(half[(a + 1) % 3], spacing) * cells(half[(a + 2) % 3], spacing))
+        .sum()
+}
 
 impl World {
     /// A world from its parts (no palm planes; see [`World::set_palm`]); allocates every
@@ -355,7 +368,7 @@ impl World {
             }
         }
         self.slot_base.push(total);
-        total += 3 * PLATFORM_POINTS;
+        total += 3 * platform_points(self.cuboid.half, self.contact.platform_spacing);
         let row = Row {
             finger: NONE,
             jf: vec![0.0; max_dof],
@@ -671,27 +684,32 @@ impl World {
             let soft = self.soft(cp.platform_stiffness, cp.platform_damping);
             let base = self.slot_base[self.fingers.len()];
             let mut k = 0;
-            for ix in -1..=1 {
-                for iy in -1..=1 {
-                    for iz in -1..=1 {
-                        if ix == 0 && iy == 0 && iz == 0 {
-                            continue;
+            let half = self.cuboid.half;
+            let spacing = cp.platform_spacing;
+            for a in 0..3 {
+                let (ua, va) = ((a + 1) % 3, (a + 2) % 3);
+                let (nu, nv) = (cells(half[ua], spacing), cells(half[va], spacing));
+                for sign in [-1.0, 1.0] {
+                    for i in 0..nu {
+                        for j in 0..nv {
+                            let mut local = Vector3::zeros();
+                            local[a] = sign * half[a];
+                            local[ua] = half[ua] * ((2 * i + 1) as f64 / nu as f64 - 1.0);
+                            local[va] = half[va] * ((2 * j + 1) as f64 / nv as f64 - 1.0);
+                            let p = self.cuboid.pos + self.cuboid.rot.transform_vector(&local);
+                            let gap = p.z - z0;
+                            if gap < cp.margin {
+                                self.add_contact(
+                                    Parts::CuboidPlatform,
+                                    p,
+                                    Vector3::z(),
+                                    gap,
+                                    (soft, cp.platform_friction),
+                                    base + 3 * k,
+                                );
+                            }
+                            k += 1;
                         }
-                        let local = Vector3::new(ix as f64, iy as f64, iz as f64)
-                            .component_mul(&self.cuboid.half);
-                        let p = self.cuboid.pos + self.cuboid.rot.transform_vector(&local);
-                        let gap = p.z - z0;
-                        if gap < cp.margin {
-                            self.add_contact(
-                                Parts::CuboidPlatform,
-                                p,
-                                Vector3::z(),
-                                gap,
-                                (soft, cp.platform_friction),
-                                base + 3 * k,
-                            );
-                        }
-                        k += 1;
                     }
                 }
             }
@@ -817,8 +835,13 @@ impl World {
                     }
                     let v1 = self.row_velocity(ri);
                     let v2 = self.row_velocity(ri + 1);
-                    let mut n1 = o1 - v1 * self.rows[ri].inv_m;
-                    let mut n2 = o2 - v2 * self.rows[ri + 1].inv_m;
+                    // One step size for both rows, so that a sliding contact's friction ends
+                    // opposite to its slip (maximal dissipation); separate sizes would skew it
+                    // towards the lighter direction (measured: 5 % less braking torque on a
+                    // spinning cuboid). The smaller one keeps the pair's update stable.
+                    let step = self.rows[ri].inv_m.min(self.rows[ri + 1].inv_m);
+                    let mut n1 = o1 - v1 * step;
+                    let mut n2 = o2 - v2 * step;
                     let norm = (n1 * n1 + n2 * n2).sqrt();
                     if norm > lim {
                         let s = lim / norm;
