@@ -30,6 +30,16 @@ pub enum Cmd {
     Render(RenderArgs),
     /// Write the HTML report of a finished run.
     Report(ReportArgs),
+    /// Copy the readable batches of a damaged run store into a fresh one (then `resume`).
+    Salvage(SalvageArgs),
+}
+
+/// `manifam salvage`.
+#[derive(Debug, Args)]
+pub struct SalvageArgs {
+    /// The run directory whose `run.sqlite` is damaged.
+    #[arg(value_name = "DIR")]
+    pub dir: PathBuf,
 }
 
 /// Thread pool size.

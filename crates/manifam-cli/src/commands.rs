@@ -2,7 +2,8 @@
 //! marked with [`crate::error::BadInput`] (exit code 2).
 
 use crate::cli::{
-    Cli, Cmd, EvalArgs, RenderArgs, ReportArgs, ResumeArgs, RunArgs, SampleArgs, Threads,
+    Cli, Cmd, EvalArgs, RenderArgs, ReportArgs, ResumeArgs, RunArgs, SalvageArgs, SampleArgs,
+    Threads,
 };
 use crate::config::{self, EvaluatorSpec, RunConfig};
 use crate::error::bad_input;
@@ -27,9 +28,14 @@ use std::io::Write;
 use std::path::Path;
 use std::time::{Duration, Instant};
 
-/// Environment variable, a testing aid: abort the process (as a crash would) right after the
-/// N-th batch recorded by this process.
+/// Environment variable, a testing aid compiled in only with the `test-hooks` feature (this
+/// crate's own tests): abort the process (as a crash would) right after the N-th batch recorded by
+/// this process. An installed binary ignores it.
 pub const ABORT_ENV: &str = "MANIFAM_TEST_ABORT_AFTER_BATCHES";
+
+/// Every evaluation must have failed as `evaluator_error` for this many batches before a run
+/// with no success stops (fail fast instead of spending the stratified budget).
+pub const FAIL_FAST_BATCHES: u64 = 2;
 
 /// Runs the parsed command line.
 pub fn dispatch(cli: Cli) -> Result<()> {
@@ -44,6 +50,7 @@ pub fn dispatch(cli: Cli) -> Result<()> {
         Cmd::Eval(a) => eval(a),
         Cmd::Render(a) => render(a),
         Cmd::Report(a) => report(a),
+        Cmd::Salvage(a) => salvage(a),
     }
 }
 
@@ -56,24 +63,70 @@ pub fn build_pool(threads: &Threads) -> Result<rayon::ThreadPool> {
     b.build().context("starting the thread pool")
 }
 
-/// The evaluator a configuration names; external commands are started here.
-pub fn build_evaluator(spec: &EvaluatorSpec, log: &Log) -> Result<Box<dyn Evaluator + Send>> {
+/// The evaluator of a run: a built-in task or external worker processes.
+pub enum BuiltEvaluator {
+    /// A built-in task.
+    Builtin(Box<dyn Evaluator + Send>),
+    /// An external command's workers.
+    External(ExternalEvaluator),
+}
+
+impl BuiltEvaluator {
+    /// Why θ ended as `evaluator_error` in this process (external evaluators only).
+    pub fn fault_reason(&self, theta: &[f64]) -> Option<String> {
+        match self {
+            BuiltEvaluator::Builtin(_) => None,
+            BuiltEvaluator::External(e) => e.fault_reason(theta),
+        }
+    }
+}
+
+impl Evaluator for BuiltEvaluator {
+    fn evaluate(&self, theta: &[f64]) -> Outcome {
+        match self {
+            BuiltEvaluator::Builtin(e) => e.evaluate(theta),
+            BuiltEvaluator::External(e) => e.evaluate(theta),
+        }
+    }
+    fn evaluate_batch(&self, thetas: &[Vec<f64>]) -> Result<Vec<Outcome>, manifam::EvaluatorError> {
+        match self {
+            BuiltEvaluator::Builtin(e) => e.evaluate_batch(thetas),
+            BuiltEvaluator::External(e) => e.evaluate_batch(thetas),
+        }
+    }
+}
+
+/// The evaluator a configuration names; external commands are started here. `echo_stderr`:
+/// whether workers' stderr is shown on the terminal too (it always goes to the log).
+pub fn build_evaluator(
+    spec: &EvaluatorSpec,
+    log: &Log,
+    echo_stderr: bool,
+) -> Result<BuiltEvaluator> {
     Ok(match spec {
-        EvaluatorSpec::Builtin { name } => Box::new(tasks::find(name)?),
+        EvaluatorSpec::Builtin { name } => BuiltEvaluator::Builtin(Box::new(tasks::find(name)?)),
         EvaluatorSpec::Command {
             command,
             workers,
             timeout_s,
             retries,
+            dir,
+            max_reply_bytes,
         } => {
+            let timeout = Duration::try_from_secs_f64(*timeout_s).map_err(|e| {
+                bad_input(format!("config key evaluator.timeout_s = {timeout_s}: {e}"))
+            })?;
             let cfg = ExternalConfig {
                 command: command.clone(),
+                dir: dir.clone(),
                 workers: *workers,
-                timeout: Duration::from_secs_f64(*timeout_s),
+                timeout,
                 retries: *retries,
+                max_reply_bytes: *max_reply_bytes,
+                echo_stderr,
             };
             // Starting only fails when the command cannot be run at all: a mistake in the config.
-            Box::new(
+            BuiltEvaluator::External(
                 ExternalEvaluator::start(cfg, log.clone())
                     .map_err(|e| bad_input(format!("config key evaluator.command: {e}")))?,
             )
@@ -85,9 +138,14 @@ pub fn build_evaluator(spec: &EvaluatorSpec, log: &Log) -> Result<Box<dyn Evalua
 pub struct StoreHooks<'a> {
     store: &'a mut Store,
     progress: &'a mut Progress,
+    #[cfg_attr(not(feature = "test-hooks"), allow(dead_code))]
     abort_after: Option<u64>,
     recorded_batches: u64,
     timer: Option<&'a TimedEvaluator<'a>>,
+    faults: Option<&'a BuiltEvaluator>,
+    /// Whether any θ so far (stored or new) got an answer other than `evaluator_error`.
+    answered: bool,
+    successes: u64,
     /// Evaluator and store time per stage, by this process.
     pub times: StageTimes,
     /// Evaluations served from the store.
@@ -105,16 +163,38 @@ impl<'a> StoreHooks<'a> {
             abort_after,
             recorded_batches: 0,
             timer: None,
+            faults: None,
+            answered: false,
+            successes: 0,
             times: StageTimes::default(),
             replayed: 0,
             evaluated: 0,
         }
     }
 
+    /// Stores, with each θ recorded as `evaluator_error`, the reason `evaluator` gives for it.
+    pub fn with_fault_reasons(mut self, evaluator: &'a BuiltEvaluator) -> Self {
+        self.faults = Some(evaluator);
+        self
+    }
+
     /// Attributes the time `timer` measures to the stage of each recorded batch.
     pub fn with_timer(mut self, timer: &'a TimedEvaluator<'a>) -> Self {
         self.timer = Some(timer);
         self
+    }
+}
+
+impl StoreHooks<'_> {
+    fn note_outcomes<'o>(&mut self, outcomes: impl Iterator<Item = &'o Outcome>) {
+        for o in outcomes {
+            self.successes += o.success as u64;
+            let failed = matches!(
+                o.label.as_deref(),
+                Some(labels::EVALUATOR_ERROR | labels::EVALUATOR_PANIC)
+            );
+            self.answered |= !failed;
+        }
     }
 }
 
@@ -144,6 +224,7 @@ impl RunHooks for StoreHooks<'_> {
             )));
         }
         self.replayed += stored.len() as u64;
+        self.note_outcomes(stored.iter().map(|(_, o)| o));
         Ok(Some(stored.into_iter().map(|(_, o)| o).collect()))
     }
 
@@ -157,18 +238,36 @@ impl RunHooks for StoreHooks<'_> {
             self.times.add_evaluator(key.stage, timer.take());
         }
         let start = Instant::now();
+        let reasons: Vec<(usize, String)> = outcomes
+            .iter()
+            .enumerate()
+            .filter(|(_, o)| o.label.as_deref() == Some(labels::EVALUATOR_ERROR))
+            .map(|(i, _)| {
+                let reason = self.faults.and_then(|e| e.fault_reason(&thetas[i]));
+                (i, reason.unwrap_or_else(|| "unknown".to_string()))
+            })
+            .collect();
         self.store
-            .insert_batch(key, thetas, outcomes)
+            .insert_batch_with_reasons(key, thetas, outcomes, &reasons)
             .map_err(hook_error)?;
         self.times.add_store(key.stage, start.elapsed());
         self.evaluated += thetas.len() as u64;
         self.recorded_batches += 1;
+        #[cfg(feature = "test-hooks")]
         if self.abort_after == Some(self.recorded_batches) {
             eprintln!(
                 "{ABORT_ENV}: aborting after {} recorded batches",
                 self.recorded_batches
             );
             std::process::abort();
+        }
+        self.note_outcomes(outcomes.iter());
+        if !self.answered && self.successes == 0 && self.recorded_batches >= FAIL_FAST_BATCHES {
+            return Err(manifam::Error::Hook(format!(
+                "every θ of the first {} batches failed as {}: the evaluator does not work; see the reasons in the log",
+                self.recorded_batches,
+                labels::EVALUATOR_ERROR
+            )));
         }
         Ok(())
     }
@@ -178,6 +277,12 @@ impl RunHooks for StoreHooks<'_> {
     }
 }
 
+#[cfg(not(feature = "test-hooks"))]
+fn abort_after_from_env() -> Result<Option<u64>> {
+    Ok(None)
+}
+
+#[cfg(feature = "test-hooks")]
 fn abort_after_from_env() -> Result<Option<u64>> {
     match std::env::var(ABORT_ENV) {
         Err(_) => Ok(None),
@@ -212,6 +317,39 @@ fn clear_run(dir: &Path) -> Result<()> {
     Ok(())
 }
 
+/// The files a run directory may hold before its store exists (a run that stopped before it
+/// started); any other entry means the directory is not a run's.
+const PRE_STORE_FILES: [&str; 2] = [crate::lock::LOCK_FILE, output::LOG_FILE];
+
+/// Refuses, before anything is written, an `--out` that is a file or a non-empty directory that
+/// holds no run (unless `force`): a run would overwrite files that are not its own.
+fn check_out_dir(dir: &Path, force: bool) -> Result<()> {
+    if dir.exists() && !dir.is_dir() {
+        return Err(bad_input(format!(
+            "--out {} is a file, not a directory: choose a directory (it is created if missing)",
+            dir.display()
+        )));
+    }
+    if !dir.is_dir() || Store::path_in(dir).exists() || force {
+        return Ok(());
+    }
+    let entries = std::fs::read_dir(dir)
+        .with_context(|| format!("reading output directory {}", dir.display()))?;
+    for entry in entries {
+        let name = entry?.file_name();
+        if !PRE_STORE_FILES.iter().any(|f| name == *f) {
+            return Err(bad_input(format!(
+                "--out {} holds files but no run ({} among them): choose an empty or new directory, or pass --force to write the run's files ({}, {}, ...) beside them",
+                dir.display(),
+                name.to_string_lossy(),
+                output::SAMPLES_FILE,
+                output::SUMMARY_FILE
+            )));
+        }
+    }
+    Ok(())
+}
+
 /// `manifam run`.
 pub fn run(args: RunArgs) -> Result<()> {
     let resolved = config::resolve(&args.target, args.quick)?;
@@ -219,9 +357,11 @@ pub fn run(args: RunArgs) -> Result<()> {
     let config = resolved.config;
     let meta = RunMeta::current(seed, serde_json::to_string(&config)?);
     let dir = args.out.as_path();
+    check_out_dir(dir, args.force)?;
+    let created_dir = !dir.exists();
     std::fs::create_dir_all(dir)
         .with_context(|| format!("creating output directory {}", dir.display()))?;
-    let _lock = RunLock::acquire(dir)?;
+    let lock = RunLock::acquire(dir)?;
     let store_path = Store::path_in(dir);
     let mut continuing = false;
     if store_path.exists() {
@@ -243,7 +383,7 @@ pub fn run(args: RunArgs) -> Result<()> {
     } else {
         Store::create(&store_path, &meta)?
     };
-    execute(
+    let result = execute(
         dir,
         store,
         &config,
@@ -251,8 +391,33 @@ pub fn run(args: RunArgs) -> Result<()> {
         &args.threads,
         args.quiet,
         continuing,
-    )
+    );
+    // A new run whose evaluator could not even start leaves nothing behind: fixing the config
+    // and running again is then a new run, not "another configuration".
+    if let Err(e) = &result {
+        if !continuing && e.downcast_ref::<NotStarted>().is_some() {
+            clear_run(dir)?;
+            drop(lock);
+            let _ = std::fs::remove_file(dir.join(crate::lock::LOCK_FILE));
+            if created_dir {
+                let _ = std::fs::remove_dir(dir);
+            }
+        }
+    }
+    result
 }
+
+/// Marks an error raised before the pipeline evaluated anything (the evaluator did not start).
+#[derive(Debug)]
+struct NotStarted;
+
+impl std::fmt::Display for NotStarted {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("the evaluator did not start")
+    }
+}
+
+impl std::error::Error for NotStarted {}
 
 /// `manifam resume`.
 pub fn resume(args: ResumeArgs) -> Result<()> {
@@ -303,13 +468,21 @@ fn execute(
         config.task,
         dir.display()
     ));
-    let evaluator = build_evaluator(&config.evaluator, &log)?;
+    let evaluator =
+        build_evaluator(&config.evaluator, &log, !quiet).map_err(|e| e.context(NotStarted))?;
+    if let BuiltEvaluator::External(e) = &evaluator {
+        if let Some(theta) = store.last_answered_theta()? {
+            e.set_known_good(theta);
+        }
+    }
     let pool = build_pool(threads)?;
     let mut progress = Progress::new(log.clone(), quiet);
     let start = Instant::now();
-    let timed = TimedEvaluator::new(&*evaluator);
+    let timed = TimedEvaluator::new(&evaluator);
     let (result, replayed, evaluated, times) = {
-        let mut hooks = StoreHooks::new(&mut store, &mut progress, abort_after).with_timer(&timed);
+        let mut hooks = StoreHooks::new(&mut store, &mut progress, abort_after)
+            .with_timer(&timed)
+            .with_fault_reasons(&evaluator);
         let result = pool.install(|| {
             pipeline::run(
                 &config.space,
@@ -337,21 +510,35 @@ fn execute(
     ));
     let result = result.with_context(|| {
         format!(
-            "the run stopped; `manifam resume {}` continues it",
+            "the run stopped, nothing of the failed batch was recorded (the log: {}); once the cause is fixed, `manifam resume {}` continues it",
+            dir.join(output::LOG_FILE).display(),
             dir.display()
         )
     })?;
+    let errors = store.evaluator_errors()?;
     let info = RunInfo {
         config,
         seed,
         seconds,
         threads: pool.current_num_threads(),
         times: &times,
+        evaluator_errors: &errors,
     };
     output::write_outputs(dir, &result, &info, &store)?;
     store.mark_finished()?;
     drop(store);
     print!("{}", output::table(&result));
+    if errors.count > 0 {
+        let line = format!(
+            "{} θ ended as {} ({}): see {}",
+            errors.count,
+            labels::EVALUATOR_ERROR,
+            errors.describe(),
+            dir.join(output::LOG_FILE).display()
+        );
+        println!("{line}");
+        log.file_line(&line);
+    }
     if result.best.is_none() {
         anyhow::bail!(
             "no candidate reached the target success rate: see {}",
@@ -383,20 +570,57 @@ pub fn load_model(path: &Path) -> Result<Family> {
     family.map_err(|e| bad_input(format!("{}: {e}", path.display())))
 }
 
-/// `manifam sample`.
+/// θ drawn and written per block by `manifam sample`: memory stays bounded whatever `-n`.
+pub const SAMPLE_BLOCK: usize = 65_536;
+
+/// `manifam sample`: CSV on stdout, written block by block; θ outside the model's Ω (a Gaussian's
+/// tail can reach past the bounds) are written as drawn and counted in a note on stderr.
 pub fn sample(args: SampleArgs) -> Result<()> {
     let family = load_model(&args.model)?;
     let mut rng = manifam::rng::from_seed(args.seed);
-    let x = family
-        .sample(args.n, args.strategy, &mut rng)
-        .map_err(|e| bad_input(e.to_string()))?;
     let stdout = std::io::stdout();
-    let mut w = csv::Writer::from_writer(stdout.lock());
+    let mut w = csv::Writer::from_writer(std::io::BufWriter::new(stdout.lock()));
     w.write_record(&family.names)?;
-    for row in x.row_iter() {
-        w.write_record(row.iter().map(|v| format!("{v:?}")))?;
+    let (mut left, mut outside) = (args.n, 0usize);
+    while left > 0 {
+        let n = left.min(SAMPLE_BLOCK);
+        let x = family
+            .sample(n, args.strategy, &mut rng)
+            .map_err(|e| bad_input(e.to_string()))?;
+        for row in x.row_iter() {
+            let inside = row
+                .iter()
+                .zip(family.lower.iter().zip(&family.upper))
+                .all(|(v, (lo, hi))| (lo..=hi).contains(&v));
+            outside += !inside as usize;
+            w.write_record(row.iter().map(|v| format!("{v:?}")))?;
+        }
+        left -= n;
     }
     w.flush()?;
+    if outside > 0 {
+        eprintln!(
+            "note: {outside} of {} θ lie outside the model's parameter space Ω (the task's bounds): clip them to the bounds or draw again before using them",
+            args.n
+        );
+    }
+    Ok(())
+}
+
+/// `manifam salvage`: copies the readable batches of a damaged store into a fresh one.
+pub fn salvage(args: SalvageArgs) -> Result<()> {
+    let dir = args.dir.as_path();
+    let _lock = RunLock::acquire(dir)?;
+    let report = crate::store::salvage(&Store::path_in(dir))?;
+    println!(
+        "salvaged {} evaluations in {} batches ({} unreadable rows dropped, {} batches incomplete); the damaged file is {}; `manifam resume {}` continues the run",
+        report.evaluations,
+        report.batches,
+        report.unreadable_rows,
+        report.incomplete_batches,
+        report.damaged.display(),
+        dir.display()
+    );
     Ok(())
 }
 
@@ -433,7 +657,7 @@ pub fn latin_hypercube(
 pub fn eval(args: EvalArgs) -> Result<()> {
     let config = config::resolve(&args.target, true)?.config;
     let log = Log::stderr();
-    let evaluator = build_evaluator(&config.evaluator, &log)?;
+    let evaluator = build_evaluator(&config.evaluator, &log, true)?;
     let pool = build_pool(&args.threads)?;
     let mut out = std::io::stdout().lock();
     if let Some(theta) = args.theta {
@@ -550,12 +774,32 @@ pub fn report(args: ReportArgs) -> Result<()> {
             )))
         }
     };
-    if !args.dir.join(output::SUMMARY_FILE).is_file() {
+    let summary_path = args.dir.join(output::SUMMARY_FILE);
+    if !summary_path.is_file() {
         return Err(bad_input(format!(
             "{} holds no finished run (no {})",
             args.dir.display(),
             output::SUMMARY_FILE
         )));
+    }
+    if let Some((i, j)) = slice {
+        let d = std::fs::read_to_string(&summary_path)
+            .ok()
+            .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+            .and_then(|v| v["config"]["space"]["lower"].as_array().map(Vec::len));
+        if i == j {
+            return Err(bad_input(format!(
+                "--slice {i},{j}: give two different dimensions"
+            )));
+        }
+        if let Some(d) = d {
+            if i >= d || j >= d {
+                return Err(bad_input(format!(
+                    "--slice {i},{j}: the run has {d} parameters, numbered 0 to {} (0-based)",
+                    d - 1
+                )));
+            }
+        }
     }
     let opts = crate::report::ReportOptions {
         slice,

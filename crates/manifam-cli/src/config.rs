@@ -9,16 +9,25 @@
 //! names = ["a", "b"]        # optional
 //! [evaluator]
 //! builtin = "ring6"         # or:
-//! command = ["python3", "my_sim.py"]
+//! command = ["python3", "my_sim.py"]  # started in the config file's directory
 //! workers = 4               # processes started for an external command (default 1)
-//! timeout_s = 60            # seconds allowed per batch (default 60)
+//! timeout_s = 60            # seconds allowed per batch (default 60, at most a year)
 //! retries = 2               # retries of a failed batch (default 2)
+//! max_reply_bytes = 16777216  # longest reply line accepted (default 16 MiB)
 //! [pipeline]                # every hyper-parameter of the core, under the paper's names
 //! c_succ_rate = 0.97
 //! ```
 //!
 //! Unknown keys, missing required keys, wrong types and out-of-range values are refused with one
 //! message naming the key, the value and what is allowed ([`crate::error::BadInput`], exit code 2).
+//! So are values that would overflow later (a timeout past a year, bounds whose width is not a
+//! finite number), parameter names that collide with `samples.csv`'s own columns, and a command
+//! that does not exist or cannot be executed: all before anything is written.
+//!
+//! A command's program is resolved once, when the file is read: a program given with a `/` is
+//! taken relative to the config file's directory, a bare name is looked up on `PATH`; the
+//! resolved program and the config file's directory (the workers' working directory) are stored
+//! with the run, so `manifam resume` works from any directory.
 
 use crate::error::bad_input;
 use crate::tasks;
@@ -26,7 +35,7 @@ use anyhow::Result;
 use manifam::pipeline::PipelineParams;
 use manifam::ParamSpace;
 use serde::{Deserialize, Serialize};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// Default number of external worker processes.
 pub const DEFAULT_WORKERS: usize = 1;
@@ -34,6 +43,26 @@ pub const DEFAULT_WORKERS: usize = 1;
 pub const DEFAULT_TIMEOUT_S: f64 = 60.0;
 /// Default number of retries of a failed external batch.
 pub const DEFAULT_RETRIES: u32 = 2;
+/// Longest time allowed for one batch, in seconds (a year): longer values would overflow.
+pub const MAX_TIMEOUT_S: f64 = 365.0 * 86_400.0;
+/// Largest `max_reply_bytes` accepted (1 GiB).
+pub const MAX_REPLY_BYTES_LIMIT: usize = 1 << 30;
+/// The columns `samples.csv` has before the parameters; no parameter may take these names.
+pub const SAMPLES_COLUMNS: [&str; 9] = [
+    "stage",
+    "m",
+    "k",
+    "iteration",
+    "batch",
+    "index",
+    "success",
+    "score",
+    "label",
+];
+
+fn default_max_reply_bytes() -> usize {
+    crate::external::DEFAULT_MAX_REPLY_BYTES
+}
 
 /// Where outcomes come from.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -54,6 +83,13 @@ pub enum EvaluatorSpec {
         timeout_s: f64,
         /// Retries of a failed batch before its θ are recorded as `evaluator_error`.
         retries: u32,
+        /// Working directory of the workers: the config file's directory (`None`: wherever
+        /// manifam runs, for configs not read from a file).
+        #[serde(default)]
+        dir: Option<PathBuf>,
+        /// Longest reply line accepted, in bytes.
+        #[serde(default = "default_max_reply_bytes")]
+        max_reply_bytes: usize,
     },
 }
 
@@ -108,6 +144,7 @@ struct RawEvaluator {
     workers: Option<i64>,
     timeout_s: Option<f64>,
     retries: Option<i64>,
+    max_reply_bytes: Option<i64>,
 }
 
 /// The pipeline parameters for a run: [`PipelineParams::quick`] or the default, with `overrides`
@@ -130,6 +167,13 @@ pub fn pipeline_params(
                 .as_object_mut()
                 .expect("PipelineParams serialises as an object");
             for (key, v) in table {
+                if let toml::Value::Float(x) = v {
+                    if !x.is_finite() {
+                        return Err(bad_input(format!(
+                            "config key pipeline.{key} = {x}: give a finite number"
+                        )));
+                    }
+                }
                 object.insert(key.clone(), serde_json::to_value(v)?);
             }
             serde_path_to_error::deserialize::<_, PipelineParams>(value).map_err(|e| {
@@ -173,10 +217,63 @@ pub fn load(path: &Path, quick: bool) -> Result<Resolved> {
         .file_stem()
         .map(|s| s.to_string_lossy().into_owned())
         .unwrap_or_else(|| "config".into());
-    parse(&text, &stem, quick).map_err(|e| {
-        let msg = format!("config file {}: {e}", path.display());
-        bad_input(msg)
-    })
+    let in_file = |e: anyhow::Error| bad_input(format!("config file {}: {e}", path.display()));
+    let mut resolved = parse(&text, &stem, quick).map_err(in_file)?;
+    if let EvaluatorSpec::Command { command, dir, .. } = &mut resolved.config.evaluator {
+        let base = match path.parent() {
+            Some(p) if !p.as_os_str().is_empty() => p,
+            _ => Path::new("."),
+        };
+        let base = base.canonicalize().map_err(|e| {
+            in_file(anyhow::anyhow!(
+                "cannot resolve its directory {}: {e}",
+                base.display()
+            ))
+        })?;
+        *command = resolve_command(command, &base).map_err(in_file)?;
+        *dir = Some(base);
+    }
+    Ok(resolved)
+}
+
+fn is_executable_file(path: &Path) -> bool {
+    use std::os::unix::fs::PermissionsExt as _;
+    std::fs::metadata(path).is_ok_and(|m| m.is_file() && m.permissions().mode() & 0o111 != 0)
+}
+
+/// Resolves a command's program: with a `/`, relative to `base`; else on `PATH`. Refuses a
+/// program that does not exist or cannot be executed.
+pub fn resolve_command(command: &[String], base: &Path) -> Result<Vec<String>> {
+    let given = &command[0];
+    let program = if given.contains('/') {
+        let p = base.join(given);
+        if !is_executable_file(&p) {
+            let why = if p.is_file() {
+                "is not executable (chmod +x it, or put its interpreter first, e.g. [\"python3\", ...])"
+            } else {
+                "does not exist"
+            };
+            return Err(bad_input(format!(
+                "config key evaluator.command: program {given:?} ({}) {why}",
+                p.display()
+            )));
+        }
+        p
+    } else {
+        std::env::var_os("PATH")
+            .iter()
+            .flat_map(std::env::split_paths)
+            .map(|d| d.join(given))
+            .find(|p| is_executable_file(p))
+            .ok_or_else(|| {
+                bad_input(format!(
+                    "config key evaluator.command: program {given:?} is not found on PATH: give its path (relative to the config file's directory) or install it"
+                ))
+            })?
+    };
+    let mut out = command.to_vec();
+    out[0] = program.to_string_lossy().into_owned();
+    Ok(out)
 }
 
 /// Resolves the text of a config file; `default_task` names the task when the file does not.
@@ -206,7 +303,7 @@ pub fn parse(text: &str, default_task: &str, quick: bool) -> Result<Resolved> {
             ))
         }
         (Some(name), None) => {
-            for (key, given) in [("workers", ev.workers.is_some()), ("timeout_s", ev.timeout_s.is_some()), ("retries", ev.retries.is_some())] {
+            for (key, given) in [("workers", ev.workers.is_some()), ("timeout_s", ev.timeout_s.is_some()), ("retries", ev.retries.is_some()), ("max_reply_bytes", ev.max_reply_bytes.is_some())] {
                 if given {
                     return Err(bad_input(format!(
                         "config key evaluator.{key}: applies to an external `command` only, not to `builtin = {name:?}`"
@@ -227,15 +324,20 @@ pub fn parse(text: &str, default_task: &str, quick: bool) -> Result<Resolved> {
             };
             let timeout_s = match ev.timeout_s {
                 None => DEFAULT_TIMEOUT_S,
-                Some(t) if t.is_finite() && t > 0.0 => t,
-                Some(t) => return Err(bad_input(format!("config key evaluator.timeout_s = {t}: allowed are positive finite seconds"))),
+                Some(t) if t.is_finite() && t > 0.0 && t <= MAX_TIMEOUT_S => t,
+                Some(t) => return Err(bad_input(format!("config key evaluator.timeout_s = {t}: allowed are positive seconds up to {MAX_TIMEOUT_S} (a year)"))),
+            };
+            let max_reply_bytes = match ev.max_reply_bytes {
+                None => default_max_reply_bytes(),
+                Some(b) if (1..=MAX_REPLY_BYTES_LIMIT as i64).contains(&b) => b as usize,
+                Some(b) => return Err(bad_input(format!("config key evaluator.max_reply_bytes = {b}: allowed are whole numbers from 1 to {MAX_REPLY_BYTES_LIMIT}"))),
             };
             let retries = match ev.retries {
                 None => DEFAULT_RETRIES,
                 Some(r) if (0..=100).contains(&r) => r as u32,
                 Some(r) => return Err(bad_input(format!("config key evaluator.retries = {r}: allowed are whole numbers from 0 to 100"))),
             };
-            (EvaluatorSpec::Command { command, workers, timeout_s, retries }, None)
+            (EvaluatorSpec::Command { command, workers, timeout_s, retries, dir: None, max_reply_bytes }, None)
         }
     };
 
@@ -243,6 +345,7 @@ pub fn parse(text: &str, default_task: &str, quick: bool) -> Result<Resolved> {
         (Some(s), task) => {
             let space = ParamSpace::new(s.lower, s.upper, s.names)
                 .map_err(|e| bad_input(format!("config section [space]: {e}")))?;
+            check_space(&space)?;
             if let Some(task) = task {
                 if task.space().dim() != space.dim() {
                     return Err(bad_input(format!(
@@ -284,6 +387,28 @@ pub fn parse(text: &str, default_task: &str, quick: bool) -> Result<Resolved> {
         },
         seed: raw.seed,
     })
+}
+
+/// Refuses what `ParamSpace` accepts but a run cannot use: a width `upper - lower` that is not a
+/// finite number (every θ would be infinite), and names that `samples.csv` already uses.
+fn check_space(space: &ParamSpace) -> Result<()> {
+    for (i, (lo, hi)) in space.lower().iter().zip(space.upper()).enumerate() {
+        if !(hi - lo).is_finite() {
+            return Err(bad_input(format!(
+                "config section [space]: dimension {i} ({}) runs from {lo} to {hi}, a width that overflows: give bounds whose difference is a finite number",
+                space.names()[i]
+            )));
+        }
+    }
+    for name in space.names() {
+        if SAMPLES_COLUMNS.contains(&name.as_str()) {
+            return Err(bad_input(format!(
+                "config key space.names: {name:?} is a column of samples.csv already ({}): rename the parameter",
+                SAMPLES_COLUMNS.join(", ")
+            )));
+        }
+    }
+    Ok(())
 }
 
 /// Whether a TASK_OR_CONFIG argument names a config file rather than a built-in task.
@@ -328,7 +453,9 @@ mod tests {
                 command: vec!["python3".into(), "sim.py".into()],
                 workers: 1,
                 timeout_s: 60.0,
-                retries: 2
+                retries: 2,
+                dir: None,
+                max_reply_bytes: crate::external::DEFAULT_MAX_REPLY_BYTES,
             }
         );
         assert_eq!(r.config.pipeline, PipelineParams::quick());
@@ -377,6 +504,22 @@ mod tests {
         assert!(e.contains("timeout_s = -1"), "{e}");
         let e = err(&format!("{EXTERNAL}retries = -2\n"));
         assert!(e.contains("retries = -2"), "{e}");
+        let e = err(&format!("{EXTERNAL}timeout_s = 2e19\n"));
+        assert!(
+            e.contains("timeout_s = 20000000000000000000") && e.contains("a year"),
+            "{e}"
+        );
+        let e = err(&format!("{EXTERNAL}max_reply_bytes = 0\n"));
+        assert!(e.contains("max_reply_bytes = 0"), "{e}");
+        let e = err("[space]\nlower = [-1e308]\nupper = [1e308]\n[evaluator]\ncommand = [\"x\"]\n");
+        assert!(e.contains("overflows"), "{e}");
+        let e = err("[space]\nlower = [0.0, 0.0]\nupper = [1.0, 1.0]\nnames = [\"a\", \"label\"]\n[evaluator]\ncommand = [\"x\"]\n");
+        assert!(e.contains("\"label\" is a column of samples.csv"), "{e}");
+        let e = err(&format!("{EXTERNAL}[pipeline]\nc_succ_rate = nan\n"));
+        assert!(
+            e.contains("pipeline.c_succ_rate = NaN") && e.contains("finite"),
+            "{e}"
+        );
         let e = err("[space]\nlower = [1.0]\nupper = [0.0]\n[evaluator]\ncommand = [\"x\"]\n");
         assert!(e.contains("[space]") && e.contains("lower bound 1"), "{e}");
     }

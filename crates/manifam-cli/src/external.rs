@@ -7,84 +7,267 @@
 //!
 //! A batch is split by position into `workers` fixed chunks, sent concurrently, so which θ goes
 //! to which process never depends on timing. A worker that exits, hangs past the timeout, writes
-//! malformed JSON or the wrong number of outcomes is killed and restarted, and its chunk retried
-//! up to `retries` times; then its θ are failures labelled `evaluator_error` and the run goes on.
+//! malformed JSON, a reply line longer than `max_reply_bytes` or the wrong number of outcomes is
+//! killed (its whole process group) and restarted, and its chunk retried up to `retries` times.
+//!
+//! A chunk that still fails is one of two things, and they are told apart:
+//! - **the evaluator is down** (every worker fails whatever θ it gets: a simulator that cannot
+//!   start, a licence server away, a wrong path): `evaluate_batch` returns an error naming the
+//!   command and its last stderr lines, nothing of the batch is recorded, and the run stops so
+//!   that `manifam resume` evaluates the batch again once the evaluator works;
+//! - **poison θ** (θ that make a working evaluator crash or hang): the chunk is split in halves
+//!   until the θ that fail alone are found; after `retries` retries each, they are failures
+//!   labelled `evaluator_error`, their reason is kept ([`ExternalEvaluator::fault_reason`]) and
+//!   the run goes on. The evaluator counts as working when a θ it answered before (or, at the
+//!   start, the batch's first or last θ alone) is answered again.
+//!
 //! A NaN or infinite score (Python's `json.dumps` writes `NaN`, `Infinity`) is a failure labelled
 //! `invalid_score`. Whatever a worker writes to stderr goes to the log.
+//!
+//! Workers start in their own process group; a timeout, a retry, the end of the evaluator and
+//! SIGINT/SIGTERM/SIGHUP (with [`kill_workers_on_signals`]) kill the whole group, so a worker's
+//! own children (`sh -c "python3 sim.py"`) are never left behind.
 
 use crate::log::Log;
 use manifam::evaluator::labels;
 use manifam::{Evaluator, EvaluatorError, Outcome};
 use serde::Deserialize;
+use std::collections::{BTreeSet, HashMap, VecDeque};
 use std::io::{BufRead, BufReader, Write};
+use std::path::PathBuf;
 use std::process::{Child, ChildStdin, Command, Stdio};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc::{Receiver, RecvTimeoutError};
-use std::sync::Mutex;
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
+
+/// Default cap on one reply line of a worker, in bytes (16 MiB).
+pub const DEFAULT_MAX_REPLY_BYTES: usize = 16 << 20;
+
+/// How many of the workers' last stderr lines an outage message quotes.
+const RECENT_STDERR_LINES: usize = 8;
 
 /// Settings of an external evaluator.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ExternalConfig {
     /// Program and arguments.
     pub command: Vec<String>,
+    /// Working directory of the workers (`None`: the current directory).
+    pub dir: Option<PathBuf>,
     /// Processes started.
     pub workers: usize,
     /// Time allowed for one chunk.
     pub timeout: Duration,
     /// Retries of a failed chunk.
     pub retries: u32,
+    /// Longest reply line accepted, in bytes; a longer one is a malformed reply.
+    pub max_reply_bytes: usize,
+    /// Whether workers' stderr lines are echoed to the terminal as well as logged.
+    pub echo_stderr: bool,
 }
+
+/// Process groups of the live workers of this process, killed on SIGINT/SIGTERM/SIGHUP.
+static GROUPS: Mutex<BTreeSet<i32>> = Mutex::new(BTreeSet::new());
+
+fn groups() -> std::sync::MutexGuard<'static, BTreeSet<i32>> {
+    GROUPS.lock().unwrap_or_else(|p| p.into_inner())
+}
+
+/// Sends SIGKILL to process group `pgid` (a worker and everything it started).
+fn kill_group(pgid: i32) {
+    // SAFETY: killpg only sends a signal; a group that no longer exists gives ESRCH, ignored.
+    unsafe {
+        libc::killpg(pgid, libc::SIGKILL);
+    }
+}
+
+/// Makes SIGINT, SIGTERM and SIGHUP kill every worker's process group before the process dies of
+/// the signal as it would have. Workers live in their own process groups, so a Ctrl-C at the
+/// terminal does not reach them; without this they would outlive manifam.
+///
+/// Call it once, before any other thread starts: it blocks the signals in the calling thread (new
+/// threads inherit the mask; child processes get a clean one) and waits for them on a thread of
+/// its own.
+pub fn kill_workers_on_signals() {
+    // SAFETY: plain libc signal-set calls on a local, zero-initialised set.
+    unsafe {
+        let mut set: libc::sigset_t = std::mem::zeroed();
+        libc::sigemptyset(&mut set);
+        for sig in [libc::SIGINT, libc::SIGTERM, libc::SIGHUP] {
+            libc::sigaddset(&mut set, sig);
+        }
+        if libc::pthread_sigmask(libc::SIG_BLOCK, &set, std::ptr::null_mut()) != 0 {
+            return;
+        }
+        std::thread::spawn(move || {
+            let mut sig: libc::c_int = 0;
+            if libc::sigwait(&set, &mut sig) != 0 {
+                return;
+            }
+            for pgid in groups().iter() {
+                kill_group(*pgid);
+            }
+            // Die of the signal, as without the handler (shells report 130 / 143).
+            libc::signal(sig, libc::SIG_DFL);
+            let mut one: libc::sigset_t = std::mem::zeroed();
+            libc::sigemptyset(&mut one);
+            libc::sigaddset(&mut one, sig);
+            libc::raise(sig);
+            libc::pthread_sigmask(libc::SIG_UNBLOCK, &one, std::ptr::null_mut());
+            std::process::exit(128 + sig);
+        });
+    }
+}
+
+/// Why one request to a worker failed.
+#[derive(Debug, Clone)]
+struct Fault {
+    /// A short, stable reason (no batch numbers, no process ids): counted in `summary.json`.
+    reason: String,
+    /// The whole story, for the log.
+    detail: String,
+}
+
+impl Fault {
+    fn new(reason: impl Into<String>, detail: impl Into<String>) -> Fault {
+        Fault {
+            reason: reason.into(),
+            detail: detail.into(),
+        }
+    }
+}
+
+/// Reads one line of at most `cap` bytes (without its newline). `Ok(None)` at end of file.
+fn read_line_capped(r: &mut impl BufRead, cap: usize) -> Result<Option<String>, Fault> {
+    let mut buf = Vec::new();
+    loop {
+        let avail = r
+            .fill_buf()
+            .map_err(|e| Fault::new("unreadable output", format!("unreadable output: {e}")))?;
+        if avail.is_empty() {
+            if buf.is_empty() {
+                return Ok(None);
+            }
+            break;
+        }
+        let (take, end) = match avail.iter().position(|&b| b == b'\n') {
+            Some(i) => (i, true),
+            None => (avail.len(), false),
+        };
+        if buf.len() + take > cap {
+            return Err(Fault::new(
+                "reply line too long",
+                format!("wrote a reply line longer than max_reply_bytes = {cap} bytes"),
+            ));
+        }
+        buf.extend_from_slice(&avail[..take]);
+        r.consume(if end { take + 1 } else { take });
+        if end {
+            break;
+        }
+    }
+    if buf.last() == Some(&b'\r') {
+        buf.pop();
+    }
+    String::from_utf8(buf)
+        .map(Some)
+        .map_err(|_| Fault::new("malformed reply", "wrote a reply that is not UTF-8"))
+}
+
+/// The workers' last stderr lines, shared by every worker of an evaluator.
+type Recent = Arc<Mutex<VecDeque<String>>>;
 
 struct Worker {
     child: Child,
+    pgid: i32,
     stdin: Option<ChildStdin>,
-    lines: Receiver<std::io::Result<String>>,
+    lines: Receiver<Result<String, Fault>>,
 }
 
 impl Worker {
-    fn spawn(config: &ExternalConfig, id: usize, log: &Log) -> Result<Worker, EvaluatorError> {
-        let mut child = Command::new(&config.command[0])
+    fn spawn(
+        config: &ExternalConfig,
+        id: usize,
+        log: &Log,
+        recent: &Recent,
+    ) -> Result<Worker, Fault> {
+        use std::os::unix::process::CommandExt as _;
+        let mut command = Command::new(&config.command[0]);
+        command
             .args(&config.command[1..])
             .stdin(Stdio::piped())
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())
-            .spawn()
-            .map_err(|e| {
-                EvaluatorError(format!(
-                    "cannot start evaluator command {:?}: {e}",
-                    config.command
-                ))
-            })?;
+            .process_group(0);
+        if let Some(dir) = &config.dir {
+            command.current_dir(dir);
+        }
+        // Register the group before anyone can deliver SIGTERM between spawn and insert.
+        let mut registry = groups();
+        let mut child = command.spawn().map_err(|e| {
+            Fault::new(
+                "cannot start the command",
+                format!("cannot start evaluator command {:?}: {e}", config.command),
+            )
+        })?;
+        let pgid = child.id() as i32;
+        registry.insert(pgid);
+        drop(registry);
         let stdin = child.stdin.take().expect("piped stdin");
         let stdout = child.stdout.take().expect("piped stdout");
         let stderr = child.stderr.take().expect("piped stderr");
         let (tx, lines) = std::sync::mpsc::channel();
+        let cap = config.max_reply_bytes;
         std::thread::spawn(move || {
-            for line in BufReader::new(stdout).lines() {
-                let end = line.is_err();
-                if tx.send(line).is_err() || end {
-                    break;
+            let mut reader = BufReader::new(stdout);
+            loop {
+                match read_line_capped(&mut reader, cap) {
+                    Ok(None) => break,
+                    Ok(Some(line)) => {
+                        if tx.send(Ok(line)).is_err() {
+                            break;
+                        }
+                    }
+                    Err(fault) => {
+                        let _ = tx.send(Err(fault));
+                        break;
+                    }
                 }
             }
         });
         let log = log.clone();
+        let recent = recent.clone();
+        let echo = config.echo_stderr;
         std::thread::spawn(move || {
             for line in BufReader::new(stderr).lines().map_while(Result::ok) {
-                log.line(&format!("evaluator worker {id} stderr: {line}"));
+                let line = format!("evaluator worker {id} stderr: {line}");
+                {
+                    let mut r = recent.lock().unwrap_or_else(|p| p.into_inner());
+                    if r.len() == RECENT_STDERR_LINES {
+                        r.pop_front();
+                    }
+                    r.push_back(line.clone());
+                }
+                if echo {
+                    log.line(&line);
+                } else {
+                    log.file_line(&line);
+                }
             }
         });
         Ok(Worker {
             child,
+            pgid,
             stdin: Some(stdin),
             lines,
         })
     }
 
+    /// Kills the worker's process group and reaps the worker.
     fn kill(&mut self) {
-        // Already gone is fine: we only need it not to linger.
-        let _ = self.child.kill();
+        kill_group(self.pgid);
         let _ = self.child.wait();
+        groups().remove(&self.pgid);
     }
 
     /// Sends one request and waits for its answer.
@@ -93,7 +276,7 @@ impl Worker {
         batch: u64,
         thetas: &[Vec<f64>],
         timeout: Duration,
-    ) -> Result<Vec<Outcome>, String> {
+    ) -> Result<Vec<Outcome>, Fault> {
         let mut line = serde_json::json!({"batch": batch, "thetas": thetas}).to_string();
         line.push('\n');
         let stdin = self
@@ -101,9 +284,10 @@ impl Worker {
             .as_mut()
             .expect("open until the worker is dropped");
         if let Err(e) = stdin.write_all(line.as_bytes()).and_then(|_| stdin.flush()) {
-            return Err(format!(
-                "could not send the batch ({e}); {}",
-                self.exit_status()
+            let status = self.exit_status();
+            return Err(Fault::new(
+                format!("exited ({status})"),
+                format!("could not send the batch ({e}); it {status}"),
             ));
         }
         let deadline = Instant::now() + timeout;
@@ -112,12 +296,20 @@ impl Worker {
             match self.lines.recv_timeout(left) {
                 Ok(Ok(reply)) if reply.trim().is_empty() => continue,
                 Ok(Ok(reply)) => return parse_response(&reply, batch, thetas.len()),
-                Ok(Err(e)) => return Err(format!("unreadable output: {e}")),
+                Ok(Err(fault)) => return Err(fault),
                 Err(RecvTimeoutError::Timeout) => {
-                    return Err(format!("no answer within {} s", timeout.as_secs_f64()))
+                    let s = timeout.as_secs_f64();
+                    return Err(Fault::new(
+                        format!("no answer within {s} s"),
+                        format!("no answer within {s} s"),
+                    ));
                 }
                 Err(RecvTimeoutError::Disconnected) => {
-                    return Err(format!("closed its output; {}", self.exit_status()))
+                    let status = self.exit_status();
+                    return Err(Fault::new(
+                        format!("exited ({status})"),
+                        format!("closed its output; it {status}"),
+                    ));
                 }
             }
         }
@@ -127,21 +319,22 @@ impl Worker {
         // The reader saw end of file; give the process a moment to be reaped.
         for _ in 0..50 {
             if let Ok(Some(status)) = self.child.try_wait() {
-                return format!("it exited with {status}");
+                return format!("exited with {status}");
             }
             std::thread::sleep(Duration::from_millis(10));
         }
-        "it is still running".to_string()
+        "closed its output but is still running".to_string()
     }
 }
 
 impl Drop for Worker {
     fn drop(&mut self) {
         // Closing stdin asks the worker to finish (the protocol's end); kill it if it lingers.
+        // The group is killed either way, so nothing the worker started outlives it.
         drop(self.stdin.take());
         for _ in 0..100 {
             if matches!(self.child.try_wait(), Ok(Some(_))) {
-                return;
+                break;
             }
             std::thread::sleep(Duration::from_millis(10));
         }
@@ -210,15 +403,25 @@ fn quote_non_finite(line: &str) -> String {
     out
 }
 
-fn parse_response(reply: &str, batch: u64, n: usize) -> Result<Vec<Outcome>, String> {
+fn parse_response(reply: &str, batch: u64, n: usize) -> Result<Vec<Outcome>, Fault> {
     let shown: String = reply.chars().take(200).collect();
-    let r: WireResponse = serde_json::from_str(&quote_non_finite(reply))
-        .map_err(|e| format!("malformed response ({e}): {shown:?}"))?;
+    let r: WireResponse = serde_json::from_str(&quote_non_finite(reply)).map_err(|e| {
+        Fault::new(
+            "malformed reply",
+            format!("malformed response ({e}): {shown:?}"),
+        )
+    })?;
     if r.batch != batch {
-        return Err(format!("answered batch {} to batch {batch}", r.batch));
+        return Err(Fault::new(
+            "answered another batch",
+            format!("answered batch {} to batch {batch}", r.batch),
+        ));
     }
     if r.outcomes.len() != n {
-        return Err(format!("sent {} outcomes for {n} θ", r.outcomes.len()));
+        return Err(Fault::new(
+            "wrong number of outcomes",
+            format!("sent {} outcomes for {n} θ", r.outcomes.len()),
+        ));
     }
     r.outcomes
         .into_iter()
@@ -229,7 +432,12 @@ fn parse_response(reply: &str, batch: u64, n: usize) -> Result<Vec<Outcome>, Str
                 Some(Score::Word(w)) if w == "NaN" => Some(f64::NAN),
                 Some(Score::Word(w)) if w == "Infinity" => Some(f64::INFINITY),
                 Some(Score::Word(w)) if w == "-Infinity" => Some(f64::NEG_INFINITY),
-                Some(Score::Word(w)) => return Err(format!("score {w:?} is not a number or null")),
+                Some(Score::Word(w)) => {
+                    return Err(Fault::new(
+                        "malformed reply",
+                        format!("score {w:?} is not a number or null"),
+                    ))
+                }
             };
             Ok(Outcome {
                 success: o.success,
@@ -241,13 +449,26 @@ fn parse_response(reply: &str, batch: u64, n: usize) -> Result<Vec<Outcome>, Str
         .collect()
 }
 
+/// Bit patterns of θ: the key under which a poison θ's reason is kept.
+fn theta_key(theta: &[f64]) -> Vec<u64> {
+    theta.iter().map(|x| x.to_bits()).collect()
+}
+
 /// An [`Evaluator`] backed by worker processes speaking the JSON Lines protocol.
 pub struct ExternalEvaluator {
     config: ExternalConfig,
     workers: Vec<Mutex<Option<Worker>>>,
     next_batch: AtomicU64,
     log: Log,
+    recent: Recent,
+    /// A θ the evaluator answered: asking it again tells a working evaluator from one that is down.
+    known_good: Mutex<Option<Vec<f64>>>,
+    /// Why each poison θ of this process failed.
+    faults: Mutex<HashMap<Vec<u64>, String>>,
 }
+
+/// A chunk's outcomes, or for each θ the fault it failed with.
+type ChunkResult = Vec<Result<Outcome, Fault>>;
 
 impl ExternalEvaluator {
     /// Starts the workers. Fails if the command cannot be started.
@@ -256,55 +477,154 @@ impl ExternalEvaluator {
             config.workers >= 1 && !config.command.is_empty(),
             "validated by the config"
         );
+        let recent = Recent::default();
         let mut workers = Vec::with_capacity(config.workers);
         for id in 0..config.workers {
-            workers.push(Mutex::new(Some(Worker::spawn(&config, id, &log)?)));
+            let w =
+                Worker::spawn(&config, id, &log, &recent).map_err(|f| EvaluatorError(f.detail))?;
+            workers.push(Mutex::new(Some(w)));
         }
         Ok(ExternalEvaluator {
             config,
             workers,
             next_batch: AtomicU64::new(0),
             log,
+            recent,
+            known_good: Mutex::new(None),
+            faults: Mutex::new(HashMap::new()),
         })
     }
 
-    /// Evaluates one chunk on worker `id`, restarting it and retrying on failure.
-    fn run_chunk(&self, id: usize, thetas: &[Vec<f64>]) -> Result<Vec<Outcome>, EvaluatorError> {
+    /// Why θ ended as `evaluator_error` in this process, if it did (a short, stable reason such
+    /// as `"exited (exited with exit status: 3)"` or `"no answer within 60 s"`).
+    pub fn fault_reason(&self, theta: &[f64]) -> Option<String> {
+        self.faults
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .get(&theta_key(theta))
+            .cloned()
+    }
+
+    /// Tells the evaluator a θ it answered before (e.g. in the run store), to check its health
+    /// against when a batch fails.
+    pub fn set_known_good(&self, theta: Vec<f64>) {
+        *self.known_good.lock().unwrap_or_else(|p| p.into_inner()) = Some(theta);
+    }
+
+    fn known_good(&self) -> Option<Vec<f64>> {
+        self.known_good
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .clone()
+    }
+
+    /// One request of `thetas` to worker `id` (started if needed); a failed worker is killed.
+    fn attempt(&self, id: usize, thetas: &[Vec<f64>]) -> Result<Vec<Outcome>, Fault> {
         let mut slot = self.workers[id].lock().unwrap_or_else(|p| p.into_inner());
-        let attempts = self.config.retries + 1;
+        if slot.is_none() {
+            *slot = Some(Worker::spawn(&self.config, id, &self.log, &self.recent)?);
+        }
+        let batch = self.next_batch.fetch_add(1, Ordering::Relaxed);
+        let worker = slot.as_mut().expect("spawned above");
+        let result = worker.request(batch, thetas, self.config.timeout);
+        if let Err(fault) = &result {
+            worker.kill();
+            *slot = None;
+            self.log.line(&format!(
+                "evaluator worker {id}, batch {batch} ({} θ): {}; killed it",
+                thetas.len(),
+                fault.detail
+            ));
+        }
+        result
+    }
+
+    /// `attempts` tries of one chunk on worker `id`; the last fault if all fail.
+    fn with_retries(
+        &self,
+        id: usize,
+        thetas: &[Vec<f64>],
+        attempts: u32,
+    ) -> Result<Vec<Outcome>, Fault> {
+        let mut last = None;
         for attempt in 1..=attempts {
-            if slot.is_none() {
-                *slot = Some(Worker::spawn(&self.config, id, &self.log)?);
-            }
-            let batch = self.next_batch.fetch_add(1, Ordering::Relaxed);
-            let worker = slot.as_mut().expect("spawned above");
-            match worker.request(batch, thetas, self.config.timeout) {
-                Ok(outcomes) => return Ok(outcomes),
-                Err(what) => {
-                    worker.kill();
-                    *slot = None;
-                    let next = if attempt < attempts {
-                        format!(
-                            "restarting it and retrying ({attempt} of {} retries)",
-                            self.config.retries
-                        )
-                    } else {
-                        format!(
-                            "giving up: its {} θ are recorded as {}",
-                            thetas.len(),
-                            labels::EVALUATOR_ERROR
-                        )
-                    };
-                    self.log.line(&format!(
-                        "evaluator worker {id}, batch {batch}: {what}; killed it, {next}"
-                    ));
+            match self.attempt(id, thetas) {
+                Ok(o) => return Ok(o),
+                Err(f) => {
+                    if attempt < attempts {
+                        self.log.line(&format!(
+                            "evaluator worker {id}: restarting it and retrying ({attempt} of {} retries)",
+                            attempts - 1
+                        ));
+                    }
+                    last = Some(f);
                 }
             }
         }
-        Ok(vec![
-            Outcome::failure(labels::EVALUATOR_ERROR);
-            thetas.len()
-        ])
+        Err(last.expect("at least one attempt"))
+    }
+
+    /// Finds the θ of a failed chunk that fail alone: halves are tried once each, single θ with
+    /// every retry; θ answered on the way keep their outcomes.
+    fn isolate(&self, id: usize, thetas: &[Vec<f64>]) -> ChunkResult {
+        if thetas.len() == 1 {
+            let attempts = self.config.retries + 1;
+            return match self.with_retries(id, thetas, attempts) {
+                Ok(o) => o.into_iter().map(Ok).collect(),
+                Err(f) => vec![Err(f)],
+            };
+        }
+        let (a, b) = thetas.split_at(thetas.len() / 2);
+        let mut out = ChunkResult::with_capacity(thetas.len());
+        for half in [a, b] {
+            if half.len() == 1 {
+                out.extend(self.isolate(id, half));
+                continue;
+            }
+            match self.attempt(id, half) {
+                Ok(o) => out.extend(o.into_iter().map(Ok)),
+                Err(_) => out.extend(self.isolate(id, half)),
+            }
+        }
+        out
+    }
+
+    /// Whether the evaluator answers θ it can answer: a θ answered before, or else (at the start)
+    /// the first or the last θ of `thetas` alone. One attempt each.
+    fn alive(&self, thetas: &[Vec<f64>]) -> bool {
+        let probes: Vec<Vec<f64>> = match self.known_good() {
+            Some(t) => vec![t],
+            None if thetas.len() > 1 => vec![thetas[0].clone(), thetas[thetas.len() - 1].clone()],
+            None => Vec::new(),
+        };
+        for p in probes {
+            if self.attempt(0, std::slice::from_ref(&p)).is_ok() {
+                self.set_known_good(p);
+                return true;
+            }
+        }
+        false
+    }
+
+    /// The error that stops the run: the evaluator does not work, whatever θ it is given.
+    fn outage(&self, fault: &Fault, what: &str) -> EvaluatorError {
+        let recent = self.recent.lock().unwrap_or_else(|p| p.into_inner());
+        let stderr = if recent.is_empty() {
+            "its workers wrote nothing to stderr".to_string()
+        } else {
+            format!(
+                "the last lines its workers wrote to stderr:\n    {}",
+                recent.iter().cloned().collect::<Vec<_>>().join("\n    ")
+            )
+        };
+        let dir = match &self.config.dir {
+            Some(d) => format!(" (started in {})", d.display()),
+            None => String::new(),
+        };
+        EvaluatorError(format!(
+            "the evaluator is down: {what}. Command {:?}{dir}; last fault: {}; {stderr}",
+            self.config.command, fault.detail
+        ))
     }
 }
 
@@ -323,24 +643,82 @@ impl Evaluator for ExternalEvaluator {
         if thetas.is_empty() {
             return Ok(Vec::new());
         }
-        let chunk = thetas.len().div_ceil(self.workers.len());
-        let chunks: Vec<&[Vec<f64>]> = thetas.chunks(chunk).collect();
-        let results: Vec<Result<Vec<Outcome>, EvaluatorError>> = std::thread::scope(|s| {
+        let size = thetas.len().div_ceil(self.workers.len());
+        let chunks: Vec<&[Vec<f64>]> = thetas.chunks(size).collect();
+        let attempts = self.config.retries + 1;
+        let first: Vec<Result<Vec<Outcome>, Fault>> = std::thread::scope(|s| {
             let handles: Vec<_> = chunks
                 .iter()
                 .enumerate()
-                .map(|(id, c)| s.spawn(move || self.run_chunk(id, c)))
+                .map(|(id, c)| s.spawn(move || self.with_retries(id, c, attempts)))
                 .collect();
             handles
                 .into_iter()
                 .map(|h| h.join().expect("chunk thread panicked"))
                 .collect()
         });
-        let mut out = Vec::with_capacity(thetas.len());
-        for r in results {
-            out.extend(r?);
+        if let Some(i) = first.iter().position(Result::is_ok) {
+            self.set_known_good(chunks[i][0].clone());
+        } else {
+            let fault = first[0].as_ref().err().expect("every chunk failed").clone();
+            if !self.alive(thetas) {
+                return Err(self.outage(
+                    &fault,
+                    &format!(
+                        "every worker failed on its θ ({attempts} attempts each) and no θ was answered"
+                    ),
+                ));
+            }
         }
-        Ok(out)
+        // Split the failed chunks until the θ that fail alone are found.
+        let results: Vec<ChunkResult> = std::thread::scope(|s| {
+            let handles: Vec<_> = chunks
+                .iter()
+                .zip(first)
+                .enumerate()
+                .map(|(id, (c, r))| {
+                    s.spawn(move || match r {
+                        Ok(o) => o.into_iter().map(Ok).collect(),
+                        Err(f) if c.len() == 1 => vec![Err(f)],
+                        Err(_) => self.isolate(id, c),
+                    })
+                })
+                .collect();
+            handles
+                .into_iter()
+                .map(|h| h.join().expect("chunk thread panicked"))
+                .collect()
+        });
+        let results: ChunkResult = results.into_iter().flatten().collect();
+        if let Some(fault) = results.iter().find_map(|r| r.as_ref().err()).cloned() {
+            // θ that fail alone are poison only if the evaluator still answers others.
+            if let Some(i) = results.iter().position(Result::is_ok) {
+                self.set_known_good(thetas[i].clone());
+            }
+            if !self.alive(&[]) {
+                return Err(self.outage(
+                    &fault,
+                    "θ failed alone and then a θ it had answered failed too",
+                ));
+            }
+        }
+        let mut faults = self.faults.lock().unwrap_or_else(|p| p.into_inner());
+        Ok(results
+            .into_iter()
+            .zip(thetas)
+            .map(|(r, t)| match r {
+                Ok(o) => o,
+                Err(f) => {
+                    self.log.line(&format!(
+                        "evaluator: θ = {t:?} fails alone ({}): recorded as {}",
+                        f.reason,
+                        labels::EVALUATOR_ERROR
+                    ));
+                    faults.insert(theta_key(t), f.reason);
+                    Outcome::failure(labels::EVALUATOR_ERROR)
+                }
+            })
+            .collect())
     }
 }
 
@@ -361,6 +739,24 @@ mod tests {
     }
 
     #[test]
+    fn reply_lines_are_capped() {
+        let mut r = std::io::Cursor::new(b"short\r\nlonger line\nend".to_vec());
+        assert_eq!(
+            read_line_capped(&mut r, 8).unwrap().as_deref(),
+            Some("short")
+        );
+        let e = read_line_capped(&mut r, 8).unwrap_err();
+        assert_eq!(e.reason, "reply line too long");
+        let mut r = std::io::BufReader::with_capacity(3, &b"abcdefgh\nxy"[..]);
+        assert_eq!(
+            read_line_capped(&mut r, 8).unwrap().as_deref(),
+            Some("abcdefgh")
+        );
+        assert_eq!(read_line_capped(&mut r, 8).unwrap().as_deref(), Some("xy"));
+        assert_eq!(read_line_capped(&mut r, 8).unwrap(), None);
+    }
+
+    #[test]
     fn responses_are_checked() {
         let ok = r#"{"batch": 3, "outcomes": [{"success": true, "score": 1.5, "label": null}, {"success": true, "score": NaN}]}"#;
         let o = parse_response(ok, 3, 2).unwrap();
@@ -374,12 +770,17 @@ mod tests {
         );
         assert!(!o[1].success);
         assert_eq!(o[1].label.as_deref(), Some(labels::INVALID_SCORE));
-        assert!(parse_response(ok, 4, 2).unwrap_err().contains("batch 3"));
+        assert!(parse_response(ok, 4, 2)
+            .unwrap_err()
+            .detail
+            .contains("batch 3"));
         assert!(parse_response(ok, 3, 3)
             .unwrap_err()
+            .detail
             .contains("2 outcomes for 3"));
         assert!(parse_response("hello", 3, 2)
             .unwrap_err()
+            .detail
             .contains("malformed"));
         assert!(parse_response(r#"{"batch": 3, "outcomes": [{"score": 1}]}"#, 3, 1).is_err());
         assert!(parse_response(

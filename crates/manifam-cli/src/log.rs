@@ -61,13 +61,22 @@ impl Log {
 
     /// Writes one line: with the elapsed time to the file, as is to stderr.
     pub fn line(&self, message: &str) {
+        self.write(message, true);
+    }
+
+    /// Writes one line to the file only; to stderr when there is no file (nothing is lost).
+    pub fn file_line(&self, message: &str) {
+        self.write(message, false);
+    }
+
+    fn write(&self, message: &str, echo: bool) {
         let mut inner = self.lock();
         let elapsed = self.start.elapsed().as_secs_f64();
         if let Some(f) = inner.file.as_mut() {
             // A log that cannot be written must not stop the run.
             let _ = writeln!(f, "[{elapsed:9.3}s] {message}");
         }
-        if inner.stderr {
+        if inner.stderr && (echo || inner.file.is_none()) {
             match &inner.bars {
                 Some(bars) => bars.suspend(|| eprintln!("{message}")),
                 None => eprintln!("{message}"),

@@ -2,7 +2,7 @@
 //! `model.json`, `candidates/m{m}_k{k}.json`, `summary.json`, `samples.csv`.
 
 use crate::config::RunConfig;
-use crate::store::Store;
+use crate::store::{EvaluatorErrors, Store};
 use crate::timing::StageTimes;
 use anyhow::{Context, Result};
 use manifam::pipeline::{Candidate, RunResult};
@@ -32,10 +32,17 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
         .context("output path has no file name")?
         .to_string_lossy();
     let tmp = dir.join(format!(".{name}.tmp{}", std::process::id()));
-    std::fs::write(&tmp, bytes).with_context(|| format!("writing {}", tmp.display()))?;
-    std::fs::rename(&tmp, path)
-        .with_context(|| format!("renaming {} to {}", tmp.display(), path.display()))?;
-    Ok(())
+    let written = std::fs::write(&tmp, bytes)
+        .with_context(|| format!("writing {}", tmp.display()))
+        .and_then(|()| {
+            std::fs::rename(&tmp, path)
+                .with_context(|| format!("renaming {} to {}", tmp.display(), path.display()))
+        });
+    if written.is_err() {
+        // A full disk must not leave the half-written temporary file behind.
+        let _ = std::fs::remove_file(&tmp);
+    }
+    written
 }
 
 /// Path of candidate (m, k) inside run directory `dir`.
@@ -101,6 +108,7 @@ struct Summary<'a> {
     seconds: f64,
     test_set_size: usize,
     stages: Vec<StageRow>,
+    evaluator_errors: &'a EvaluatorErrors,
     config: &'a RunConfig,
     slice_dims: [usize; 2],
     manifam_version: &'static str,
@@ -119,6 +127,8 @@ pub struct RunInfo<'a> {
     pub threads: usize,
     /// Evaluator and store time per stage in this process.
     pub times: &'a StageTimes,
+    /// θ of the run that ended as `evaluator_error`, and why.
+    pub evaluator_errors: &'a EvaluatorErrors,
 }
 
 /// `summary.json`'s text.
@@ -169,6 +179,7 @@ pub fn summary_json(result: &RunResult, info: &RunInfo<'_>) -> String {
                 }
             })
             .collect(),
+        evaluator_errors: info.evaluator_errors,
         config: info.config,
         slice_dims: [info.config.slice_dims.0, info.config.slice_dims.1],
         manifam_version: env!("CARGO_PKG_VERSION"),

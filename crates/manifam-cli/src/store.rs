@@ -61,6 +61,44 @@ pub struct StoredEvaluation {
 /// A stored batch: (θ, outcome) in order.
 pub type StoredBatch = Vec<(Vec<f64>, Outcome)>;
 
+/// How many θ of a run ended as `evaluator_error`, and why (for `summary.json`).
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
+pub struct EvaluatorErrors {
+    /// θ labelled `evaluator_error`.
+    pub count: u64,
+    /// Their reasons (e.g. `"no answer within 60 s"`) with the number of θ of each.
+    pub reasons: std::collections::BTreeMap<String, u64>,
+}
+
+impl EvaluatorErrors {
+    /// `"3 × no answer within 60 s, 1 × exited (...)"`.
+    pub fn describe(&self) -> String {
+        self.reasons
+            .iter()
+            .map(|(r, n)| format!("{n} × {r}"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    }
+}
+
+/// The table of reasons for θ recorded as `evaluator_error` (added to stores as they are opened).
+const FAULTS_TABLE: &str = "CREATE TABLE IF NOT EXISTS evaluator_errors (
+     stage INTEGER NOT NULL, m INTEGER NOT NULL, k INTEGER NOT NULL,
+     iteration INTEGER NOT NULL, batch INTEGER NOT NULL, idx INTEGER NOT NULL,
+     reason TEXT NOT NULL,
+     PRIMARY KEY (stage, m, k, iteration, batch, idx));";
+
+/// Whether an SQLite error means the file itself is damaged (or not a database at all).
+fn is_damage(e: &anyhow::Error) -> bool {
+    e.chain().any(|c| {
+        matches!(
+            c.downcast_ref::<rusqlite::Error>(),
+            Some(rusqlite::Error::SqliteFailure(f, _))
+                if matches!(f.code, rusqlite::ErrorCode::DatabaseCorrupt | rusqlite::ErrorCode::NotADatabase)
+        )
+    })
+}
+
 /// The SQLite run store.
 pub struct Store {
     conn: Connection,
@@ -86,6 +124,22 @@ fn blob_theta(blob: &[u8]) -> Result<Vec<f64>> {
 fn i(x: u64) -> i64 {
     // SQLite integers are signed; keys are small or u64::MAX (kept bit for bit).
     x as i64
+}
+
+/// The error for a damaged store file: names it and says what can be saved and how.
+fn damaged(path: &Path, e: anyhow::Error) -> anyhow::Error {
+    let dir = path
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    bad_input(format!(
+        "run store {} is damaged ({e:#}). The batches in its readable pages can be saved: `manifam salvage {}` copies them into a fresh store (the damaged file is kept as {}.damaged) and `manifam resume {}` then evaluates only what was lost; or start over with `manifam run ... --out {} --force`",
+        path.display(),
+        dir.display(),
+        path.display(),
+        dir.display(),
+        dir.display()
+    ))
 }
 
 /// The stage with number `n`, if any.
@@ -114,6 +168,7 @@ impl Store {
         conn.pragma_update(None, "journal_mode", "WAL")?;
         conn.pragma_update(None, "synchronous", "NORMAL")?;
         conn.busy_timeout(std::time::Duration::from_secs(10))?;
+        conn.execute_batch(FAULTS_TABLE)?;
         Ok(conn)
     }
 
@@ -150,6 +205,7 @@ impl Store {
                      theta BLOB NOT NULL, success INTEGER NOT NULL, score REAL, label TEXT,
                      PRIMARY KEY (stage, m, k, iteration, batch, idx));",
             )?;
+            tx.execute_batch(FAULTS_TABLE)?;
             for (k, v) in [
                 ("store_format", STORE_FORMAT.to_string()),
                 ("manifam_version", meta.manifam_version.clone()),
@@ -188,11 +244,13 @@ impl Store {
                 path.display()
             )));
         }
-        let conn = Store::connect(path)?;
+        let conn =
+            Store::connect(path).map_err(|e| if is_damage(&e) { damaged(path, e) } else { e })?;
         let store = Store {
             conn,
             path: path.to_path_buf(),
         };
+        store.check_integrity()?;
         let format = store.get_meta("store_format").map_err(|e| {
             bad_input(format!(
                 "{} is not a manifam run store ({e:#}): use another directory or --force",
@@ -206,6 +264,23 @@ impl Store {
             )));
         }
         Ok(store)
+    }
+
+    /// Reads every page of the store (SQLite's `quick_check`), so a damaged file is refused when
+    /// it is opened, with advice, not in the middle of a run.
+    pub fn check_integrity(&self) -> Result<()> {
+        let verdict: Result<String> = self
+            .conn
+            .query_row("PRAGMA quick_check(1)", [], |r| r.get(0))
+            .map_err(anyhow::Error::from);
+        match verdict {
+            Ok(v) if v == "ok" => Ok(()),
+            Ok(v) => Err(damaged(
+                &self.path,
+                anyhow::anyhow!("{}", v.lines().collect::<Vec<_>>().join("; ")),
+            )),
+            Err(e) => Err(damaged(&self.path, e)),
+        }
     }
 
     fn get_meta(&self, key: &str) -> Result<String> {
@@ -332,8 +407,37 @@ impl Store {
         thetas: &[Vec<f64>],
         outcomes: &[Outcome],
     ) -> Result<()> {
+        self.insert_batch_with_reasons(key, thetas, outcomes, &[])
+    }
+
+    /// Stores one batch and the reasons of its `evaluator_error` θ (position, reason) in one
+    /// transaction.
+    pub fn insert_batch_with_reasons(
+        &mut self,
+        key: &StreamKey,
+        thetas: &[Vec<f64>],
+        outcomes: &[Outcome],
+        reasons: &[(usize, String)],
+    ) -> Result<()> {
         assert_eq!(thetas.len(), outcomes.len(), "one outcome per θ");
         let tx = self.conn.transaction()?;
+        {
+            let mut stmt = tx.prepare_cached(
+                "INSERT INTO evaluator_errors (stage, m, k, iteration, batch, idx, reason)
+                 VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7)",
+            )?;
+            for (idx, reason) in reasons {
+                stmt.execute(params![
+                    i(key.stage),
+                    i(key.m),
+                    i(key.k),
+                    i(key.iteration),
+                    i(key.batch),
+                    *idx as i64,
+                    reason
+                ])?;
+            }
+        }
         {
             let mut stmt = tx.prepare_cached(
                 "INSERT INTO evaluations (stage, m, k, iteration, batch, idx, theta, success, score, label)
@@ -356,6 +460,44 @@ impl Store {
         }
         tx.commit()?;
         Ok(())
+    }
+
+    /// How many stored θ are `evaluator_error`, by reason (`"unknown"` for none stored).
+    pub fn evaluator_errors(&self) -> Result<EvaluatorErrors> {
+        let mut stmt = self.conn.prepare(
+            "SELECT COALESCE(f.reason, 'unknown'), COUNT(*) FROM evaluations e
+             LEFT JOIN evaluator_errors f USING (stage, m, k, iteration, batch, idx)
+             WHERE e.label = ?1 GROUP BY 1",
+        )?;
+        let rows = stmt.query_map([manifam::evaluator::labels::EVALUATOR_ERROR], |r| {
+            Ok((r.get::<_, String>(0)?, r.get::<_, i64>(1)? as u64))
+        })?;
+        let mut out = EvaluatorErrors::default();
+        for row in rows {
+            let (reason, n) = row?;
+            out.count += n;
+            out.reasons.insert(reason, n);
+        }
+        Ok(out)
+    }
+
+    /// The last stored θ the evaluator answered (not `evaluator_error`, not `out_of_bounds`).
+    pub fn last_answered_theta(&self) -> Result<Option<Vec<f64>>> {
+        use manifam::evaluator::labels;
+        let blob: Option<Vec<u8>> = self
+            .conn
+            .query_row(
+                "SELECT theta FROM evaluations WHERE label IS NULL OR label NOT IN (?1, ?2, ?3)
+                 ORDER BY rowid DESC LIMIT 1",
+                [
+                    labels::EVALUATOR_ERROR,
+                    labels::OUT_OF_BOUNDS,
+                    labels::EVALUATOR_PANIC,
+                ],
+                |r| r.get(0),
+            )
+            .optional()?;
+        blob.map(|b| blob_theta(&b)).transpose()
     }
 
     /// Number of stored evaluations.
@@ -455,6 +597,198 @@ impl Store {
         w.flush()?;
         Ok(())
     }
+}
+
+/// What [`salvage`] saved.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Salvaged {
+    /// Evaluations copied into the fresh store.
+    pub evaluations: u64,
+    /// Whole batches copied.
+    pub batches: u64,
+    /// Rows that could not be read.
+    pub unreadable_rows: u64,
+    /// Batches dropped because some of their rows were lost.
+    pub incomplete_batches: u64,
+    /// Where the damaged file was moved.
+    pub damaged: PathBuf,
+}
+
+type Row = (i64, [i64; 6], Vec<u8>, bool, Option<f64>, Option<String>);
+
+/// Copies the run description and every whole, readable batch of the damaged store at `path`
+/// into a fresh store, in the order recorded, moves the damaged file to `run.sqlite.damaged`, and
+/// puts the fresh store in its place (marked unfinished). `manifam resume` then evaluates only
+/// the lost batches; with a deterministic evaluator it ends exactly as the uninterrupted run.
+pub fn salvage(path: &Path) -> Result<Salvaged> {
+    if !path.is_file() {
+        return Err(bad_input(format!("no run store {}", path.display())));
+    }
+    let src = Connection::open(path).with_context(|| format!("opening {}", path.display()))?;
+    let meta = |key: &str| -> Result<String> {
+        src.query_row("SELECT value FROM meta WHERE key = ?1", [key], |r| r.get(0))
+            .map_err(|e| {
+                bad_input(format!(
+                    "run store {}: its run description ({key}) is unreadable ({e}): nothing can be resumed from it; start over with `manifam run ... --force`",
+                    path.display()
+                ))
+            })
+    };
+    let run = RunMeta {
+        manifam_version: meta("manifam_version")?,
+        seed: meta("seed")?.parse().context("stored seed")?,
+        config_json: meta("config")?,
+    };
+    // Rows one rowid range at a time, then row by row where a range is unreadable.
+    let max_rowid: i64 = src
+        .query_row("SELECT MAX(rowid) FROM evaluations", [], |r| {
+            r.get::<_, Option<i64>>(0)
+        })
+        .ok()
+        .flatten()
+        .unwrap_or(0);
+    let read = |lo: i64, hi: i64| -> rusqlite::Result<Vec<Row>> {
+        let mut stmt = src.prepare(
+            "SELECT rowid, stage, m, k, iteration, batch, idx, theta, success, score, label
+             FROM evaluations WHERE rowid BETWEEN ?1 AND ?2 ORDER BY rowid",
+        )?;
+        let rows = stmt.query_map([lo, hi], |r| {
+            Ok((
+                r.get(0)?,
+                [
+                    r.get(1)?,
+                    r.get(2)?,
+                    r.get(3)?,
+                    r.get(4)?,
+                    r.get(5)?,
+                    r.get(6)?,
+                ],
+                r.get(7)?,
+                r.get(8)?,
+                r.get(9)?,
+                r.get(10)?,
+            ))
+        })?;
+        rows.collect()
+    };
+    let mut rows: Vec<Row> = Vec::new();
+    let mut unreadable: Vec<i64> = Vec::new();
+    let step = 256;
+    let mut lo = 1;
+    while lo <= max_rowid {
+        let hi = (lo + step - 1).min(max_rowid);
+        match read(lo, hi) {
+            Ok(r) => rows.extend(r),
+            Err(_) => {
+                for id in lo..=hi {
+                    match read(id, id) {
+                        Ok(r) => rows.extend(r),
+                        Err(_) => unreadable.push(id),
+                    }
+                }
+            }
+        }
+        lo = hi + 1;
+    }
+    // Whole batches only: positions 0..n, contiguous rowids, no unreadable row right after.
+    let mut batches: Vec<Vec<Row>> = Vec::new();
+    for row in rows {
+        match batches.last_mut() {
+            Some(b) if b[0].1[..5] == row.1[..5] && b.last().expect("non-empty").0 + 1 == row.0 => {
+                b.push(row)
+            }
+            _ => batches.push(vec![row]),
+        }
+    }
+    let total = batches.len();
+    let whole: Vec<Vec<Row>> = batches
+        .into_iter()
+        .filter(|b| {
+            let last = b.last().expect("non-empty").0;
+            b.iter().enumerate().all(|(i, r)| r.1[5] == i as i64)
+                && !unreadable.contains(&(last + 1))
+                && !unreadable.contains(&(b[0].0 - 1))
+        })
+        .collect();
+    let reasons: Vec<([i64; 6], String)> = src
+        .prepare("SELECT stage, m, k, iteration, batch, idx, reason FROM evaluator_errors")
+        .and_then(|mut st| {
+            st.query_map([], |r| {
+                Ok((
+                    [
+                        r.get(0)?,
+                        r.get(1)?,
+                        r.get(2)?,
+                        r.get(3)?,
+                        r.get(4)?,
+                        r.get(5)?,
+                    ],
+                    r.get(6)?,
+                ))
+            })?
+            .collect()
+        })
+        .unwrap_or_default();
+    drop(src);
+
+    let fresh = path.with_extension("sqlite.salvaged");
+    for stale in [
+        fresh.clone(),
+        fresh.with_extension("salvaged-wal"),
+        fresh.with_extension("salvaged-shm"),
+    ] {
+        let _ = std::fs::remove_file(stale);
+    }
+    let mut store = Store::create(&fresh, &run)?;
+    let mut evaluations = 0;
+    for b in &whole {
+        let n = b[0].1;
+        let key = StreamKey {
+            stage: n[0] as u64,
+            m: n[1] as u64,
+            k: n[2] as u64,
+            iteration: n[3] as u64,
+            batch: n[4] as u64,
+        };
+        let thetas: Vec<Vec<f64>> = b.iter().map(|r| blob_theta(&r.2)).collect::<Result<_>>()?;
+        let outcomes: Vec<Outcome> = b
+            .iter()
+            .map(|r| Outcome {
+                success: r.3,
+                score: r.4,
+                label: r.5.clone(),
+            })
+            .collect();
+        let why: Vec<(usize, String)> = reasons
+            .iter()
+            .filter(|(k, _)| k[..5] == n[..5])
+            .map(|(k, r)| (k[5] as usize, r.clone()))
+            .collect();
+        store.insert_batch_with_reasons(&key, &thetas, &outcomes, &why)?;
+        evaluations += b.len() as u64;
+    }
+    drop(store);
+    let damaged = path.with_extension("sqlite.damaged");
+    std::fs::rename(path, &damaged)
+        .with_context(|| format!("moving {} to {}", path.display(), damaged.display()))?;
+    for side in ["sqlite-wal", "sqlite-shm"] {
+        let p = path.with_extension(side);
+        if p.exists() {
+            let _ = std::fs::rename(
+                &p,
+                damaged.with_extension(format!("damaged-{}", &side[7..])),
+            );
+        }
+    }
+    std::fs::rename(&fresh, path)
+        .with_context(|| format!("renaming {} to {}", fresh.display(), path.display()))?;
+    Ok(Salvaged {
+        evaluations,
+        batches: whole.len() as u64,
+        unreadable_rows: unreadable.len() as u64,
+        incomplete_batches: (total - whole.len()) as u64,
+        damaged,
+    })
 }
 
 #[cfg(test)]

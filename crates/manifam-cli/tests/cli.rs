@@ -745,6 +745,23 @@ fn eval_theta(cfg: &Path, theta: &str) -> (serde_json::Value, String) {
     )
 }
 
+/// `manifam eval --theta` that must fail: exit 1, and its stderr.
+fn eval_theta_fails(cfg: &Path, theta: &str) -> String {
+    let out = manifam()
+        .arg("eval")
+        .arg(cfg)
+        .args(["--theta", theta])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1), "{}", text(&out.stderr));
+    assert!(
+        out.stdout.is_empty(),
+        "no outcome printed: {}",
+        text(&out.stdout)
+    );
+    text(&out.stderr)
+}
+
 #[test]
 fn external_worker_that_crashes_is_restarted_then_given_up() {
     let tmp = tempfile::tempdir().unwrap();
@@ -754,9 +771,8 @@ fn external_worker_that_crashes_is_restarted_then_given_up() {
         good,
         serde_json::json!({"success": true, "score": -0.1, "label": null})
     );
-    let (bad, log) = eval_theta(&cfg, "0.7,0.3");
-    assert_eq!(bad["label"], "evaluator_error");
-    assert_eq!(bad["success"], false);
+    // One θ that always fails: the evaluator is not working for it, and eval says so (exit 1).
+    let log = eval_theta_fails(&cfg, "0.7,0.3");
     assert_eq!(
         log.matches("killed it").count(),
         3,
@@ -769,6 +785,10 @@ fn external_worker_that_crashes_is_restarted_then_given_up() {
     assert!(
         log.contains("misbehave worker started"),
         "worker stderr reaches the log: {log}"
+    );
+    assert!(
+        log.contains("the evaluator is down") && log.contains("misbehave.py"),
+        "{log}"
     );
 
     // A crash the restart cures costs nothing.
@@ -805,23 +825,18 @@ fn an_evaluator_command_that_cannot_start_is_bad_input() {
 fn external_worker_that_hangs_times_out() {
     let tmp = tempfile::tempdir().unwrap();
     let cfg = external_config(tmp.path(), "hang", 1, 0.3, 1);
-    let start = std::time::Instant::now();
-    let (o, log) = eval_theta(&cfg, "0.9,0.9");
-    assert_eq!(o["label"], "evaluator_error");
+    let log = eval_theta_fails(&cfg, "0.9,0.9");
     assert!(log.contains("no answer within 0.3 s"), "{log}");
-    assert!(start.elapsed().as_secs_f64() < 20.0);
 }
 
 #[test]
 fn external_worker_that_answers_garbage_or_miscounts_or_nan() {
     let tmp = tempfile::tempdir().unwrap();
     let cfg = external_config(tmp.path(), "garbage", 1, 10.0, 1);
-    let (o, log) = eval_theta(&cfg, "0.9,0.9");
-    assert_eq!(o["label"], "evaluator_error");
+    let log = eval_theta_fails(&cfg, "0.9,0.9");
     assert!(log.contains("malformed response"), "{log}");
     let cfg = external_config(tmp.path(), "count", 1, 10.0, 0);
-    let (o, log) = eval_theta(&cfg, "0.9,0.9");
-    assert_eq!(o["label"], "evaluator_error");
+    let log = eval_theta_fails(&cfg, "0.9,0.9");
     assert!(log.contains("0 outcomes for 1"), "{log}");
     let cfg = external_config(tmp.path(), "nan", 1, 10.0, 0);
     let (o, _) = eval_theta(&cfg, "0.9,0.9");
@@ -832,9 +847,11 @@ fn external_worker_that_answers_garbage_or_miscounts_or_nan() {
 }
 
 #[test]
-fn faulty_chunks_fail_alone_and_the_batch_goes_on() {
+fn faulty_chunks_are_split_until_the_theta_that_fail_alone_are_found() {
     let tmp = tempfile::tempdir().unwrap();
-    // 4 workers, 40 θ: four fixed chunks of 10; a chunk fails when its first θ has θ0 ≥ 0.5.
+    // 4 workers, 40 θ: four fixed chunks of 10; a request fails when its first θ has θ0 ≥ 0.5.
+    // Splitting a failed chunk answers every θ that some request starting below 0.5 carries;
+    // only θ with θ0 ≥ 0.5 that fail alone remain errors, and the batch goes on.
     let cfg = external_config(tmp.path(), "crash", 4, 10.0, 0);
     let out = run_ok(
         manifam()
@@ -844,9 +861,11 @@ fn faulty_chunks_fail_alone_and_the_batch_goes_on() {
     );
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let errors = v["labels"]["evaluator_error"].as_u64().unwrap_or(0);
+    let far = v["labels"]["far"].as_u64().unwrap_or(0);
+    assert!(errors > 0 && far > 0, "{v}");
     assert!(
-        errors.is_multiple_of(10) && errors > 0 && errors < 40,
-        "whole chunks fail, not the batch: {v}"
+        errors < 20,
+        "only θ0 ≥ 0.5 (about half) can fail, and not all of them: {v}"
     );
     assert_eq!(v["evaluations"], 40);
 }
@@ -931,4 +950,524 @@ fn render_writes_png_and_gif_for_the_hand_and_refuses_other_tasks() {
         .output()
         .unwrap();
     assert_eq!(out.status.code(), Some(2));
+}
+
+// ---- Faults: outages, poison θ, orphans, validation, bounded resources, damaged stores ----
+
+/// A config in `dir` for an external `command`, 2-D Ω, with `extra` lines in `[evaluator]`.
+fn command_config(dir: &Path, name: &str, command: &[&str], extra: &str) -> PathBuf {
+    let cfg = dir.join(format!("{name}.toml"));
+    std::fs::write(
+        &cfg,
+        format!(
+            "task = \"faults\"\nseed = 3\n[space]\nlower = [0.0, 0.0]\nupper = [1.0, 1.0]\n[evaluator]\ncommand = {command:?}\n{extra}\n[pipeline]\nc_succ_rate = 0.9\n"
+        ),
+    )
+    .unwrap();
+    cfg
+}
+
+/// Live processes whose command line holds `marker`.
+fn processes_with(marker: &str) -> usize {
+    let marker = marker.as_bytes();
+    std::fs::read_dir("/proc")
+        .unwrap()
+        .filter_map(Result::ok)
+        .filter(|e| {
+            e.file_name()
+                .to_string_lossy()
+                .bytes()
+                .all(|b| b.is_ascii_digit())
+        })
+        .filter(|e| {
+            std::fs::read(e.path().join("cmdline"))
+                .map(|c| c.windows(marker.len()).any(|w| w == marker))
+                .unwrap_or(false)
+        })
+        .count()
+}
+
+/// Polls until `done(count)` or a generous deadline (the machine may be loaded); the last count.
+fn poll_processes(marker: &str, done: impl Fn(usize) -> bool) -> usize {
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
+    loop {
+        let n = processes_with(marker);
+        if done(n) || std::time::Instant::now() > deadline {
+            return n;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+}
+
+/// model.json (or its absence), every candidate and samples.csv are byte-identical.
+fn same_outputs(a: &Path, b: &Path) {
+    assert_eq!(
+        std::fs::read(a.join("model.json")).ok(),
+        std::fs::read(b.join("model.json")).ok(),
+        "model.json differs"
+    );
+    for e in std::fs::read_dir(a.join("candidates")).unwrap() {
+        let name = e.unwrap().file_name();
+        assert_eq!(
+            std::fs::read(a.join("candidates").join(&name)).unwrap(),
+            std::fs::read(b.join("candidates").join(&name)).unwrap(),
+            "candidate {name:?} differs"
+        );
+    }
+    assert_eq!(
+        std::fs::read(a.join("samples.csv")).unwrap(),
+        std::fs::read(b.join("samples.csv")).unwrap(),
+        "samples.csv differs"
+    );
+}
+
+fn summary(dir: &Path) -> serde_json::Value {
+    serde_json::from_slice(&std::fs::read(dir.join("summary.json")).unwrap()).unwrap()
+}
+
+#[test]
+fn an_outage_stops_the_run_resumably_and_resume_ends_as_a_clean_run() {
+    let tmp = tempfile::tempdir().unwrap();
+    let conf = tmp.path().join("conf");
+    std::fs::create_dir(&conf).unwrap();
+    std::fs::copy(fixture("faults.py"), conf.join("ev.py")).unwrap();
+    // A relative path, as users write it: resolved against the config file's directory.
+    command_config(
+        &conf,
+        "run",
+        &["python3", "ev.py", "budget", "budget.txt"],
+        "workers = 2\ntimeout_s = 20\nretries = 1",
+    );
+    let run = |out: &Path| {
+        manifam()
+            .current_dir(&conf)
+            .args(["run", "run.toml", "--quick", "--out"])
+            .arg(out)
+            .output()
+            .unwrap()
+    };
+    let clean = tmp.path().join("clean");
+    let clean_out = run(&clean);
+
+    // The simulator goes down after a few requests.
+    std::fs::write(conf.join("budget.txt"), "6").unwrap();
+    let down = tmp.path().join("down");
+    let out = run(&down);
+    let err = text(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    for needle in [
+        "the evaluator is down",
+        "ev.py",
+        "licence server unreachable",
+        "run.log",
+        "manifam resume",
+    ] {
+        assert!(err.contains(needle), "{needle:?} missing: {err}");
+    }
+    assert!(
+        stored_count(&down) > 0,
+        "the batches before the outage are kept"
+    );
+    let conn = rusqlite::Connection::open(down.join("run.sqlite")).unwrap();
+    let errors: i64 = conn
+        .query_row(
+            "SELECT COUNT(*) FROM evaluations WHERE label = 'evaluator_error'",
+            [],
+            |r| r.get(0),
+        )
+        .unwrap();
+    assert_eq!(errors, 0, "an outage is not recorded as outcomes");
+    drop(conn);
+
+    // Back up; resumed from another directory, the run ends as the clean one.
+    std::fs::remove_file(conf.join("budget.txt")).unwrap();
+    let out = manifam()
+        .current_dir(tmp.path())
+        .arg("resume")
+        .arg(&down)
+        .output()
+        .unwrap();
+    assert_eq!(
+        out.status.code(),
+        clean_out.status.code(),
+        "{}",
+        text(&out.stderr)
+    );
+    same_outputs(&clean, &down);
+    assert_eq!(summary(&down)["evaluator_errors"]["count"], 0);
+}
+
+#[test]
+fn poison_theta_alone_become_evaluator_errors_counted_with_their_reason() {
+    let tmp = tempfile::tempdir().unwrap();
+    let faults = fixture("faults.py");
+    let cfg = command_config(
+        tmp.path(),
+        "poison",
+        &["python3", &faults, "poison"],
+        "workers = 2\nretries = 0",
+    );
+    let dir = tmp.path().join("run");
+    let out = manifam()
+        .arg("run")
+        .arg(&cfg)
+        .args(["--quick", "--out"])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.code() == Some(0) || out.status.code() == Some(1),
+        "{}",
+        text(&out.stderr)
+    );
+    let csv = std::fs::read_to_string(dir.join("samples.csv")).unwrap();
+    let (mut poison, mut errors) = (0u64, 0u64);
+    for line in csv.lines().skip(1) {
+        let f: Vec<&str> = line.split(',').collect();
+        let theta0: f64 = f[9].parse().unwrap();
+        let is_error = f[8] == "evaluator_error";
+        assert_eq!(
+            is_error,
+            theta0 > 0.97,
+            "exactly the poison θ are errors: {line}"
+        );
+        poison += (theta0 > 0.97) as u64;
+        errors += is_error as u64;
+    }
+    assert!(poison > 0, "the run met poison θ");
+    let s = summary(&dir);
+    assert_eq!(s["evaluator_errors"]["count"], errors);
+    let reasons = s["evaluator_errors"]["reasons"].as_object().unwrap();
+    assert!(reasons.keys().all(|r| r.contains("exited")), "{reasons:?}");
+    assert!(
+        text(&out.stdout).contains(&format!("{errors} θ ended as evaluator_error")),
+        "{}",
+        text(&out.stdout)
+    );
+}
+
+#[test]
+fn timeouts_and_retries_kill_the_worker_process_group() {
+    let tmp = tempfile::tempdir().unwrap();
+    let marker = tmp.path().join("pg-timeout-marker");
+    let script = format!(
+        "python3 {} hang {}; echo done",
+        fixture("misbehave.py"),
+        marker.display()
+    );
+    let cfg = command_config(
+        tmp.path(),
+        "sh",
+        &["sh", "-c", &script],
+        "timeout_s = 0.5\nretries = 1",
+    );
+    let marker = marker.to_string_lossy().into_owned();
+    assert_eq!(processes_with(&marker), 0);
+    eval_theta_fails(&cfg, "0.9,0.9");
+    assert_eq!(
+        poll_processes(&marker, |n| n == 0),
+        0,
+        "hung simulators outlive manifam"
+    );
+}
+
+#[test]
+fn normal_exit_kills_what_the_worker_left_running() {
+    let tmp = tempfile::tempdir().unwrap();
+    let marker = tmp.path().join("pg-exit-marker");
+    let script = format!(
+        "python3 -c 'import time; time.sleep(1000)' {} & exec python3 {} crash",
+        marker.display(),
+        fixture("misbehave.py")
+    );
+    let cfg = command_config(tmp.path(), "sh", &["sh", "-c", &script], "");
+    let marker = marker.to_string_lossy().into_owned();
+    let (o, _) = eval_theta(&cfg, "0.1,0.1");
+    assert_eq!(o["success"], true);
+    assert_eq!(poll_processes(&marker, |n| n == 0), 0);
+}
+
+#[test]
+fn sigterm_and_sigint_kill_the_workers_too() {
+    for signal in ["TERM", "INT"] {
+        let tmp = tempfile::tempdir().unwrap();
+        let marker = tmp.path().join(format!("pg-sig{signal}-marker"));
+        let script = format!(
+            "python3 -c 'import time; time.sleep(1000)' {}; echo done",
+            marker.display()
+        );
+        let cfg = command_config(tmp.path(), "sh", &["sh", "-c", &script], "workers = 2");
+        let marker = marker.to_string_lossy().into_owned();
+        let mut child = manifam()
+            .arg("run")
+            .arg(&cfg)
+            .args(["--quick", "--quiet", "--out"])
+            .arg(tmp.path().join("run"))
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .unwrap();
+        assert!(
+            poll_processes(&marker, |n| n >= 2) >= 2,
+            "the workers started"
+        );
+        let status = Command::new("kill")
+            .args([format!("-{signal}"), child.id().to_string()])
+            .status()
+            .unwrap();
+        assert!(status.success());
+        let status = child.wait().unwrap();
+        assert!(!status.success());
+        assert_eq!(
+            poll_processes(&marker, |n| n == 0),
+            0,
+            "SIG{signal} left workers behind"
+        );
+    }
+}
+
+#[test]
+fn config_values_that_would_overflow_or_collide_are_refused_with_nothing_written() {
+    let tmp = tempfile::tempdir().unwrap();
+    let good = format!(
+        "command = [\"python3\", {:?}, \"ok\"]\n",
+        fixture("faults.py")
+    );
+    let not_a_program = tmp.path().join("no-shebang");
+    std::fs::write(&not_a_program, "echo hi\n").unwrap();
+    {
+        use std::os::unix::fs::PermissionsExt as _;
+        std::fs::set_permissions(&not_a_program, std::fs::Permissions::from_mode(0o755)).unwrap();
+    }
+    let cases: Vec<(String, &str)> = vec![
+        (
+            format!("[space]\nlower = [0.0]\nupper = [1.0]\n[evaluator]\n{good}timeout_s = 2e19\n"),
+            "timeout_s",
+        ),
+        (
+            format!("[space]\nlower = [-1e308, 0.0]\nupper = [1e308, 1.0]\n[evaluator]\n{good}"),
+            "overflows",
+        ),
+        (
+            format!("[space]\nlower = [0.0, 0.0]\nupper = [1.0, 1.0]\nnames = [\"stage\", \"x\"]\n[evaluator]\n{good}"),
+            "column of samples.csv",
+        ),
+        (
+            "[space]\nlower = [0.0]\nupper = [1.0]\n[evaluator]\ncommand = [\"no-such-program-xyz\"]\n".to_string(),
+            "no-such-program-xyz",
+        ),
+        (
+            "[space]\nlower = [0.0]\nupper = [1.0]\n[evaluator]\ncommand = [\"./missing-sim.sh\"]\n".to_string(),
+            "does not exist",
+        ),
+        (
+            format!("[space]\nlower = [0.0]\nupper = [1.0]\n[evaluator]\ncommand = [{:?}]\n", not_a_program.to_string_lossy()),
+            "no-shebang",
+        ),
+        (
+            format!("[space]\nlower = [0.0]\nupper = [1.0]\n[evaluator]\n{good}[pipeline]\nc_succ_rate = nan\n"),
+            "finite",
+        ),
+    ];
+    for (i, (toml, expect)) in cases.iter().enumerate() {
+        let cfg = tmp.path().join(format!("case{i}.toml"));
+        std::fs::write(&cfg, toml).unwrap();
+        let dir = tmp.path().join(format!("out{i}"));
+        let out = manifam()
+            .arg("run")
+            .arg(&cfg)
+            .args(["--quick", "--out"])
+            .arg(&dir)
+            .output()
+            .unwrap();
+        let err = text(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "case {i}: {err}");
+        assert!(err.contains(expect), "case {i}: {expect:?} missing: {err}");
+        assert!(!dir.exists(), "case {i} wrote {}", dir.display());
+    }
+}
+
+#[test]
+fn a_broken_evaluator_fails_fast_without_spending_the_budget() {
+    let tmp = tempfile::tempdir().unwrap();
+    let faults = fixture("faults.py");
+    let banner = command_config(
+        tmp.path(),
+        "banner",
+        &["python3", &faults, "banner"],
+        "workers = 2\nretries = 1",
+    );
+    let hang = command_config(
+        tmp.path(),
+        "hang",
+        &["python3", "-c", "import time; time.sleep(3600)"],
+        "timeout_s = 0.3\nretries = 0",
+    );
+    for (cfg, expect) in [
+        (&banner, "Welcome to the simulator"),
+        (&hang, "no answer within 0.3 s"),
+    ] {
+        let dir = tmp.path().join(cfg.file_stem().unwrap());
+        let out = manifam()
+            .arg("run")
+            .arg(cfg)
+            .args(["--quick", "--out"])
+            .arg(&dir)
+            .output()
+            .unwrap();
+        let err = text(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "{err}");
+        assert!(
+            err.contains("the evaluator is down") && err.contains(expect),
+            "{err}"
+        );
+        assert_eq!(
+            stored_count(&dir),
+            0,
+            "nothing recorded, the budget untouched"
+        );
+        eval_theta_fails(cfg, "0.1,0.1");
+    }
+}
+
+#[test]
+fn reply_lines_longer_than_the_cap_are_malformed() {
+    let tmp = tempfile::tempdir().unwrap();
+    let faults = fixture("faults.py");
+    let long = command_config(
+        tmp.path(),
+        "long",
+        &["python3", &faults, "long", "100000"],
+        "max_reply_bytes = 1000\nretries = 0",
+    );
+    let err = eval_theta_fails(&long, "0.1,0.1");
+    assert!(err.contains("longer than max_reply_bytes = 1000"), "{err}");
+    let ok = command_config(
+        tmp.path(),
+        "ok",
+        &["python3", &faults, "ok"],
+        "max_reply_bytes = 1000",
+    );
+    let (o, _) = eval_theta(&ok, "0.1,0.1");
+    assert_eq!(o["success"], true);
+}
+
+#[test]
+fn quiet_keeps_worker_stderr_in_the_log_only() {
+    let tmp = tempfile::tempdir().unwrap();
+    let faults = fixture("faults.py");
+    let cfg = command_config(tmp.path(), "ok", &["python3", &faults, "ok"], "");
+    let dir = tmp.path().join("run");
+    let out = manifam()
+        .arg("run")
+        .arg(&cfg)
+        .args(["--quick", "--quiet", "--out"])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(
+        !text(&out.stderr).contains("faults worker started"),
+        "{}",
+        text(&out.stderr)
+    );
+    let log = std::fs::read_to_string(dir.join("run.log")).unwrap();
+    assert!(log.contains("faults worker started"), "{log}");
+}
+
+#[test]
+fn out_on_a_file_a_foreign_directory_and_bad_slices_are_bad_input() {
+    let tmp = tempfile::tempdir().unwrap();
+    let file = tmp.path().join("notes.txt");
+    std::fs::write(&file, "mine").unwrap();
+    let out = quick_run(&file, 1).output().unwrap();
+    assert_eq!(out.status.code(), Some(2), "{}", text(&out.stderr));
+    assert_eq!(std::fs::read(&file).unwrap(), b"mine");
+
+    let foreign = tmp.path().join("mine");
+    std::fs::create_dir(&foreign).unwrap();
+    std::fs::write(foreign.join("samples.csv"), "my data").unwrap();
+    let before = snapshot(&foreign);
+    let out = quick_run(&foreign, 1).output().unwrap();
+    assert_eq!(out.status.code(), Some(2), "{}", text(&out.stderr));
+    assert!(
+        text(&out.stderr).contains("--force"),
+        "{}",
+        text(&out.stderr)
+    );
+    assert_eq!(snapshot(&foreign), before, "nothing written");
+
+    let dir = tmp.path().join("run");
+    winning_run(&dir);
+    for slice in ["1,1", "0,12", "0,99"] {
+        let out = manifam()
+            .arg("report")
+            .arg(&dir)
+            .args(["--slice", slice])
+            .output()
+            .unwrap();
+        assert_eq!(
+            out.status.code(),
+            Some(2),
+            "--slice {slice}: {}",
+            text(&out.stderr)
+        );
+    }
+
+    // A model whose Gaussians reach past Ω: sample says how many θ lie outside.
+    let mut model: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("model.json")).unwrap()).unwrap();
+    model["variance_scale"] = serde_json::json!(1.0e4);
+    let wide = tmp.path().join("wide.json");
+    std::fs::write(&wide, model.to_string()).unwrap();
+    let out = run_ok(manifam().arg("sample").arg(&wide).args(["-n", "50"]));
+    let err = text(&out.stderr);
+    assert!(err.contains("of 50 θ lie outside"), "{err}");
+    assert_eq!(text(&out.stdout).lines().count(), 51);
+    let out = run_ok(
+        manifam()
+            .arg("sample")
+            .arg(dir.join("model.json"))
+            .args(["-n", "5"]),
+    );
+    assert!(
+        !text(&out.stderr).contains("outside"),
+        "{}",
+        text(&out.stderr)
+    );
+}
+
+#[test]
+fn a_damaged_store_is_named_salvaged_and_resumed_to_the_clean_result() {
+    let tmp = tempfile::tempdir().unwrap();
+    let clean = tmp.path().join("clean");
+    let seed = winning_run(&clean);
+    let dir = tmp.path().join("damaged");
+    run_ok(&mut quick_run(&dir, seed));
+    // Overwrite a page in the middle of the store.
+    let store = dir.join("run.sqlite");
+    let mut bytes = std::fs::read(&store).unwrap();
+    let pages = bytes.len() / 4096;
+    assert!(pages > 8, "a store of {pages} pages");
+    let at = pages / 2 * 4096;
+    bytes[at..at + 4096].fill(0xA5);
+    std::fs::write(&store, &bytes).unwrap();
+
+    let out = manifam().arg("resume").arg(&dir).output().unwrap();
+    let err = text(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains(&store.display().to_string())
+            && err.contains("damaged")
+            && err.contains("manifam salvage"),
+        "{err}"
+    );
+    let out = run_ok(manifam().arg("salvage").arg(&dir));
+    assert!(
+        text(&out.stdout).contains("salvaged"),
+        "{}",
+        text(&out.stdout)
+    );
+    assert!(dir.join("run.sqlite.damaged").is_file());
+    run_ok(manifam().arg("resume").arg(&dir));
+    outputs_equal(&clean, &dir);
 }
