@@ -1468,6 +1468,31 @@ fn a_damaged_store_is_named_salvaged_and_resumed_to_the_clean_result() {
         text(&out.stdout)
     );
     assert!(dir.join("run.sqlite.damaged").is_file());
-    run_ok(manifam().arg("resume").arg(&dir));
-    outputs_equal(&clean, &dir);
+    let out = run_ok(manifam().arg("resume").arg(&dir));
+    let (served, evaluated) = served_and_evaluated(&text(&out.stderr));
+    assert!(served > 0 && evaluated > 0, "{served} served, {evaluated} evaluated again");
+    // The same model and candidates, byte for byte; samples.csv holds the same rows, the lost
+    // batches (evaluated again) at the end.
+    assert_eq!(
+        std::fs::read(clean.join("model.json")).unwrap(),
+        std::fs::read(dir.join("model.json")).unwrap()
+    );
+    for e in std::fs::read_dir(clean.join("candidates")).unwrap() {
+        let name = e.unwrap().file_name();
+        assert!(
+            std::fs::read(clean.join("candidates").join(&name)).unwrap()
+                == std::fs::read(dir.join("candidates").join(&name)).unwrap(),
+            "candidate {name:?} differs"
+        );
+    }
+    let rows = |d: &Path| {
+        let mut r: Vec<String> = std::fs::read_to_string(d.join("samples.csv"))
+            .unwrap()
+            .lines()
+            .map(String::from)
+            .collect();
+        r.sort();
+        r
+    };
+    assert!(rows(&clean) == rows(&dir), "samples.csv holds other rows");
 }
