@@ -180,6 +180,8 @@ type Recent = Arc<Mutex<VecDeque<String>>>;
 struct Worker {
     child: Child,
     pgid: i32,
+    /// Set once the group was killed: its id may be reused afterwards, so it is never signalled again.
+    killed: bool,
     stdin: Option<ChildStdin>,
     lines: Receiver<Result<String, Fault>>,
 }
@@ -258,6 +260,7 @@ impl Worker {
         Ok(Worker {
             child,
             pgid,
+            killed: false,
             stdin: Some(stdin),
             lines,
         })
@@ -265,9 +268,16 @@ impl Worker {
 
     /// Kills the worker's process group and reaps the worker.
     fn kill(&mut self) {
+        if self.killed {
+            return;
+        }
+        self.killed = true;
+        // Out of the registry first, so a signal arriving now does not hit a reused id later.
+        let mut registry = groups();
         kill_group(self.pgid);
+        registry.remove(&self.pgid);
+        drop(registry);
         let _ = self.child.wait();
-        groups().remove(&self.pgid);
     }
 
     /// Sends one request and waits for its answer.

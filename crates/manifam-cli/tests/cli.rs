@@ -1144,6 +1144,12 @@ fn poison_theta_alone_become_evaluator_errors_counted_with_their_reason() {
         "{}",
         text(&out.stdout)
     );
+    let out = run_ok(manifam().arg("report").arg(&dir));
+    let page = std::fs::read_to_string(text(&out.stdout).trim()).unwrap();
+    assert!(
+        page.contains(&format!("{errors} θ ended as evaluator_error")),
+        "the report says it too"
+    );
 }
 
 #[test]
@@ -1470,7 +1476,10 @@ fn a_damaged_store_is_named_salvaged_and_resumed_to_the_clean_result() {
     assert!(dir.join("run.sqlite.damaged").is_file());
     let out = run_ok(manifam().arg("resume").arg(&dir));
     let (served, evaluated) = served_and_evaluated(&text(&out.stderr));
-    assert!(served > 0 && evaluated > 0, "{served} served, {evaluated} evaluated again");
+    assert!(
+        served > 0 && evaluated > 0,
+        "{served} served, {evaluated} evaluated again"
+    );
     // The same model and candidates, byte for byte; samples.csv holds the same rows, the lost
     // batches (evaluated again) at the end.
     assert_eq!(

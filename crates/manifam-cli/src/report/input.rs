@@ -5,6 +5,17 @@ use anyhow::{bail, Context, Result};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
+/// `summary.json`'s `evaluator_errors`.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct EvaluatorErrorsSummary {
+    /// θ labelled `evaluator_error`.
+    #[serde(default)]
+    pub count: u64,
+    /// Reason → θ.
+    #[serde(default)]
+    pub reasons: std::collections::BTreeMap<String, u64>,
+}
+
 /// `summary.json` of a finished run.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Summary {
@@ -33,6 +44,9 @@ pub struct Summary {
     /// The configuration the run used.
     #[serde(default)]
     pub config: serde_json::Value,
+    /// θ recorded as `evaluator_error`, and why (absent in older summaries).
+    #[serde(default)]
+    pub evaluator_errors: Option<EvaluatorErrorsSummary>,
     /// Default 0-based slice dimensions for plots.
     #[serde(default)]
     pub slice_dims: Option<[usize; 2]>,

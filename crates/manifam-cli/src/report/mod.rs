@@ -990,6 +990,27 @@ impl Context_<'_> {
             ],
             &rows,
         );
+        if let Some(e) = self
+            .summary
+            .evaluator_errors
+            .as_ref()
+            .filter(|e| e.count > 0)
+        {
+            let why: Vec<String> = e
+                .reasons
+                .iter()
+                .map(|(r, n)| format!("{n} × {r}"))
+                .collect();
+            page.element(
+                "p",
+                "",
+                &format!(
+                    "{} θ ended as evaluator_error (the evaluator failed on them alone; they count as failures): {}. The run log has each one.",
+                    e.count,
+                    why.join(", ")
+                ),
+            );
+        }
     }
 
     fn config(&self, page: &mut Page) {
