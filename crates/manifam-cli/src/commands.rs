@@ -68,7 +68,7 @@ pub enum BuiltEvaluator {
     /// A built-in task.
     Builtin(Box<dyn Evaluator + Send>),
     /// An external command's workers.
-    External(ExternalEvaluator),
+    External(Box<ExternalEvaluator>),
 }
 
 impl BuiltEvaluator {
@@ -126,10 +126,10 @@ pub fn build_evaluator(
                 echo_stderr,
             };
             // Starting only fails when the command cannot be run at all: a mistake in the config.
-            BuiltEvaluator::External(
+            BuiltEvaluator::External(Box::new(
                 ExternalEvaluator::start(cfg, log.clone())
                     .map_err(|e| bad_input(format!("config key evaluator.command: {e}")))?,
-            )
+            ))
         }
     })
 }

@@ -670,7 +670,7 @@ impl Evaluator for ExternalEvaluator {
         if let Some(i) = first.iter().position(Result::is_ok) {
             self.set_known_good(chunks[i][0].clone());
         } else {
-            let fault = first[0].as_ref().err().expect("every chunk failed").clone();
+            let fault = first[0].as_ref().expect_err("every chunk failed").clone();
             if !self.alive(thetas) {
                 return Err(self.outage(
                     &fault,

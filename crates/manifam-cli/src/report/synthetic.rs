@@ -267,6 +267,7 @@ pub fn write_run(dir: &Path, seed: u64) -> Result<()> {
         seconds: w.stages.iter().map(|s| s.seconds).sum(),
         candidates,
         stages: w.stages,
+        evaluator_errors: None,
         config: serde_json::json!({
             "task": TASK,
             "seed": seed,
