@@ -15,11 +15,12 @@
 //!   start, a licence server away, a wrong path): `evaluate_batch` returns an error naming the
 //!   command and its last stderr lines, nothing of the batch is recorded, and the run stops so
 //!   that `manifam resume` evaluates the batch again once the evaluator works;
-//! - **poison θ** (θ that make a working evaluator crash or hang): the chunk is split in halves
-//!   until the θ that fail alone are found; after `retries` retries each, they are failures
+//! - **poison θ** (θ that make a working evaluator crash or hang): the failed chunk is sent
+//!   again one θ at a time; the θ that fail alone (after `retries` retries each) are failures
 //!   labelled `evaluator_error`, their reason is kept ([`ExternalEvaluator::fault_reason`]) and
 //!   the run goes on. The evaluator counts as working when a θ it answered before (or, at the
-//!   start, the batch's first or last θ alone) is answered again.
+//!   start, the batch's first or last θ alone) is answered again, which is checked after every θ
+//!   that fails alone.
 //!
 //! A NaN or infinite score (Python's `json.dumps` writes `NaN`, `Infinity`) is a failure labelled
 //! `invalid_score`. Whatever a worker writes to stderr goes to the log.
@@ -574,29 +575,32 @@ impl ExternalEvaluator {
         Err(last.expect("at least one attempt"))
     }
 
-    /// Finds the θ of a failed chunk that fail alone: halves are tried once each, single θ with
-    /// every retry; θ answered on the way keep their outcomes.
-    fn isolate(&self, id: usize, thetas: &[Vec<f64>]) -> ChunkResult {
-        if thetas.len() == 1 {
-            let attempts = self.config.retries + 1;
-            return match self.with_retries(id, thetas, attempts) {
-                Ok(o) => o.into_iter().map(Ok).collect(),
-                Err(f) => vec![Err(f)],
-            };
-        }
-        let (a, b) = thetas.split_at(thetas.len() / 2);
+    /// Sends a failed chunk again one θ at a time (each with every retry), so that only the θ
+    /// that fail alone are errors; θ answered on the way keep their outcomes. After each θ that
+    /// fails, the evaluator's health is checked on a θ it answered: `Err` when that fails too
+    /// (the evaluator went down, the θ are not to blame).
+    fn isolate(&self, id: usize, thetas: &[Vec<f64>]) -> Result<ChunkResult, Fault> {
+        let attempts = self.config.retries + 1;
         let mut out = ChunkResult::with_capacity(thetas.len());
-        for half in [a, b] {
-            if half.len() == 1 {
-                out.extend(self.isolate(id, half));
-                continue;
-            }
-            match self.attempt(id, half) {
-                Ok(o) => out.extend(o.into_iter().map(Ok)),
-                Err(_) => out.extend(self.isolate(id, half)),
+        for theta in thetas {
+            match self.with_retries(id, std::slice::from_ref(theta), attempts) {
+                Ok(o) => {
+                    self.set_known_good(theta.clone());
+                    out.extend(o.into_iter().map(Ok));
+                }
+                Err(f) if self.answers_known_good(id) => out.push(Err(f)),
+                Err(f) => return Err(f),
             }
         }
-        out
+        Ok(out)
+    }
+
+    /// Whether worker `id` answers a θ answered before (one attempt); false if there is none.
+    fn answers_known_good(&self, id: usize) -> bool {
+        match self.known_good() {
+            Some(t) => self.attempt(id, std::slice::from_ref(&t)).is_ok(),
+            None => false,
+        }
     }
 
     /// Whether the evaluator answers θ it can answer: a θ answered before, or else (at the start)
@@ -680,16 +684,17 @@ impl Evaluator for ExternalEvaluator {
                 ));
             }
         }
-        // Split the failed chunks until the θ that fail alone are found.
-        let results: Vec<ChunkResult> = std::thread::scope(|s| {
+        // Send the failed chunks again θ by θ, to find the θ that fail alone.
+        let results: Vec<Result<ChunkResult, Fault>> = std::thread::scope(|s| {
             let handles: Vec<_> = chunks
                 .iter()
                 .zip(first)
                 .enumerate()
                 .map(|(id, (c, r))| {
                     s.spawn(move || match r {
-                        Ok(o) => o.into_iter().map(Ok).collect(),
-                        Err(f) if c.len() == 1 => vec![Err(f)],
+                        Ok(o) => Ok(o.into_iter().map(Ok).collect()),
+                        Err(f) if c.len() == 1 && self.answers_known_good(id) => Ok(vec![Err(f)]),
+                        Err(f) if c.len() == 1 => Err(f),
                         Err(_) => self.isolate(id, c),
                     })
                 })
@@ -699,19 +704,19 @@ impl Evaluator for ExternalEvaluator {
                 .map(|h| h.join().expect("chunk thread panicked"))
                 .collect()
         });
-        let results: ChunkResult = results.into_iter().flatten().collect();
-        if let Some(fault) = results.iter().find_map(|r| r.as_ref().err()).cloned() {
-            // θ that fail alone are poison only if the evaluator still answers others.
-            if let Some(i) = results.iter().position(Result::is_ok) {
-                self.set_known_good(thetas[i].clone());
-            }
-            if !self.alive(&[]) {
-                return Err(self.outage(
-                    &fault,
-                    "θ failed alone and then a θ it had answered failed too",
-                ));
+        let mut all = ChunkResult::with_capacity(thetas.len());
+        for r in results {
+            match r {
+                Ok(r) => all.extend(r),
+                Err(fault) => {
+                    return Err(self.outage(
+                        &fault,
+                        "a θ failed alone and then a θ it had answered failed too",
+                    ))
+                }
             }
         }
+        let results = all;
         let mut faults = self.faults.lock().unwrap_or_else(|p| p.into_inner());
         Ok(results
             .into_iter()

@@ -847,11 +847,11 @@ fn external_worker_that_answers_garbage_or_miscounts_or_nan() {
 }
 
 #[test]
-fn faulty_chunks_are_split_until_the_theta_that_fail_alone_are_found() {
+fn failed_chunks_are_sent_again_theta_by_theta_and_only_the_theta_that_fail_alone_are_errors() {
     let tmp = tempfile::tempdir().unwrap();
     // 4 workers, 40 θ: four fixed chunks of 10; a request fails when its first θ has θ0 ≥ 0.5.
-    // Splitting a failed chunk answers every θ that some request starting below 0.5 carries;
-    // only θ with θ0 ≥ 0.5 that fail alone remain errors, and the batch goes on.
+    // A failed chunk is sent again θ by θ: its θ below 0.5 are answered, those with θ0 ≥ 0.5
+    // fail alone and are errors; the chunks that did not fail keep all their answers.
     let cfg = external_config(tmp.path(), "crash", 4, 10.0, 0);
     let out = run_ok(
         manifam()
@@ -864,8 +864,12 @@ fn faulty_chunks_are_split_until_the_theta_that_fail_alone_are_found() {
     let far = v["labels"]["far"].as_u64().unwrap_or(0);
     assert!(errors > 0 && far > 0, "{v}");
     assert!(
-        errors < 20,
-        "only θ0 ≥ 0.5 (about half) can fail, and not all of them: {v}"
+        errors <= 20,
+        "only θ0 ≥ 0.5 (half of the hypercube) can fail: {v}"
+    );
+    assert!(
+        v["successes"].as_u64().unwrap() + far + errors == 40,
+        "every other θ is answered: {v}"
     );
     assert_eq!(v["evaluations"], 40);
 }
@@ -1128,10 +1132,10 @@ fn poison_theta_alone_become_evaluator_errors_counted_with_their_reason() {
         let is_error = f[8] == "evaluator_error";
         assert_eq!(
             is_error,
-            theta0 > 0.97,
+            theta0 > 0.99,
             "exactly the poison θ are errors: {line}"
         );
-        poison += (theta0 > 0.97) as u64;
+        poison += (theta0 > 0.99) as u64;
         errors += is_error as u64;
     }
     assert!(poison > 0, "the run met poison θ");
