@@ -37,7 +37,7 @@
 use super::exec::{matrix_of, Ctx};
 use super::{Event, Stage};
 use crate::error::Result;
-use crate::stats::cluster::{canonical, separating_directions};
+use crate::stats::cluster::{canonical, separating_directions, UnionFind};
 use crate::stats::Downsampler;
 use nalgebra::DMatrix;
 use std::collections::BTreeSet;
@@ -154,14 +154,6 @@ impl Groups {
     }
 }
 
-fn find_root(p: &mut [usize], mut i: usize) -> usize {
-    while p[i] != i {
-        p[i] = p[p[i]];
-        i = p[i];
-    }
-    i
-}
-
 /// Runs the segment test on Θ_initial; `None` when it finds fewer than two groups (or is off).
 pub(crate) fn find(ctx: &mut Ctx, initial: &[Vec<f64>]) -> Result<Option<Groups>> {
     let p = ctx.params;
@@ -235,7 +227,7 @@ pub(crate) fn find(ctx: &mut Ctx, initial: &[Vec<f64>]) -> Result<Option<Groups>
             adjacent[b].insert(a);
         }
     }
-    let mut uf: Vec<usize> = (0..nc).collect();
+    let mut uf = UnionFind::new(nc);
     for (&(a, b), &ok) in edges.iter().zip(&passed) {
         if ok
             && adjacent[a]
@@ -244,44 +236,42 @@ pub(crate) fn find(ctx: &mut Ctx, initial: &[Vec<f64>]) -> Result<Option<Groups>
                 .count()
                 >= TRIANGLES
         {
-            let (ra, rb) = (find_root(&mut uf, a), find_root(&mut uf, b));
-            uf[ra.max(rb)] = ra.min(rb);
+            uf.union(a, b);
         }
     }
     // A centre left alone by the triangle rule (a thin or sharply curved spot of a region has few
     // triangles) joins the component that at least SINGLE_LINKS of its passing segments reach:
     // one lucky segment across a gap can happen, several from one centre to one piece rarely do.
     for a in 0..nc {
-        if (0..nc).any(|b| b != a && find_root(&mut uf, b) == find_root(&mut uf, a)) {
+        if (0..nc).any(|b| b != a && uf.find(b) == uf.find(a)) {
             continue;
         }
-        let mut reach: Vec<usize> = adjacent[a].iter().map(|&b| find_root(&mut uf, b)).collect();
+        let mut reach: Vec<usize> = adjacent[a].iter().map(|&b| uf.find(b)).collect();
         reach.sort_unstable();
         if let Some(target) = reach
             .chunk_by(|x, y| x == y)
             .find(|c| c.len() >= SINGLE_LINKS)
             .map(|c| c[0])
         {
-            let ra = find_root(&mut uf, a);
-            uf[ra.max(target)] = ra.min(target);
+            uf.union(a, target);
         }
     }
     // Pieces of one convex region that the neighbour graph left apart: test the segments between
     // the closest centres of every two components, and join them when most pass.
     // The MERGE_COMPONENTS largest components by centres (the others join a group by the size
     // rule below).
-    let all_roots: Vec<usize> = (0..nc).filter(|&a| find_root(&mut uf, a) == a).collect();
+    let all_roots: Vec<usize> = (0..nc).filter(|&a| uf.find(a) == a).collect();
     let components = all_roots.len();
     let mut sized: Vec<(usize, usize)> = all_roots
         .iter()
-        .map(|&r| ((0..nc).filter(|&a| find_root(&mut uf, a) == r).count(), r))
+        .map(|&r| ((0..nc).filter(|&a| uf.find(a) == r).count(), r))
         .collect();
     sized.sort_by(|x, y| y.0.cmp(&x.0).then(x.1.cmp(&y.1)));
     sized.truncate(MERGE_COMPONENTS);
     let roots: Vec<usize> = sized.iter().map(|&(_, r)| r).collect();
     let members: Vec<Vec<usize>> = roots
         .iter()
-        .map(|&r| (0..nc).filter(|&a| find_root(&mut uf, a) == r).collect())
+        .map(|&r| (0..nc).filter(|&a| uf.find(a) == r).collect())
         .collect();
     let mut pairs = Vec::new();
     let mut tests: Vec<(Vec<f64>, Vec<f64>)> = Vec::new();
@@ -308,11 +298,10 @@ pub(crate) fn find(ctx: &mut Ctx, initial: &[Vec<f64>]) -> Result<Option<Groups>
         let ok = joined[at..at + len].iter().filter(|&&v| v).count();
         at += len;
         if 2 * ok > len {
-            let (ra, rb) = (find_root(&mut uf, roots[ga]), find_root(&mut uf, roots[gb]));
-            uf[ra.max(rb)] = ra.min(rb);
+            uf.union(roots[ga], roots[gb]);
         }
     }
-    let centre_group: Vec<usize> = (0..nc).map(|a| find_root(&mut uf, a)).collect();
+    let centre_group = uf.roots();
     let centre_labels = canonical(&centre_group);
     let count = centre_labels.iter().max().map_or(0, |g| g + 1);
     let mut sizes = vec![0usize; count];

@@ -5,13 +5,10 @@
 //! Single-linkage clustering cut at a threshold is the same as cutting the long edges of the
 //! Euclidean minimum spanning tree (Gower and Ross, 1969). [`minimum_spanning_tree`] builds the
 //! tree with Prim's algorithm in O(n²) time and O(n) memory (dense: no index structure, fine for
-//! n ≤ ~5 000). [`mst_groups`] cuts every edge longer than `ratio` × the `quantile` of the edge
-//! lengths (default 3 × the 90th percentile): inside one connected blob the edges are all about
-//! the nearest-neighbour spacing, so only a gap between blobs is that long. Groups smaller than
-//! max(`min_size`, `min_fraction` · n) are outliers rather than modes and join the group of their
-//! nearest point. Labels are 0, 1, … by decreasing group size (ties: the group holding the
-//! smaller first row index first), so they do not depend on the row order within a group.
-//!
+//! n ≤ ~5 000); [`UnionFind`] joins the ends of the edges kept, and [`canonical`] numbers the
+//! resulting groups 0, 1, … by decreasing size (ties: the group holding the smaller first row
+//! index first), so labels do not depend on the row order within a group.
+
 //! # Start for EM
 //! [`grouped_start`] splits k components over the groups (one per group while k allows, the rest
 //! in proportion to √size, largest remainder first; with more groups than k the k largest are
@@ -26,11 +23,18 @@
 //! [`grouped_start`] and [`separating_directions`] with those groups.
 //!
 //! ```
-//! use manifam::stats::cluster::{mst_groups, MstGroups};
-//! use nalgebra::{DMatrix, DVector};
-//! // Two blobs of points on a line, 0.0–0.9 and 5.0–5.9.
+//! use manifam::stats::cluster::{canonical, minimum_spanning_tree, UnionFind};
+//! use nalgebra::DMatrix;
+//! // Two blobs of points on a line, 0.0–0.9 and 5.0–5.9: cutting the tree's edges longer than
+//! // 1 leaves two groups.
 //! let data = DMatrix::from_fn(20, 1, |i, _| if i < 10 { 0.1 * i as f64 } else { 5.0 + 0.1 * (i - 10) as f64 });
-//! let labels = mst_groups(&data, &MstGroups::default());
+//! let mut sets = UnionFind::new(data.nrows());
+//! for (a, b, length) in minimum_spanning_tree(&data) {
+//!     if length <= 1.0 {
+//!         sets.union(a, b);
+//!     }
+//! }
+//! let labels = canonical(&sets.roots());
 //! assert_eq!(labels[0], labels[9]);
 //! assert_ne!(labels[0], labels[10]);
 //! ```
@@ -39,30 +43,6 @@ use crate::error::Result;
 use crate::rng::Rng;
 use crate::stats::{GmmInit, GmmParams};
 use nalgebra::{DMatrix, DVector};
-
-/// How [`mst_groups`] cuts the tree.
-#[derive(Debug, Clone, PartialEq)]
-pub struct MstGroups {
-    /// An edge longer than `ratio` × the reference length is a gap. Default 3.
-    pub ratio: f64,
-    /// Quantile of the edge lengths used as the reference length, in (0, 1]. Default 0.9.
-    pub quantile: f64,
-    /// Groups with fewer rows than this join their nearest group. Default 5.
-    pub min_size: usize,
-    /// …or with fewer than this fraction of all rows. Default 0.005.
-    pub min_fraction: f64,
-}
-
-impl Default for MstGroups {
-    fn default() -> Self {
-        MstGroups {
-            ratio: 3.0,
-            quantile: 0.9,
-            min_size: 5,
-            min_fraction: 0.005,
-        }
-    }
-}
 
 fn dist2(data: &DMatrix<f64>, i: usize, j: usize) -> f64 {
     (0..data.ncols())
@@ -112,12 +92,38 @@ pub fn minimum_spanning_tree(data: &DMatrix<f64>) -> Vec<(usize, usize, f64)> {
     edges
 }
 
-fn find(p: &mut [usize], mut i: usize) -> usize {
-    while p[i] != i {
-        p[i] = p[p[i]];
-        i = p[i];
+/// Disjoint sets over 0..n (union by smaller root, path halving): joining two sets keeps the
+/// smaller root, so the roots do not depend on the order of the joins within a set.
+#[derive(Debug, Clone)]
+pub struct UnionFind {
+    parent: Vec<usize>,
+}
+
+impl UnionFind {
+    /// n singletons.
+    pub fn new(n: usize) -> Self {
+        UnionFind {
+            parent: (0..n).collect(),
+        }
     }
-    i
+    /// The root of `i`'s set (its smallest member).
+    pub fn find(&mut self, mut i: usize) -> usize {
+        let p = &mut self.parent;
+        while p[i] != i {
+            p[i] = p[p[i]];
+            i = p[i];
+        }
+        i
+    }
+    /// Joins the sets of `a` and `b`.
+    pub fn union(&mut self, a: usize, b: usize) {
+        let (ra, rb) = (self.find(a), self.find(b));
+        self.parent[ra.max(rb)] = ra.min(rb);
+    }
+    /// Every element's root, in order.
+    pub fn roots(&mut self) -> Vec<usize> {
+        (0..self.parent.len()).map(|i| self.find(i)).collect()
+    }
 }
 
 /// Relabels `raw` (any ids below `raw.len()`) as 0, 1, … by decreasing group size, ties by
@@ -159,42 +165,6 @@ fn absorb(data: &DMatrix<f64>, labels: &mut [usize], keep: &[bool]) {
     }
 }
 
-/// Group labels (0 = largest group) of the rows of `data` (n × d), cutting the long edges of
-/// the minimum spanning tree as set by `p` (see the module docs). Deterministic.
-pub fn mst_groups(data: &DMatrix<f64>, p: &MstGroups) -> Vec<usize> {
-    let n = data.nrows();
-    if n < 3 {
-        return vec![0; n];
-    }
-    let edges = minimum_spanning_tree(data);
-    let mut lengths: Vec<f64> = edges.iter().map(|e| e.2).collect();
-    lengths.sort_by(f64::total_cmp);
-    let q = ((p.quantile * lengths.len() as f64).ceil() as usize).clamp(1, lengths.len()) - 1;
-    let cut = p.ratio * lengths[q];
-    let mut uf: Vec<usize> = (0..n).collect();
-    for &(a, b, len) in &edges {
-        if len <= cut {
-            let (ra, rb) = (find(&mut uf, a), find(&mut uf, b));
-            uf[ra.max(rb)] = ra.min(rb);
-        }
-    }
-    let raw: Vec<usize> = (0..n).map(|i| find(&mut uf, i)).collect();
-    let mut labels = canonical(&raw);
-    let groups = labels.iter().max().map_or(0, |g| g + 1);
-    let min = p.min_size.max((p.min_fraction * n as f64).ceil() as usize);
-    let mut size = vec![0usize; groups];
-    for &g in &labels {
-        size[g] += 1;
-    }
-    // The largest group always stays, so a set of only small groups becomes one group.
-    let keep: Vec<bool> = (0..groups).map(|g| g == 0 || size[g] >= min).collect();
-    if keep.iter().any(|k| !k) {
-        absorb(data, &mut labels, &keep);
-        labels = canonical(&labels);
-    }
-    labels
-}
-
 /// Components per group: one each while `k` allows (largest groups first), the rest in
 /// proportion to √size by largest remainder (ties to the larger group). Groups beyond `k` get 0.
 pub fn allocate(sizes: &[usize], k: usize) -> Vec<usize> {
@@ -229,7 +199,7 @@ pub fn allocate(sizes: &[usize], k: usize) -> Vec<usize> {
 }
 
 /// A [`GmmInit::Given`] start for a `k`-component EM on `data` (n × m) that gives each group of
-/// `labels` (from [`mst_groups`], 0 = largest) its own components (see the module docs).
+/// `labels` (0 = largest, as from [`canonical`]) its own components (see the module docs).
 /// `fit` supplies the within-group EM settings (its `k` and `init` are replaced).
 /// Errors when a within-group fit fails (a group with fewer rows than its components).
 pub fn grouped_start(
@@ -403,34 +373,13 @@ mod tests {
     }
 
     #[test]
-    fn separated_blobs_of_unequal_size_are_found() {
-        // 600 / 300 / 40 points, 0.05 apart inside a blob, blobs 1 apart.
-        let (data, truth) = blobs(&[(0.0, 0.0, 600), (1.0, 0.0, 300), (0.5, 1.0, 40)], 0.05, 1);
-        let labels = mst_groups(&data, &MstGroups::default());
-        assert_eq!(
-            labels, truth,
-            "labels follow decreasing size, so they equal the truth"
-        );
-    }
-
-    #[test]
-    fn one_connected_ring_is_one_group() {
-        let mut rng = from_seed(2);
-        let n = 1500;
-        let data = DMatrix::from_fn(n, 2, |_, _| 0.0);
-        let mut data = data;
-        for i in 0..n {
-            let a: f64 = rng.random_range(0.0..std::f64::consts::TAU);
-            let r: f64 = rng.random_range(0.8..1.0);
-            data[(i, 0)] = r * a.cos();
-            data[(i, 1)] = r * a.sin();
-        }
-        let labels = mst_groups(&data, &MstGroups::default());
-        assert!(
-            labels.iter().all(|&g| g == 0),
-            "{} groups",
-            labels.iter().max().unwrap() + 1
-        );
+    fn union_find_keeps_the_smallest_member_as_root() {
+        let mut sets = UnionFind::new(6);
+        sets.union(4, 5);
+        sets.union(5, 2);
+        sets.union(1, 3);
+        assert_eq!(sets.roots(), vec![0, 1, 2, 1, 2, 2]);
+        assert_eq!(canonical(&sets.roots()), vec![2, 1, 0, 1, 0, 0]);
     }
 
     #[test]
@@ -484,19 +433,6 @@ mod tests {
         data4[(1, 2)] = 0.01;
         assert_eq!(separating_directions(&data4, &labels4, 0.05).nrows(), 1);
         assert_eq!(separating_directions(&data4, &labels4, 0.0).nrows(), 2);
-    }
-
-    #[test]
-    fn tiny_groups_join_their_nearest_group() {
-        // Three far outliers near blob 1 (fewer than min_size = 5) join it.
-        let (mut data, _) = blobs(&[(0.0, 0.0, 400), (1.0, 0.0, 200)], 0.05, 3);
-        data = data.insert_rows(600, 3, 0.0);
-        for (r, x) in [(600, 1.6), (601, 1.62), (602, 1.64)] {
-            data[(r, 0)] = x;
-        }
-        let labels = mst_groups(&data, &MstGroups::default());
-        assert_eq!(labels.iter().max(), Some(&1));
-        assert!(labels[600..].iter().all(|&g| g == labels[400]));
     }
 
     #[test]

@@ -1,5 +1,7 @@
-//! Measurements behind the defaults (downsampler, reading of Σ_lost), run on demand:
-//! `cargo test -p manifam --release --test pipeline_measure -- --ignored --nocapture`.
+//! Measurements behind the defaults (downsampler, reading of Σ_lost, the segment test), printed
+//! for docs/method.md: `cargo run -p manifam --release --example pipeline_measure -- NAME`, NAME
+//! one of `explore`, `initial_shares`, `compare_choices`, `candidate_modes`,
+//! `single_linkage_of_regions`, `true_group_models` (none: all of them).
 
 use manifam::pipeline::{run, PipelineParams, Variant};
 use manifam::rng::from_seed;
@@ -70,8 +72,6 @@ fn report(task: &dyn KnownAnswer, params: &PipelineParams, seed: u64) {
     }
 }
 
-#[test]
-#[ignore]
 fn explore() {
     let seed: u64 = std::env::var("SEED")
         .ok()
@@ -126,8 +126,6 @@ impl manifam::pipeline::RunHooks for Collect {
     }
 }
 
-#[test]
-#[ignore]
 fn initial_shares() {
     for variant in [Variant::Paper, Variant::Manifam] {
         for task in [
@@ -203,8 +201,6 @@ fn coverage(task: &dyn KnownAnswer, family: &manifam::family::Family) -> (f64, u
 }
 
 /// Downsampler and Σ_lost reading, compared on the test tasks (docs/method.md).
-#[test]
-#[ignore]
 fn compare_choices() {
     use manifam::stats::Downsampler;
     println!("| task | seed | downsampler | kept | pick (std) m,k | coverage (std) | modes (std) | pick (variance) m,k | coverage (variance) | modes (variance) |");
@@ -264,8 +260,6 @@ fn compare_choices() {
 
 /// Every candidate of a default run on the 3-mode tasks: (m, k), r, success rate, SS, and the
 /// share of 5 000 fresh samples per true mode (last entry: outside every mode); `*` marks the pick.
-#[test]
-#[ignore]
 fn candidate_modes() {
     let seeds: Vec<u64> = std::env::var("MANIFAM_SEEDS")
         .ok()
@@ -327,10 +321,7 @@ fn candidate_modes() {
 /// Single-linkage groups of points drawn uniformly from each task's success region, in Ω
 /// normalised by its bounds (all coordinates, then the first four only) and in whitened PCA
 /// coordinates: for each group, its rows by true mode.
-#[test]
-#[ignore]
-fn mst_groups_of_regions() {
-    use manifam::stats::cluster::{mst_groups, MstGroups};
+fn single_linkage_of_regions() {
     use manifam::stats::Pca;
     for task in [
         Box::new(ellipsoids16()) as Box<dyn KnownAnswer>,
@@ -359,7 +350,7 @@ fn mst_groups_of_regions() {
         }
         for (name, x) in spaces {
             let t = Instant::now();
-            let labels = mst_groups(&x, &MstGroups::default());
+            let labels = single_linkage(&x);
             let g = labels.iter().max().unwrap() + 1;
             let mut table = vec![vec![0usize; task.n_modes()]; g];
             for (i, &l) in labels.iter().enumerate() {
@@ -378,8 +369,6 @@ fn mst_groups_of_regions() {
 /// Models built with the true modes as groups (separating directions first, grouped EM start),
 /// from points drawn uniformly from each success region: the share of each mode and of failures
 /// among 5 000 samples, for m = 2 … d. Isolates the basis and the start from step 1.
-#[test]
-#[ignore]
 fn true_group_models() {
     use manifam::stats::cluster::{grouped_start, separating_directions};
     use manifam::stats::{GmmParams, Pca};
@@ -415,5 +404,65 @@ fn true_group_models() {
                     .collect::<Vec<_>>()
             );
         }
+    }
+}
+
+/// Single-linkage groups: the minimum spanning tree cut at 3 × the 90th percentile of its edge
+/// lengths, groups below max(5, 0.5 % of n) rows joined to the group of their nearest row.
+fn single_linkage(data: &nalgebra::DMatrix<f64>) -> Vec<usize> {
+    use manifam::stats::cluster::{canonical, minimum_spanning_tree, UnionFind};
+    let n = data.nrows();
+    let edges = minimum_spanning_tree(data);
+    let mut lengths: Vec<f64> = edges.iter().map(|e| e.2).collect();
+    lengths.sort_by(f64::total_cmp);
+    let q = ((0.9 * lengths.len() as f64).ceil() as usize).clamp(1, lengths.len()) - 1;
+    let mut sets = UnionFind::new(n);
+    for &(a, b, len) in &edges {
+        if len <= 3.0 * lengths[q] {
+            sets.union(a, b);
+        }
+    }
+    let labels = canonical(&sets.roots());
+    let min = 5usize.max((0.005 * n as f64).ceil() as usize);
+    let size = |g: usize| labels.iter().filter(|&&l| l == g).count();
+    let keep: Vec<bool> = (0..n).map(|g| g == 0 || size(g) >= min).collect();
+    let dist2 = |i: usize, j: usize| (data.row(i) - data.row(j)).norm_squared();
+    let joined: Vec<usize> = (0..n)
+        .map(|i| {
+            if keep[labels[i]] {
+                return labels[i];
+            }
+            let j = (0..n)
+                .filter(|&j| keep[labels[j]])
+                .min_by(|&a, &b| dist2(i, a).total_cmp(&dist2(i, b)))
+                .expect("group 0 is kept");
+            labels[j]
+        })
+        .collect();
+    canonical(&joined)
+}
+
+fn main() {
+    let which = std::env::args().nth(1);
+    let all: [(&str, fn()); 6] = [
+        ("explore", explore),
+        ("initial_shares", initial_shares),
+        ("compare_choices", compare_choices),
+        ("candidate_modes", candidate_modes),
+        ("single_linkage_of_regions", single_linkage_of_regions),
+        ("true_group_models", true_group_models),
+    ];
+    let mut ran = false;
+    for (name, f) in all {
+        if which.as_deref().is_none_or(|w| w == name) {
+            println!("== {name}");
+            f();
+            ran = true;
+        }
+    }
+    if !ran {
+        let names: Vec<&str> = all.iter().map(|(n, _)| *n).collect();
+        eprintln!("unknown measurement: choose one of {}", names.join(", "));
+        std::process::exit(2);
     }
 }
