@@ -6,7 +6,6 @@
 
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
-use std::sync::atomic::{AtomicU64, Ordering};
 
 /// Failure labels that manifam itself assigns.
 pub mod labels {
@@ -105,93 +104,6 @@ impl<E: Evaluator + ?Sized + Send> Evaluator for Box<E> {
     }
 }
 
-/// Wraps an evaluator to count evaluations (argmin's `Problem` does the same for cost calls).
-pub struct Counted<E> {
-    inner: E,
-    count: AtomicU64,
-}
-
-impl<E: Evaluator> Counted<E> {
-    /// Wraps `inner` with a zero count.
-    pub fn new(inner: E) -> Self {
-        Counted {
-            inner,
-            count: AtomicU64::new(0),
-        }
-    }
-    /// Evaluations so far.
-    pub fn count(&self) -> u64 {
-        self.count.load(Ordering::Relaxed)
-    }
-    /// The wrapped evaluator.
-    pub fn inner(&self) -> &E {
-        &self.inner
-    }
-}
-
-impl<E: Evaluator> Evaluator for Counted<E> {
-    fn evaluate(&self, theta: &[f64]) -> Outcome {
-        self.count.fetch_add(1, Ordering::Relaxed);
-        self.inner.evaluate(theta)
-    }
-    fn evaluate_batch(&self, thetas: &[Vec<f64>]) -> Result<Vec<Outcome>, EvaluatorError> {
-        self.count.fetch_add(thetas.len() as u64, Ordering::Relaxed);
-        self.inner.evaluate_batch(thetas)
-    }
-}
-
-/// The paper's score (§3.1): score = Σᵢ bᵢ · |s_T,i − s_goal,i|.
-///
-/// The paper calls θ successful when score > c_minScore; with b ≥ 0 and an error, a small score is
-/// close to the goal, so a user usually chooses negative weights b (score ≤ 0, best at 0) or
-/// compares with [`GoalScore::succeeds`], which implements the paper's `score > c_minScore` rule.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct GoalScore {
-    /// The goal state s_goal.
-    pub goal: Vec<f64>,
-    /// The weights b, one per state component.
-    pub weights: Vec<f64>,
-    /// The threshold c_minScore.
-    pub min_score: f64,
-}
-
-impl GoalScore {
-    /// b · |s_T − s_goal|.
-    pub fn score(&self, final_state: &[f64]) -> f64 {
-        assert_eq!(
-            final_state.len(),
-            self.goal.len(),
-            "state and goal differ in length"
-        );
-        assert_eq!(
-            self.weights.len(),
-            self.goal.len(),
-            "weights and goal differ in length"
-        );
-        final_state
-            .iter()
-            .zip(&self.goal)
-            .zip(&self.weights)
-            .map(|((s, g), b)| b * (s - g).abs())
-            .sum()
-    }
-    /// The paper's indicator 1(score > c_minScore).
-    pub fn succeeds(&self, score: f64) -> bool {
-        score > self.min_score
-    }
-    /// An [`Outcome`] for a final state: success by the indicator, the score attached.
-    pub fn outcome(&self, final_state: &[f64]) -> Outcome {
-        let score = self.score(final_state);
-        let success = self.succeeds(score);
-        Outcome {
-            success,
-            score: Some(score),
-            label: None,
-        }
-        .sanitized()
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -208,26 +120,13 @@ mod tests {
     }
 
     #[test]
-    fn batch_keeps_order_and_counts() {
-        let e = Counted::new(Half);
+    fn batch_keeps_order() {
         let thetas: Vec<Vec<f64>> = (0..100).map(|i| vec![i as f64 / 100.0]).collect();
-        let out = e.evaluate_batch(&thetas).unwrap();
-        assert_eq!(e.count(), 100);
+        let out = Half.evaluate_batch(&thetas).unwrap();
+        assert_eq!(out.len(), 100);
         for (t, o) in thetas.iter().zip(&out) {
             assert_eq!(o.success, t[0] < 0.5);
         }
-    }
-
-    #[test]
-    fn goal_score_is_weighted_abs_error() {
-        let g = GoalScore {
-            goal: vec![1.0, 2.0],
-            weights: vec![-1.0, -0.5],
-            min_score: -0.3,
-        };
-        assert!((g.score(&[1.2, 1.0]) - (-0.2 - 0.5)).abs() < 1e-12);
-        assert!(!g.outcome(&[1.2, 1.0]).success);
-        assert!(g.outcome(&[1.1, 2.2]).success);
     }
 
     #[test]

@@ -8,6 +8,32 @@
 //!
 //! This crate holds the method only: no physics. Simulators and robots attach through the
 //! [`Evaluator`] trait; stores, progress bars and checkpoints attach through the pipeline's hooks.
+//!
+//! # Example
+//! A robot (here a stand-in: θ succeeds inside a disc of Ω = [0, 1]²) as an [`Evaluator`], the
+//! method run on it from a seed, and actions drawn from the family it found
+//! (`crates/manifam/examples/custom_evaluator.rs` is the same with more comments):
+//!
+//! ```
+//! use manifam::pipeline::{run, NoHooks, PipelineParams};
+//! use manifam::{Evaluator, Outcome, ParamSpace};
+//!
+//! struct Disc;
+//! impl Evaluator for Disc {
+//!     fn evaluate(&self, theta: &[f64]) -> Outcome {
+//!         let r2 = (theta[0] - 0.5).powi(2) + (theta[1] - 0.5).powi(2);
+//!         if r2 < 0.09 { Outcome::success() } else { Outcome::failure("missed") }
+//!     }
+//! }
+//!
+//! let omega = ParamSpace::new(vec![0.0, 0.0], vec![1.0, 1.0], None)?;
+//! let params = PipelineParams::quick();
+//! let result = run(&omega, &Disc, &params, 7, "disc", &mut NoHooks)?;
+//! let best = result.require_best(&params)?;
+//! let actions = best.family.sample(5, None, &mut manifam::rng::from_seed(1))?;
+//! assert_eq!(actions.shape(), (5, 2));
+//! # Ok::<(), manifam::Error>(())
+//! ```
 #![warn(missing_docs)]
 
 pub mod error;
