@@ -330,10 +330,11 @@ fn single_linkage_of_regions() {
     ] {
         let pts = task.sample_region(3000, &mut from_seed(1));
         let d = task.space().dim();
-        let (lo, hi) = (task.space().lower(), task.space().upper());
-        let norm = nalgebra::DMatrix::from_fn(pts.nrows(), d, |i, j| {
-            (pts[(i, j)] - lo[j]) / (hi[j] - lo[j])
-        });
+        let unit: Vec<f64> = pts
+            .row_iter()
+            .flat_map(|r| task.space().to_unit(&r.iter().copied().collect::<Vec<_>>()))
+            .collect();
+        let norm = nalgebra::DMatrix::from_row_slice(pts.nrows(), d, &unit);
         let pca = Pca::fit(&pts).unwrap();
         // The four constrained coordinates of the ellipsoid tasks alone (where their gaps are).
         let constrained = norm.columns(0, 4).into_owned();

@@ -4,11 +4,37 @@ use crate::error::{Error, Result};
 use serde::{Deserialize, Serialize};
 
 /// The box Ω = [lower₁, upper₁] × … × [lower_d, upper_d] from which θ is drawn.
+///
+/// Deserialising goes through [`ParamSpace::new`], so a stored Ω is checked like a new one:
+///
+/// ```
+/// use manifam::ParamSpace;
+/// let bad = r#"{"lower": [1.0], "upper": [0.0], "names": ["x"]}"#;
+/// let e = serde_json::from_str::<ParamSpace>(bad).unwrap_err();
+/// assert!(e.to_string().contains("lower bound 1 must be below upper bound 0"), "{e}");
+/// ```
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "StoredSpace")]
 pub struct ParamSpace {
     lower: Vec<f64>,
     upper: Vec<f64>,
     names: Vec<String>,
+}
+
+/// The serialised form of [`ParamSpace`], checked by [`ParamSpace::new`] on the way in.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct StoredSpace {
+    lower: Vec<f64>,
+    upper: Vec<f64>,
+    names: Vec<String>,
+}
+
+impl TryFrom<StoredSpace> for ParamSpace {
+    type Error = Error;
+    fn try_from(s: StoredSpace) -> Result<Self> {
+        ParamSpace::new(s.lower, s.upper, Some(s.names))
+    }
 }
 
 impl ParamSpace {
@@ -123,6 +149,24 @@ impl ParamSpace {
             .map(|((&u, &lo), &hi)| lo + u * (hi - lo))
             .collect()
     }
+    /// Maps θ in Ω to the unit cube: uⱼ = (θⱼ − lowerⱼ) / (upperⱼ − lowerⱼ).
+    pub fn to_unit(&self, theta: &[f64]) -> Vec<f64> {
+        assert_eq!(theta.len(), self.dim(), "theta has the wrong dimension");
+        theta
+            .iter()
+            .zip(&self.lower)
+            .zip(&self.upper)
+            .map(|((&x, &lo), &hi)| (x - lo) / (hi - lo))
+            .collect()
+    }
+    /// The widths upperⱼ − lowerⱼ.
+    pub fn widths(&self) -> Vec<f64> {
+        self.lower
+            .iter()
+            .zip(&self.upper)
+            .map(|(lo, hi)| hi - lo)
+            .collect()
+    }
     /// Volume of Ω.
     pub fn volume(&self) -> f64 {
         self.lower
@@ -173,5 +217,21 @@ mod tests {
         assert!(!s.contains(&[1.01, 5.0]));
         assert_eq!(s.names()[1], "theta1");
         assert!((s.volume() - 20.0).abs() < 1e-12);
+        assert_eq!(s.to_unit(&[0.0, 1.0]), vec![0.5, 0.1]);
+        assert_eq!(s.widths(), vec![2.0, 10.0]);
+    }
+    #[test]
+    fn deserialising_checks_like_new() {
+        let s = ParamSpace::new(vec![-1.0, 0.0], vec![1.0, 10.0], None).unwrap();
+        let text = serde_json::to_string(&s).unwrap();
+        assert_eq!(serde_json::from_str::<ParamSpace>(&text).unwrap(), s);
+        for bad in [
+            r#"{"lower": [], "upper": [], "names": []}"#,
+            r#"{"lower": [0.0], "upper": [1.0, 2.0], "names": ["a"]}"#,
+            r#"{"lower": [0.0, 0.0], "upper": [1.0, 1.0], "names": ["a", "a"]}"#,
+            r#"{"lower": [0.0], "upper": [1.0], "names": ["a"], "extra": 1}"#,
+        ] {
+            assert!(serde_json::from_str::<ParamSpace>(bad).is_err(), "{bad}");
+        }
     }
 }

@@ -163,8 +163,8 @@ pub(crate) fn find(ctx: &mut Ctx, initial: &[Vec<f64>]) -> Result<Option<Groups>
         return Ok(None);
     }
     let x = matrix_of(initial, d);
-    let (lower, upper) = (ctx.space.lower(), ctx.space.upper());
-    let u = DMatrix::from_fn(n, d, |i, j| (x[(i, j)] - lower[j]) / (upper[j] - lower[j]));
+    let unit: Vec<Vec<f64>> = initial.iter().map(|t| ctx.space.to_unit(t)).collect();
+    let u = matrix_of(&unit, d);
     let centres = Downsampler::FarthestPoint.select(&u, p.group_centres.min(n));
     let nc = centres.len();
     let dist2 = |a: usize, b: usize| (0..d).map(|j| (u[(a, j)] - u[(b, j)]).powi(2)).sum::<f64>();

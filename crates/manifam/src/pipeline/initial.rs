@@ -84,13 +84,7 @@ impl Proposal {
         let (n, d) = successes.shape();
         let nc = (n / 4).clamp(1, ctx.params.relaxed_centres);
         let centres = Downsampler::FarthestPoint.select(successes, nc);
-        let widths: Vec<f64> = ctx
-            .space
-            .lower()
-            .iter()
-            .zip(ctx.space.upper())
-            .map(|(l, u)| u - l)
-            .collect();
+        let widths = ctx.space.widths();
         // Voronoi cells of the centres in Ω-scaled coordinates (ties to the first centre).
         let mut cells: Vec<Vec<usize>> = vec![Vec::new(); centres.len()];
         for i in 0..n {
@@ -185,13 +179,7 @@ fn regularised(mean: DVector<f64>, cov: DMatrix<f64>, reg: f64) -> Result<Gaussi
 pub(crate) fn collect(ctx: &mut Ctx) -> Result<Vec<Vec<f64>>> {
     let p = ctx.params;
     let d = ctx.d();
-    let widths: Vec<f64> = ctx
-        .space
-        .lower()
-        .iter()
-        .zip(ctx.space.upper())
-        .map(|(l, u)| u - l)
-        .collect();
+    let widths = ctx.space.widths();
     let mean_w2 = widths.iter().map(|w| w * w).sum::<f64>() / d as f64;
     let reg = p.reg_covar * mean_w2;
     let start = Instant::now();
