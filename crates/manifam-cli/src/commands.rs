@@ -199,7 +199,7 @@ impl StoreHooks<'_> {
 }
 
 fn hook_error(e: anyhow::Error) -> manifam::Error {
-    manifam::Error::Hook(format!("run store: {e:#}"))
+    manifam::Error::hook_failed("run store", e)
 }
 
 impl RunHooks for StoreHooks<'_> {
@@ -219,7 +219,7 @@ impl RunHooks for StoreHooks<'_> {
                 s.len() == t.len() && s.iter().zip(t).all(|(a, b)| a.to_bits() == b.to_bits())
             });
         if !same {
-            return Err(manifam::Error::Hook(format!(
+            return Err(manifam::Error::hook(format!(
                 "the run store holds other θ for batch {key:?} than this run draws: the store belongs to another run; start a new run with another --out or --force"
             )));
         }

@@ -4,7 +4,7 @@
 use crate::config::RunConfig;
 use crate::store::{EvaluatorErrors, Store};
 use crate::timing::StageTimes;
-use anyhow::{Context, Result};
+use anyhow::Result;
 use manifam::pipeline::{Candidate, RunResult};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
@@ -20,30 +20,7 @@ pub const CANDIDATES_DIR: &str = "candidates";
 /// The run log.
 pub const LOG_FILE: &str = "run.log";
 
-/// Writes `bytes` to `path` through a temporary file in the same directory and a rename, so
-/// readers (and a resumed run) never see half a file.
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    let dir = path
-        .parent()
-        .filter(|p| !p.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
-    let name = path
-        .file_name()
-        .context("output path has no file name")?
-        .to_string_lossy();
-    let tmp = dir.join(format!(".{name}.tmp{}", std::process::id()));
-    let written = std::fs::write(&tmp, bytes)
-        .with_context(|| format!("writing {}", tmp.display()))
-        .and_then(|()| {
-            std::fs::rename(&tmp, path)
-                .with_context(|| format!("renaming {} to {}", tmp.display(), path.display()))
-        });
-    if written.is_err() {
-        // A full disk must not leave the half-written temporary file behind.
-        let _ = std::fs::remove_file(&tmp);
-    }
-    written
-}
+pub use manifam::io::write_atomic;
 
 /// Path of candidate (m, k) inside run directory `dir`.
 pub fn candidate_path(dir: &Path, m: usize, k: usize) -> PathBuf {

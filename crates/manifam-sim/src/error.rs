@@ -2,6 +2,7 @@
 
 /// Errors returned by the simulators and renderers.
 #[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
 pub enum SimError {
     /// A scene parameter was rejected.
     #[error("invalid scene parameter {field}: {message}")]

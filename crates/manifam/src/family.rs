@@ -162,7 +162,11 @@ fn rows(m: &DMatrix<f64>) -> Vec<Vec<f64>> {
 }
 
 fn bad(msg: impl Into<String>) -> Error {
-    Error::ModelFile(msg.into())
+    Error::ModelFile {
+        path: None,
+        message: msg.into(),
+        source: None,
+    }
 }
 
 /// A matrix from rows that must all have `ncols` entries.
@@ -366,8 +370,12 @@ impl Family {
     /// Parses and validates a `manifam.family.v1` document.
     pub fn from_json(text: &str) -> Result<Family> {
         // Read the format first, so a file of another kind gets that message and not a field error.
-        let value: serde_json::Value = serde_json::from_str(text)
-            .map_err(|e| bad(format!("not valid JSON ({e}); the file may be truncated")))?;
+        let value: serde_json::Value =
+            serde_json::from_str(text).map_err(|e| Error::ModelFile {
+                path: None,
+                message: "not valid JSON; the file may be truncated".into(),
+                source: Some(e.into()),
+            })?;
         match value.get("format").and_then(|f| f.as_str()) {
             Some(FORMAT) => {}
             Some(other) => return Err(bad(format!("format is {other:?}, expected {FORMAT:?}: this is not a family file of this version"))),
@@ -505,28 +513,26 @@ impl Family {
 
     /// Writes atomically (temporary file, then rename), so a crash never leaves half a file.
     pub fn save(&self, path: &Path) -> Result<()> {
-        let name = path
-            .file_name()
-            .ok_or_else(|| bad(format!("{} is not a file path", path.display())))?;
-        let tmp = path.with_file_name(format!(
-            ".{}.tmp{}",
-            name.to_string_lossy(),
-            std::process::id()
-        ));
-        let io = |e: std::io::Error| bad(format!("cannot write {}: {e}", path.display()));
-        std::fs::write(&tmp, self.to_json()).map_err(io)?;
-        std::fs::rename(&tmp, path).map_err(|e| {
-            let _ = std::fs::remove_file(&tmp);
-            io(e)
-        })
+        crate::io::write_atomic(path, self.to_json().as_bytes())
     }
 
     /// Reads and validates a family file; errors name the file and the problem.
     pub fn load(path: &Path) -> Result<Family> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| bad(format!("cannot read {}: {e}", path.display())))?;
+        let text = std::fs::read_to_string(path).map_err(|source| Error::Io {
+            action: "read",
+            path: path.to_path_buf(),
+            source,
+        })?;
         Family::from_json(&text).map_err(|e| match e {
-            Error::ModelFile(msg) => bad(format!("{}: {msg}", path.display())),
+            Error::ModelFile {
+                path: None,
+                message,
+                source,
+            } => Error::ModelFile {
+                path: Some(path.to_path_buf()),
+                message,
+                source,
+            },
             other => other,
         })
     }

@@ -39,6 +39,7 @@
 pub mod error;
 pub mod evaluator;
 pub mod family;
+pub mod io;
 pub mod pipeline;
 pub mod rng;
 pub mod space;

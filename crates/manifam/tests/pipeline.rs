@@ -343,7 +343,7 @@ fn no_success_is_an_error_that_says_what_to_change() {
         ..PipelineParams::quick()
     };
     let e = run(&space, &NeverSucceeds, &params, 1, "never", &mut NoHooks).unwrap_err();
-    assert!(matches!(e, Error::NoSuccess(_)), "{e}");
+    assert!(matches!(e, Error::TooFewSuccesses { found: 0, .. }), "{e}");
     let text = e.to_string();
     assert!(
         text.contains("no successful sample in 1000") && text.contains("max_stratified"),

@@ -172,7 +172,7 @@ impl<'a> Ctx<'a> {
         let (outcomes, replayed) = match self.hooks.replay(&key, thetas)? {
             Some(stored) => {
                 if stored.len() != thetas.len() {
-                    return Err(Error::Hook(format!(
+                    return Err(Error::hook(format!(
                         "replay returned {} outcomes for a batch of {} (stage {}, m {}, k {}, iteration {}, batch {}): the store does not match this run",
                         stored.len(),
                         thetas.len(),

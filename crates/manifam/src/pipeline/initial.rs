@@ -252,19 +252,12 @@ pub(crate) fn collect(ctx: &mut Ctx) -> Result<Vec<Vec<f64>>> {
         Stage::Stratified,
         (start.elapsed().as_secs_f64() - in_batches).max(0.0),
     );
-    if initial.is_empty() {
-        return Err(Error::NoSuccess(format!(
-            "no successful sample in {done} stratified evaluations: widen the parameter space, relax the success criteria, \
-             or raise pipeline.max_stratified (now {})",
-            p.max_stratified
-        )));
-    }
     if initial.len() < 2 {
-        return Err(Error::NoSuccess(format!(
-            "only 1 successful sample in {done} stratified evaluations: at least 2 are needed to fit a relaxed Gaussian; \
-             raise pipeline.max_stratified (now {}) or relax the success criteria",
-            p.max_stratified
-        )));
+        return Err(Error::TooFewSuccesses {
+            found: initial.len(),
+            evaluations: done,
+            max_stratified: p.max_stratified,
+        });
     }
 
     // Relaxed-Gaussian iterations.

@@ -241,20 +241,15 @@ impl RunResult {
     pub fn require_best(&self, params: &PipelineParams) -> Result<&Candidate> {
         self.best_candidate().ok_or_else(|| {
             if self.candidates.is_empty() {
-                Error::NoSuccess(
-                    "no candidate model could be fitted: collect more successes (raise pipeline.n_initial) or try smaller k".into(),
-                )
+                Error::NoCandidate
             } else {
-                Error::NoSuccess(format!(
-                    "no model reached the target success rate {:.3} ± {:.3} with r ≥ {}: the best rate seen was {:.3} over {} candidates. \
-                     Lower pipeline.c_succ_rate to at most the best rate seen, lower pipeline.r_min, or check the evaluator \
-                     (a noisy evaluator caps every model's success rate)",
-                    params.c_succ_rate,
-                    params.eps_succ,
-                    params.r_min,
-                    self.best_rate_seen(),
-                    self.candidates.len()
-                ))
+                Error::TargetMissed {
+                    target: params.c_succ_rate,
+                    tolerance: params.eps_succ,
+                    r_min: params.r_min,
+                    best_rate: self.best_rate_seen(),
+                    candidates: self.candidates.len(),
+                }
             }
         })
     }
@@ -262,7 +257,7 @@ impl RunResult {
 
 /// Runs the method: step 1, every candidate of the plan, selection (see the module docs).
 ///
-/// Errors: invalid parameters; no success in step 1 ([`Error::NoSuccess`]); a failing evaluator
+/// Errors: invalid parameters; fewer than two successes in step 1 ([`Error::TooFewSuccesses`]); a failing evaluator
 /// or hook. A run in which no candidate reaches the target is not an error: it returns
 /// `best = None` (see [`RunResult::require_best`]).
 ///
