@@ -16,12 +16,10 @@ use crate::store::{RunMeta, Store};
 use crate::tasks;
 use crate::timing::{StageTimes, TimedEvaluator};
 use anyhow::{Context, Result};
-use manifam::evaluator::labels;
+use manifam::evaluator::evaluate_within;
 use manifam::family::Family;
 use manifam::pipeline::{self, Event, RunHooks, StreamKey};
 use manifam::{Evaluator, Outcome};
-use rand::seq::SliceRandom;
-use rand::Rng as _;
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::io::Write;
@@ -635,24 +633,6 @@ struct RandomEval {
     rollouts_per_second: f64,
 }
 
-/// `n` points of a Latin hypercube in Ω: each dimension's n strata hit once, jittered uniformly.
-pub fn latin_hypercube(
-    space: &manifam::ParamSpace,
-    n: usize,
-    rng: &mut manifam::rng::Rng,
-) -> Vec<Vec<f64>> {
-    let d = space.dim();
-    let mut u = vec![vec![0.0; d]; n];
-    for j in 0..d {
-        let mut perm: Vec<usize> = (0..n).collect();
-        perm.shuffle(rng);
-        for (row, p) in u.iter_mut().zip(perm) {
-            row[j] = (p as f64 + rng.random::<f64>()) / n as f64;
-        }
-    }
-    u.iter().map(|p| space.from_unit(p)).collect()
-}
-
 /// `manifam eval`.
 pub fn eval(args: EvalArgs) -> Result<()> {
     let config = config::resolve(&args.target, true)?.config;
@@ -670,24 +650,22 @@ pub fn eval(args: EvalArgs) -> Result<()> {
                 config.space.names().join(", ")
             )));
         }
-        let outcome = if config.space.contains(&theta) {
-            pool.install(|| evaluator.evaluate_batch(std::slice::from_ref(&theta)))?
-                .remove(0)
-                .sanitized()
-        } else {
-            Outcome::failure(labels::OUT_OF_BOUNDS)
-        };
+        let outcome = pool
+            .install(|| evaluate_within(&evaluator, &config.space, std::slice::from_ref(&theta)))?
+            .remove(0);
         writeln!(out, "{}", serde_json::to_string(&outcome)?)?;
         return Ok(());
     }
     let n = args.random.expect("clap requires --theta or --random");
-    let thetas = latin_hypercube(&config.space, n, &mut manifam::rng::from_seed(args.seed));
+    let thetas = config
+        .space
+        .latin_hypercube(n, &mut manifam::rng::from_seed(args.seed));
     let start = Instant::now();
-    let outcomes = pool.install(|| evaluator.evaluate_batch(&thetas))?;
+    let outcomes = pool.install(|| evaluate_within(&evaluator, &config.space, &thetas))?;
     let seconds = start.elapsed().as_secs_f64();
     let mut label_counts = BTreeMap::new();
     let mut successes = 0;
-    for o in outcomes.into_iter().map(Outcome::sanitized) {
+    for o in outcomes {
         successes += o.success as usize;
         *label_counts
             .entry(o.display_label().to_string())

@@ -4,8 +4,10 @@
 //! parallel implementation. Results never depend on the thread count, because each θ is evaluated
 //! on its own and results are returned in input order.
 
+use crate::space::ParamSpace;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
+use std::panic::{catch_unwind, AssertUnwindSafe};
 
 /// Failure labels that manifam itself assigns.
 pub mod labels {
@@ -104,6 +106,49 @@ impl<E: Evaluator + ?Sized + Send> Evaluator for Box<E> {
     }
 }
 
+/// Evaluates a batch the way a run does: θ outside `space` become failures labelled
+/// `out_of_bounds` without reaching the evaluator, a panic inside the evaluator becomes a
+/// failure labelled `evaluator_panic` (the other θ keep their outcomes), and NaN or infinite
+/// scores become `invalid_score` failures. One outcome per θ, in order.
+///
+/// Errors when the evaluator fails as a whole or returns the wrong number of outcomes.
+pub fn evaluate_within(
+    evaluator: &dyn Evaluator,
+    space: &ParamSpace,
+    thetas: &[Vec<f64>],
+) -> crate::Result<Vec<Outcome>> {
+    let inside: Vec<usize> = (0..thetas.len())
+        .filter(|&i| space.contains(&thetas[i]))
+        .collect();
+    let mut out: Vec<Outcome> = vec![Outcome::failure(labels::OUT_OF_BOUNDS); thetas.len()];
+    if inside.is_empty() {
+        return Ok(out);
+    }
+    let todo: Vec<Vec<f64>> = inside.iter().map(|&i| thetas[i].clone()).collect();
+    let results = match catch_unwind(AssertUnwindSafe(|| evaluator.evaluate_batch(&todo))) {
+        Ok(r) => r?,
+        // Find the θ that panic one by one; the others keep their outcomes.
+        Err(_) => todo
+            .par_iter()
+            .map(|t| {
+                catch_unwind(AssertUnwindSafe(|| evaluator.evaluate(t)))
+                    .unwrap_or_else(|_| Outcome::failure(labels::EVALUATOR_PANIC))
+            })
+            .collect(),
+    };
+    if results.len() != todo.len() {
+        return Err(crate::Error::Evaluator(EvaluatorError(format!(
+            "the evaluator returned {} outcomes for {} parameter vectors",
+            results.len(),
+            todo.len()
+        ))));
+    }
+    for (i, o) in inside.into_iter().zip(results) {
+        out[i] = o.sanitized();
+    }
+    Ok(out)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -127,6 +172,25 @@ mod tests {
         for (t, o) in thetas.iter().zip(&out) {
             assert_eq!(o.success, t[0] < 0.5);
         }
+    }
+
+    #[test]
+    fn evaluation_within_omega_labels_what_it_does_not_evaluate() {
+        struct PanicsAbove(f64);
+        impl Evaluator for PanicsAbove {
+            fn evaluate(&self, theta: &[f64]) -> Outcome {
+                assert!(theta[0] <= self.0, "boom");
+                Outcome::success()
+            }
+        }
+        let space = ParamSpace::unit(1).unwrap();
+        let thetas = vec![vec![0.2], vec![1.5], vec![0.9]];
+        let out = evaluate_within(&PanicsAbove(0.5), &space, &thetas).unwrap();
+        let labels: Vec<&str> = out.iter().map(Outcome::display_label).collect();
+        assert_eq!(
+            labels,
+            ["success", labels::OUT_OF_BOUNDS, labels::EVALUATOR_PANIC]
+        );
     }
 
     #[test]

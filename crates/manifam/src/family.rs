@@ -155,12 +155,6 @@ struct FamilyJson {
     strategies: Vec<StrategyTrials>,
 }
 
-fn rows(m: &DMatrix<f64>) -> Vec<Vec<f64>> {
-    (0..m.nrows())
-        .map(|i| m.row(i).iter().copied().collect())
-        .collect()
-}
-
 fn bad(msg: impl Into<String>) -> Error {
     Error::ModelFile {
         path: None,
@@ -177,7 +171,7 @@ fn matrix(rows: &[Vec<f64>], ncols: usize, what: &str) -> Result<DMatrix<f64>> {
             rows[i].len()
         )));
     }
-    Ok(DMatrix::from_fn(rows.len(), ncols, |i, j| rows[i][j]))
+    Ok(crate::stats::matrix_of(rows, ncols))
 }
 
 /// Passes the weights through [`Gmm::new`] until they no longer change, so that a mixture
@@ -279,24 +273,12 @@ impl Family {
 
     /// Log-density of θ under the scaled mixture, in PCA coordinates.
     pub fn log_density(&self, theta: &[f64]) -> f64 {
-        let lp = self.weighted_log_pdfs(theta);
-        let max = lp.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-        if max == f64::NEG_INFINITY {
-            return max;
-        }
-        max + lp.iter().map(|v| (v - max).exp()).sum::<f64>().ln()
+        crate::stats::log_sum_exp(&self.weighted_log_pdfs(theta))
     }
 
     /// The strategy (Gaussian) θ belongs to.
     pub fn strategy_of(&self, theta: &[f64]) -> usize {
-        let lp = self.weighted_log_pdfs(theta);
-        let mut best = 0;
-        for (i, &v) in lp.iter().enumerate() {
-            if v > lp[best] {
-                best = i;
-            }
-        }
-        best
+        crate::stats::argmax(&self.weighted_log_pdfs(theta))
     }
 
     /// Strategies in the order a planner should try them: by measured success rate, highest
@@ -332,7 +314,7 @@ impl Family {
             },
             pca: PcaJson {
                 mean: self.pca_mean.iter().copied().collect(),
-                components: rows(&self.pca_components),
+                components: crate::stats::rows_of(&self.pca_components),
                 explained_variance: self.explained_variance.iter().copied().collect(),
             },
             gmm: GmmJson {
@@ -347,7 +329,7 @@ impl Family {
                     .gmm
                     .components()
                     .iter()
-                    .map(|g| rows(g.cov()))
+                    .map(|g| crate::stats::rows_of(g.cov()))
                     .collect(),
                 mean_log_likelihood: finite(self.gmm.mean_log_likelihood),
                 n_iter: self.gmm.n_iter,

@@ -1,7 +1,26 @@
 //! The parameter space Ω: a box in ℝᵈ (§3.1 of the paper).
 
 use crate::error::{Error, Result};
+use crate::rng::Rng;
+use rand::Rng as _;
 use serde::{Deserialize, Serialize};
+
+/// One Latin hypercube of `n` points in [0, 1)ᵈ: in every dimension each of the n strata
+/// [i/n, (i+1)/n) holds one point, placed uniformly within it.
+pub fn latin_hypercube(n: usize, d: usize, rng: &mut Rng) -> Vec<Vec<f64>> {
+    let mut out = vec![vec![0.0; d]; n];
+    let mut perm: Vec<usize> = (0..n).collect();
+    for j in 0..d {
+        for i in (1..n).rev() {
+            let r = rng.random_range(0..=i);
+            perm.swap(i, r);
+        }
+        for i in 0..n {
+            out[i][j] = (perm[i] as f64 + rng.random::<f64>()) / n as f64;
+        }
+    }
+    out
+}
 
 /// The box Ω = [lower₁, upper₁] × … × [lower_d, upper_d] from which θ is drawn.
 ///
@@ -167,6 +186,14 @@ impl ParamSpace {
             .map(|(lo, hi)| hi - lo)
             .collect()
     }
+    /// One Latin hypercube of `n` points in Ω ([`latin_hypercube`] mapped by
+    /// [`ParamSpace::from_unit`]).
+    pub fn latin_hypercube(&self, n: usize, rng: &mut Rng) -> Vec<Vec<f64>> {
+        latin_hypercube(n, self.dim(), rng)
+            .iter()
+            .map(|u| self.from_unit(u))
+            .collect()
+    }
     /// Volume of Ω.
     pub fn volume(&self) -> f64 {
         self.lower
@@ -219,6 +246,19 @@ mod tests {
         assert!((s.volume() - 20.0).abs() < 1e-12);
         assert_eq!(s.to_unit(&[0.0, 1.0]), vec![0.5, 0.1]);
         assert_eq!(s.widths(), vec![2.0, 10.0]);
+    }
+    #[test]
+    fn latin_hypercube_puts_one_point_in_each_stratum() {
+        let s = ParamSpace::new(vec![0.0, -5.0, 2.0], vec![1.0, 5.0, 3.0], None).unwrap();
+        let pts = s.latin_hypercube(50, &mut crate::rng::from_seed(1));
+        for j in 0..3 {
+            let mut cells: Vec<usize> = pts
+                .iter()
+                .map(|p| (s.to_unit(p)[j] * 50.0) as usize)
+                .collect();
+            cells.sort();
+            assert_eq!(cells, (0..50).collect::<Vec<_>>());
+        }
     }
     #[test]
     fn deserialising_checks_like_new() {

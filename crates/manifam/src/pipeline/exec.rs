@@ -7,12 +7,9 @@
 
 use super::{Event, PipelineParams, RunHooks, Stage, StageSummary};
 use crate::error::{Error, Result};
-use crate::evaluator::{labels, Evaluator, Outcome};
+use crate::evaluator::{evaluate_within, Evaluator, Outcome};
 use crate::rng::{stream, Rng, StreamKey};
 use crate::space::ParamSpace;
-use nalgebra::DMatrix;
-use rayon::prelude::*;
-use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::time::Instant;
 
 /// Makes the θ of one batch: `(rng, index of its first θ in the iteration, size)`.
@@ -36,17 +33,7 @@ pub(crate) struct Ctx<'a> {
     pub all_successes: Vec<Vec<f64>>,
 }
 
-/// θ of a batch as rows.
-pub(crate) fn rows_of(m: &DMatrix<f64>) -> Vec<Vec<f64>> {
-    (0..m.nrows())
-        .map(|i| m.row(i).iter().copied().collect())
-        .collect()
-}
-
-/// Rows back into a matrix (n × d).
-pub(crate) fn matrix_of(rows: &[Vec<f64>], d: usize) -> DMatrix<f64> {
-    DMatrix::from_fn(rows.len(), d, |i, j| rows[i][j])
-}
+pub(crate) use crate::stats::{matrix_of, rows_of};
 
 pub(crate) fn key(stage: Stage, m: usize, k: usize, iteration: usize, batch: u64) -> StreamKey {
     StreamKey {
@@ -217,36 +204,6 @@ impl<'a> Ctx<'a> {
 
     /// Evaluates the θ inside Ω; the others are `out_of_bounds` failures.
     fn evaluate(&self, thetas: &[Vec<f64>]) -> Result<Vec<Outcome>> {
-        let inside: Vec<usize> = (0..thetas.len())
-            .filter(|&i| self.space.contains(&thetas[i]))
-            .collect();
-        let mut out: Vec<Outcome> = vec![Outcome::failure(labels::OUT_OF_BOUNDS); thetas.len()];
-        if inside.is_empty() {
-            return Ok(out);
-        }
-        let todo: Vec<Vec<f64>> = inside.iter().map(|&i| thetas[i].clone()).collect();
-        let ev = self.evaluator;
-        let results = match catch_unwind(AssertUnwindSafe(|| ev.evaluate_batch(&todo))) {
-            Ok(r) => r?,
-            // Find the θ that panic one by one; the others keep their outcomes.
-            Err(_) => todo
-                .par_iter()
-                .map(|t| {
-                    catch_unwind(AssertUnwindSafe(|| ev.evaluate(t)))
-                        .unwrap_or_else(|_| Outcome::failure(labels::EVALUATOR_PANIC))
-                })
-                .collect(),
-        };
-        if results.len() != todo.len() {
-            return Err(Error::Evaluator(crate::evaluator::EvaluatorError(format!(
-                "the evaluator returned {} outcomes for {} parameter vectors",
-                results.len(),
-                todo.len()
-            ))));
-        }
-        for (i, o) in inside.into_iter().zip(results) {
-            out[i] = o.sanitized();
-        }
-        Ok(out)
+        evaluate_within(self.evaluator, self.space, thetas)
     }
 }

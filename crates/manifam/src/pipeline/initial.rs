@@ -27,6 +27,8 @@ use super::params::{Design, Variant};
 use super::{Event, Stage};
 use crate::error::{Error, Result};
 use crate::rng::{stream, Rng};
+use crate::space::latin_hypercube;
+use crate::stats::mvn::ml_covariance;
 use crate::stats::{Downsampler, Gaussian};
 use nalgebra::{DMatrix, DVector};
 use rand::Rng as _;
@@ -38,22 +40,6 @@ fn chi2_999(d: usize) -> f64 {
     let z = 3.090_232_306;
     let a = 2.0 / (9.0 * d);
     d * (1.0 - a + z * a.sqrt()).powi(3)
-}
-
-/// One Latin hypercube of `n` points in [0, 1)ᵈ.
-fn lhs(n: usize, d: usize, rng: &mut Rng) -> Vec<Vec<f64>> {
-    let mut out = vec![vec![0.0; d]; n];
-    let mut perm: Vec<usize> = (0..n).collect();
-    for j in 0..d {
-        for i in (1..n).rev() {
-            let r = rng.random_range(0..=i);
-            perm.swap(i, r);
-        }
-        for i in 0..n {
-            out[i][j] = (perm[i] as f64 + rng.random::<f64>()) / n as f64;
-        }
-    }
-    out
 }
 
 /// Scrambled Sobol points `first..first + n` in [0, 1)ᵈ; the f32 points get a uniform jitter
@@ -136,18 +122,8 @@ impl Proposal {
 
 /// ML covariance of the rows, with `reg` on the diagonal (a single row gives reg·I).
 fn covariance(data: &DMatrix<f64>, reg: f64) -> DMatrix<f64> {
-    let (n, d) = data.shape();
-    let mean = data.row_mean();
-    let mut c = DMatrix::zeros(d, d);
-    if n >= 2 {
-        let mut centred = data.clone();
-        for i in 0..n {
-            let mut row = centred.row_mut(i);
-            row -= &mean;
-        }
-        c = centred.tr_mul(&centred) / n as f64;
-    }
-    for i in 0..d {
+    let mut c = ml_covariance(data);
+    for i in 0..c.nrows() {
         c[(i, i)] += reg;
     }
     c
@@ -208,7 +184,7 @@ pub(crate) fn collect(ctx: &mut Ctx) -> Result<Vec<Vec<f64>>> {
         let offset = done;
         let mut gen = |rng: &mut Rng, first: usize, size: usize| {
             let u = match design {
-                Design::Lhs => lhs(size, d, rng),
+                Design::Lhs => latin_hypercube(size, d, rng),
                 Design::Sobol => sobol(offset + first, size, d, scramble, rng),
             };
             u.iter().map(|u| space.from_unit(u)).collect()
@@ -360,16 +336,6 @@ pub(crate) fn collect(ctx: &mut Ctx) -> Result<Vec<Vec<f64>>> {
 mod tests {
     use super::*;
     use crate::rng::from_seed;
-
-    #[test]
-    fn lhs_puts_one_point_in_each_stratum() {
-        let pts = lhs(50, 3, &mut from_seed(1));
-        for j in 0..3 {
-            let mut cells: Vec<usize> = pts.iter().map(|p| (p[j] * 50.0) as usize).collect();
-            cells.sort();
-            assert_eq!(cells, (0..50).collect::<Vec<_>>());
-        }
-    }
 
     #[test]
     fn sobol_points_are_balanced() {

@@ -572,12 +572,7 @@ impl Gmm {
     }
     /// log p(x) by log-sum-exp.
     pub fn log_density(&self, x: &[f64]) -> f64 {
-        let lp = self.weighted_log_pdfs(x);
-        let max = lp.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-        if max == f64::NEG_INFINITY {
-            return max;
-        }
-        max + lp.iter().map(|v| (v - max).exp()).sum::<f64>().ln()
+        super::log_sum_exp(&self.weighted_log_pdfs(x))
     }
     fn check_cols(&self, data: &DMatrix<f64>) {
         assert_eq!(
@@ -620,14 +615,7 @@ impl Gmm {
     }
     /// The most responsible component for x.
     pub fn predict(&self, x: &[f64]) -> usize {
-        let lp = self.weighted_log_pdfs(x);
-        let mut best = 0;
-        for (i, &v) in lp.iter().enumerate() {
-            if v > lp[best] {
-                best = i;
-            }
-        }
-        best
+        super::argmax(&self.weighted_log_pdfs(x))
     }
     /// The same Gaussians with weights 1/wᵢ normalised: the inverse model D′ of §3.4.2.
     pub fn inverse(&self) -> Gmm {

@@ -14,6 +14,40 @@ pub use gmm::{Gmm, GmmInit, GmmParams};
 pub use mvn::Gaussian;
 pub use pca::Pca;
 
+use nalgebra::DMatrix;
+
+/// The rows of `m` as vectors.
+pub(crate) fn rows_of(m: &DMatrix<f64>) -> Vec<Vec<f64>> {
+    (0..m.nrows())
+        .map(|i| m.row(i).iter().copied().collect())
+        .collect()
+}
+
+/// Rows (each of length `d`) back into an n × d matrix.
+pub(crate) fn matrix_of(rows: &[Vec<f64>], d: usize) -> DMatrix<f64> {
+    DMatrix::from_fn(rows.len(), d, |i, j| rows[i][j])
+}
+
+/// log Σᵢ exp(vᵢ), shifted by the largest term; −∞ when every term is.
+pub(crate) fn log_sum_exp(v: &[f64]) -> f64 {
+    let max = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    if max == f64::NEG_INFINITY {
+        return max;
+    }
+    max + v.iter().map(|x| (x - max).exp()).sum::<f64>().ln()
+}
+
+/// Index of the largest entry (the first of equal ones; 0 for an empty slice).
+pub(crate) fn argmax(v: &[f64]) -> usize {
+    let mut best = 0;
+    for (i, &x) in v.iter().enumerate() {
+        if x > v[best] {
+            best = i;
+        }
+    }
+    best
+}
+
 /// Runs `f` compiled for AVX2 when the CPU has it (detected at run time), else as built. Pass
 /// an `#[inline(always)]` closure so that its body is compiled inside the AVX2 function.
 /// Kernels run through here use no fused multiply-add and keep their operation order, so the

@@ -50,6 +50,21 @@ pub(crate) fn cholesky_lower(cov: &DMatrix<f64>) -> Option<DMatrix<f64>> {
     Some(l)
 }
 
+/// The maximum-likelihood covariance (divided by n) of the rows of `data` (n × d); zeros for
+/// fewer than 2 rows.
+pub(crate) fn ml_covariance(data: &DMatrix<f64>) -> DMatrix<f64> {
+    let (n, d) = data.shape();
+    if n < 2 {
+        return DMatrix::zeros(d, d);
+    }
+    let mean = data.row_mean();
+    let mut centred = data.clone();
+    for (j, mut col) in centred.column_iter_mut().enumerate() {
+        col.add_scalar_mut(-mean[j]);
+    }
+    centred.tr_mul(&centred) / n as f64
+}
+
 impl Gaussian {
     /// N(mean, cov); errors if cov is not symmetric positive definite or shapes disagree.
     pub fn new(mean: DVector<f64>, cov: DMatrix<f64>) -> Result<Self> {
@@ -125,11 +140,7 @@ impl Gaussian {
             return Err(Error::invalid("data", "data has a NaN or infinite entry"));
         }
         let mean = data.row_mean().transpose();
-        let mut centred = data.clone();
-        for (j, mut col) in centred.column_iter_mut().enumerate() {
-            col.add_scalar_mut(-mean[j]);
-        }
-        let mut cov = centred.tr_mul(&centred) / n as f64;
+        let mut cov = ml_covariance(data);
         cov.fill_lower_triangle_with_upper_triangle();
         for i in 0..d {
             cov[(i, i)] += reg;
