@@ -35,7 +35,6 @@ not a reproduction). `--variant paper` runs Algorithms 1 and 2 as the paper writ
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import math
 import os
@@ -52,7 +51,6 @@ PAPER_TABLE = HERE / "paper_table2.json"
 TASK_LETTERS = ("a", "b", "c")
 # Stages of step 1 (Algorithm 1, initial sampling) and of building one candidate (m, k).
 INITIAL_STAGES = ("stratified", "relaxed")
-SEGMENT_TEST_ITERATION = 2**32 - 1
 MODEL_STAGES = ("refine", "variance_search", "validate")
 FULL_DIM_M = 13  # the "almost full-dimensional" model of §5.1
 PAPER_K_FIRST = 7  # k of the paper's line search over m
@@ -290,9 +288,6 @@ class Run:
     error: str | None = None
     summary: dict = field(default_factory=dict)
     resumed: bool = False
-    # Evaluations and successes of the default variant's segment test, which the run stores in
-    # stage `relaxed` at iterations 2^32 - 1 and above; they come after step 1, not in it.
-    segment: dict = field(default_factory=lambda: {"evaluations": 0, "successes": 0})
     figures: list[tuple[str, Path, str]] = field(default_factory=list)  # (caption, file, how copied)
 
     @property
@@ -309,8 +304,13 @@ class Run:
         return sum(self.stage(n)[key] for n in names)
 
     def initial(self, key):
-        """Step 1 of Algorithm 1 alone: stratified and relaxed samples without the segment test."""
-        return self.total(INITIAL_STAGES, key) - self.segment.get(key, 0)
+        """Step 1 of Algorithm 1 alone: stratified and relaxed samples (not the segment test)."""
+        return self.total(INITIAL_STAGES, key)
+
+    @property
+    def segment(self) -> dict:
+        """The default variant's segment test, which groups step 1's successes after it."""
+        return self.stage("segment_test")
 
     @property
     def candidates(self) -> list[dict]:
@@ -334,20 +334,7 @@ def load_run(task: str, run_dir: Path, error: str | None) -> Run:
         run.summary = read_json(run_dir / "summary.json")
         log = run_dir / "run.log"
         run.resumed = log.is_file() and "continuing task" in log.read_text(encoding="utf-8", errors="replace")
-        run.segment = segment_test_counts(run_dir / "samples.csv")
     return run
-
-
-def segment_test_counts(samples: Path) -> dict:
-    counts = {"evaluations": 0, "successes": 0}
-    if not samples.is_file():
-        return counts
-    with samples.open(newline="", encoding="utf-8") as f:
-        for row in csv.DictReader(f):
-            if row["stage"] == "relaxed" and int(row["iteration"]) >= SEGMENT_TEST_ITERATION:
-                counts["evaluations"] += 1
-                counts["successes"] += int(row["success"])
-    return counts
 
 
 def strongest_strategy(run_dir: Path) -> int | None:

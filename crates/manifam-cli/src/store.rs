@@ -18,8 +18,10 @@ use manifam::Outcome;
 use rusqlite::{params, Connection, OptionalExtension};
 use std::path::{Path, PathBuf};
 
-/// Version of the store's schema; stores of another version are refused.
-pub const STORE_FORMAT: u32 = 1;
+/// Version of the store's schema; stores of another version are refused. Format 2 gives the
+/// segment test its own stage (format 1 stored it as stage `relaxed`, iterations 2³² − 1 to
+/// 2³² + 1), so a format-1 run cannot be resumed as it was begun.
+pub const STORE_FORMAT: u32 = 2;
 /// File name of the store inside a run directory.
 pub const STORE_FILE: &str = "run.sqlite";
 
@@ -144,16 +146,7 @@ fn damaged(path: &Path, e: anyhow::Error) -> anyhow::Error {
 
 /// The stage with number `n`, if any.
 pub fn stage_from_number(n: u64) -> Option<Stage> {
-    [
-        Stage::Stratified,
-        Stage::Relaxed,
-        Stage::Refine,
-        Stage::VarianceSearch,
-        Stage::Validate,
-        Stage::Showcase,
-    ]
-    .into_iter()
-    .find(|s| *s as u64 == n)
+    Stage::from_number(n)
 }
 
 impl Store {
@@ -867,6 +860,22 @@ mod tests {
         let mut other = meta();
         other.manifam_version = "0.0.1".into();
         assert!(s.check_belongs_to(&other).is_err());
+    }
+
+    #[test]
+    fn refuses_a_store_of_format_1_and_says_so() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = Store::path_in(dir.path());
+        drop(Store::create(&path, &meta()).unwrap());
+        Connection::open(&path)
+            .unwrap()
+            .execute("UPDATE meta SET value = '1' WHERE key = 'store_format'", [])
+            .unwrap();
+        let e = format!("{:#}", Store::open(&path).err().expect("refused"));
+        assert!(
+            e.contains("has format 1, this manifam reads format 2: start a new run"),
+            "{e}"
+        );
     }
 
     #[test]

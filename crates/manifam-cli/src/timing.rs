@@ -9,8 +9,8 @@ use manifam::{Evaluator, EvaluatorError, Outcome};
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
-/// Stages counted (`manifam::pipeline::Stage` numbers 0 to 5).
-pub const STAGES: usize = 6;
+/// Stages counted (every `manifam::pipeline::Stage`, by number).
+pub const STAGES: usize = manifam::pipeline::Stage::ALL.len();
 
 /// An evaluator that adds the wall time of each batch to a running total.
 pub struct TimedEvaluator<'a> {

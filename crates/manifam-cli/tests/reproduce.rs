@@ -107,22 +107,17 @@ fn quick_reproduction_of_task_a_writes_markdown_beside_the_paper() {
         .filter(|s| s["stage"] == "stratified" || s["stage"] == "relaxed")
         .map(|s| s["successes"].as_u64().unwrap())
         .sum();
-    // Step 1 alone: the default variant's segment test (stage `relaxed`, iterations from 2^32 − 1)
-    // runs after it and has a row of its own.
-    let samples = std::fs::read_to_string(dir.join("runs/rotate2d-a/samples.csv")).unwrap();
-    let (mut segment_evaluations, mut segment_successes) = (0u64, 0u64);
-    for line in samples.lines().skip(1) {
-        let f: Vec<&str> = line.splitn(8, ',').collect();
-        if f[0] == "relaxed" && f[3].parse::<u64>().unwrap() >= (1u64 << 32) - 1 {
-            segment_evaluations += 1;
-            segment_successes += f[6].parse::<u64>().unwrap();
-        }
-    }
+    // Step 1 alone: the default variant's segment test has a stage and a row of its own.
+    let segment = stages
+        .iter()
+        .find(|s| s["stage"] == "segment_test")
+        .expect("the summary lists every stage");
+    let (segment_evaluations, segment_successes) = (
+        segment["evaluations"].as_u64().unwrap(),
+        segment["successes"].as_u64().unwrap(),
+    );
     assert!(
-        md.contains(&format!(
-            "| 1,990 | {} |",
-            grouped(initial - segment_successes)
-        )),
+        md.contains(&format!("| 1,990 | {} |", grouped(initial))),
         "initial successes not beside the paper's:\n{md}"
     );
     if segment_evaluations > 0 {

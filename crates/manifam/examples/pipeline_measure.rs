@@ -114,7 +114,7 @@ impl manifam::pipeline::RunHooks for Collect {
         outcomes: &[manifam::Outcome],
     ) -> manifam::Result<()> {
         // The segment test's points are not step-1 samples of the success set.
-        if key.iteration >= manifam::pipeline::groups::SEGMENT_ITERATION as u64 {
+        if key.stage == manifam::pipeline::Stage::SegmentTest as u64 {
             return Ok(());
         }
         for (t, o) in thetas.iter().zip(outcomes) {

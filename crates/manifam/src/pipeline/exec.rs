@@ -45,15 +45,6 @@ pub(crate) fn key(stage: Stage, m: usize, k: usize, iteration: usize, batch: u64
     }
 }
 
-const ALL_STAGES: [Stage; 6] = [
-    Stage::Stratified,
-    Stage::Relaxed,
-    Stage::Refine,
-    Stage::VarianceSearch,
-    Stage::Validate,
-    Stage::Showcase,
-];
-
 impl<'a> Ctx<'a> {
     pub fn new(
         space: &'a ParamSpace,
@@ -63,7 +54,7 @@ impl<'a> Ctx<'a> {
         task: &'a str,
         hooks: &'a mut dyn RunHooks,
     ) -> Self {
-        let stages = ALL_STAGES
+        let stages = Stage::ALL
             .iter()
             .map(|&stage| StageSummary {
                 stage,

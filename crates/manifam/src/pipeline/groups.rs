@@ -1,40 +1,43 @@
 //! Groups of the step-1 successes by a segment test, and the directions that separate them
-//! (`manifam` variant only; `group_centres = 0` turns it off).
+//! (`manifam` variant only; `group_centres = 0` turns it off). The tuning is
+//! [`SegmentTestParams`]; its fields are named in brackets below.
 //!
 //! Distances alone cannot see the modes of a success set whose pieces are disjoint in a few
 //! coordinates and spread over most of Ω in the others: the nearest-neighbour spacing exceeds
 //! the gaps (docs/method.md). The evaluator can: the midpoint of two successes in one convex
 //! piece succeeds, the midpoint of two successes on either side of a gap fails.
 //!
-//! 1. c = min(`group_centres`, n) farthest-point centres of the successes (Ω scaled to the unit
-//!    cube); each is joined to its [`NEIGHBOURS`] nearest centres.
-//! 2. [`SEGMENT_POINTS`] points on every such edge are evaluated (stage `relaxed`); the edge
-//!    passes when all succeed, and links its two centres when it also closes [`TRIANGLES`]
-//!    triangles of passing edges. When fewer than half of these segments pass, the success set
-//!    is thin or curved at the scale of the neighbour spacing (the 2-D hand: 99–194 of
-//!    511–554) and no groups are used. Every [`FIRST_STRIDE`]-th edge is evaluated first
-//!    (iteration [`SEGMENT_ITERATION`]); when those already show clearly fewer than half pass
+//! 1. **Neighbour graph**: c = min(`group_centres`, n) farthest-point centres of the successes
+//!    (Ω scaled to the unit cube); each is joined to its (`neighbours`) nearest centres.
+//! 2. **Segments**: (`segment_points`) points on every such edge are evaluated (stage
+//!    `segment_test`); the edge passes when all succeed. When fewer than half of these
+//!    segments pass, the success set is thin or curved at the scale of the neighbour spacing
+//!    (the 2-D hand: 99–194 of 511–554) and no groups are used. Every (`first_stride`)-th edge
+//!    is evaluated first (iteration 0); when those already show clearly fewer than half pass
 //!    ([`clearly_below_half`]) the test stops there, otherwise the other edges follow
-//!    (iteration `SEGMENT_ITERATION + 2`).
-//!    A centre that no edge links joins the component that [`SINGLE_LINKS`] of its passing
-//!    segments reach.
-//! 3. Components of the links: for every two of the [`MERGE_COMPONENTS`] largest, the
-//!    [`MERGE_SEGMENTS`] segments between their closest centres are tested (iteration
-//!    `SEGMENT_ITERATION + 1`), and a majority of passing segments joins them (pieces of one
-//!    convex region that the neighbour graph left apart).
-//! 4. The groups are the resulting components (a single centre can be one: a small mode may hold
-//!    only one, and its directions are kept only if they reach [`MIN_SCATTER_RATIO`], step 5).
-//! 5. With two or more groups, the span of the centre groups' means ([`separating_directions`],
-//!    the directions whose between-group scatter reaches [`MIN_SCATTER_RATIO`] of the largest)
-//!    gives the directions every model of the run keeps first in its basis
-//!    ([`Pca::fit_leading`](crate::stats::Pca::fit_leading)), and each EM starts with components
-//!    of its own for every group ([`grouped_start`](crate::stats::cluster::grouped_start)), the
-//!    points of a fit taking the group of their nearest centre in those directions.
+//!    (iteration 2).
+//! 3. **Links** (union-find): a passing edge links its two centres when it also closes
+//!    (`triangles`) triangles of passing edges. A centre that no edge links joins the component
+//!    that (`single_links`) of its passing segments reach.
+//! 4. **Merge tests**: for every two of the (`merge_components`) largest components, the
+//!    (`merge_segments`) segments between their closest centres are tested (iteration 1), and a
+//!    majority of passing segments joins them (pieces of one convex region that the neighbour
+//!    graph left apart). The groups are the resulting components (a single centre can be one:
+//!    a small mode may hold only one, and its directions are kept only if they reach
+//!    (`min_scatter_ratio`), step 5).
+//! 5. **Directions**: with two or more groups, the span of the centre groups' means
+//!    ([`separating_directions`], the directions whose between-group scatter reaches
+//!    (`min_scatter_ratio`) of the largest) gives the directions every model of the run keeps
+//!    first in its basis ([`Pca::fit_leading`](crate::stats::Pca::fit_leading)), and each EM
+//!    starts with components of its own for every group
+//!    ([`grouped_start`](crate::stats::cluster::grouped_start)), the points of a fit taking the
+//!    group of their nearest centre in those directions.
 //!
 //! A curved but connected region mostly stays one group: neighbouring centres on it are close,
 //! so their segments pass. The test can still split off pieces of it (docs/method.md).
 
 use super::exec::{matrix_of, Ctx};
+use super::params::SegmentTestParams;
 use super::{Event, Stage};
 use crate::error::Result;
 use crate::stats::cluster::{canonical, separating_directions, UnionFind};
@@ -42,55 +45,32 @@ use crate::stats::Downsampler;
 use nalgebra::DMatrix;
 use std::collections::BTreeSet;
 
-/// Nearest centres each centre is joined to.
-pub const NEIGHBOURS: usize = 8;
-
-/// Points evaluated on each segment, at t = 1/8, 2/8, …, 7/8 between its ends; a segment
-/// passes when all succeed (a gap that covers a fraction f of the segment is missed with
-/// probability below 1 − 7f for f < 1/8).
-pub const SEGMENT_POINTS: usize = 7;
-
-/// Segments tested between two components (their closest centres); a majority joins them.
-pub const MERGE_SEGMENTS: usize = 6;
-
-/// Components (largest first) compared pairwise for joining.
-pub const MERGE_COMPONENTS: usize = 16;
-
-/// A separating direction is kept when its between-group scatter is at least this fraction of
-/// the largest (small fragments close to the rest add none).
-pub const MIN_SCATTER_RATIO: f64 = 0.05;
-
-/// Triangles of passing segments an edge must close to link its ends.
-pub const TRIANGLES: usize = 2;
-
-/// Passing segments from a lone centre into one component that join it to that component.
-pub const SINGLE_LINKS: usize = 2;
-
-/// Every this-many-th neighbour segment is tested first (see [`clearly_below_half`]).
-pub const FIRST_STRIDE: usize = 4;
-
-/// Fewest first segments on which the test may stop early.
-pub const MIN_FIRST_SEGMENTS: usize = 64;
+/// Iterations of stage `segment_test`.
+const FIRST_SEGMENTS: usize = 0;
+const MERGE_SEGMENTS: usize = 1;
+const OTHER_SEGMENTS: usize = 2;
 
 /// Whether `passed` of `tested` segments show that fewer than half of all would pass: the
-/// pass rate plus three standard errors stays below one half. Tested edges are a spread-out
-/// subset (every [`FIRST_STRIDE`]-th, the centres being in farthest-point order).
-pub fn clearly_below_half(passed: usize, tested: usize) -> bool {
-    if tested < MIN_FIRST_SEGMENTS {
+/// pass rate plus three standard errors stays below one half, on at least `min_tested`
+/// segments. Tested edges are a spread-out subset (every `first_stride`-th, the centres being
+/// in farthest-point order).
+pub fn clearly_below_half(passed: usize, tested: usize, min_tested: usize) -> bool {
+    if tested < min_tested {
         return false;
     }
     let rate = passed as f64 / tested as f64;
     rate + 3.0 * (rate * (1.0 - rate) / tested as f64).sqrt() < 0.5
 }
 
-/// Evaluates [`SEGMENT_POINTS`] points on each segment (stage `relaxed`, `iteration`); whether
-/// each segment passes.
+/// Evaluates `segment_points` points on each segment (stage `segment_test`, `iteration`);
+/// whether each segment passes.
 fn segments(ctx: &mut Ctx, iteration: usize, ends: &[(Vec<f64>, Vec<f64>)]) -> Result<Vec<bool>> {
+    let per_segment = ctx.params.segment_test.segment_points;
     let pts: Vec<Vec<f64>> = ends
         .iter()
         .flat_map(|(a, b)| {
-            (1..=SEGMENT_POINTS).map(move |s| {
-                let t = s as f64 / (SEGMENT_POINTS + 1) as f64;
+            (1..=per_segment).map(move |s| {
+                let t = s as f64 / (per_segment + 1) as f64;
                 a.iter().zip(b).map(|(x, y)| x + t * (y - x)).collect()
             })
         })
@@ -99,23 +79,19 @@ fn segments(ctx: &mut Ctx, iteration: usize, ends: &[(Vec<f64>, Vec<f64>)]) -> R
         return Ok(Vec::new());
     }
     ctx.event(Event::StageStarted {
-        stage: Stage::Relaxed,
+        stage: Stage::SegmentTest,
         m: 0,
         k: 0,
         planned: Some(pts.len() as u64),
     });
     let mut gen =
         |_rng: &mut crate::rng::Rng, first: usize, size: usize| pts[first..first + size].to_vec();
-    let (_, outcomes) = ctx.run(Stage::Relaxed, 0, 0, iteration, pts.len(), &mut gen)?;
+    let (_, outcomes) = ctx.run(Stage::SegmentTest, 0, 0, iteration, pts.len(), &mut gen)?;
     Ok(outcomes
-        .chunks(SEGMENT_POINTS)
+        .chunks(per_segment)
         .map(|c| c.iter().all(|o| o.success))
         .collect())
 }
-
-/// Iteration number of the segment test's batches in stage `relaxed` (the Metropolis
-/// iterations count from 0 and never reach it).
-pub const SEGMENT_ITERATION: usize = u32::MAX as usize;
 
 /// Groups found in the step-1 successes.
 #[derive(Debug, Clone)]
@@ -154,55 +130,91 @@ impl Groups {
     }
 }
 
-/// Runs the segment test on Θ_initial; `None` when it finds fewer than two groups (or is off).
-pub(crate) fn find(ctx: &mut Ctx, initial: &[Vec<f64>]) -> Result<Option<Groups>> {
-    let p = ctx.params;
-    let d = ctx.d();
-    let n = initial.len();
-    if p.group_centres == 0 || n < 4 {
-        return Ok(None);
-    }
-    let x = matrix_of(initial, d);
-    let unit: Vec<Vec<f64>> = initial.iter().map(|t| ctx.space.to_unit(t)).collect();
-    let u = matrix_of(&unit, d);
-    let centres = Downsampler::FarthestPoint.select(&u, p.group_centres.min(n));
-    let nc = centres.len();
-    let dist2 = |a: usize, b: usize| (0..d).map(|j| (u[(a, j)] - u[(b, j)]).powi(2)).sum::<f64>();
-    let mut edges = BTreeSet::new();
-    for a in 0..nc {
-        let mut others: Vec<(f64, usize)> = (0..nc)
-            .filter(|&b| b != a)
-            .map(|b| (dist2(centres[a], centres[b]), b))
-            .collect();
-        others.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)));
-        for &(_, b) in others.iter().take(NEIGHBOURS) {
-            edges.insert((a.min(b), a.max(b)));
+/// Step 1: farthest-point centres of Θ_initial and the edges to their nearest neighbours.
+struct NeighbourGraph {
+    /// Θ_initial (n × d).
+    x: DMatrix<f64>,
+    /// Θ_initial scaled to Ω's unit cube.
+    unit: DMatrix<f64>,
+    /// Rows of the centres in `x`.
+    centres: Vec<usize>,
+    /// Edges between centres (indices into `centres`), each once as (smaller, larger), sorted.
+    edges: Vec<(usize, usize)>,
+}
+
+impl NeighbourGraph {
+    fn build(ctx: &Ctx, initial: &[Vec<f64>], neighbours: usize) -> Self {
+        let d = ctx.d();
+        let n = initial.len();
+        let x = matrix_of(initial, d);
+        let unit_rows: Vec<Vec<f64>> = initial.iter().map(|t| ctx.space.to_unit(t)).collect();
+        let unit = matrix_of(&unit_rows, d);
+        let centres = Downsampler::FarthestPoint.select(&unit, ctx.params.group_centres.min(n));
+        let mut graph = NeighbourGraph {
+            x,
+            unit,
+            centres,
+            edges: Vec::new(),
+        };
+        let nc = graph.centres.len();
+        let mut edges = BTreeSet::new();
+        for a in 0..nc {
+            let mut others: Vec<(f64, usize)> = (0..nc)
+                .filter(|&b| b != a)
+                .map(|b| (graph.dist2(a, b), b))
+                .collect();
+            others.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)));
+            for &(_, b) in others.iter().take(neighbours) {
+                edges.insert((a.min(b), a.max(b)));
+            }
         }
+        graph.edges = edges.into_iter().collect();
+        graph
     }
-    let edges: Vec<(usize, usize)> = edges.into_iter().collect();
-    let point = |i: usize| -> Vec<f64> { (0..d).map(|j| x[(i, j)]).collect() };
-    let ends_of = |idx: &[usize]| -> Vec<(Vec<f64>, Vec<f64>)> {
+
+    /// Squared distance between centres `a` and `b` in the unit cube.
+    fn dist2(&self, a: usize, b: usize) -> f64 {
+        let (ra, rb) = (self.centres[a], self.centres[b]);
+        (0..self.unit.ncols())
+            .map(|j| (self.unit[(ra, j)] - self.unit[(rb, j)]).powi(2))
+            .sum::<f64>()
+    }
+
+    /// Centre `a` in Ω.
+    fn point(&self, a: usize) -> Vec<f64> {
+        let i = self.centres[a];
+        (0..self.x.ncols()).map(|j| self.x[(i, j)]).collect()
+    }
+
+    /// The segments between the ends of edges `idx`.
+    fn ends_of(&self, idx: &[usize]) -> Vec<(Vec<f64>, Vec<f64>)> {
         idx.iter()
-            .map(|&e| (point(centres[edges[e].0]), point(centres[edges[e].1])))
+            .map(|&e| (self.point(self.edges[e].0), self.point(self.edges[e].1)))
             .collect()
-    };
-    // Every FIRST_STRIDE-th edge first: when those already show that clearly fewer than half of
+    }
+}
+
+/// Step 2: whether each edge's segment passes; `None` (and a message) when fewer than half
+/// pass, which is decided early when the first edges already show it clearly.
+fn test_edges(ctx: &mut Ctx, graph: &NeighbourGraph) -> Result<Option<Vec<bool>>> {
+    let t = &ctx.params.segment_test;
+    let (stride, min_first) = (t.first_stride, t.min_first_segments);
+    let edges = graph.edges.len();
+    // Every first_stride-th edge first: when those already show that clearly fewer than half of
     // the segments pass, the answer is "no groups" and the rest would be evaluated for nothing.
-    let (first, rest): (Vec<usize>, Vec<usize>) =
-        (0..edges.len()).partition(|e| e % FIRST_STRIDE == 0);
-    let first_passed = segments(ctx, SEGMENT_ITERATION, &ends_of(&first))?;
+    let (first, rest): (Vec<usize>, Vec<usize>) = (0..edges).partition(|e| e % stride == 0);
+    let first_passed = segments(ctx, FIRST_SEGMENTS, &graph.ends_of(&first))?;
     let first_linked = first_passed.iter().filter(|&&v| v).count();
-    if clearly_below_half(first_linked, first.len()) {
+    if clearly_below_half(first_linked, first.len(), min_first) {
         ctx.message(format!(
-            "segment test: {first_linked} of the first {} of {} segments between neighbouring centres pass, clearly fewer than half; no groups used, the other {} untested",
+            "segment test: {first_linked} of the first {} of {edges} segments between neighbouring centres pass, clearly fewer than half; no groups used, the other {} untested",
             first.len(),
-            edges.len(),
             rest.len()
         ));
         return Ok(None);
     }
-    let rest_passed = segments(ctx, SEGMENT_ITERATION + 2, &ends_of(&rest))?;
-    let mut passed = vec![false; edges.len()];
+    let rest_passed = segments(ctx, OTHER_SEGMENTS, &graph.ends_of(&rest))?;
+    let mut passed = vec![false; edges];
     for (&e, &ok) in first
         .iter()
         .zip(&first_passed)
@@ -211,36 +223,42 @@ pub(crate) fn find(ctx: &mut Ctx, initial: &[Vec<f64>]) -> Result<Option<Groups>
         passed[e] = ok;
     }
     let linked = passed.iter().filter(|&&v| v).count();
-    if 2 * linked < edges.len() {
+    if 2 * linked < edges {
         // Most segments between neighbours fail: the success set is thin or curved at the scale
         // of the neighbour spacing, and the pieces are not evidence of separate modes.
-        ctx.message(format!("segment test: {linked} of {} segments between neighbouring centres pass, fewer than half; no groups used", edges.len()));
+        ctx.message(format!("segment test: {linked} of {edges} segments between neighbouring centres pass, fewer than half; no groups used"));
         return Ok(None);
     }
-    // A passing edge links its ends only when it closes TRIANGLES triangles of passing edges:
+    Ok(Some(passed))
+}
+
+/// Step 3: the components that the passing edges link.
+fn link(graph: &NeighbourGraph, passed: &[bool], t: &SegmentTestParams) -> UnionFind {
+    let nc = graph.centres.len();
+    // A passing edge links its ends only when it closes `triangles` triangles of passing edges:
     // one segment can cross a narrow gap without any of its points falling in it, but each
     // triangle across the same gap needs two more such segments.
     let mut adjacent: Vec<BTreeSet<usize>> = vec![BTreeSet::new(); nc];
-    for (&(a, b), &ok) in edges.iter().zip(&passed) {
+    for (&(a, b), &ok) in graph.edges.iter().zip(passed) {
         if ok {
             adjacent[a].insert(b);
             adjacent[b].insert(a);
         }
     }
     let mut uf = UnionFind::new(nc);
-    for (&(a, b), &ok) in edges.iter().zip(&passed) {
+    for (&(a, b), &ok) in graph.edges.iter().zip(passed) {
         if ok
             && adjacent[a]
                 .intersection(&adjacent[b])
-                .take(TRIANGLES)
+                .take(t.triangles)
                 .count()
-                >= TRIANGLES
+                >= t.triangles
         {
             uf.union(a, b);
         }
     }
     // A centre left alone by the triangle rule (a thin or sharply curved spot of a region has few
-    // triangles) joins the component that at least SINGLE_LINKS of its passing segments reach:
+    // triangles) joins the component that at least `single_links` of its passing segments reach:
     // one lucky segment across a gap can happen, several from one centre to one piece rarely do.
     for a in 0..nc {
         if (0..nc).any(|b| b != a && uf.find(b) == uf.find(a)) {
@@ -250,15 +268,21 @@ pub(crate) fn find(ctx: &mut Ctx, initial: &[Vec<f64>]) -> Result<Option<Groups>
         reach.sort_unstable();
         if let Some(target) = reach
             .chunk_by(|x, y| x == y)
-            .find(|c| c.len() >= SINGLE_LINKS)
+            .find(|c| c.len() >= t.single_links)
             .map(|c| c[0])
         {
             uf.union(a, target);
         }
     }
-    // Pieces of one convex region that the neighbour graph left apart: test the segments between
-    // the closest centres of every two components, and join them when most pass.
-    // The MERGE_COMPONENTS largest components by centres (the others join a group by the size
+    uf
+}
+
+/// Step 4: joins components whose closest centres mostly pass the segment test; the number of
+/// components before.
+fn merge(ctx: &mut Ctx, graph: &NeighbourGraph, uf: &mut UnionFind) -> Result<usize> {
+    let t = &ctx.params.segment_test;
+    let nc = graph.centres.len();
+    // The merge_components largest components by centres (the others join a group by the size
     // rule below).
     let all_roots: Vec<usize> = (0..nc).filter(|&a| uf.find(a) == a).collect();
     let components = all_roots.len();
@@ -267,7 +291,7 @@ pub(crate) fn find(ctx: &mut Ctx, initial: &[Vec<f64>]) -> Result<Option<Groups>
         .map(|&r| ((0..nc).filter(|&a| uf.find(a) == r).count(), r))
         .collect();
     sized.sort_by(|x, y| y.0.cmp(&x.0).then(x.1.cmp(&y.1)));
-    sized.truncate(MERGE_COMPONENTS);
+    sized.truncate(t.merge_components);
     let roots: Vec<usize> = sized.iter().map(|&(_, r)| r).collect();
     let members: Vec<Vec<usize>> = roots
         .iter()
@@ -280,19 +304,19 @@ pub(crate) fn find(ctx: &mut Ctx, initial: &[Vec<f64>]) -> Result<Option<Groups>
             let mut close: Vec<(f64, usize, usize)> = members[ga]
                 .iter()
                 .flat_map(|&a| members[gb].iter().map(move |&b| (a, b)))
-                .map(|(a, b)| (dist2(centres[a], centres[b]), a, b))
+                .map(|(a, b)| (graph.dist2(a, b), a, b))
                 .collect();
             close.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)).then(x.2.cmp(&y.2)));
-            close.truncate(MERGE_SEGMENTS);
+            close.truncate(t.merge_segments);
             pairs.push((ga, gb, close.len()));
             tests.extend(
                 close
                     .iter()
-                    .map(|&(_, a, b)| (point(centres[a]), point(centres[b]))),
+                    .map(|&(_, a, b)| (graph.point(a), graph.point(b))),
             );
         }
     }
-    let joined = segments(ctx, SEGMENT_ITERATION + 1, &tests)?;
+    let joined = segments(ctx, MERGE_SEGMENTS, &tests)?;
     let mut at = 0;
     for &(ga, gb, len) in &pairs {
         let ok = joined[at..at + len].iter().filter(|&&v| v).count();
@@ -301,28 +325,28 @@ pub(crate) fn find(ctx: &mut Ctx, initial: &[Vec<f64>]) -> Result<Option<Groups>
             uf.union(roots[ga], roots[gb]);
         }
     }
-    let centre_group = uf.roots();
-    let centre_labels = canonical(&centre_group);
-    let count = centre_labels.iter().max().map_or(0, |g| g + 1);
-    let mut sizes = vec![0usize; count];
-    for &l in &centre_labels {
-        sizes[l] += 1;
-    }
-    ctx.message(format!(
-        "segment test: {linked} of {} segments between neighbouring centres pass, {components} components; centres per group: {sizes:?}",
-        edges.len()
-    ));
-    if count < 2 {
-        return Ok(None);
-    }
+    Ok(components)
+}
+
+/// Step 5: the separating directions of the centres' groups; `None` when they have none.
+fn directions(
+    ctx: &mut Ctx,
+    graph: &NeighbourGraph,
+    centre_labels: Vec<usize>,
+    count: usize,
+) -> Option<Groups> {
     // The centres' labels come straight from the test; other points are labelled by their
     // nearest centre in the separating directions, where the groups are apart (in Ω the loose
     // coordinates would decide).
-    let xc = x.select_rows(&centres);
-    let directions = separating_directions(&xc, &centre_labels, MIN_SCATTER_RATIO);
+    let xc = graph.x.select_rows(&graph.centres);
+    let directions = separating_directions(
+        &xc,
+        &centre_labels,
+        ctx.params.segment_test.min_scatter_ratio,
+    );
     let q = directions.nrows();
     if q == 0 {
-        return Ok(None);
+        return None;
     }
     let groups = Groups {
         centres: &xc * directions.transpose(),
@@ -330,13 +354,42 @@ pub(crate) fn find(ctx: &mut Ctx, initial: &[Vec<f64>]) -> Result<Option<Groups>
         directions,
         count,
     };
-    let labels = groups.labels(&x);
+    let labels = groups.labels(&graph.x);
     let mut points = vec![0usize; groups.count];
     for &l in &labels {
         points[l] += 1;
     }
     ctx.message(format!("{q} separating directions lead the basis of every model; step-1 successes per group (largest first): {points:?}"));
-    Ok(Some(groups))
+    Some(groups)
+}
+
+/// Runs the segment test on Θ_initial; `None` when it finds fewer than two groups (or is off).
+pub(crate) fn find(ctx: &mut Ctx, initial: &[Vec<f64>]) -> Result<Option<Groups>> {
+    let p = ctx.params;
+    if p.group_centres == 0 || initial.len() < 4 {
+        return Ok(None);
+    }
+    let graph = NeighbourGraph::build(ctx, initial, p.segment_test.neighbours);
+    let Some(passed) = test_edges(ctx, &graph)? else {
+        return Ok(None);
+    };
+    let mut uf = link(&graph, &passed, &p.segment_test);
+    let components = merge(ctx, &graph, &mut uf)?;
+    let centre_labels = canonical(&uf.roots());
+    let count = centre_labels.iter().max().map_or(0, |g| g + 1);
+    let mut sizes = vec![0usize; count];
+    for &l in &centre_labels {
+        sizes[l] += 1;
+    }
+    let linked = passed.iter().filter(|&&v| v).count();
+    ctx.message(format!(
+        "segment test: {linked} of {} segments between neighbouring centres pass, {components} components; centres per group: {sizes:?}",
+        graph.edges.len()
+    ));
+    if count < 2 {
+        return Ok(None);
+    }
+    Ok(directions(ctx, &graph, centre_labels, count))
 }
 
 #[cfg(test)]
@@ -394,12 +447,13 @@ mod tests {
     fn stops_early_only_on_clear_evidence() {
         // The 2-D hand's rates (19–35 % of about 130 first segments) stop; a rate near one half
         // or a handful of segments does not.
-        assert!(clearly_below_half(25, 132));
-        assert!(clearly_below_half(46, 138));
-        assert!(!clearly_below_half(52, 132));
-        assert!(!clearly_below_half(120, 132));
-        assert!(!clearly_below_half(0, MIN_FIRST_SEGMENTS - 1));
-        assert!(clearly_below_half(0, MIN_FIRST_SEGMENTS));
+        let min = SegmentTestParams::default().min_first_segments;
+        assert!(clearly_below_half(25, 132, min));
+        assert!(clearly_below_half(46, 138, min));
+        assert!(!clearly_below_half(52, 132, min));
+        assert!(!clearly_below_half(120, 132, min));
+        assert!(!clearly_below_half(0, min - 1, min));
+        assert!(clearly_below_half(0, min, min));
     }
 
     /// A connected, curved ring should not be split into large fake modes: the largest group

@@ -2,8 +2,8 @@
 //!
 //! 1. **Collect** ([`initial`]): stratified sampling of Ω, then relaxed-Gaussian sampling until
 //!    n_initial successes (§3.3).
-//!    For the `manifam` variant a segment test then groups the successes ([`groups`]); the
-//!    directions between the groups lead every model's basis.
+//!    For the `manifam` variant a segment test (stage `segment_test`) then groups the successes
+//!    ([`groups`]); the directions between the groups lead every model's basis.
 //! 2. **Build candidates** for each (m, k) of the search plan ([`params`], §3.5): refine
 //!    GMM_{m,k} by inverse-model sampling ([`refine`], §3.4.1–3.4.2), then binary-search the
 //!    variance scale r to reach c_succ_rate ± ε_succ ([`variance`], §3.4.3).
@@ -49,7 +49,7 @@ pub mod refine;
 pub mod select;
 pub mod variance;
 
-pub use params::{Design, DistanceReading, PipelineParams, SearchPlan, Variant};
+pub use params::{Design, DistanceReading, PipelineParams, SearchPlan, SegmentTestParams, Variant};
 pub use select::{squared_distance, squared_distance_terms};
 
 use crate::error::{Error, Result};
@@ -75,6 +75,10 @@ pub enum Stage {
     Validate = 4,
     /// Fresh samples from the winning model at r = 1 (before variance reduction), for figures.
     Showcase = 5,
+    /// Step 1c (`manifam` variant): points on segments between step-1 successes, which group
+    /// them ([`groups`]). Iteration 0 holds the first neighbour segments, 1 the merge tests, 2
+    /// the other neighbour segments.
+    SegmentTest = 6,
 }
 
 impl Stage {
@@ -87,7 +91,24 @@ impl Stage {
             Stage::VarianceSearch => "variance_search",
             Stage::Validate => "validate",
             Stage::Showcase => "showcase",
+            Stage::SegmentTest => "segment_test",
         }
+    }
+
+    /// Every stage, in the order of their numbers.
+    pub const ALL: [Stage; 7] = [
+        Stage::Stratified,
+        Stage::Relaxed,
+        Stage::Refine,
+        Stage::VarianceSearch,
+        Stage::Validate,
+        Stage::Showcase,
+        Stage::SegmentTest,
+    ];
+
+    /// The stage numbered `n` (its `StreamKey::stage`).
+    pub fn from_number(n: u64) -> Option<Stage> {
+        Stage::ALL.get(usize::try_from(n).ok()?).copied()
     }
 }
 

@@ -93,11 +93,13 @@ pub struct PipelineParams {
     pub max_initial_evaluations: u64,
     /// `manifam` only: cap on the relaxed proposal's centres per iteration. Default 64.
     pub relaxed_centres: usize,
-    /// `manifam` only: centres of the segment test that groups the step-1 successes (one
-    /// evaluation per edge to a centre's 6 nearest centres, at most 6 per centre); the
-    /// directions separating the groups lead every model's basis. 0 turns the test off.
-    /// Default 200.
+    /// `manifam` only: centres of the segment test that groups the step-1 successes (each
+    /// joined to its `segment_test.neighbours` nearest centres, `segment_test.segment_points`
+    /// evaluations per edge); the directions separating the groups lead every model's basis.
+    /// 0 turns the test off. Default 100.
     pub group_centres: usize,
+    /// `manifam` only: the segment test's tuning (module `groups`).
+    pub segment_test: SegmentTestParams,
     /// M: PCA dimensions to try; empty (default) adapts to d (module docs).
     pub m_set: Vec<usize>,
     /// K: numbers of Gaussians to try; empty (default) means {5, 7, 9, 11}.
@@ -136,6 +138,9 @@ pub struct PipelineParams {
     pub max_probes: usize,
     /// Fresh samples at the chosen r that measure each candidate's success rate. Default 1 000.
     pub n_validate: usize,
+    /// Validation batches per candidate: a validation below c_succ_rate − ε_succ sends the
+    /// search below r, at most this many times in all. Default 3.
+    pub max_validations: usize,
     /// |Θ_test|: size of the downsampled test set of step 3. Default 1 000.
     pub n_test: usize,
     /// Downsampling rule; default by variant: `farthest_point` for manifam (measured, see
@@ -159,6 +164,85 @@ pub struct PipelineParams {
     pub reg_covar: f64,
 }
 
+/// Tuning of the segment test that groups step 1's successes (`manifam` variant; the steps
+/// are in the module docs of `groups`). Counts are of centres, edges or segments.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SegmentTestParams {
+    /// Nearest centres each centre is joined to. Default 8.
+    pub neighbours: usize,
+    /// Points evaluated on each segment, at t = 1/(n+1), …, n/(n+1) between its ends; a
+    /// segment passes when all succeed (a gap covering a fraction f of a segment is missed with
+    /// probability below 1 − n·f for f < 1/(n+1)). Default 7.
+    pub segment_points: usize,
+    /// Triangles of passing segments an edge must close to link its ends. Default 2.
+    pub triangles: usize,
+    /// Passing segments from a lone centre into one component that join it to that
+    /// component. Default 2.
+    pub single_links: usize,
+    /// Components (largest first) compared pairwise for joining. Default 16.
+    pub merge_components: usize,
+    /// Segments tested between two components (their closest centres); a majority joins
+    /// them. Default 6.
+    pub merge_segments: usize,
+    /// A separating direction is kept when its between-group scatter is at least this fraction
+    /// of the largest (small fragments close to the rest add none). Default 0.05.
+    pub min_scatter_ratio: f64,
+    /// Every this-many-th neighbour segment is tested first; the test stops there when those
+    /// show clearly fewer than half pass. Default 4.
+    pub first_stride: usize,
+    /// Fewest first segments on which the test may stop early. Default 64.
+    pub min_first_segments: usize,
+}
+
+impl Default for SegmentTestParams {
+    fn default() -> Self {
+        SegmentTestParams {
+            neighbours: 8,
+            segment_points: 7,
+            triangles: 2,
+            single_links: 2,
+            merge_components: 16,
+            merge_segments: 6,
+            min_scatter_ratio: 0.05,
+            first_stride: 4,
+            min_first_segments: 64,
+        }
+    }
+}
+
+impl SegmentTestParams {
+    /// Checks every field; keys are named `pipeline.segment_test.…`.
+    pub fn validate(&self) -> Result<()> {
+        for (key, v) in [
+            ("neighbours", self.neighbours),
+            ("segment_points", self.segment_points),
+            ("triangles", self.triangles),
+            ("single_links", self.single_links),
+            ("merge_components", self.merge_components),
+            ("merge_segments", self.merge_segments),
+            ("first_stride", self.first_stride),
+        ] {
+            if v == 0 {
+                return Err(invalid(
+                    &format!("segment_test.{key}"),
+                    format!("segment_test.{key} = 0: must be at least 1"),
+                ));
+            }
+        }
+        if !(self.min_scatter_ratio >= 0.0 && self.min_scatter_ratio < 1.0) {
+            return Err(invalid(
+                "segment_test.min_scatter_ratio",
+                format!(
+                    "segment_test.min_scatter_ratio = {}: must lie in [0, 1)",
+                    self.min_scatter_ratio
+                ),
+            ));
+        }
+        Ok(())
+    }
+}
+
 impl Default for PipelineParams {
     fn default() -> Self {
         PipelineParams {
@@ -172,6 +256,7 @@ impl Default for PipelineParams {
             max_initial_evaluations: 300_000,
             relaxed_centres: 64,
             group_centres: 100,
+            segment_test: SegmentTestParams::default(),
             m_set: Vec::new(),
             k_set: Vec::new(),
             k_first: None,
@@ -190,6 +275,7 @@ impl Default for PipelineParams {
             n_probe: 400,
             max_probes: 8,
             n_validate: 1_000,
+            max_validations: 3,
             n_test: 1_000,
             downsampler: None,
             distance: None,
@@ -300,13 +386,16 @@ impl PipelineParams {
     /// Checks every field for a space of dimension `d`; each rejected value gives an
     /// [`Error::Invalid`] naming the key, the value and what is allowed.
     pub fn validate(&self, d: usize) -> Result<()> {
-        let at_least = |key: &str, v: u64, min: u64| {
-            if v < min {
-                Err(invalid(key, format!("{key} = {v}: must be at least {min}")))
-            } else {
-                Ok(())
-            }
-        };
+        self.validate_step1()?;
+        self.segment_test.validate()?;
+        self.validate_plan(d)?;
+        self.validate_models()?;
+        self.validate_variance_search()?;
+        self.validate_fits_and_batches(d)
+    }
+
+    /// Step 1: stratified and relaxed sampling, the segment test's centres.
+    fn validate_step1(&self) -> Result<()> {
         at_least("n_stratified", self.n_stratified as u64, 1)?;
         if self.max_stratified < self.n_stratified {
             return Err(invalid(
@@ -352,6 +441,11 @@ impl PipelineParams {
                     .into(),
             ));
         }
+        Ok(())
+    }
+
+    /// The (m, k) plan.
+    fn validate_plan(&self, d: usize) -> Result<()> {
         for &m in &self.m_set {
             if m == 0 || m > d {
                 return Err(invalid(
@@ -384,6 +478,11 @@ impl PipelineParams {
             }
         }
         at_least("max_m_values", self.max_m_values as u64, 1)?;
+        Ok(())
+    }
+
+    /// Refinement (Algorithm 2).
+    fn validate_models(&self) -> Result<()> {
         at_least("n_sub", self.n_sub as u64, 2)?;
         if self.max_fit_points < self.n_sub {
             return Err(invalid(
@@ -412,6 +511,11 @@ impl PipelineParams {
                 format!("eps_w_diff = {}: must lie in [0, 2)", self.eps_w_diff),
             ));
         }
+        Ok(())
+    }
+
+    /// The target rate and the search over r.
+    fn validate_variance_search(&self) -> Result<()> {
         if !(self.c_succ_rate > 0.0 && self.c_succ_rate <= 1.0) {
             return Err(invalid(
                 "c_succ_rate",
@@ -445,6 +549,12 @@ impl PipelineParams {
         at_least("n_probe", self.n_probe as u64, 1)?;
         at_least("max_probes", self.max_probes as u64, 2)?;
         at_least("n_validate", self.n_validate as u64, 1)?;
+        at_least("max_validations", self.max_validations as u64, 1)?;
+        Ok(())
+    }
+
+    /// The test set, batches, EM and the stratified design.
+    fn validate_fits_and_batches(&self, d: usize) -> Result<()> {
         at_least("n_test", self.n_test as u64, 1)?;
         at_least("batch_size", self.batch_size as u64, 1)?;
         at_least("gmm_max_iter", self.gmm_max_iter as u64, 1)?;
@@ -468,9 +578,74 @@ impl PipelineParams {
     }
 }
 
+/// An error unless `v` ≥ `min`.
+fn at_least(key: &str, v: u64, min: u64) -> Result<()> {
+    if v < min {
+        Err(invalid(key, format!("{key} = {v}: must be at least {min}")))
+    } else {
+        Ok(())
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The numeric default each field's documentation states (`Default 10 000.`), read from
+    /// this file, equals the field in `Default`: the docs cannot drift from the code.
+    #[test]
+    fn documented_defaults_are_the_defaults() {
+        let source = include_str!("params.rs");
+        let defaults = [
+            (
+                "PipelineParams",
+                serde_json::to_value(PipelineParams::default()).unwrap(),
+            ),
+            (
+                "SegmentTestParams",
+                serde_json::to_value(SegmentTestParams::default()).unwrap(),
+            ),
+        ];
+        let mut checked = 0;
+        for (name, values) in defaults {
+            let start = source.find(&format!("pub struct {name} {{")).unwrap();
+            let body = &source[start..start + source[start..].find("\n}").unwrap()];
+            let mut doc = String::new();
+            for line in body.lines().map(str::trim) {
+                if let Some(text) = line.strip_prefix("///") {
+                    doc.push_str(text);
+                    doc.push(' ');
+                    continue;
+                }
+                if let Some(field) = line.strip_prefix("pub ").and_then(|l| l.split(':').next()) {
+                    if let Some(at) = doc.find("Default ") {
+                        let stated: String = doc[at + 8..]
+                            .chars()
+                            .take_while(|c| c.is_ascii_digit() || " .e-\u{2009}".contains(*c))
+                            .filter(|c| !c.is_whitespace() && *c != '\u{2009}')
+                            .collect();
+                        let stated: f64 =
+                            stated.trim_end_matches('.').parse().unwrap_or_else(|_| {
+                                panic!("{name}.{field}: cannot read the default in {doc:?}")
+                            });
+                        let coded = values[field].as_f64().unwrap_or_else(|| {
+                            panic!(
+                                "{name}.{field}: documented as {stated}, coded as {}",
+                                values[field]
+                            )
+                        });
+                        assert_eq!(
+                            stated, coded,
+                            "{name}.{field}: documented default {stated}, coded {coded}"
+                        );
+                        checked += 1;
+                    }
+                    doc.clear();
+                }
+            }
+        }
+        assert!(checked >= 35, "only {checked} documented defaults found");
+    }
 
     #[test]
     fn defaults_give_the_papers_plan_for_d16() {
@@ -519,6 +694,39 @@ mod tests {
         assert!(text.contains(&format!("pipeline.{key}")), "{key}: {text}");
     }
 
+    #[test]
+    fn rejects_max_validations() {
+        rejects("max_validations", |p| p.max_validations = 0);
+    }
+    #[test]
+    fn rejects_segment_test_counts() {
+        rejects("segment_test.neighbours", |p| p.segment_test.neighbours = 0);
+        rejects("segment_test.segment_points", |p| {
+            p.segment_test.segment_points = 0
+        });
+        rejects("segment_test.triangles", |p| p.segment_test.triangles = 0);
+        rejects("segment_test.single_links", |p| {
+            p.segment_test.single_links = 0
+        });
+        rejects("segment_test.merge_components", |p| {
+            p.segment_test.merge_components = 0
+        });
+        rejects("segment_test.merge_segments", |p| {
+            p.segment_test.merge_segments = 0
+        });
+        rejects("segment_test.first_stride", |p| {
+            p.segment_test.first_stride = 0
+        });
+    }
+    #[test]
+    fn rejects_segment_test_min_scatter_ratio() {
+        rejects("segment_test.min_scatter_ratio", |p| {
+            p.segment_test.min_scatter_ratio = 1.0
+        });
+        rejects("segment_test.min_scatter_ratio", |p| {
+            p.segment_test.min_scatter_ratio = f64::NAN
+        });
+    }
     #[test]
     fn rejects_n_stratified() {
         rejects("n_stratified", |p| p.n_stratified = 0);

@@ -8,7 +8,7 @@
 //! within ε or `max_probes` probes are spent, keeping the largest r seen to reach c − ε.
 //! A validation batch of `n_validate` fresh samples (stage `validate`) then measures the success
 //! rate reported for the candidate. If it falls below c − ε the search continues below r (up to
-//! three validations).
+//! `max_validations` validations).
 
 use super::exec::Ctx;
 use super::refine::Model;
@@ -106,7 +106,7 @@ pub(crate) fn search(ctx: &mut Ctx, model: &Model) -> Result<Scaled> {
         let batch = trial(ctx, model, Stage::Validate, validations, p.n_validate, r)?;
         let v = success_rate(&batch);
         validations += 1;
-        if v >= c - eps || validations >= 3 || r <= p.r_min {
+        if v >= c - eps || validations >= p.max_validations || r <= p.r_min {
             let discarded = (v < c - eps).then(|| {
                 format!("validated success rate {v:.3} at r = {r:.4} is below c_succ_rate − eps_succ = {:.3}", c - eps)
             });
