@@ -4,7 +4,7 @@
 
 use manifam::evaluator::labels;
 use manifam::pipeline::{
-    run, Event, NoHooks, PipelineParams, RunHooks, RunResult, StreamKey, Variant,
+    run, Event, NoHooks, PipelineParams, RunHooks, RunResult, Stage, StreamKey, Variant,
 };
 use manifam::rng::from_seed;
 use manifam::testfns::{ellipsoids16, mode_histogram, noisy_ring6, regions12, ring6, KnownAnswer};
@@ -165,8 +165,10 @@ fn default_covers_the_whole_ring() {
 #[test]
 fn paper_variant_runs_end_to_end() {
     let task = ring6();
+    // The quick plan's paper models reach about 0.91 on ring6 (seed 4), short of 0.97.
     let params = PipelineParams {
         variant: Variant::Paper,
+        c_succ_rate: 0.9,
         ..PipelineParams::quick()
     };
     let res = run_task(&task, &params, 4);
@@ -180,9 +182,26 @@ fn paper_variant_runs_end_to_end() {
         assert!(c.m <= 6 && c.k == 5);
         assert!(c.evaluations > 0 && c.refine_iterations >= 1);
     }
-    if let Some(best) = res.best_candidate() {
-        assert!(best.squared_distance.is_some());
+    // Only kept candidates are scored, and the winner is the kept one of least SS.
+    for c in &res.candidates {
+        assert_eq!(c.squared_distance.is_some(), c.discarded.is_none(), "{c:?}");
     }
+    let best = res
+        .require_best(&params)
+        .expect("the paper variant reaches the target");
+    let least = res
+        .candidates
+        .iter()
+        .filter_map(|c| c.squared_distance)
+        .fold(f64::INFINITY, f64::min);
+    assert_eq!(best.squared_distance, Some(least));
+    // The paper's algorithm has no segment test.
+    let segment = res
+        .stages
+        .iter()
+        .find(|s| s.stage == Stage::SegmentTest)
+        .unwrap();
+    assert_eq!(segment.evaluations, 0);
 }
 
 /// ring6 seed 5: at the first k = 7 every m misses the target (m = 6 by 0.002), so the line search
@@ -211,11 +230,43 @@ fn when_no_m_reaches_the_target_the_line_over_k_runs_at_the_closest() {
     assert_ne!(best.k, k1);
 }
 
+/// The validation batches of every candidate, as the evaluator saw them: (m, k) → iteration →
+/// (θ, success) in batch order.
+#[derive(Default)]
+struct Validations(BTreeMap<(u64, u64), BTreeMap<u64, Vec<(Vec<f64>, bool)>>>);
+impl RunHooks for Validations {
+    fn record(
+        &mut self,
+        key: &StreamKey,
+        thetas: &[Vec<f64>],
+        outcomes: &[Outcome],
+    ) -> manifam::Result<()> {
+        if key.stage == Stage::Validate as u64 {
+            let batch = self
+                .0
+                .entry((key.m, key.k))
+                .or_default()
+                .entry(key.iteration)
+                .or_default();
+            batch.extend(
+                thetas
+                    .iter()
+                    .cloned()
+                    .zip(outcomes.iter().map(|o| o.success)),
+            );
+        }
+        Ok(())
+    }
+}
+
+/// Each strategy's counts are the last validation batch of its candidate split by
+/// `Family::strategy_of`, recounted here from what the evaluator was asked.
 #[test]
 fn every_validated_family_counts_its_strategies_samples() {
     let task = ring6();
     let params = PipelineParams::default();
-    let res = run_task(&task, &params, 0);
+    let mut seen = Validations::default();
+    let res = run(task.space(), &task, &params, 0, task.name(), &mut seen).unwrap();
     let validated: Vec<_> = res
         .candidates
         .iter()
@@ -224,17 +275,26 @@ fn every_validated_family_counts_its_strategies_samples() {
     assert!(!validated.is_empty(), "some candidate reached validation");
     for c in validated {
         let f = &c.family;
-        assert_eq!(f.strategies.len(), f.k());
-        let samples: usize = f.strategies.iter().map(|t| t.samples).sum();
-        let successes: usize = f.strategies.iter().map(|t| t.successes).sum();
-        // The counts split the validation batch whose rate is the candidate's success rate.
-        assert_eq!(samples, params.n_validate);
-        assert_eq!(successes as f64 / samples as f64, c.success_rate);
-        // Heavier strategies get more of the samples, though not always strictly.
-        let heaviest = (0..f.k())
-            .max_by(|&i, &j| f.gmm.weights()[i].total_cmp(&f.gmm.weights()[j]))
-            .unwrap();
-        assert!(f.strategies[heaviest].samples > 0);
+        let (_, last) = seen.0[&(c.m as u64, c.k as u64)].last_key_value().unwrap();
+        assert_eq!(last.len(), params.n_validate);
+        let mut expected = vec![(0usize, 0usize); f.k()];
+        for (theta, success) in last {
+            let e = &mut expected[f.strategy_of(theta)];
+            e.0 += 1;
+            e.1 += usize::from(*success);
+        }
+        let counted: Vec<(usize, usize)> = f
+            .strategies
+            .iter()
+            .map(|t| (t.samples, t.successes))
+            .collect();
+        assert_eq!(counted, expected, "m = {}, k = {}", c.m, c.k);
+        let successes: usize = expected.iter().map(|e| e.1).sum();
+        approx::assert_relative_eq!(
+            successes as f64 / last.len() as f64,
+            c.success_rate,
+            epsilon = 1e-12
+        );
     }
 }
 
