@@ -79,17 +79,23 @@ mod tests {
         }
     }
 
+    /// The stream of a key is part of every stored result: recorded values pin it, so a change
+    /// to the derivation or the generator (which would make stored runs irreproducible) fails
+    /// here. Drawing the same key twice gives the same values.
     #[test]
     fn same_key_same_stream() {
-        let a: Vec<u64> = (0..4)
-            .map(|_| 0)
-            .scan(stream(7, key(0)), |r, _| Some(r.random()))
-            .collect();
-        let b: Vec<u64> = (0..4)
-            .map(|_| 0)
-            .scan(stream(7, key(0)), |r, _| Some(r.random()))
-            .collect();
-        assert_eq!(a, b);
+        let first4 = |seed, k| {
+            let mut r = stream(seed, k);
+            [0; 4].map(|_: u64| r.random::<u64>())
+        };
+        let recorded: [u64; 4] = [
+            182_932_305_083_547_690,
+            6_074_127_354_367_015_199,
+            17_494_744_904_163_929_991,
+            7_916_904_559_813_371_336,
+        ];
+        assert_eq!(first4(7, key(0)), recorded);
+        assert_eq!(first4(7, key(0)), first4(7, key(0)));
     }
 
     #[test]

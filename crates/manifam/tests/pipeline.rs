@@ -233,7 +233,8 @@ fn when_no_m_reaches_the_target_the_line_over_k_runs_at_the_closest() {
 /// The validation batches of every candidate, as the evaluator saw them: (m, k) → iteration →
 /// (θ, success) in batch order.
 #[derive(Default)]
-struct Validations(BTreeMap<(u64, u64), BTreeMap<u64, Vec<(Vec<f64>, bool)>>>);
+struct Validations(BTreeMap<(u64, u64), BTreeMap<u64, Batch>>);
+type Batch = Vec<(Vec<f64>, bool)>;
 impl RunHooks for Validations {
     fn record(
         &mut self,

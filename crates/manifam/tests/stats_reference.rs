@@ -21,7 +21,9 @@ use std::collections::BTreeMap;
 
 #[derive(Deserialize)]
 struct Fixture {
+    generator: String,
     scikit_learn: String,
+    numpy: String,
     datasets: BTreeMap<String, Vec<Vec<f64>>>,
     cases: Vec<Case>,
 }
@@ -132,11 +134,61 @@ fn permutation(fit: &Gmm, sk: &Params) -> Option<Vec<usize>> {
     (sorted.len() == perm.len()).then_some(perm)
 }
 
+/// The fixture names the script that wrote it and the versions this file's docs cite, and it
+/// holds what that script writes: its cases in order, each on the data set the script gives
+/// it, every data set of the size the script draws.
 #[test]
 fn fixture_records_its_origin() {
     let f = fixture();
-    assert!(!f.scikit_learn.is_empty());
-    assert_eq!(f.cases.len(), 6);
+    assert_eq!(f.generator, "scripts/gmm_reference.py");
+    assert_eq!(
+        (f.scikit_learn.as_str(), f.numpy.as_str()),
+        ("1.9.1", "2.4.6")
+    );
+    let script = std::fs::read_to_string(
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../..")
+            .join(&f.generator),
+    )
+    .expect("the generator is in the repository");
+    let quoted = |s: &str| s.split('"').nth(1).unwrap().to_string();
+    let script_cases: Vec<(String, String)> = script
+        .lines()
+        .map(str::trim)
+        .filter(|l| l.starts_with("given_case(") || l.starts_with("default_case("))
+        .map(|l| {
+            let mut parts = l.split(", ");
+            (quoted(parts.next().unwrap()), quoted(parts.next().unwrap()))
+        })
+        .collect();
+    let fixture_cases: Vec<(String, String)> = f
+        .cases
+        .iter()
+        .map(|c| (c.name.clone(), c.data.clone()))
+        .collect();
+    assert_eq!(fixture_cases, script_cases);
+    for (name, rows) in &f.datasets {
+        // `x3 = mixture_data(rng, 800, rng.normal(scale=4.0, size=(4, 3)), …)`
+        let line = script
+            .lines()
+            .find(|l| l.trim().starts_with(&format!("{name} = mixture_data(")))
+            .unwrap_or_else(|| panic!("the script draws no data set {name}"));
+        let n: usize = line.split(", ").nth(1).unwrap().parse().unwrap();
+        let d: usize = line
+            .split("size=(")
+            .nth(1)
+            .unwrap()
+            .split(')')
+            .next()
+            .unwrap()
+            .split(", ")
+            .nth(1)
+            .unwrap()
+            .parse()
+            .unwrap();
+        assert_eq!(rows.len(), n, "{name}: rows");
+        assert!(rows.iter().all(|r| r.len() == d), "{name}: columns");
+    }
 }
 
 #[test]

@@ -395,20 +395,30 @@ pub(crate) fn find(ctx: &mut Ctx, initial: &[Vec<f64>]) -> Result<Option<Groups>
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::pipeline::{NoHooks, PipelineParams};
+    use crate::pipeline::{PipelineParams, RunHooks};
     use crate::rng::from_seed;
     use crate::testfns::{regions12, ring6, KnownAnswer};
 
-    fn groups_of(task: &dyn KnownAnswer, n: usize) -> (Option<Groups>, Vec<Vec<f64>>) {
+    /// The messages of a run.
+    struct Messages(Vec<String>);
+    impl RunHooks for Messages {
+        fn event(&mut self, e: &Event) {
+            if let Event::Message(m) = e {
+                self.0.push(m.clone());
+            }
+        }
+    }
+
+    fn groups_of(task: &dyn KnownAnswer, n: usize) -> (Option<Groups>, Vec<Vec<f64>>, Vec<String>) {
         let pts = task.sample_region(n, &mut from_seed(3));
         let rows: Vec<Vec<f64>> = (0..n)
             .map(|i| pts.row(i).iter().copied().collect())
             .collect();
         let params = PipelineParams::default();
-        let mut hooks = NoHooks;
+        let mut hooks = Messages(Vec::new());
         let mut ctx = Ctx::new(task.space(), task, &params, 1, task.name(), &mut hooks);
         let g = find(&mut ctx, &rows).unwrap();
-        (g, rows)
+        (g, rows, hooks.0)
     }
 
     /// regions12's three regions (78 / 18 / 4 %) are disjoint only in 4 of 12 coordinates; the
@@ -417,7 +427,7 @@ mod tests {
     #[test]
     fn the_segment_test_separates_the_regions_of_regions12() {
         let task = regions12();
-        let (groups, rows) = groups_of(&task, 1000);
+        let (groups, rows, _) = groups_of(&task, 1000);
         let groups = groups.expect("groups found");
         assert!(groups.count >= 3 && groups.directions.nrows() >= 2);
         let labels = groups.labels(&matrix_of(&rows, 12));
@@ -456,16 +466,26 @@ mod tests {
         assert!(clearly_below_half(0, min, min));
     }
 
-    /// A connected, curved ring should not be split into large fake modes: the largest group
-    /// should hold at least 90 % of its points under [`Groups::labels`].
+    /// A connected, curved ring should not be split into large fake modes: most segments
+    /// between neighbouring centres pass, so the test links the centres instead of giving up,
+    /// and it finds one group or a largest group with at least 90 % of the points.
     #[test]
     fn a_ring_stays_essentially_one_group() {
-        if let (Some(groups), rows) = groups_of(&ring6(), 1000) {
+        let (groups, rows, messages) = groups_of(&ring6(), 1000);
+        let verdict = messages
+            .iter()
+            .find(|m| m.starts_with("segment test:"))
+            .expect("the segment test reports");
+        assert!(
+            verdict.contains("components; centres per group"),
+            "{verdict}"
+        );
+        if let Some(groups) = groups {
             let labels = groups.labels(&matrix_of(&rows, 6));
             let largest = labels.iter().filter(|&&l| l == 0).count();
             assert!(
                 largest * 10 >= 9 * rows.len(),
-                "largest group {largest} of {}",
+                "largest group {largest} of {}: {verdict}",
                 rows.len()
             );
         }
