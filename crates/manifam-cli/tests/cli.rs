@@ -406,21 +406,37 @@ fn sigkill_at_any_moment_then_resume_matches() {
     let tmp = tempfile::tempdir().unwrap();
     let reference = tmp.path().join("reference");
     let seed = winning_run(&reference);
-    for (i, delay_ms) in [30u64, 90, 200].into_iter().enumerate() {
+    let summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(reference.join("summary.json")).unwrap()).unwrap();
+    let total = summary["evaluations"].as_u64().unwrap();
+    // Early, midway and late: the kill comes once the store holds this share of the run.
+    for (i, share) in [0.05, 0.5, 0.9].into_iter().enumerate() {
         let dir = tmp.path().join(format!("killed{i}"));
         let mut child = quick_run(&dir, seed)
             .stdout(std::process::Stdio::null())
             .stderr(std::process::Stdio::null())
             .spawn()
             .unwrap();
-        std::thread::sleep(std::time::Duration::from_millis(delay_ms));
+        let target = (share * total as f64) as u64;
+        while !dir.join("run.sqlite").exists() || stored_count(&dir) < target.max(1) {
+            assert!(
+                child.try_wait().unwrap().is_none(),
+                "the run ended before the store held {target} of {total} evaluations"
+            );
+            std::thread::sleep(std::time::Duration::from_millis(1));
+        }
         child.kill().unwrap(); // SIGKILL
         child.wait().unwrap();
-        if dir.join("run.sqlite").exists() {
-            run_ok(manifam().arg("resume").arg(&dir));
-        } else {
-            run_ok(&mut quick_run(&dir, seed));
-        }
+        // The kill landed mid-run: part of the evaluations stored, no outputs written.
+        let stored = stored_count(&dir);
+        assert!(
+            stored >= target.max(1) && stored < total,
+            "killed after {stored} of {total} evaluations"
+        );
+        assert!(!dir.join("summary.json").exists());
+        let out = run_ok(manifam().arg("resume").arg(&dir));
+        let (served, evaluated) = served_and_evaluated(&text(&out.stderr));
+        assert_eq!((served, served + evaluated), (stored, total));
         outputs_equal(&reference, &dir);
     }
 }
