@@ -2,7 +2,10 @@
 
 use approx::assert_abs_diff_eq;
 use manifam_cli::report::geometry::Strategies;
-use manifam_cli::report::{synthetic, write_report, ReportOptions, ASSETS_DIR};
+#[path = "support/synthetic.rs"]
+mod synthetic;
+
+use manifam_cli::report::{write_report, ReportOptions, ASSETS_DIR};
 use std::path::Path;
 
 fn synthetic_report(seed: u64, opts: &ReportOptions) -> (tempfile::TempDir, String) {

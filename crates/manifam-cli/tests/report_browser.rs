@@ -2,18 +2,23 @@
 //! `manifam run --quick`, every referenced file exists, the pictures are actually drawn, and a
 //! hostile label stays text in the parsed page.
 //!
-//! Needs Debian's `chromium` package. Without it the tests are skipped locally and fail in CI
-//! (`CI=true`), so CI cannot pass without having looked.
+//! Needs Debian's `chromium` package (`.ci/run` installs it). Without it the tests fail, here as
+//! in CI, so no run of the suite passes without having looked.
 
-use manifam_cli::report::{synthetic, write_report, ReportOptions, ASSETS_DIR};
+// Only part of the synthetic run is needed here.
+#[allow(dead_code)]
+#[path = "support/synthetic.rs"]
+mod synthetic;
+
+use manifam_cli::report::{write_report, ReportOptions, ASSETS_DIR};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 const INSTALL: &str = "apt-get update && apt-get install -y chromium";
 
-/// The Chromium executable, or `None` (after saying why) when the test may be skipped.
-fn chromium() -> Option<&'static str> {
+/// The Chromium executable; without one the test fails, saying how to install it.
+fn chromium() -> &'static str {
     for name in ["chromium", "chromium-browser"] {
         let found = Command::new(name)
             .arg("--version")
@@ -22,14 +27,10 @@ fn chromium() -> Option<&'static str> {
             .status()
             .is_ok_and(|s| s.success());
         if found {
-            return Some(name);
+            return name;
         }
     }
-    if std::env::var("CI").is_ok_and(|v| v == "true") {
-        panic!("headless Chromium is required in CI to test the HTML report: {INSTALL}");
-    }
-    eprintln!("skipping: chromium is not installed ({INSTALL})");
-    None
+    panic!("headless Chromium is required to test the HTML report: {INSTALL}");
 }
 
 /// Runs headless Chromium on `page` with `extra` arguments and a fresh profile; returns stdout.
@@ -136,7 +137,7 @@ fn quick_run(dir: &Path) -> PathBuf {
 
 #[test]
 fn report_of_a_quick_run_renders_in_headless_chromium() {
-    let Some(browser) = chromium() else { return };
+    let browser = chromium();
     let tmp = tempfile::tempdir().unwrap();
     let run = quick_run(tmp.path());
     let page = write_report(&run, &ReportOptions::default()).unwrap();
@@ -196,7 +197,7 @@ fn report_of_a_quick_run_renders_in_headless_chromium() {
 
 #[test]
 fn a_hostile_label_stays_text_in_the_parsed_page() {
-    let Some(browser) = chromium() else { return };
+    let browser = chromium();
     let tmp = tempfile::tempdir().unwrap();
     synthetic::write_run(tmp.path(), 9).unwrap();
     let page = write_report(tmp.path(), &ReportOptions::default()).unwrap();

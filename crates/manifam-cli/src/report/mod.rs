@@ -18,7 +18,6 @@ pub mod geometry;
 pub mod html;
 pub mod input;
 pub mod rollouts;
-pub mod synthetic;
 
 use crate::plot::{self, LabelColours, ScatterPoint, SliceGaussian, SlicePlot};
 use anyhow::{bail, Context, Result};

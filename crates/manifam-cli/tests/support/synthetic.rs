@@ -1,5 +1,5 @@
-//! A small synthetic finished run, for tests and demonstrations of the report without running the
-//! pipeline.
+//! A small synthetic finished run, for the report's tests without running the pipeline (test
+//! support: not part of the binary).
 //!
 //! Ω = [−1, 1]⁴. θ succeeds when (θ₀, θ₁) lies within 0.3 of (−0.4, −0.35) or within 0.22 of
 //! (0.5, 0.45) and |θ₂| < 0.9: two disconnected modes, like the two strategies of Figure 3's slice.
@@ -7,11 +7,11 @@
 //! mode) and the run's samples are drawn from it, so the report's pictures have a known shape.
 //! Names are deliberately hostile: the task, a parameter and a failure label contain markup.
 
-use super::input::{BestSummary, CandidateSummary, Discarded, StageSummary, Summary};
 use anyhow::{Context, Result};
 use manifam::family::Family;
 use manifam::rng::{stream, Rng, StreamKey};
 use manifam::stats::{Gaussian, Gmm};
+use manifam_cli::report::input::{BestSummary, CandidateSummary, Discarded, StageSummary, Summary};
 use nalgebra::{DMatrix, DVector};
 use rand::Rng as _;
 use std::path::Path;
@@ -168,7 +168,7 @@ pub fn write_run(dir: &Path, seed: u64) -> Result<()> {
         csv: csv::Writer::from_writer(file),
         stages: Vec::new(),
     };
-    let mut header: Vec<String> = super::input::FIXED_COLUMNS
+    let mut header: Vec<String> = manifam_cli::report::input::FIXED_COLUMNS
         .iter()
         .map(|s| s.to_string())
         .collect();
