@@ -162,16 +162,20 @@ pub(super) fn hard_chunks(labels: &[usize], k: usize) -> Vec<EChunk> {
         .collect()
 }
 
-/// The M-step (scikit-learn's `_estimate_gaussian_parameters` for full covariances);
-/// `Err(i)` names a component whose covariance is not positive definite.
-pub(super) fn m_step(
-    x: &DMatrix<f64>,
-    chunks: &[EChunk],
-    reg: f64,
-) -> Result<(Vec<f64>, Vec<Gaussian>), usize> {
+/// Adds the chunks' partial sums in chunk order (so the total does not depend on threads).
+fn sum_chunks(partial: &[Vec<f64>], len: usize) -> Vec<f64> {
+    let mut tot = vec![0.0; len];
+    for p in partial {
+        for (t, v) in tot.iter_mut().zip(p) {
+            *t += v;
+        }
+    }
+    tot
+}
+
+/// M-step pass 1: Σ r and Σ r x per component, as k rows of (Σ r, Σ r x₁, …, Σ r x_d).
+fn weighted_sums(x: &DMatrix<f64>, chunks: &[EChunk], k: usize) -> Vec<f64> {
     let d = x.ncols();
-    let k = chunks[0].resp.len() / chunks[0].norm.len();
-    // Pass 1: Σ r and Σ r x per component.
     let partial: Vec<Vec<f64>> = chunks
         .par_iter()
         .enumerate()
@@ -193,20 +197,12 @@ pub(super) fn m_step(
             acc
         })
         .collect();
-    let mut tot = vec![0.0; k * (d + 1)];
-    for p in &partial {
-        for (t, v) in tot.iter_mut().zip(p) {
-            *t += v;
-        }
-    }
-    // scikit-learn adds 10ε so that an emptied component divides by a positive number.
-    let nk: Vec<f64> = (0..k)
-        .map(|i| tot[i * (d + 1)] + 10.0 * f64::EPSILON)
-        .collect();
-    let means: Vec<Vec<f64>> = (0..k)
-        .map(|i| (0..d).map(|j| tot[i * (d + 1) + 1 + j] / nk[i]).collect())
-        .collect();
-    // Pass 2: Σ r (x − μ)(x − μ)ᵀ, lower triangle, per component.
+    sum_chunks(&partial, k * (d + 1))
+}
+
+/// M-step pass 2: Σ r (x − μ)(x − μ)ᵀ per component, the lower triangles row by row.
+fn scatter_lower(x: &DMatrix<f64>, chunks: &[EChunk], means: &[Vec<f64>]) -> Vec<f64> {
+    let (d, k) = (x.ncols(), means.len());
     let tri = d * (d + 1) / 2;
     let partial: Vec<Vec<f64>> = chunks
         .par_iter()
@@ -252,12 +248,28 @@ pub(super) fn m_step(
             acc
         })
         .collect();
-    let mut tot = vec![0.0; k * tri];
-    for p in &partial {
-        for (t, v) in tot.iter_mut().zip(p) {
-            *t += v;
-        }
-    }
+    sum_chunks(&partial, k * tri)
+}
+
+/// The M-step (scikit-learn's `_estimate_gaussian_parameters` for full covariances);
+/// `Err(i)` names a component whose covariance is not positive definite.
+pub(super) fn m_step(
+    x: &DMatrix<f64>,
+    chunks: &[EChunk],
+    reg: f64,
+) -> Result<(Vec<f64>, Vec<Gaussian>), usize> {
+    let d = x.ncols();
+    let k = chunks[0].resp.len() / chunks[0].norm.len();
+    let tot = weighted_sums(x, chunks, k);
+    // scikit-learn adds 10ε so that an emptied component divides by a positive number.
+    let nk: Vec<f64> = (0..k)
+        .map(|i| tot[i * (d + 1)] + 10.0 * f64::EPSILON)
+        .collect();
+    let means: Vec<Vec<f64>> = (0..k)
+        .map(|i| (0..d).map(|j| tot[i * (d + 1) + 1 + j] / nk[i]).collect())
+        .collect();
+    let tri = d * (d + 1) / 2;
+    let tot = scatter_lower(x, chunks, &means);
     let total: f64 = nk.iter().sum();
     let mut comps = Vec::with_capacity(k);
     for i in 0..k {
