@@ -441,6 +441,37 @@ impl Context_<'_> {
         }
     }
 
+    /// Draws Figure 3's panels (points, ellipses, title, caption) on common ranges into the
+    /// assets directory as `figure3-1.png`, `figure3-2.png`, ….
+    fn slice_panels(
+        &self,
+        specs: impl Iterator<Item = (Vec<ScatterPoint>, Vec<SliceGaussian>, String, String)>,
+        ranges: ((f64, f64), (f64, f64)),
+    ) -> Result<Vec<Panel>> {
+        let (a, b) = self.slice;
+        let mut panels = Vec::new();
+        for (i, (points, gaussians, title, caption)) in specs.enumerate() {
+            let file = format!("figure3-{}.png", i + 1);
+            let plot = SlicePlot {
+                title: title.clone(),
+                x_label: self.name(a),
+                y_label: self.name(b),
+                x_range: ranges.0,
+                y_range: ranges.1,
+                points,
+                gaussians,
+                size: (800, 800),
+            };
+            plot::slice_png(&plot, &self.assets.join(&file))?;
+            panels.push(Panel {
+                file,
+                title,
+                caption,
+            });
+        }
+        Ok(panels)
+    }
+
     fn figure3(&self, page: &mut Page, colours: &LabelColours) -> Result<()> {
         let (a, b) = self.slice;
         page.element("h2", "", "Sampled data at five stages (the run's Figure 3)");
@@ -596,26 +627,7 @@ impl Context_<'_> {
         ];
         // Without a winner only the sampling stages have anything to show.
         let shown = if winner.is_some() { specs.len() } else { 2 };
-        let mut panels = Vec::new();
-        for (i, (points, gaussians, title, caption)) in specs.into_iter().take(shown).enumerate() {
-            let file = format!("figure3-{}.png", i + 1);
-            let plot = SlicePlot {
-                title: title.clone(),
-                x_label: self.name(a),
-                y_label: self.name(b),
-                x_range: xr,
-                y_range: yr,
-                points,
-                gaussians,
-                size: (800, 800),
-            };
-            plot::slice_png(&plot, &self.assets.join(&file))?;
-            panels.push(Panel {
-                file,
-                title,
-                caption,
-            });
-        }
+        let panels = self.slice_panels(specs.into_iter().take(shown), (xr, yr))?;
         legend(page, colours);
         page.raw("<div class=\"grid\">");
         for p in &panels {
@@ -626,55 +638,7 @@ impl Context_<'_> {
                 .raw("</figcaption></figure>");
         }
         if winner.is_some() {
-            // The sixth cell: the outcome mix of rows 4 and 5, the numbers behind their colours.
-            let count = |rows: &[&Sample], label: &str, ok: bool| {
-                rows.iter()
-                    .filter(|s| s.success == ok && s.display_label() == label)
-                    .count()
-            };
-            let pct = |n: usize, of: usize| {
-                if of > 0 {
-                    format!("{n} ({:.1}%)", 100.0 * n as f64 / of as f64)
-                } else {
-                    "–".into()
-                }
-            };
-            let table: Vec<(String, Vec<String>)> = colours
-                .entries()
-                .iter()
-                .map(|e| {
-                    let name = format!(
-                        "<span style=\"display:block;text-align:left\"><span class=\"swatch\" style=\"background:{}\"></span>{}</span>",
-                        plot::hex(e.colour),
-                        escape(&e.label)
-                    );
-                    (
-                        String::new(),
-                        vec![
-                            name,
-                            pct(count(&showcase, &e.label, e.success), showcase.len()),
-                            pct(count(&validate, &e.label, e.success), validate.len()),
-                        ],
-                    )
-                })
-                .filter(|(_, cells)| !(cells[1].starts_with("0 ") && cells[2].starts_with("0 ")))
-                .collect();
-            page.raw("<div class=\"panel-note\">").element(
-                "h3",
-                "",
-                "Outcomes of the fresh samples",
-            );
-            page.table(
-                "outcomes",
-                &["label", "row 4 (r = 1)", &format!("row 5 (r = {r:.3})")],
-                &table,
-            );
-            page.element(
-                "p",
-                "note",
-                "Rows 4 and 5 sample the winning family itself, so their success rates are the family's before and after variance reduction.",
-            );
-            page.raw("</div>");
+            outcomes_note(page, colours, &showcase, &validate, r);
         }
         page.raw("</div>");
         Ok(())
@@ -1066,6 +1030,62 @@ fn readable_json(v: &serde_json::Value, indent: usize, out: &mut String) {
         }
         other => out.push_str(&other.to_string()),
     }
+}
+
+/// The sixth cell of Figure 3: the outcome mix of rows 4 and 5, the numbers behind their colours.
+fn outcomes_note(
+    page: &mut Page,
+    colours: &LabelColours,
+    showcase: &[&Sample],
+    validate: &[&Sample],
+    r: f64,
+) {
+    // The sixth cell: the outcome mix of rows 4 and 5, the numbers behind their colours.
+    let count = |rows: &[&Sample], label: &str, ok: bool| {
+        rows.iter()
+            .filter(|s| s.success == ok && s.display_label() == label)
+            .count()
+    };
+    let pct = |n: usize, of: usize| {
+        if of > 0 {
+            format!("{n} ({:.1}%)", 100.0 * n as f64 / of as f64)
+        } else {
+            "–".into()
+        }
+    };
+    let table: Vec<(String, Vec<String>)> = colours
+            .entries()
+            .iter()
+            .map(|e| {
+                let name = format!(
+                    "<span style=\"display:block;text-align:left\"><span class=\"swatch\" style=\"background:{}\"></span>{}</span>",
+                    plot::hex(e.colour),
+                    escape(&e.label)
+                );
+                (
+                    String::new(),
+                    vec![
+                        name,
+                        pct(count(showcase, &e.label, e.success), showcase.len()),
+                        pct(count(validate, &e.label, e.success), validate.len()),
+                    ],
+                )
+            })
+            .filter(|(_, cells)| !(cells[1].starts_with("0 ") && cells[2].starts_with("0 ")))
+            .collect();
+    page.raw("<div class=\"panel-note\">")
+        .element("h3", "", "Outcomes of the fresh samples");
+    page.table(
+        "outcomes",
+        &["label", "row 4 (r = 1)", &format!("row 5 (r = {r:.3})")],
+        &table,
+    );
+    page.element(
+            "p",
+            "note",
+            "Rows 4 and 5 sample the winning family itself, so their success rates are the family's before and after variance reduction.",
+        );
+    page.raw("</div>");
 }
 
 fn legend(page: &mut Page, colours: &LabelColours) {
