@@ -372,7 +372,8 @@ fn crash_in_every_stage_then_resume_matches_an_uninterrupted_run() {
     let stages = batches_per_stage(&reference);
     assert_eq!(
         stages.iter().map(|s| s.0).collect::<Vec<_>>(),
-        [0, 1, 2, 3, 4, 5],
+        // Stage numbers in the order they run: the segment test (6) follows step 1.
+        [0, 1, 6, 2, 3, 4, 5],
         "every stage runs: {stages:?}"
     );
     for (stage, first, count) in stages {
