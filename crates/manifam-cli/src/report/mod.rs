@@ -796,89 +796,75 @@ impl Context_<'_> {
             let i = *i;
             page.raw("<div class=\"card\">");
             page.element("h3", "", &format!("Strategy {}", i + 1));
-            let mut failures: Vec<(String, usize)> = Vec::new();
-            for s in mine.iter().filter(|s| !s.success) {
-                match failures.iter_mut().find(|(l, _)| l == s.display_label()) {
-                    Some(f) => f.1 += 1,
-                    None => failures.push((s.display_label().to_string(), 1)),
-                }
-            }
-            failures.sort_by(|a, b| b.1.cmp(&a.1).then(a.0.cmp(&b.0)));
-            let mut line = format!(
-                "weight <b>{:.3}</b> · success <b>{}</b> ({ok} of {} fresh samples at r = {r:.3})",
-                st.weight(i),
-                fmt_rate(*rate),
-                mine.len()
-            );
-            if !failures.is_empty() {
-                line.push_str(" · failures: ");
-                let parts: Vec<String> = failures
-                    .iter()
-                    .map(|(l, n)| {
-                        format!(
-                            "<span class=\"swatch\" style=\"background:{}\"></span>{} {n}",
-                            plot::hex(colours.colour(l, false)),
-                            escape(l)
-                        )
-                    })
-                    .collect();
-                line.push_str(&parts.join(", "));
-            }
+            let line = strategy_line(st.weight(i), *rate, *ok, mine, r, colours);
             page.raw("<p>").raw(&line).raw("</p>");
             page.raw("<div class=\"media\">");
-            match media {
-                RolloutMedia::Pictures { filmstrip, overlay } => {
-                    let file = |p: &PathBuf| {
-                        p.file_name()
-                            .and_then(|n| n.to_str())
-                            .map(str::to_string)
-                            .context("rollout picture without a file name")
-                    };
-                    page.raw("<figure class=\"strip\">").image(
-                        &format!("{ASSETS_DIR}/{}", file(filmstrip)?),
-                        "filmstrip",
-                        1200,
-                    );
-                    page.raw("<figcaption>")
-                        .text("One successful rollout of this strategy, left to right (as the paper's Figure 5).")
-                        .raw("</figcaption></figure>");
-                    page.raw("<figure>").image(
-                        &format!("{ASSETS_DIR}/{}", file(overlay)?),
-                        "animation",
-                        600,
-                    );
-                    page.raw("<figcaption>")
-                        .text(&format!(
-                            "{} sampled rollouts of this strategy overlaid.",
-                            self.opts.rollouts_per_strategy.min(mine.len())
-                        ))
-                        .raw("</figcaption></figure>");
-                    page.raw("<figure>").image(
-                        &format!("{ASSETS_DIR}/{scatter}"),
-                        "strategy scatter",
-                        600,
-                    );
-                    page.raw("<figcaption>")
-                        .text("Fresh samples of this strategy by outcome; grey: the other strategies.")
-                        .raw("</figcaption></figure>");
-                }
-                RolloutMedia::Unavailable(reason) => {
-                    page.raw("<figure>").image(
-                        &format!("{ASSETS_DIR}/{scatter}"),
-                        "strategy scatter",
-                        400,
-                    );
-                    page.raw("<figcaption>")
-                        .text("Fresh samples of this strategy by outcome; grey: the other strategies.")
-                        .raw("</figcaption></figure>");
-                    if reasons.iter().any(|r| r != reason) {
-                        page.element("p", "note", &format!("No animation: {reason}."));
-                    }
-                }
-            }
+            self.strategy_media(page, media, scatter, mine.len(), &reasons)?;
             page.raw("</div></div>");
         }
         page.raw("</div>");
+        Ok(())
+    }
+
+    /// A strategy card's pictures: the rollouts when there are any, and its scatter plot.
+    fn strategy_media(
+        &self,
+        page: &mut Page,
+        media: &RolloutMedia,
+        scatter: &str,
+        samples: usize,
+        reasons: &[&str],
+    ) -> Result<()> {
+        match media {
+            RolloutMedia::Pictures { filmstrip, overlay } => {
+                let file = |p: &PathBuf| {
+                    p.file_name()
+                        .and_then(|n| n.to_str())
+                        .map(str::to_string)
+                        .context("rollout picture without a file name")
+                };
+                page.raw("<figure class=\"strip\">").image(
+                    &format!("{ASSETS_DIR}/{}", file(filmstrip)?),
+                    "filmstrip",
+                    1200,
+                );
+                page.raw("<figcaption>")
+                    .text("One successful rollout of this strategy, left to right (as the paper's Figure 5).")
+                    .raw("</figcaption></figure>");
+                page.raw("<figure>").image(
+                    &format!("{ASSETS_DIR}/{}", file(overlay)?),
+                    "animation",
+                    600,
+                );
+                page.raw("<figcaption>")
+                    .text(&format!(
+                        "{} sampled rollouts of this strategy overlaid.",
+                        self.opts.rollouts_per_strategy.min(samples)
+                    ))
+                    .raw("</figcaption></figure>");
+                page.raw("<figure>").image(
+                    &format!("{ASSETS_DIR}/{scatter}"),
+                    "strategy scatter",
+                    600,
+                );
+                page.raw("<figcaption>")
+                    .text("Fresh samples of this strategy by outcome; grey: the other strategies.")
+                    .raw("</figcaption></figure>");
+            }
+            RolloutMedia::Unavailable(reason) => {
+                page.raw("<figure>").image(
+                    &format!("{ASSETS_DIR}/{scatter}"),
+                    "strategy scatter",
+                    400,
+                );
+                page.raw("<figcaption>")
+                    .text("Fresh samples of this strategy by outcome; grey: the other strategies.")
+                    .raw("</figcaption></figure>");
+                if reasons.iter().any(|r| r != reason) {
+                    page.element("p", "note", &format!("No animation: {reason}."));
+                }
+            }
+        }
         Ok(())
     }
 
@@ -1086,6 +1072,46 @@ fn outcomes_note(
             "Rows 4 and 5 sample the winning family itself, so their success rates are the family's before and after variance reduction.",
         );
     page.raw("</div>");
+}
+
+/// A strategy card's first line: weight, success rate and the failures by label, as HTML.
+fn strategy_line(
+    weight: f64,
+    rate: Option<f64>,
+    ok: usize,
+    mine: &[&Sample],
+    r: f64,
+    colours: &LabelColours,
+) -> String {
+    let mut failures: Vec<(String, usize)> = Vec::new();
+    for s in mine.iter().filter(|s| !s.success) {
+        match failures.iter_mut().find(|(l, _)| l == s.display_label()) {
+            Some(f) => f.1 += 1,
+            None => failures.push((s.display_label().to_string(), 1)),
+        }
+    }
+    failures.sort_by(|a, b| b.1.cmp(&a.1).then(a.0.cmp(&b.0)));
+    let mut line = format!(
+        "weight <b>{:.3}</b> · success <b>{}</b> ({ok} of {} fresh samples at r = {r:.3})",
+        weight,
+        fmt_rate(rate),
+        mine.len()
+    );
+    if !failures.is_empty() {
+        line.push_str(" · failures: ");
+        let parts: Vec<String> = failures
+            .iter()
+            .map(|(l, n)| {
+                format!(
+                    "<span class=\"swatch\" style=\"background:{}\"></span>{} {n}",
+                    plot::hex(colours.colour(l, false)),
+                    escape(l)
+                )
+            })
+            .collect();
+        line.push_str(&parts.join(", "));
+    }
+    line
 }
 
 fn legend(page: &mut Page, colours: &LabelColours) {
