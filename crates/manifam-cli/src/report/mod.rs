@@ -171,6 +171,16 @@ code { font-family: "DejaVu Sans Mono", Menlo, Consolas, monospace; font-size: 1
 footer { margin-top: 40px; color: var(--muted); font-size: 12px; }
 "#;
 
+/// Figure 3's samples: the successes of stratified, relaxed and refinement sampling, and the
+/// winner's fresh samples at r = 1 (showcase) and at its r (final validation).
+struct StageSamples<'a> {
+    stratified: Vec<&'a Sample>,
+    relaxed: Vec<&'a Sample>,
+    refine: Vec<&'a Sample>,
+    showcase: Vec<&'a Sample>,
+    validate: Vec<&'a Sample>,
+}
+
 fn fmt_rate(rate: Option<f64>) -> String {
     rate.map(|r| format!("{:.1}%", 100.0 * r))
         .unwrap_or_else(|| "–".into())
@@ -472,21 +482,8 @@ impl Context_<'_> {
         Ok(panels)
     }
 
-    fn figure3(&self, page: &mut Page, colours: &LabelColours) -> Result<()> {
-        let (a, b) = self.slice;
-        page.element("h2", "", "Sampled data at five stages (the run's Figure 3)");
-        page.element(
-            "p",
-            "",
-            &format!(
-                "Slice of θ: “{}” (dimension {a}) against “{}” (dimension {b}), 0-based; choose another with --slice I,J. \
-                 Rows 1–3 show the successful data set as it grows (grey: carried over from earlier stages); rows 4–5 show fresh \
-                 samples of the winning family coloured by outcome. Ellipses are the winner's Gaussians (1σ solid, 2σ faint), numbered as the strategies below.",
-                self.name(a),
-                self.name(b)
-            ),
-        );
-        let success = plot::SUCCESS;
+    /// The successes of the sampling stages and the winner's fresh samples, Figure 3's rows.
+    fn stage_samples(&self, winner: Option<(usize, usize)>) -> StageSamples<'_> {
         let stratified: Vec<&Sample> = self
             .rows_of("stratified", None)
             .filter(|s| s.success)
@@ -495,7 +492,6 @@ impl Context_<'_> {
             .rows_of("relaxed", None)
             .filter(|s| s.success)
             .collect();
-        let winner = self.winner();
         let refine: Vec<&Sample> = match winner {
             Some(mk) => self
                 .rows_of("refine", Some(mk))
@@ -519,6 +515,38 @@ impl Context_<'_> {
                 .collect(),
             None => Vec::new(),
         };
+        StageSamples {
+            stratified,
+            relaxed,
+            refine,
+            showcase,
+            validate,
+        }
+    }
+
+    fn figure3(&self, page: &mut Page, colours: &LabelColours) -> Result<()> {
+        let (a, b) = self.slice;
+        page.element("h2", "", "Sampled data at five stages (the run's Figure 3)");
+        page.element(
+            "p",
+            "",
+            &format!(
+                "Slice of θ: “{}” (dimension {a}) against “{}” (dimension {b}), 0-based; choose another with --slice I,J. \
+                 Rows 1–3 show the successful data set as it grows (grey: carried over from earlier stages); rows 4–5 show fresh \
+                 samples of the winning family coloured by outcome. Ellipses are the winner's Gaussians (1σ solid, 2σ faint), numbered as the strategies below.",
+                self.name(a),
+                self.name(b)
+            ),
+        );
+        let success = plot::SUCCESS;
+        let winner = self.winner();
+        let StageSamples {
+            stratified,
+            relaxed,
+            refine,
+            showcase,
+            validate,
+        } = self.stage_samples(winner);
         let carried = |rows: &[&Sample]| {
             rows.iter()
                 .map(|s| self.point(s, plot::CARRIED))
