@@ -16,7 +16,7 @@ use crate::store::{RunMeta, Store};
 use crate::tasks;
 use crate::timing::{StageTimes, TimedEvaluator};
 use anyhow::{Context, Result};
-use manifam::evaluator::evaluate_within;
+use manifam::evaluator::{evaluate_within, labels};
 use manifam::family::Family;
 use manifam::pipeline::{self, Event, RunHooks, StreamKey};
 use manifam::{Evaluator, Outcome};
@@ -261,7 +261,7 @@ impl RunHooks for StoreHooks<'_> {
         }
         self.note_outcomes(outcomes.iter());
         if !self.answered && self.successes == 0 && self.recorded_batches >= FAIL_FAST_BATCHES {
-            return Err(manifam::Error::Hook(format!(
+            return Err(manifam::Error::hook(format!(
                 "every θ of the first {} batches failed as {}: the evaluator does not work; see the reasons in the log",
                 self.recorded_batches,
                 labels::EVALUATOR_ERROR
