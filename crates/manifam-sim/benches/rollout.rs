@@ -1,4 +1,5 @@
-//! Rollouts per second of the 2-D hand on one thread, and the 3-D finger's step cost.
+//! Rollouts per second of the 2-D hand and of the 3-D task on one thread, and the 3-D finger's
+//! step cost.
 //!
 //! `cargo bench -p manifam-sim --bench rollout`
 //!
@@ -45,6 +46,25 @@ fn recorded_rollout(bencher: divan::Bencher) {
     let hand = default_hand();
     let ts = thetas(8);
     bencher.bench_local(|| hand.rollout(divan::black_box(&ts[0]), true).steps);
+}
+
+/// One `rotate3d` task rollout (0.9 s of simulated time, the whole 3-D scene with contacts)
+/// for θ drawn uniformly from its Ω, as `manifam eval --random` runs them.
+#[divan::bench(sample_count = 10, sample_size = 4)]
+fn uniform_theta_rotate3d(bencher: divan::Bencher) {
+    use manifam::Evaluator as _;
+    let task = manifam_sim::tasks3d::Rotate3d::paper_tasks(manifam_sim::tasks3d::default_hand3d())
+        .remove(0);
+    let space = manifam::Task::space(&task).clone();
+    let mut rng = manifam::rng::from_seed(2021);
+    let ts: Vec<Vec<f64>> = (0..40)
+        .map(|_| space.from_unit(&(0..9).map(|_| rng.random::<f64>()).collect::<Vec<_>>()))
+        .collect();
+    let mut i = 0;
+    bencher.bench_local(|| {
+        i = (i + 1) % ts.len();
+        task.evaluate(divan::black_box(&ts[i])).success
+    });
 }
 
 /// One step of one 3-D finger with its three tendons taut (the 3-D hand's per-finger cost), at

@@ -6,6 +6,7 @@
 //! - [`hand3d`]: the 3-D tendon-driven soft hand of §4.2: foam fingers as discrete Kirchhoff
 //!   rods in joint coordinates, tendons along their surface.
 //! - [`tasks`]: the rotation tasks `rotate2d-a`, `rotate2d-b`, `rotate2d-c` as [`manifam::Task`]s.
+//! - [`tasks3d`]: the 3-D twisting tasks `rotate3d` and `rotate3d-wide`.
 //! - [`render`]: filmstrips and animations of rollouts.
 //!
 //! ```
@@ -24,5 +25,6 @@ pub mod hand2d;
 pub mod hand3d;
 pub mod render;
 pub mod tasks;
+pub mod tasks3d;
 
 pub use error::{Result, SimError};

@@ -212,12 +212,19 @@ pub fn record(name: &str, theta: &[f64]) -> Result<(Outcome, crate::hand2d::Traj
     Ok((o, r.trajectory.expect("record asks for the trajectory")))
 }
 
-/// The built-in tasks `rotate2d-a`, `rotate2d-b`, `rotate2d-c` on the default hand.
+/// The built-in tasks: `rotate2d-a`, `rotate2d-b`, `rotate2d-c` on the default 2-D hand, then
+/// `rotate3d` and `rotate3d-wide` on the default 3-D hand.
 pub fn builtin_tasks() -> Vec<Box<dyn Task>> {
-    Rotate2d::paper_tasks(default_hand())
+    let mut tasks: Vec<Box<dyn Task>> = Rotate2d::paper_tasks(default_hand())
         .into_iter()
         .map(|t| Box::new(t) as Box<dyn Task>)
-        .collect()
+        .collect();
+    tasks.extend(
+        crate::tasks3d::Rotate3d::paper_tasks(crate::tasks3d::default_hand3d())
+            .into_iter()
+            .map(|t| Box::new(t) as Box<dyn Task>),
+    );
+    tasks
 }
 
 #[cfg(test)]
@@ -228,8 +235,17 @@ mod tests {
     fn builtin_tasks_have_the_paper_names_and_slice() {
         let tasks = builtin_tasks();
         let names: Vec<&str> = tasks.iter().map(|t| t.name()).collect();
-        assert_eq!(names, ["rotate2d-a", "rotate2d-b", "rotate2d-c"]);
-        for t in &tasks {
+        assert_eq!(
+            names,
+            [
+                "rotate2d-a",
+                "rotate2d-b",
+                "rotate2d-c",
+                "rotate3d",
+                "rotate3d-wide"
+            ]
+        );
+        for t in &tasks[..3] {
             assert_eq!(t.space().dim(), 16);
             assert_eq!(t.slice_dims(), (6, 7));
             assert_eq!(t.space().names()[6], "pl4x");

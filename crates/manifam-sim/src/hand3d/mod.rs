@@ -8,11 +8,14 @@
 //! - [`rig`]: a finger with its tendons stepped together (soft pull-only rows, projected
 //!   Gauss–Seidel).
 //! - [`world`]: fingers, a rigid cuboid and a platform with Coulomb contact, one PGS solve.
+//! - [`scene`]: the paper's scene: three fingers on a roof-shaped palm, nine tendons, the cuboid
+//!   on its platform, and the ramped rollout of θ.
 //! - [`mod@reference`]: the reference finger of the validation tests.
 
 pub mod finger;
 pub mod linalg;
 pub mod rig;
+pub mod scene;
 pub mod tendon;
 pub mod world;
 

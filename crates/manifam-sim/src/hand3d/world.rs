@@ -578,10 +578,17 @@ impl World {
             let n_t = self.fingers[f].tendons.len();
             for i in 0..=self.fingers[f].finger.segments() {
                 let (a, b) = self.fingers[f].finger.capsule(i);
+                // Reject far capsules with one distance: the signed distance is 1-Lipschitz,
+                // so along the segment it is at least its value at the middle less half the
+                // length (exact, the search below would find no contact either).
+                let bound = self.cuboid.signed_distance(0.5 * (a + b)).0 - 0.5 * (b - a).norm();
+                // The stub (i = 0) is fixed to the palm; the cuboid never reaches it.
+                if i == 0 || bound - self.fingers[f].radius > cp.margin {
+                    continue;
+                }
                 let (t, sd) = segment_box_closest(&self.cuboid, a, b);
                 let gap = sd - self.fingers[f].radius;
-                if gap > cp.margin || i == 0 {
-                    // The stub is fixed to the palm; the cuboid never reaches it in the scene.
+                if gap > cp.margin {
                     continue;
                 }
                 let c = a + (b - a) * t;
