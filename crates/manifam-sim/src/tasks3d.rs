@@ -10,10 +10,10 @@
 //! vertical is its y axis; here z is up.
 //!
 //! # Ω
-//! θ ∈ [0, 15 mm]⁹, the final shortening of each tendon. 0 is the rest length (a motor that
-//! never pays out line); 15 mm is the shortening at which one tendon against its two held
-//! antagonists bends a free finger by 2Δ/(3r) ≈ 64°, beyond any grasp of the cuboid from
-//! these bases. That the successes do not pile up against either bound is checked (see
+//! θ ∈ [0, 20 mm]⁹, the final shortening of each tendon. 0 is the rest length (a motor that
+//! never pays out line); 20 mm is the shortening at which one tendon against its two held
+//! antagonists bends a free finger by 2Δ/(3r) ≈ 85°, about as far as a foam finger is bent in
+//! use. How far the successes sit from the bounds is measured by `examples/omega3d.rs` (see
 //! `docs/hand3d.md`, "Ω").
 
 use crate::hand3d::scene::{Hand3d, Rollout3d, SceneParams, THETA_DIM};
@@ -75,7 +75,7 @@ pub struct Rotate3d {
     range_deg: (f64, f64),
 }
 
-/// Ω = [0, 15 mm]⁹ with names `f{i}t{k}` (finger i, tendon k; tendon 0 faces the cuboid).
+/// Ω = [0, 20 mm]⁹ with names `f{i}t{k}` (finger i, tendon k; tendon 0 faces the cuboid).
 pub fn omega() -> ParamSpace {
     let names = (0..THETA_DIM)
         .map(|j| format!("f{}t{}", j / 3, j % 3))

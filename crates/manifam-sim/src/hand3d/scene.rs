@@ -60,8 +60,9 @@ pub struct SceneParams {
     /// Retardation time of the line (s). Default 1 ms (polymer fibre).
     pub line_damping_time: f64,
     /// Roof slope α (rad): each finger's lean from vertical towards the centre line. Default
-    /// 15°: enough that tips from bases spread for the fingers' roots converge on a 20 mm wide
-    /// object, small enough that gravity along the finger dominates its sideways sag.
+    /// 15°: the bases sit 2 × 43 mm apart across the ridge, room for the palm between the
+    /// roots, while the tips close to the cuboid's sides; a lean this small keeps each finger
+    /// hanging nearly along gravity.
     pub roof_slope: f64,
     /// Distance s along x of fingers 0 and 1 from the centre (m). Default 0.030: the cuboid's
     /// quarter points, leaving a 40 mm gap between the two finger surfaces and a 30 mm lever
@@ -77,11 +78,13 @@ pub struct SceneParams {
     /// Cuboid length along x (m). Default 0.120: a long thin object, wider than the two-finger
     /// side of the hand (2s + 2R = 80 mm) so both fingers can reach it.
     pub cuboid_length: f64,
-    /// Cuboid width along y (m). Default 0.020.
+    /// Cuboid width along y (m). Default 0.024: a flat stick lying on its wide face.
     pub cuboid_width: f64,
-    /// Cuboid height along z (m). Default 0.020.
+    /// Cuboid height along z (m). Default 0.016: the fingertips (radius 10 mm, tip point at
+    /// 12 mm) then meet its side rather than its top edge. A 20 × 20 mm section was tried
+    /// first: most pushes rolled it about its long axis (a square bar tips at 45°).
     pub cuboid_height: f64,
-    /// Cuboid mass (kg). Default 0.030: 120 × 20 × 20 mm of pine (≈ 620 kg/m³).
+    /// Cuboid mass (kg). Default 0.030: 120 × 24 × 16 mm of wood at ≈ 650 kg/m³.
     pub cuboid_mass: f64,
     /// Normal stiffness of a foam-finger contact (N/m). Default 2000: Hertz-like foam
     /// indentation, about E·2R (1.5 kN/m) with the textile skin stiffening it.
@@ -106,8 +109,8 @@ pub struct SceneParams {
     pub platform_damping: f64,
     /// Gap below which a contact row is made (m). Default 1 mm.
     pub contact_margin: f64,
-    /// Time over which the tendons are shortened to θ (s). Default 0.6: 15 mm of line in 0.6 s
-    /// is 25 mm/s, a hobby-servo spool; slow against the finger's first mode (22 Hz).
+    /// Time over which the tendons are shortened to θ (s). Default 0.6: 20 mm of line in 0.6 s
+    /// is 33 mm/s, a hobby-servo spool; slow against the finger's first mode (22 Hz).
     pub ramp_time: f64,
     /// Time θ is held after the ramp before the cuboid is judged (s). Default 0.3: the fingers'
     /// vibration decays in τ ≈ 2/(τ_v ω₁²) ≈ 50 ms and a sliding cuboid stops within
