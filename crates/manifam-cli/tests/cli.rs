@@ -108,7 +108,14 @@ fn stored_count(dir: &Path) -> u64 {
 fn tasks_lists_builtins_with_dimensions() {
     let out = run_ok(manifam().arg("tasks"));
     let s = text(&out.stdout);
-    for name in ["ring6", "regions12", "ellipsoids16", "rotate2d-a"] {
+    for name in [
+        "ring6",
+        "regions12",
+        "ellipsoids16",
+        "rotate2d-a",
+        "rotate3d",
+        "rotate3d-wide",
+    ] {
         let line = s
             .lines()
             .find(|l| l.starts_with(name))
@@ -1525,4 +1532,32 @@ fn a_damaged_store_is_named_salvaged_and_resumed_to_the_clean_result() {
         r
     };
     assert!(rows(&clean) == rows(&dir), "samples.csv holds other rows");
+}
+
+#[test]
+fn the_3d_task_is_usable_by_name_and_as_a_builtin_in_a_config() {
+    let out = run_ok(manifam().args([
+        "eval",
+        "rotate3d",
+        "--random",
+        "3",
+        "--seed",
+        "1",
+        "--threads",
+        "1",
+    ]));
+    let o: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(o["task"], "rotate3d");
+    assert_eq!(o["evaluations"], 3);
+    assert!(
+        o["success_fraction"].is_number() && o["labels"].is_object(),
+        "{o}"
+    );
+
+    let tmp = tempfile::tempdir().unwrap();
+    let cfg = tmp.path().join("hand3d.toml");
+    std::fs::write(&cfg, "[evaluator]\nbuiltin = \"rotate3d-wide\"\n").unwrap();
+    let (o, _) = eval_theta(&cfg, "0,0,0,0,0,0,0,0,0");
+    assert_eq!(o["success"], false);
+    assert_eq!(o["label"], "angle_out_of_range");
 }

@@ -8,6 +8,7 @@
 //! - [`tasks`]: the rotation tasks `rotate2d-a`, `rotate2d-b`, `rotate2d-c` as [`manifam::Task`]s.
 //! - [`tasks3d`]: the 3-D twisting tasks `rotate3d` and `rotate3d-wide`.
 //! - [`render`]: filmstrips and animations of rollouts.
+//! - [`render3d`]: filmstrips of 3-D rollouts, top and oblique views.
 //!
 //! ```
 //! use manifam::Task;
@@ -24,6 +25,7 @@ pub mod error;
 pub mod hand2d;
 pub mod hand3d;
 pub mod render;
+pub mod render3d;
 pub mod tasks;
 pub mod tasks3d;
 
