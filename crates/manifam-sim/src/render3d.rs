@@ -254,3 +254,32 @@ pub fn filmstrip_png(
     }
     std::fs::rename(&tmp, path).map_err(|e| err(path, e))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::tasks3d::default_hand3d;
+
+    #[test]
+    fn a_filmstrip_has_one_column_of_two_views_per_frame() {
+        let hand = default_hand3d();
+        let r = hand.rollout(
+            &[0.004, 0.0, 0.0, 0.0, 0.0, 0.0, 0.004, 0.0, 0.0],
+            Some(300),
+        );
+        assert_eq!(r.frames.len(), 4, "frames at steps 0, 300, 600 and the end");
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("strip.png");
+        filmstrip_png(&hand, &r.frames, "test", &path, 3).unwrap();
+        let png = std::fs::read(&path).unwrap();
+        assert_eq!(&png[1..4], b"PNG");
+        // The IHDR chunk: width and height, big-endian.
+        let be = |b: &[u8]| u32::from_be_bytes([b[0], b[1], b[2], b[3]]);
+        assert_eq!(be(&png[16..20]), 3 * PANEL.0);
+        assert_eq!(be(&png[20..24]), 2 * PANEL.1 + CAPTION);
+        assert!(png.len() > 20_000, "a drawn picture, not a blank one");
+        assert!(filmstrip_png(&hand, &[], "x", &path, 3).is_err());
+        // No temporary file is left behind.
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
+    }
+}
