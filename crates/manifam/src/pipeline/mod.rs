@@ -49,8 +49,10 @@ pub mod refine;
 pub mod select;
 pub mod variance;
 
-pub use params::{Design, DistanceReading, PipelineParams, SearchPlan, SegmentTestParams, Variant};
-pub use select::{squared_distance, squared_distance_terms};
+pub use params::{
+    Design, DistanceReading, PipelineParams, SearchPlan, SegmentTestParams, Selection, Variant,
+};
+pub use select::{log_likelihood, squared_distance, squared_distance_terms};
 
 use crate::error::{Error, Result};
 use crate::evaluator::{Evaluator, Outcome};
@@ -197,6 +199,9 @@ pub struct Candidate {
     pub squared_distance_std: Option<f64>,
     /// SS with Σ_lost = diag(σ̄²) (variances); `None` for discarded models.
     pub squared_distance_variance: Option<f64>,
+    /// Mean log-density of Θ_test under the model as sampled ([`log_likelihood`]); `None` for
+    /// discarded models, −∞ when m < d.
+    pub log_likelihood: Option<f64>,
     /// Success rate of fresh samples at r.
     pub success_rate: f64,
     /// Why the model was discarded, `None` if kept.
@@ -247,6 +252,25 @@ impl RunResult {
     /// The winning candidate, if any.
     pub fn best_candidate(&self) -> Option<&Candidate> {
         self.best.map(|i| &self.candidates[i])
+    }
+
+    /// The model a run hands out: the winner, or, when no candidate reached the target, the
+    /// candidate whose success rate came closest (first on ties); `None` without candidates.
+    pub fn model_candidate(&self) -> Option<&Candidate> {
+        self.best_candidate().or_else(|| {
+            let mut best: Option<&Candidate> = None;
+            for c in &self.candidates {
+                if best.is_none_or(|b| c.success_rate > b.success_rate) {
+                    best = Some(c);
+                }
+            }
+            best
+        })
+    }
+
+    /// Whether the model handed out reached the success target.
+    pub fn target_met(&self) -> bool {
+        self.best.is_some()
     }
 
     /// The highest success rate any candidate reached (0 without candidates).

@@ -5,7 +5,10 @@
 //! is optional there and unknown keys are rejected.
 //!
 //! ## The (m, k) plan when `m_set` / `k_set` are empty
-//! - M(d): for d ≥ 10, the odd values 3, 5, 7, … up to d − 3; for d < 10, every m from
+//! - `manifam` (default variant): M = {d}. A model with m < d has no spread in the d − m
+//!   directions it drops, so its samples fill an m-dimensional slice of a full-dimensional
+//!   region (docs/method.md, "Covering the region").
+//! - `paper`: M(d): for d ≥ 10, the odd values 3, 5, 7, … up to d − 3; for d < 10, every m from
 //!   max(1, d − 5) to d. If that gives more than `max_m_values` values, that many are kept, evenly
 //!   spaced and including both ends. For d = 16 this is {3, 5, 7, 9, 11, 13}, the paper's line.
 //!   Every m satisfies 1 ≤ m ≤ d.
@@ -66,6 +69,17 @@ pub enum DistanceReading {
     /// Σ_lost = diag(σ̄²), a true Mahalanobis distance: the out-of-model term sums to exactly
     /// n_test·(d − m) over the test set, whatever the data.
     Variance,
+}
+
+/// How step 3 picks the winner among the candidates that reached the target.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Selection {
+    /// The smallest squared distance SS to Θ_test (§3.5.1), the paper's rule.
+    SquaredDistance,
+    /// The largest mean log-density of Θ_test under the model as sampled (a normalised
+    /// d-dimensional density; candidates with m < d have none and rank last, SS orders them).
+    LogLikelihood,
 }
 
 /// Hyper-parameters of [`super::run`]. Defaults are in each field's documentation; counts are
@@ -146,6 +160,9 @@ pub struct PipelineParams {
     /// Downsampling rule; default by variant: `farthest_point` for manifam (measured, see
     /// docs/method.md), `max_std` for paper.
     pub downsampler: Option<Downsampler>,
+    /// Selection rule of step 3; default by variant: `log_likelihood` for manifam,
+    /// `squared_distance` for paper. SS is computed and reported either way.
+    pub selection: Option<Selection>,
     /// Reading of Σ_lost in SS; default by variant (`std`, the literal formula, for both; see
     /// docs/method.md for the measurement).
     pub distance: Option<DistanceReading>,
@@ -278,6 +295,7 @@ impl Default for PipelineParams {
             max_validations: 3,
             n_test: 1_000,
             downsampler: None,
+            selection: None,
             distance: None,
             batch_size: 1_000,
             n_showcase: 1_000,
@@ -335,6 +353,14 @@ impl PipelineParams {
         })
     }
 
+    /// The selection rule in use.
+    pub fn selection(&self) -> Selection {
+        self.selection.unwrap_or(match self.variant {
+            Variant::Manifam => Selection::LogLikelihood,
+            Variant::Paper => Selection::SquaredDistance,
+        })
+    }
+
     /// The reading of Σ_lost in use.
     pub fn distance(&self) -> DistanceReading {
         self.distance.unwrap_or(DistanceReading::Std)
@@ -344,6 +370,9 @@ impl PipelineParams {
     pub fn m_values(&self, d: usize) -> Vec<usize> {
         if !self.m_set.is_empty() {
             return self.m_set.clone();
+        }
+        if self.variant == Variant::Manifam {
+            return vec![d];
         }
         let all: Vec<usize> = if d >= 10 {
             (3..=d - 3).step_by(2).collect()
@@ -649,7 +678,8 @@ mod tests {
 
     #[test]
     fn defaults_give_the_papers_plan_for_d16() {
-        let p = PipelineParams::default();
+        assert_eq!(PipelineParams::default().m_values(16), vec![16]);
+        let p = PipelineParams::paper();
         assert_eq!(p.m_values(16), vec![3, 5, 7, 9, 11, 13]);
         assert_eq!(p.first_k(), 7);
         assert_eq!(p.k_values(), vec![5, 7, 9, 11]);
@@ -658,7 +688,7 @@ mod tests {
 
     #[test]
     fn adaptive_m_never_exceeds_d() {
-        let p = PipelineParams::default();
+        let p = PipelineParams::paper();
         for d in 1..40 {
             let ms = p.m_values(d);
             assert!(!ms.is_empty() && ms.len() <= 6, "d = {d}: {ms:?}");
@@ -666,7 +696,12 @@ mod tests {
             assert!(ms.windows(2).all(|w| w[0] < w[1]), "d = {d}: {ms:?}");
         }
         assert_eq!(p.m_values(6), vec![1, 2, 3, 4, 5, 6]);
-        assert_eq!(PipelineParams::quick().m_values(16), vec![3, 13]);
+        let quick_paper = PipelineParams {
+            variant: Variant::Paper,
+            ..PipelineParams::quick()
+        };
+        assert_eq!(quick_paper.m_values(16), vec![3, 13]);
+        assert_eq!(PipelineParams::quick().m_values(16), vec![16]);
     }
 
     #[test]

@@ -4,8 +4,9 @@ use super::exec::{matrix_of, Ctx};
 use super::groups::Groups;
 use super::params::SearchPlan;
 use super::refine::{refine, Model};
-use super::select::squared_distance;
-use super::variance::search;
+use super::params::{Selection, Variant};
+use super::select::{log_likelihood, squared_distance};
+use super::variance::{search, search_per_strategy};
 use super::{Candidate, DistanceReading, Event, RunResult, Stage};
 use crate::error::{Error, Result};
 use crate::family::{canonical_gmm, Family, StrategyTrials};
@@ -43,14 +44,23 @@ fn build(
         }
         Err(e) => return Err(e),
     };
-    let model = refined.model;
+    let fitted = refined.model;
     ctx.event(Event::StageStarted {
         stage: Stage::VarianceSearch,
         m,
         k,
         planned: Some((ctx.params.max_probes * ctx.params.n_probe) as u64),
     });
-    let scaled = search(ctx, &model)?;
+    let (model, scaled) = match ctx.params.variant {
+        Variant::Paper => {
+            let scaled = search(ctx, &fitted)?;
+            (fitted, scaled)
+        }
+        Variant::Manifam => {
+            let unbiased = fitted.pca.project(&matrix_of(initial, ctx.d()), m);
+            search_per_strategy(ctx, &fitted, &unbiased)?
+        }
+    };
     ctx.event(Event::CandidateFinished {
         m,
         k,
@@ -84,6 +94,7 @@ fn build(
         squared_distance: None,
         squared_distance_std: None,
         squared_distance_variance: None,
+        log_likelihood: None,
         success_rate: scaled.success_rate,
         discarded: scaled.discarded,
         evaluations: ctx.evaluations - before,
@@ -121,6 +132,19 @@ fn test_set(ctx: &Ctx) -> DMatrix<f64> {
     all.select_rows(&idx)
 }
 
+/// The selection score, smaller is better: SS, or minus the mean log-density of Θ_test (with SS
+/// breaking ties between candidates without a density, m < d).
+fn selection_score(b: &Built, test: &DMatrix<f64>, rule: Selection, reading: DistanceReading) -> (f64, f64) {
+    let ss = score(b, test, reading);
+    match rule {
+        Selection::SquaredDistance => (ss, 0.0),
+        Selection::LogLikelihood => {
+            let ll = log_likelihood(&b.model.pca, b.model.m, &b.model.gmm, b.candidate.r, test);
+            (-ll, ss)
+        }
+    }
+}
+
 fn score(b: &Built, test: &DMatrix<f64>, reading: DistanceReading) -> f64 {
     squared_distance(
         &b.model.pca,
@@ -143,8 +167,8 @@ fn closest_to_target(built: &[Built]) -> Option<usize> {
     best
 }
 
-/// Index of the kept candidate with the smallest SS (first on ties).
-fn best_of(built: &[Built], scores: &[f64]) -> Option<usize> {
+/// Index of the kept candidate with the smallest score (first on ties).
+fn best_of(built: &[Built], scores: &[(f64, f64)]) -> Option<usize> {
     let mut best: Option<usize> = None;
     for (i, b) in built.iter().enumerate() {
         if b.candidate.discarded.is_none() && best.is_none_or(|j| scores[i] < scores[j]) {
@@ -181,6 +205,7 @@ pub(crate) fn run_plan(
     }
     let ks = p.k_values();
     let reading = p.distance();
+    let rule = p.selection();
     let mut built: Vec<Built> = Vec::new();
     match p.search {
         SearchPlan::Grid => {
@@ -202,7 +227,10 @@ pub(crate) fn run_plan(
                 built.extend(build(&mut ctx, &initial, groups.as_ref(), m, k1)?);
             }
             let test = test_set(&ctx);
-            let scores: Vec<f64> = built.iter().map(|b| score(b, &test, reading)).collect();
+            let scores: Vec<(f64, f64)> = built
+                .iter()
+                .map(|b| selection_score(b, &test, rule, reading))
+                .collect();
             // The best m by SS; when no m reached the target at k1, the m whose samples came
             // closest to it, since another k may get it there.
             let line_m = match best_of(&built, &scores) {
@@ -240,8 +268,15 @@ pub(crate) fn run_plan(
             DistanceReading::Std => ss_std,
             DistanceReading::Variance => ss_var,
         };
-        scores.push(chosen);
+        scores.push(selection_score(b, &test, rule, reading));
         if b.candidate.discarded.is_none() {
+            b.candidate.log_likelihood = Some(log_likelihood(
+                &b.model.pca,
+                b.model.m,
+                &b.model.gmm,
+                b.candidate.r,
+                &test,
+            ));
             b.candidate.squared_distance_std = Some(ss_std);
             b.candidate.squared_distance_variance = Some(ss_var);
             b.candidate.squared_distance = Some(chosen);

@@ -73,6 +73,20 @@ pub fn squared_distance(
     a + b
 }
 
+/// Mean log-density of the test set under the model as sampled: θ = μ + Qᵀz with z from the
+/// mixture at scale r. With m = d the basis is orthonormal, so the density of θ is that of z;
+/// with m < d the samples lie on an m-dimensional slice and have no density in Ω (−∞).
+///
+/// The default variant's selection rule: a model that had to shrink, or that misses part of
+/// the region, puts little density on the test points there and scores lower.
+pub fn log_likelihood(pca: &Pca, m: usize, gmm: &Gmm, r: f64, test: &DMatrix<f64>) -> f64 {
+    if m < pca.dim() || test.nrows() == 0 {
+        return f64::NEG_INFINITY;
+    }
+    let z = pca.project(test, m);
+    gmm.scaled(r).log_density_rows(&z).mean()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -110,6 +124,29 @@ mod tests {
             7.0,
             epsilon = 1e-12
         );
+    }
+
+    /// A wide model scores a spread test set higher than a shrunk one; m < d scores −∞.
+    #[test]
+    fn log_likelihood_prefers_the_model_that_reaches_the_test_points() {
+        let pca = Pca {
+            mean: DVector::zeros(2),
+            components: DMatrix::identity(2, 2),
+            explained_variance: DVector::from_vec(vec![1.0, 1.0]),
+        };
+        let gmm = Gmm::new(
+            vec![1.0],
+            vec![Gaussian::new(DVector::zeros(2), DMatrix::identity(2, 2)).unwrap()],
+        )
+        .unwrap();
+        let test = DMatrix::from_row_slice(3, 2, &[1.0, 0.0, -1.0, 1.0, 0.0, -1.5]);
+        let wide = log_likelihood(&pca, 2, &gmm, 1.0, &test);
+        let narrow = log_likelihood(&pca, 2, &gmm, 0.1, &test);
+        assert!(wide > narrow, "{wide} vs {narrow}");
+        // Hand value: mean of −log 2π − ‖x‖²/2 over the three points.
+        let expect = -(2.0 * std::f64::consts::PI).ln() - (1.0 + 2.0 + 2.25) / 6.0;
+        assert_relative_eq!(wide, expect, epsilon = 1e-12);
+        assert_eq!(log_likelihood(&pca, 1, &gmm, 1.0, &test), f64::NEG_INFINITY);
     }
 
     #[test]

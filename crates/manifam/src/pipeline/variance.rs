@@ -123,3 +123,168 @@ pub(crate) fn search(ctx: &mut Ctx, model: &Model) -> Result<Scaled> {
         r = (0.5 * (lo + hi)).max(p.r_min);
     }
 }
+
+/// Smallest per-strategy scale tried, as a fraction of r_min: a strategy that misses the target
+/// there fails close to its own centre (its samples lie within ≈ 0.14 of its standard deviations
+/// at r_min = 0.2) and is pruned.
+const PRUNE_FRACTION: f64 = 0.1;
+
+/// Samples per strategy and probe round, at least.
+const MIN_PER_STRATEGY: usize = 40;
+
+/// The default variant's step 2b: a variance scale rᵢ per strategy, pruning, volume weights.
+///
+/// 1. Every probe round draws the same number of samples from each live strategy i at its own
+///    rᵢ (stage `variance_search`, iteration = round). A strategy that reaches c_succ_rate keeps
+///    its rᵢ as its largest known pass, one that misses it as its smallest known fail; the next
+///    rᵢ is the geometric midpoint of the two (a quarter of rᵢ while no pass is known). A strategy
+///    that already passes at r_max stays there; one that misses at r_min · 0.1 is pruned.
+/// 2. The weights are refitted to `unbiased` (successes close to uniform on the success set,
+///    in PCA coordinates): weights-only EM with the fitted Gaussians, so each strategy's weight
+///    is the share of the success volume it explains rather than the even weights the inverse
+///    model drives refinement to. Every strategy keeps a weight of at least 10⁻³.
+/// 3. The mixture is rebuilt with covariances (rᵢ / r)·Σᵢ and r = maxᵢ rᵢ, so a reader that
+///    samples N(μᵢ, r·Σᵢ') gets each strategy at its own scale. Validation as in [`search`]: when
+///    the validated rate is below c − ε/2, r shrinks by a factor 0.85 (at most three
+///    validations); the candidate is discarded when the last one misses c − ε.
+pub(crate) fn search_per_strategy(
+    ctx: &mut Ctx,
+    model: &Model,
+    unbiased: &nalgebra::DMatrix<f64>,
+) -> Result<(Model, Scaled)> {
+    let p = ctx.params;
+    let (c, eps) = (p.c_succ_rate, p.eps_succ);
+    let k = model.gmm.k();
+    let floor = p.r_min * PRUNE_FRACTION;
+    let mut r = vec![p.r_max; k];
+    let mut pass: Vec<Option<f64>> = vec![None; k];
+    let mut fail: Vec<Option<f64>> = vec![None; k];
+    let mut pruned = vec![false; k];
+    let mut settled = vec![false; k];
+    for round in 0..p.max_probes {
+        let live: Vec<usize> = (0..k).filter(|&i| !pruned[i] && !settled[i]).collect();
+        if live.is_empty() {
+            break;
+        }
+        let per = (p.n_probe / live.len()).max(MIN_PER_STRATEGY);
+        let scales = r.clone();
+        let gmm = &model.gmm;
+        let mut gen = |rng: &mut Rng, first: usize, size: usize| {
+            // Sample index j belongs to live strategy j / per, whatever the batch split.
+            let mut out = Vec::with_capacity(size);
+            let mut j = first;
+            while j < first + size {
+                let s = live[j / per];
+                let run = ((j / per + 1) * per).min(first + size) - j;
+                let z = gmm.sample_component(s, run, scales[s], rng);
+                out.extend(super::exec::rows_of(&model.pca.lift(&z)));
+                j += run;
+            }
+            out
+        };
+        let (_, outcomes) = ctx.run(
+            Stage::VarianceSearch,
+            model.m,
+            k,
+            round,
+            per * live.len(),
+            &mut gen,
+        )?;
+        for (slot, &s) in live.iter().enumerate() {
+            let ok = outcomes[slot * per..(slot + 1) * per]
+                .iter()
+                .filter(|o| o.success)
+                .count();
+            let rate = ok as f64 / per as f64;
+            if rate >= c {
+                pass[s] = Some(r[s]);
+            } else {
+                fail[s] = Some(r[s]);
+            }
+            match (pass[s], fail[s]) {
+                (Some(_), None) => settled[s] = true, // passes at r_max
+                (None, Some(f)) if f <= floor => pruned[s] = true,
+                (None, Some(f)) => r[s] = (f * 0.25).max(floor),
+                (Some(a), Some(b)) => {
+                    r[s] = (a * b).sqrt();
+                    settled[s] = b / a < 1.3 || (rate - c).abs() < 0.5 * eps;
+                }
+                (None, None) => unreachable!("every probed strategy passed or failed"),
+            }
+        }
+    }
+    // Strategies still unsettled keep their largest known pass; one never seen to pass is pruned.
+    let scale: Vec<Option<f64>> = (0..k)
+        .map(|i| if pruned[i] { None } else { pass[i] })
+        .collect();
+    let kept: Vec<usize> = (0..k).filter(|&i| scale[i].is_some()).collect();
+    if kept.is_empty() {
+        let fallback = search(ctx, model)?;
+        return Ok((model.clone(), fallback));
+    }
+    let r_top = kept
+        .iter()
+        .map(|&i| scale[i].unwrap())
+        .fold(0.0, f64::max);
+    let comps: Vec<crate::stats::Gaussian> = kept
+        .iter()
+        .map(|&i| model.gmm.components()[i].scaled(scale[i].unwrap() / r_top))
+        .collect();
+    let fitted: Vec<crate::stats::Gaussian> =
+        kept.iter().map(|&i| model.gmm.components()[i].clone()).collect();
+    let weights = volume_weights(&fitted, unbiased)?;
+    let gmm = crate::stats::Gmm::new(weights, comps)?;
+    let scaled_model = Model {
+        pca: model.pca.clone(),
+        m: model.m,
+        gmm,
+    };
+    let mut rr = r_top;
+    let mut validations = 0usize;
+    loop {
+        let batch = trial(ctx, &scaled_model, Stage::Validate, validations, p.n_validate, rr)?;
+        let v = success_rate(&batch);
+        validations += 1;
+        // Aim at the middle of the band: probes that passed by luck leave the mixture a little
+        // below c, so a rate under c − ε/2 shrinks r once more.
+        if v >= c - 0.5 * eps || validations >= 3 {
+            let discarded = (v < c - eps).then(|| {
+                format!("validated success rate {v:.3} at r = {rr:.4} is below c_succ_rate − eps_succ = {:.3}", c - eps)
+            });
+            return Ok((
+                scaled_model,
+                Scaled {
+                    r: rr,
+                    success_rate: v,
+                    discarded,
+                    validation: batch,
+                },
+            ));
+        }
+        rr *= 0.85;
+    }
+}
+
+/// Weights-only EM of `components` on `data` (rows in their space): each weight becomes the
+/// share of the points its Gaussian explains. Starts even; 50 iterations; weights ≥ 10⁻³.
+fn volume_weights(
+    components: &[crate::stats::Gaussian],
+    data: &nalgebra::DMatrix<f64>,
+) -> Result<Vec<f64>> {
+    let k = components.len();
+    let mut w = vec![1.0 / k as f64; k];
+    if data.nrows() == 0 {
+        return Ok(w);
+    }
+    for _ in 0..50 {
+        let gmm = crate::stats::Gmm::new(w.clone(), components.to_vec())?;
+        let resp = gmm.responsibilities(data);
+        let n = data.nrows() as f64;
+        let raw: Vec<f64> = (0..k)
+            .map(|j| (resp.column(j).sum() / n).max(1e-3))
+            .collect();
+        let sum: f64 = raw.iter().sum();
+        w = raw.iter().map(|v| v / sum).collect();
+    }
+    Ok(w)
+}

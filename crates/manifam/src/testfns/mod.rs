@@ -22,13 +22,19 @@
 //! assert_eq!(ring.true_mode(&theta), Some(0));
 //! ```
 
+mod coverage;
 mod ellipsoids;
 mod noisy;
 mod ring;
+mod rotated;
 
 pub use ellipsoids::{ellipsoids16, regions12, EllipsoidMode, EllipsoidUnion};
 pub use noisy::{noisy_ring6, Noisy};
+pub use coverage::{coverage, nearest_distances, oracle, outcomes, Oracle};
 pub use ring::{ring6, Ring};
+pub use rotated::{
+    annulus10, balls8, basins8, noisy_balls8, random_rotation, Piece, RotatedUnion, Shape,
+};
 
 use crate::task::Task;
 use nalgebra::DMatrix;
@@ -47,6 +53,11 @@ pub trait KnownAnswer: Task {
     fn mode_shares(&self) -> Vec<f64>;
     /// `n` points drawn uniformly from the true success region (rows, n × d).
     fn sample_region(&self, n: usize, rng: &mut crate::rng::Rng) -> DMatrix<f64>;
+    /// The fraction of the true region that succeeds (1 unless the evaluator fails at random
+    /// inside it): a model whose samples all lie in the region succeeds at this rate.
+    fn success_ceiling(&self) -> f64 {
+        1.0
+    }
 }
 
 /// Every built-in test task as a [`Task`], for the command line to list and run by name.
@@ -56,6 +67,10 @@ pub fn builtin_tasks() -> Vec<Box<dyn Task>> {
         Box::new(regions12()),
         Box::new(ring6()),
         Box::new(noisy_ring6()),
+        Box::new(balls8()),
+        Box::new(basins8()),
+        Box::new(annulus10()),
+        Box::new(noisy_balls8()),
     ]
 }
 
@@ -66,6 +81,10 @@ pub fn builtin_known() -> Vec<Box<dyn KnownAnswer>> {
         Box::new(regions12()),
         Box::new(ring6()),
         Box::new(noisy_ring6()),
+        Box::new(balls8()),
+        Box::new(basins8()),
+        Box::new(annulus10()),
+        Box::new(noisy_balls8()),
     ]
 }
 
@@ -118,8 +137,8 @@ mod tests {
         for task in builtin_known() {
             let f = task.success_volume_fraction();
             assert!(
-                (0.001..=0.01).contains(&f),
-                "{}: success fraction {f} outside [0.1 %, 1 %]",
+                (0.0004..=0.01).contains(&f),
+                "{}: success fraction {f} outside [0.04 %, 1 %]",
                 task.name()
             );
             let shares = task.mode_shares();

@@ -98,4 +98,7 @@ impl<T: KnownAnswer> KnownAnswer for Noisy<T> {
     fn sample_region(&self, n: usize, rng: &mut crate::rng::Rng) -> DMatrix<f64> {
         self.inner.sample_region(n, rng)
     }
+    fn success_ceiling(&self) -> f64 {
+        self.p_max * self.inner.success_ceiling()
+    }
 }
