@@ -318,6 +318,9 @@ class Run:
 
     @property
     def best(self) -> dict | None:
+        # A run that missed the target names its closest candidate with target_met false.
+        if not self.summary.get("target_met", True):
+            return None
         return self.summary.get("best")
 
     def ss_reference(self) -> float | None:

@@ -538,8 +538,16 @@ fn execute(
         log.file_line(&line);
     }
     if result.best.is_none() {
-        anyhow::bail!(
-            "no candidate reached the target success rate: see {}",
+        if result.model_candidate().is_none() {
+            anyhow::bail!(
+                "no candidate reached the target success rate: see {}",
+                dir.join(output::SUMMARY_FILE).display()
+            );
+        }
+        // A near miss is still a model: a planner can decide whether its rate is enough.
+        eprintln!(
+            "warning: no candidate reached the target success rate; {} holds the closest one with \"target_met\": false (see {})",
+            dir.join(output::MODEL_FILE).display(),
             dir.join(output::SUMMARY_FILE).display()
         );
     }

@@ -44,6 +44,16 @@ pub fn candidate_json(c: &Candidate) -> String {
     }
 }
 
+/// The model's family file with `"target_met"` as its first field: `false` when no candidate
+/// reached the success target and the file holds the one that came closest.
+pub fn model_json(c: &Candidate, target_met: bool) -> String {
+    let json = c.family.to_json();
+    match json.strip_prefix('{') {
+        Some(rest) => format!("{{\n  \"target_met\": {target_met},{rest}"),
+        None => json,
+    }
+}
+
 #[derive(Serialize)]
 struct Best {
     m: usize,
@@ -78,7 +88,10 @@ struct StageRow {
 struct Summary<'a> {
     task: &'a str,
     seed: u64,
+    /// The model written to model.json: the winner, or the closest candidate.
     best: Option<Best>,
+    /// Whether `best` reached the success target.
+    target_met: bool,
     candidates: Vec<CandidateRow>,
     evaluations: u64,
     successes: u64,
@@ -110,8 +123,7 @@ pub struct RunInfo<'a> {
 
 /// `summary.json`'s text.
 pub fn summary_json(result: &RunResult, info: &RunInfo<'_>) -> String {
-    let best = result.best.map(|i| {
-        let c = &result.candidates[i];
+    let best = result.model_candidate().map(|c| {
         Best {
             m: c.m,
             k: c.k,
@@ -124,6 +136,7 @@ pub fn summary_json(result: &RunResult, info: &RunInfo<'_>) -> String {
         task: &info.config.task,
         seed: info.seed,
         best,
+        target_met: result.target_met(),
         candidates: result
             .candidates
             .iter()
@@ -178,10 +191,10 @@ pub fn write_outputs(
     for c in &result.candidates {
         write_atomic(&candidate_path(dir, c.m, c.k), candidate_json(c).as_bytes())?;
     }
-    if let Some(i) = result.best {
+    if let Some(c) = result.model_candidate() {
         write_atomic(
             &dir.join(MODEL_FILE),
-            result.candidates[i].family.to_json().as_bytes(),
+            model_json(c, result.target_met()).as_bytes(),
         )?;
     }
     let mut csv = Vec::new();
@@ -222,7 +235,13 @@ pub fn table(result: &RunResult) -> String {
             ));
             out.push_str(&fallbacks(&c.family));
         }
-        None => out.push_str("no candidate reached the target success rate\n"),
+        None => match result.model_candidate() {
+            Some(c) => out.push_str(&format!(
+                "no candidate reached the target success rate; model.json holds the closest (target_met: false): m = {}, k = {}, r = {:.3}, success rate {:.3}\n",
+                c.m, c.k, c.r, c.success_rate
+            )),
+            None => out.push_str("no candidate reached the target success rate\n"),
+        },
     }
     out.push_str(&format!(
         "{} evaluations, {} successes\n",

@@ -26,6 +26,9 @@ pub struct Summary {
     /// The winning model, `null` when no candidate reached the target.
     #[serde(default)]
     pub best: Option<BestSummary>,
+    /// Whether `best` reached the success target (absent in older summaries: it did).
+    #[serde(default = "yes")]
+    pub target_met: bool,
     /// Every candidate in the order built.
     #[serde(default)]
     pub candidates: Vec<CandidateSummary>,
@@ -348,4 +351,8 @@ mod tests {
         assert!(!s.candidates[2].discarded.is_discarded());
         assert_eq!(s.slice_dims, Some([0, 1]));
     }
+}
+
+fn yes() -> bool {
+    true
 }

@@ -312,7 +312,8 @@ impl Context_<'_> {
         ];
         match &s.best {
             Some(b) => {
-                facts.push(("Winner", format!("m = {}, k = {}", b.m, b.k)));
+                let label = if s.target_met { "Winner" } else { "Closest (target not met)" };
+                facts.push((label, format!("m = {}, k = {}", b.m, b.k)));
                 facts.push(("Variance scale r", format!("{:.3}", b.r)));
                 facts.push(("Success rate at r", fmt_rate(b.success_rate)));
             }
@@ -326,7 +327,13 @@ impl Context_<'_> {
                 .raw("</div>");
         }
         page.raw("</div>");
-        if s.best.is_none() {
+        if s.best.is_some() && !s.target_met {
+            page.element(
+                "p",
+                "warn",
+                "No candidate model reached the target success rate: model.json holds the one that came closest (\"target_met\": false), shown here. Check its success rate before planning with it.",
+            );
+        } else if s.best.is_none() {
             page.element(
                 "p",
                 "warn",
