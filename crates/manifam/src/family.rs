@@ -18,7 +18,11 @@
 //! [`Family::fallback_order`] and knows which one rarely works.
 //! Extra fields may be added (at any level); readers ignore the ones they do not know, so a
 //! tool can annotate a file (the command line adds `"discarded"` to candidate files) and it still
-//! loads. `covariances` are the fitted, unscaled ones. Numbers are written with the shortest
+//! loads. `covariances` are the fitted ones before the common scale r; in the default variant
+//! each already holds its strategy's own scale relative to r (rᵢ / r ≤ 1, docs/method.md), so
+//! N(μᵢ, r·covariances[i]) samples every strategy at its own scale and a reader needs nothing else.
+//! The default variant's models have m = d (no direction dropped); a file written by a run
+//! with `"target_met": false` holds the candidate that came closest to the success target. Numbers are written with the shortest
 //! representation that reads back to the same bits, so a file round-trips exactly. Samples are
 //! not clipped to Ω: a caller that needs θ ∈ Ω checks [`crate::ParamSpace::contains`].
 //!
@@ -72,7 +76,7 @@ pub struct Family {
     pub pca_components: DMatrix<f64>,
     /// Variance along each kept component (length m).
     pub explained_variance: DVector<f64>,
-    /// The fitted mixture in PCA space, covariances unscaled.
+    /// The fitted mixture in PCA space, covariances before the common scale r (module docs).
     pub gmm: Gmm,
     /// Variance scale r applied when sampling.
     pub variance_scale: f64,

@@ -3,7 +3,8 @@
 //!
 //! - Stratified rounds of `n_stratified` θ (Latin hypercube per batch, or one scrambled Sobol
 //!   sequence over all rounds). More rounds run, up to `max_stratified`, while fewer than two
-//!   successes are known; for the `manifam` variant a second round always runs and further ones
+//!   successes are known; for the `manifam` variant a second round always runs, rounds continue
+//!   until `min_stratified` θ are spent, and further ones
 //!   while the last round found a success that no relaxed proposal built from the earlier
 //!   successes explains (Mahalanobis² above the χ²_d 0.999 quantile under every proposal
 //!   Gaussian): stratified exploration continues while new regions keep appearing.
@@ -212,7 +213,8 @@ pub(crate) fn collect(ctx: &mut Ctx) -> Result<Vec<Vec<f64>>> {
         let more = if initial.len() < 2 {
             true
         } else {
-            p.variant == Variant::Manifam && (round == 1 || novel > 0)
+            p.variant == Variant::Manifam
+                && (round == 1 || done < p.min_stratified || novel > 0)
         };
         if round > 1 && novel > 0 && p.variant == Variant::Manifam {
             ctx.message(format!(

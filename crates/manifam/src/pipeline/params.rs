@@ -96,6 +96,10 @@ pub struct PipelineParams {
     /// Cap on stratified samples over all rounds (more rounds run while fewer than 2 successes
     /// are known, and, for `manifam`, while a round finds a new region). Default 50 000.
     pub max_stratified: usize,
+    /// `manifam` only: stratified θ always spent before exploration may stop. A mode holding
+    /// 10⁻⁴ of Ω (the small ball of `balls8`) is missed by 20 000 uniform θ with probability
+    /// e⁻² ≈ 0.14 and by 40 000 with e⁻⁴ ≈ 0.02. Capped by `max_stratified`. Default 40 000.
+    pub min_stratified: usize,
     /// n_initial: successes to collect in step 1 before building models. Default 1 000.
     pub n_initial: usize,
     /// n_sample: samples per relaxed-Gaussian iteration. Default 1 000.
@@ -267,6 +271,7 @@ impl Default for PipelineParams {
             design: Design::Lhs,
             n_stratified: 10_000,
             max_stratified: 50_000,
+            min_stratified: 40_000,
             n_initial: 1_000,
             n_sample: 1_000,
             s: 2.0,
@@ -326,6 +331,7 @@ impl PipelineParams {
         PipelineParams {
             n_stratified: 2_000,
             max_stratified: 8_000,
+            min_stratified: 4_000,
             n_initial: 300,
             n_sample: 400,
             max_initial_evaluations: 20_000,

@@ -147,11 +147,12 @@ mod tests {
             let n = 2_000_000;
             let mut rng = from_seed(11);
             let mut in_region = vec![0usize; task.n_modes()];
-            let mut theta = vec![0.0; d];
+            let mut u = vec![0.0; d];
             for _ in 0..n {
-                for v in theta.iter_mut() {
+                for v in u.iter_mut() {
                     *v = rng.random::<f64>();
                 }
+                let theta = task.space().from_unit(&u);
                 if let Some(m) = task.true_mode(&theta) {
                     in_region[m] += 1;
                 }

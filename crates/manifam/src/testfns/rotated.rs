@@ -534,16 +534,6 @@ mod tests {
     }
 
     #[test]
-    fn print_fractions() {
-        for task in [balls8(), basins8(), annulus10()] {
-            eprintln!("{} {:.6} {:?} {:?}", task.name(), task.success_volume_fraction(), task.mode_shares(), task.space().upper());
-        }
-        let q = mixing_rotation(8, 3);
-        let e = &q.transpose() * &q - DMatrix::<f64>::identity(8, 8);
-        assert!(e.abs().max() < 1e-12);
-    }
-
-    #[test]
     fn every_direction_has_width() {
         // Full-dimensional: the region samples spread in every principal direction.
         for task in [balls8(), basins8(), annulus10()] {
