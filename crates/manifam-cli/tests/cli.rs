@@ -88,10 +88,12 @@ fn winning_run(dir: &Path) -> u64 {
             std::fs::remove_dir_all(dir).unwrap();
         }
         let out = quick_run(dir, seed).output().unwrap();
-        if out.status.success() {
+        assert!(out.status.success(), "{}", text(&out.stderr));
+        let summary: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(dir.join("summary.json")).unwrap()).unwrap();
+        if summary["target_met"] == true {
             return seed;
         }
-        assert_eq!(out.status.code(), Some(1), "{}", text(&out.stderr));
     }
     panic!("no seed in 1..=12 gives a winner for the quick test run");
 }
@@ -102,6 +104,42 @@ fn stored_count(dir: &Path) -> u64 {
         r.get::<_, i64>(0)
     })
     .unwrap() as u64
+}
+
+/// A run whose candidates all miss the target (a noisy task succeeds at most 90 % of the time,
+/// the target is 97 %) still hands out its closest candidate, says so, and exits 0.
+#[test]
+fn a_near_miss_writes_the_closest_model_marked_target_not_met() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("near");
+    let cfg = dir.with_extension("toml");
+    std::fs::write(
+        &cfg,
+        "[evaluator]\nbuiltin = \"noisy-ring6\"\n[pipeline]\nc_succ_rate = 0.97\n",
+    )
+    .unwrap();
+    let out = run_ok(
+        manifam()
+            .arg("run")
+            .arg(&cfg)
+            .args(["--quick", "--seed", "1", "--out"])
+            .arg(&dir),
+    );
+    assert!(
+        text(&out.stderr).contains("no candidate reached the target success rate"),
+        "{}",
+        text(&out.stderr)
+    );
+    let model: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("model.json")).unwrap()).unwrap();
+    assert_eq!(model["target_met"], false);
+    let rate = model["success_rate"].as_f64().unwrap();
+    assert!(rate < 0.95, "the closest candidate's rate {rate}");
+    Family::load(&dir.join("model.json")).expect("a planner can load it");
+    let summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["target_met"], false);
+    assert_eq!(summary["best"]["success_rate"].as_f64().unwrap(), rate);
 }
 
 #[test]
