@@ -123,14 +123,12 @@ pub struct RunInfo<'a> {
 
 /// `summary.json`'s text.
 pub fn summary_json(result: &RunResult, info: &RunInfo<'_>) -> String {
-    let best = result.model_candidate().map(|c| {
-        Best {
-            m: c.m,
-            k: c.k,
-            r: c.r,
-            squared_distance: c.squared_distance,
-            success_rate: c.success_rate,
-        }
+    let best = result.model_candidate().map(|c| Best {
+        m: c.m,
+        k: c.k,
+        r: c.r,
+        squared_distance: c.squared_distance,
+        success_rate: c.success_rate,
     });
     let summary = Summary {
         task: &info.config.task,

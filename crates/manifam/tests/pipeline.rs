@@ -204,17 +204,23 @@ fn paper_variant_runs_end_to_end() {
     assert_eq!(segment.evaluations, 0);
 }
 
-/// ring6 seed 5: at the first k = 7 every m misses the target (m = 6 by 0.002), so the line search
-/// over k runs at the m that came closest, and one of the other k reaches it.
+/// At the first k = 1 every m misses (one Gaussian over a ring has its mean in the hole), so the
+/// line search over k runs at the m that came closest, and k = 7 reaches the target there.
 #[test]
 fn when_no_m_reaches_the_target_the_line_over_k_runs_at_the_closest() {
-    let params = PipelineParams::default();
+    let params = PipelineParams {
+        variant: Variant::Paper,
+        k_set: vec![1, 7],
+        k_first: Some(1),
+        ..PipelineParams::default()
+    };
     let res = run_task(&ring6(), &params, 5);
     let k1 = params.first_k();
     let first_line: Vec<_> = res.candidates.iter().filter(|c| c.k == k1).collect();
+    assert!(first_line.len() > 1, "the first line tries several m");
     assert!(
         first_line.iter().all(|c| c.discarded.is_some()),
-        "the seed no longer tests this: some m passes at k = {k1}"
+        "some m passes at k = {k1}"
     );
     let closest = first_line
         .iter()

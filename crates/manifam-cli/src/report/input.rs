@@ -302,6 +302,10 @@ impl Samples {
     }
 }
 
+fn yes() -> bool {
+    true
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -351,8 +355,4 @@ mod tests {
         assert!(!s.candidates[2].discarded.is_discarded());
         assert_eq!(s.slice_dims, Some([0, 1]));
     }
-}
-
-fn yes() -> bool {
-    true
 }

@@ -312,7 +312,11 @@ impl Context_<'_> {
         ];
         match &s.best {
             Some(b) => {
-                let label = if s.target_met { "Winner" } else { "Closest (target not met)" };
+                let label = if s.target_met {
+                    "Winner"
+                } else {
+                    "Closest (target not met)"
+                };
                 facts.push((label, format!("m = {}, k = {}", b.m, b.k)));
                 facts.push(("Variance scale r", format!("{:.3}", b.r)));
                 facts.push(("Success rate at r", fmt_rate(b.success_rate)));

@@ -262,6 +262,7 @@ pub fn write_run(dir: &Path, seed: u64) -> Result<()> {
             squared_distance: winner.squared_distance,
             success_rate: winner.success_rate,
         }),
+        target_met: true,
         evaluations: w.stages.iter().map(|s| s.evaluations).sum(),
         successes: w.stages.iter().map(|s| s.successes).sum(),
         seconds: w.stages.iter().map(|s| s.seconds).sum(),

@@ -213,8 +213,7 @@ pub(crate) fn collect(ctx: &mut Ctx) -> Result<Vec<Vec<f64>>> {
         let more = if initial.len() < 2 {
             true
         } else {
-            p.variant == Variant::Manifam
-                && (round == 1 || done < p.min_stratified || novel > 0)
+            p.variant == Variant::Manifam && (round == 1 || done < p.min_stratified || novel > 0)
         };
         if round > 1 && novel > 0 && p.variant == Variant::Manifam {
             ctx.message(format!(

@@ -3,8 +3,8 @@
 use super::exec::{matrix_of, Ctx};
 use super::groups::Groups;
 use super::params::SearchPlan;
-use super::refine::{refine, Model};
 use super::params::{Selection, Variant};
+use super::refine::{refine, Model};
 use super::select::{log_likelihood, squared_distance};
 use super::variance::{search, search_per_strategy};
 use super::{Candidate, DistanceReading, Event, RunResult, Stage};
@@ -134,7 +134,12 @@ fn test_set(ctx: &Ctx) -> DMatrix<f64> {
 
 /// The selection score, smaller is better: SS, or minus the mean log-density of Θ_test (with SS
 /// breaking ties between candidates without a density, m < d).
-fn selection_score(b: &Built, test: &DMatrix<f64>, rule: Selection, reading: DistanceReading) -> (f64, f64) {
+fn selection_score(
+    b: &Built,
+    test: &DMatrix<f64>,
+    rule: Selection,
+    reading: DistanceReading,
+) -> (f64, f64) {
     let ss = score(b, test, reading);
     match rule {
         Selection::SquaredDistance => (ss, 0.0),

@@ -222,16 +222,15 @@ pub(crate) fn search_per_strategy(
         let fallback = search(ctx, model)?;
         return Ok((model.clone(), fallback));
     }
-    let r_top = kept
-        .iter()
-        .map(|&i| scale[i].unwrap())
-        .fold(0.0, f64::max);
+    let r_top = kept.iter().map(|&i| scale[i].unwrap()).fold(0.0, f64::max);
     let comps: Vec<crate::stats::Gaussian> = kept
         .iter()
         .map(|&i| model.gmm.components()[i].scaled(scale[i].unwrap() / r_top))
         .collect();
-    let fitted: Vec<crate::stats::Gaussian> =
-        kept.iter().map(|&i| model.gmm.components()[i].clone()).collect();
+    let fitted: Vec<crate::stats::Gaussian> = kept
+        .iter()
+        .map(|&i| model.gmm.components()[i].clone())
+        .collect();
     let weights = volume_weights(&fitted, unbiased)?;
     let gmm = crate::stats::Gmm::new(weights, comps)?;
     let scaled_model = Model {
@@ -242,7 +241,14 @@ pub(crate) fn search_per_strategy(
     let mut rr = r_top;
     let mut validations = 0usize;
     loop {
-        let batch = trial(ctx, &scaled_model, Stage::Validate, validations, p.n_validate, rr)?;
+        let batch = trial(
+            ctx,
+            &scaled_model,
+            Stage::Validate,
+            validations,
+            p.n_validate,
+            rr,
+        )?;
         let v = success_rate(&batch);
         validations += 1;
         // Aim at the middle of the band: probes that passed by luck leave the mixture a little

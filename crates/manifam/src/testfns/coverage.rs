@@ -164,20 +164,31 @@ mod tests {
             let p = &task.pieces()[task.true_mode(&t).unwrap()];
             let d = t.len();
             let mut y: Vec<f64> = (0..d)
-                .map(|j| (0..d).map(|r| p.rotation[(r, j)] * (t[r] - p.centre[r])).sum())
+                .map(|j| {
+                    (0..d)
+                        .map(|r| p.rotation[(r, j)] * (t[r] - p.centre[r]))
+                        .sum()
+                })
                 .collect();
             for v in y[2..].iter_mut() {
                 *v *= 0.1;
             }
             for r in 0..d {
-                slice[(i, r)] = p.centre[r] + (0..d).map(|c| p.rotation[(r, c)] * y[c]).sum::<f64>();
+                slice[(i, r)] =
+                    p.centre[r] + (0..d).map(|c| p.rotation[(r, c)] * y[c]).sum::<f64>();
             }
         }
         let hist_full = mode_histogram(&task, &exact);
         let hist_slice = mode_histogram(&task, &slice);
-        assert_eq!(hist_full, hist_slice, "the slice keeps every point in its mode");
+        assert_eq!(
+            hist_full, hist_slice,
+            "the slice keeps every point in its mode"
+        );
         let thin = coverage(&task, &slice, &all, 7);
-        assert!(thin < 0.85 * full, "a thin slice covers {thin} against {full}");
+        assert!(
+            thin < 0.85 * full,
+            "a thin slice covers {thin} against {full}"
+        );
 
         // Failed samples do not count.
         let none = coverage(&task, &exact, &vec![false; n], 7);

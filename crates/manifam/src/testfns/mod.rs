@@ -28,9 +28,9 @@ mod noisy;
 mod ring;
 mod rotated;
 
+pub use coverage::{coverage, nearest_distances, oracle, outcomes, Oracle};
 pub use ellipsoids::{ellipsoids16, regions12, EllipsoidMode, EllipsoidUnion};
 pub use noisy::{noisy_ring6, Noisy};
-pub use coverage::{coverage, nearest_distances, oracle, outcomes, Oracle};
 pub use ring::{ring6, Ring};
 pub use rotated::{
     annulus10, balls8, basins8, noisy_balls8, random_rotation, Piece, RotatedUnion, Shape,

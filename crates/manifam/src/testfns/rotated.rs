@@ -74,7 +74,9 @@ impl Shape {
                     * radius.powi(*ball_dims as i32)
                     * half_widths.iter().map(|h| 2.0 * h).product::<f64>()
             }
-            Shape::Ellipsoid { axes } => unit_ball_volume(axes.len()) * axes.iter().product::<f64>(),
+            Shape::Ellipsoid { axes } => {
+                unit_ball_volume(axes.len()) * axes.iter().product::<f64>()
+            }
             Shape::AnnulusSlab {
                 inner,
                 outer,
@@ -89,12 +91,8 @@ impl Shape {
 
     /// The local mode of y (0 unless the shape has sectors), `None` outside.
     fn mode_of(&self, y: &[f64]) -> Option<usize> {
-        let slab = |from: usize, half: &[f64]| {
-            y[from..]
-                .iter()
-                .zip(half)
-                .all(|(v, h)| v.abs() <= *h)
-        };
+        let slab =
+            |from: usize, half: &[f64]| y[from..].iter().zip(half).all(|(v, h)| v.abs() <= *h);
         match self {
             Shape::BallSlab {
                 ball_dims,
@@ -221,7 +219,11 @@ impl Piece {
     fn local(&self, theta: &[f64]) -> Vec<f64> {
         let d = theta.len();
         (0..d)
-            .map(|j| (0..d).map(|i| self.rotation[(i, j)] * (theta[i] - self.centre[i])).sum())
+            .map(|j| {
+                (0..d)
+                    .map(|i| self.rotation[(i, j)] * (theta[i] - self.centre[i]))
+                    .sum()
+            })
             .collect()
     }
 
@@ -445,12 +447,21 @@ pub fn balls8() -> RotatedUnion {
         shape: Shape::BallSlab {
             ball_dims: 3,
             radius: 0.3 * scale,
-            half_widths: vec![0.24 * scale, 0.22 * scale, 0.2 * scale, 0.2 * scale, 0.18 * scale],
+            half_widths: vec![
+                0.24 * scale,
+                0.22 * scale,
+                0.2 * scale,
+                0.2 * scale,
+                0.18 * scale,
+            ],
         },
     };
     let pieces = place(
         vec![piece(1.0, 101), piece(0.917, 102), piece(0.8, 103)],
-        &[axis(d, &[(0, 1.0), (3, 0.3)]), axis(d, &[(1, 1.0), (5, -0.3)])],
+        &[
+            axis(d, &[(0, 1.0), (3, 0.3)]),
+            axis(d, &[(1, 1.0), (5, -0.3)]),
+        ],
     );
     RotatedUnion::new(
         "balls8",
