@@ -20,7 +20,7 @@
 //! tool can annotate a file (the command line adds `"discarded"` to candidate files) and it still
 //! loads. `covariances` are the fitted ones before the common scale r; in the default variant
 //! each already holds its strategy's own scale relative to r (rᵢ / r ≤ 1, docs/method.md), so
-//! N(μᵢ, r·covariances[i]) samples every strategy at its own scale and a reader needs nothing else.
+//! N(μᵢ, r·`covariances[i]`) samples every strategy at its own scale and a reader needs nothing else.
 //! The default variant's models have m = d (no direction dropped); a file written by a run
 //! with `"target_met": false` holds the candidate that came closest to the success target. Numbers are written with the shortest
 //! representation that reads back to the same bits, so a file round-trips exactly. Samples are
