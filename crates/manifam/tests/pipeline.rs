@@ -541,3 +541,30 @@ fn invalid_parameters_are_rejected_before_any_evaluation() {
     let e = run(task.space(), &never, &params, 1, "ring6", &mut NoHooks).unwrap_err();
     assert!(e.to_string().contains("pipeline.m_set"), "{e}");
 }
+
+/// Every batch of a run has its own key, also when every strategy of a candidate is pruned (a
+/// noisy task whose ceiling is below the target), so a store can replay it.
+#[test]
+fn batch_keys_are_unique_even_when_every_strategy_is_pruned() {
+    #[derive(Default)]
+    struct Keys(std::collections::BTreeSet<(u64, u64, u64, u64, u64)>);
+    impl RunHooks for Keys {
+        fn record(
+            &mut self,
+            key: &StreamKey,
+            _thetas: &[Vec<f64>],
+            _outcomes: &[Outcome],
+        ) -> manifam::Result<()> {
+            let k = (key.stage, key.m, key.k, key.iteration, key.batch);
+            assert!(self.0.insert(k), "batch key {key:?} used twice");
+            Ok(())
+        }
+    }
+    let task = noisy_ring6();
+    let params = PipelineParams::quick();
+    let mut keys = Keys::default();
+    let res = run(task.space(), &task, &params, 1, task.name(), &mut keys).unwrap();
+    assert!(res.best.is_none(), "a 90 % ceiling cannot reach 0.97");
+    let closest = res.model_candidate().expect("the closest candidate is handed out");
+    assert!(closest.success_rate > 0.5 && closest.success_rate < 0.93);
+}

@@ -219,8 +219,20 @@ pub(crate) fn search_per_strategy(
         .collect();
     let kept: Vec<usize> = (0..k).filter(|&i| scale[i].is_some()).collect();
     if kept.is_empty() {
-        let fallback = search(ctx, model)?;
-        return Ok((model.clone(), fallback));
+        // Every strategy misses the target even near its centre: measure the whole mixture there
+        // once (its own validation key, never a probe's), so the candidate still has a rate and
+        // can be handed out as the closest one.
+        let batch = trial(ctx, model, Stage::Validate, 0, p.n_validate, floor)?;
+        let v = success_rate(&batch);
+        let scaled = Scaled {
+            r: floor,
+            success_rate: v,
+            discarded: Some(format!(
+                "every strategy misses c_succ_rate = {c} at its own r = {floor} (r_min · {PRUNE_FRACTION}); the whole mixture succeeds at {v:.3} there"
+            )),
+            validation: batch,
+        };
+        return Ok((model.clone(), scaled));
     }
     let r_top = kept.iter().map(|&i| scale[i].unwrap()).fold(0.0, f64::max);
     let comps: Vec<crate::stats::Gaussian> = kept
