@@ -146,9 +146,15 @@ fn report_of_a_quick_run_renders_in_headless_chromium() {
     // Five Figure 3 panels and a scatter per strategy; two panels when no candidate won.
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(run.join("summary.json")).unwrap()).unwrap();
-    let expected = match summary["best"]["k"].as_u64() {
-        Some(k) => 5 + k as usize,
-        None => 2,
+    // The model's own Gaussians: the default prunes strategies that fail near their centre, so
+    // it may hold fewer than the candidate's k.
+    let strategies = std::fs::read_to_string(run.join("model.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+        .and_then(|m| m["gmm"]["weights"].as_array().map(|w| w.len()));
+    let expected = match (summary["best"]["k"].as_u64(), strategies) {
+        (Some(_), Some(k)) => 5 + k,
+        _ => 2,
     };
     let refs = references(&html);
     assert!(
