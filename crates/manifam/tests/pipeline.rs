@@ -565,6 +565,8 @@ fn batch_keys_are_unique_even_when_every_strategy_is_pruned() {
     let mut keys = Keys::default();
     let res = run(task.space(), &task, &params, 1, task.name(), &mut keys).unwrap();
     assert!(res.best.is_none(), "a 90 % ceiling cannot reach 0.97");
-    let closest = res.model_candidate().expect("the closest candidate is handed out");
+    let closest = res
+        .model_candidate()
+        .expect("the closest candidate is handed out");
     assert!(closest.success_rate > 0.5 && closest.success_rate < 0.93);
 }
