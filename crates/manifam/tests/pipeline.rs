@@ -557,6 +557,11 @@ fn batch_keys_are_unique_even_when_every_strategy_is_pruned() {
         ) -> manifam::Result<()> {
             let k = (key.stage, key.m, key.k, key.iteration, key.batch);
             assert!(self.0.insert(k), "batch key {key:?} used twice");
+            // Batches carry the candidate's k even when pruning left its mixture fewer Gaussians.
+            assert!(
+                key.k == 0 || key.k == 5,
+                "batch key {key:?} is not the plan's k = 5"
+            );
             Ok(())
         }
     }
@@ -569,4 +574,14 @@ fn batch_keys_are_unique_even_when_every_strategy_is_pruned() {
         .model_candidate()
         .expect("the closest candidate is handed out");
     assert!(closest.success_rate > 0.5 && closest.success_rate < 0.93);
+    let ring = ring6();
+    run(
+        ring.space(),
+        &ring,
+        &params,
+        1,
+        ring.name(),
+        &mut Keys::default(),
+    )
+    .unwrap();
 }

@@ -25,7 +25,29 @@ pub(crate) struct Scaled {
     pub validation: Vec<(Vec<f64>, bool)>,
 }
 
-/// Evaluates `n` fresh samples at r; their θ and successes.
+/// Evaluates `n` fresh samples at r; their θ and successes. The batches are keyed by the
+/// candidate's k, `model`'s own unless given (a pruned mixture has fewer Gaussians than the
+/// candidate it belongs to, and its batches must not land on another candidate's keys).
+fn trial_as(
+    ctx: &mut Ctx,
+    model: &Model,
+    k: Option<usize>,
+    stage: Stage,
+    iteration: usize,
+    n: usize,
+    r: f64,
+) -> Result<Vec<(Vec<f64>, bool)>> {
+    let gmm = &model.gmm;
+    let mut gen = |rng: &mut Rng, _first: usize, size: usize| model.draw(gmm, size, r, rng);
+    let k = k.unwrap_or(model.gmm.k());
+    let (thetas, outcomes) = ctx.run(stage, model.m, k, iteration, n, &mut gen)?;
+    Ok(thetas
+        .into_iter()
+        .zip(outcomes)
+        .map(|(t, o)| (t, o.success))
+        .collect())
+}
+
 fn trial(
     ctx: &mut Ctx,
     model: &Model,
@@ -34,15 +56,7 @@ fn trial(
     n: usize,
     r: f64,
 ) -> Result<Vec<(Vec<f64>, bool)>> {
-    let gmm = &model.gmm;
-    let mut gen = |rng: &mut Rng, _first: usize, size: usize| model.draw(gmm, size, r, rng);
-    let k = model.gmm.k();
-    let (thetas, outcomes) = ctx.run(stage, model.m, k, iteration, n, &mut gen)?;
-    Ok(thetas
-        .into_iter()
-        .zip(outcomes)
-        .map(|(t, o)| (t, o.success))
-        .collect())
+    trial_as(ctx, model, None, stage, iteration, n, r)
 }
 
 fn success_rate(batch: &[(Vec<f64>, bool)]) -> f64 {
@@ -253,9 +267,10 @@ pub(crate) fn search_per_strategy(
     let mut rr = r_top;
     let mut validations = 0usize;
     loop {
-        let batch = trial(
+        let batch = trial_as(
             ctx,
             &scaled_model,
+            Some(k),
             Stage::Validate,
             validations,
             p.n_validate,
