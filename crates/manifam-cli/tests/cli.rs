@@ -1495,12 +1495,12 @@ fn out_on_a_file_a_foreign_directory_and_bad_slices_are_bad_input() {
     let err = text(&out.stderr);
     assert!(err.contains("of 50 θ lie outside"), "{err}");
     assert_eq!(text(&out.stdout).lines().count(), 51);
-    let out = run_ok(
-        manifam()
-            .arg("sample")
-            .arg(dir.join("model.json"))
-            .args(["-n", "5"]),
-    );
+    // θ inside Ω get no note: the same model shrunk onto its means (a model that covers a
+    // region touching Ω's bounds spills past them at its own scale).
+    model["variance_scale"] = serde_json::json!(1.0e-8);
+    let narrow = tmp.path().join("narrow.json");
+    std::fs::write(&narrow, model.to_string()).unwrap();
+    let out = run_ok(manifam().arg("sample").arg(&narrow).args(["-n", "5"]));
     assert!(
         !text(&out.stderr).contains("outside"),
         "{}",
