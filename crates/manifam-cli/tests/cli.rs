@@ -1515,12 +1515,13 @@ fn a_damaged_store_is_named_salvaged_and_resumed_to_the_clean_result() {
     let seed = winning_run(&clean);
     let dir = tmp.path().join("damaged");
     run_ok(&mut quick_run(&dir, seed));
-    // Overwrite a page in the middle of the store.
+    // Overwrite a page a third of the way into the store (where batch rows lie; with the quick
+    // default's larger step 1 the middle page held none, and nothing was lost).
     let store = dir.join("run.sqlite");
     let mut bytes = std::fs::read(&store).unwrap();
     let pages = bytes.len() / 4096;
     assert!(pages > 8, "a store of {pages} pages");
-    let at = pages / 2 * 4096;
+    let at = pages / 3 * 4096;
     bytes[at..at + 4096].fill(0xA5);
     std::fs::write(&store, &bytes).unwrap();
 
