@@ -292,8 +292,9 @@ fn abort_after_from_env() -> Result<Option<u64>> {
     }
 }
 
-/// Removes a previous run's store and outputs from `dir` (for `--force`).
-fn clear_run(dir: &Path) -> Result<()> {
+/// Removes a previous run's store and outputs from `dir` (for `--force`, and for the embedding
+/// programs of [`crate::embed`]).
+pub fn clear_run(dir: &Path) -> Result<()> {
     for name in [
         crate::store::STORE_FILE,
         "run.sqlite-wal",
