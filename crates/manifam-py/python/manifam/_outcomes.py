@@ -15,11 +15,11 @@ def normalize(result, n):
     if isinstance(result, np.ndarray):
         if result.dtype != np.bool_:
             raise TypeError(
-                f"evaluate returned an array of dtype {result.dtype}: give a bool array of n "
+                f"the outcomes are an array of dtype {result.dtype}: give a bool array of n "
                 "successes or a list of n dicts {'success', 'score', 'label'}"
             )
         if result.shape != (n,):
-            raise ValueError(f"evaluate returned an array of shape {result.shape} for {n} θ: give shape ({n},)")
+            raise ValueError(f"the outcomes are an array of shape {result.shape} for {n} θ: give shape ({n},)")
         return [(bool(s), None, None) for s in result]
     try:
         items = list(result)
@@ -29,7 +29,7 @@ def normalize(result, n):
             "or a list of n dicts {'success', 'score', 'label'}"
         ) from None
     if len(items) != n:
-        raise ValueError(f"evaluate returned {len(items)} outcomes for {n} θ: give one per row, in order")
+        raise ValueError(f"got {len(items)} outcomes for {n} θ: give one per row, in order")
     return [_one(o, i) for i, o in enumerate(items)]
 
 

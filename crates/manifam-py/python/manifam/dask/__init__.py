@@ -1,0 +1,119 @@
+"""Evaluation on a Dask cluster: a laptop's ``LocalCluster``, or Slurm, PBS and HTCondor through
+dask-jobqueue.
+
+``DaskEvaluator(client, fn)`` is an ``evaluate`` for :func:`manifam.run`: it splits each batch into
+chunks, maps ``fn`` over them on the cluster and gathers the outcomes in order::
+
+    from dask.distributed import Client, LocalCluster
+    import manifam, manifam.dask
+    client = Client(LocalCluster(n_workers=4))
+    result = manifam.run(space, manifam.dask.DaskEvaluator(client, simulate), "runs/sim")
+
+``python -m manifam.dask --scheduler tcp://HOST:PORT -- CMD ARGS...`` is the same evaluator behind
+the JSON Lines protocol, for ``manifam run CONFIG`` (see ``docs/distributed.md``).
+"""
+
+import logging
+import math
+import uuid
+
+from distributed import wait
+from distributed.scheduler import KilledWorker
+
+from .._outcomes import EVALUATOR_ERROR, as_dicts, normalize
+from ._command import CommandFunction
+
+__all__ = ["CommandFunction", "DaskEvaluator"]
+
+log = logging.getLogger("manifam.dask")
+
+
+def _evaluate_chunk(fn, thetas):
+    # Checked on the worker, so a wrong answer fails this task like an exception does.
+    return as_dicts(normalize(fn(thetas), len(thetas)))
+
+
+class DaskEvaluator:
+    """Evaluates batches with ``fn`` on the Dask cluster of ``client``.
+
+    ``fn(thetas)`` gets a float64 array (n, d), a chunk of the batch, and returns a bool array or
+    n outcome dicts ``{"success", "score", "label"}``; it runs on the workers, so it must pickle
+    (a module-level function, or an object such as :class:`CommandFunction`).
+
+    Each batch is cut by position into chunks of ``chunk`` θ (default: one chunk per worker
+    thread), each submitted as one task (``pure=False``, key ``manifam-<id>-<batch>-<chunk>``), and
+    gathered in order, so outcomes do not depend on which worker ran what, or when. Dask itself
+    resubmits the tasks of a worker that dies; a chunk whose task still fails (its workers kept
+    dying, ``distributed.scheduler.allowed-failures`` times, or ``fn`` raised) is resubmitted one
+    θ per task, and a θ whose own task fails is recorded as ``evaluator_error``: a θ that kills
+    its worker every time ends there, and the run goes on.
+    """
+
+    def __init__(self, client, fn, chunk=None):
+        if chunk is not None and int(chunk) < 1:
+            raise ValueError(f"chunk={chunk}: give a positive number of θ per task, or None")
+        self.client = client
+        self.fn = fn
+        self.chunk = None if chunk is None else int(chunk)
+        self._id = uuid.uuid4().hex[:12]
+        self._batch = 0
+
+    def _chunk_size(self, n):
+        if self.chunk is not None:
+            return self.chunk
+        threads = sum(self.client.nthreads().values()) or 1
+        return max(1, math.ceil(n / threads))
+
+    def _gather(self, futures):
+        """Waits for every future; each gives ``(True, result)`` or ``(False, exception)``."""
+        try:
+            wait(futures)
+            out = []
+            for f in futures:
+                if f.status == "finished":
+                    out.append((True, f.result()))
+                else:
+                    out.append((False, f.exception()))
+            return out
+        finally:
+            self.client.cancel([f for f in futures if not f.done()])
+
+    def __call__(self, thetas):
+        import numpy as np
+
+        thetas = np.asarray(thetas, dtype=np.float64)
+        batch = self._batch
+        self._batch += 1
+        size = self._chunk_size(len(thetas))
+        starts = list(range(0, len(thetas), size))
+        futures = [
+            self.client.submit(_evaluate_chunk, self.fn, thetas[s:s + size], pure=False,
+                               key=f"manifam-{self._id}-{batch}-{j}")
+            for j, s in enumerate(starts)
+        ]
+        outcomes = []
+        for j, (s, (ok, got)) in enumerate(zip(starts, self._gather(futures))):
+            if ok:
+                outcomes.extend(got)
+            else:
+                outcomes.extend(self._one_by_one(batch, j, thetas[s:s + size], got))
+        return outcomes
+
+    def _one_by_one(self, batch, j, chunk, error):
+        log.warning("manifam.dask: batch %d, chunk %d failed (%s: %s); resubmitting its %d θ one per task",
+                    batch, j, type(error).__name__, error, len(chunk))
+        futures = [
+            self.client.submit(_evaluate_chunk, self.fn, chunk[i:i + 1], pure=False,
+                               key=f"manifam-{self._id}-{batch}-{j}-{i}")
+            for i in range(len(chunk))
+        ]
+        outcomes = []
+        for i, (ok, got) in enumerate(self._gather(futures)):
+            if ok:
+                outcomes.extend(got)
+            else:
+                kind = "kept killing its workers" if isinstance(got, KilledWorker) else f"failed ({type(got).__name__}: {got})"
+                log.warning("manifam.dask: batch %d, θ %d of chunk %d %s: recorded as %s",
+                            batch, i, j, kind, EVALUATOR_ERROR)
+                outcomes.append({"success": False, "score": None, "label": EVALUATOR_ERROR})
+        return outcomes
