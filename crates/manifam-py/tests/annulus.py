@@ -14,6 +14,8 @@ SPACE = manifam.Space([-1.0, -1.0, -1.0], [1.0, 1.0, 1.0], names=["x", "y", "z"]
 TASK = "annulus3"
 SEED = 1
 PARAMS = {"c_succ_rate": 0.9}
+# What `manifam resume` starts to continue a run of `evaluate`.
+COMMAND = ["python3", "-m", "manifam.worker", "annulus:evaluate"]
 
 
 def evaluate(thetas):

@@ -111,7 +111,7 @@ def test_manifam_resume_continues_a_run_begun_in_python(reference, tmp_path):
     out = tmp_path / "run"
     with pytest.raises(KeyboardInterrupt):
         # StopAfter has no importable name, so the run records the function it wraps.
-        annulus_run(StopAfter(9), out, command=["python3", "-m", "manifam.worker", "annulus:evaluate"])
+        annulus_run(StopAfter(9), out, command=annulus.COMMAND)
     run_cli("resume", out, "--quiet", timeout=300)
     assert same_outputs(reference, out)
 
@@ -119,7 +119,7 @@ def test_manifam_resume_continues_a_run_begun_in_python(reference, tmp_path):
 def test_an_importable_function_is_what_resume_starts(reference, tmp_path):
     annulus_run(annulus.evaluate, tmp_path / "run")
     summary = json.loads((tmp_path / "run" / "summary.json").read_text())
-    assert summary["config"]["evaluator"]["command"]["command"] == ["python3", "-m", "manifam.worker", "annulus:evaluate"]
+    assert summary["config"]["evaluator"]["command"]["command"] == annulus.COMMAND
 
 
 def test_a_finished_run_is_not_run_again(reference):

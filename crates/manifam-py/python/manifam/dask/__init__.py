@@ -17,7 +17,6 @@ import logging
 import math
 import uuid
 
-from distributed import wait
 from distributed.scheduler import KilledWorker
 
 from .._outcomes import EVALUATOR_ERROR, as_dicts, normalize
@@ -65,15 +64,15 @@ class DaskEvaluator:
         return max(1, math.ceil(n / threads))
 
     def _gather(self, futures):
-        """Waits for every future; each gives ``(True, result)`` or ``(False, exception)``."""
+        """Each future's ``(True, result)`` or ``(False, exception)``, in order. A result lost with
+        a worker after its task finished is recomputed by Dask; ``result()`` waits for that."""
         try:
-            wait(futures)
             out = []
             for f in futures:
-                if f.status == "finished":
+                try:
                     out.append((True, f.result()))
-                else:
-                    out.append((False, f.exception()))
+                except Exception as e:  # noqa: BLE001 - any failure of the task is the θ's fault
+                    out.append((False, e))
             return out
         finally:
             self.client.cancel([f for f in futures if not f.done()])
