@@ -14,9 +14,7 @@ pub fn thetas_from(x: &Bound<'_, PyAny>, d: usize) -> PyResult<Vec<Vec<f64>>> {
         .import("numpy")?
         .call_method1("ascontiguousarray", (x, "float64"))?;
     let arr: PyReadonlyArray2<'_, f64> = arr.extract().map_err(|_| {
-        PyValueError::new_err(format!(
-            "give a 2-D array of shape (n, {d}): one row per θ"
-        ))
+        PyValueError::new_err(format!("give a 2-D array of shape (n, {d}): one row per θ"))
     })?;
     let view = arr.as_array();
     if view.ncols() != d {

@@ -10,6 +10,9 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use std::path::PathBuf;
 
+/// Sampled actions θ (n × d) and the strategy each came from (n).
+type Draws<'py> = (Bound<'py, PyArray2<f64>>, Bound<'py, PyArray1<i64>>);
+
 /// A family of successful actions: a Gaussian mixture in a PCA-reduced space of Ω. Each
 /// Gaussian is one strategy.
 #[pyclass(module = "manifam._native", name = "Family", frozen)]
@@ -78,18 +81,19 @@ impl PyFamily {
         n: usize,
         seed: u64,
         strategy: Option<usize>,
-    ) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyArray1<i64>>)> {
+    ) -> PyResult<Draws<'py>> {
         let f = &self.inner;
         let mut rng = manifam::rng::from_seed(seed);
-        let (x, which) = py.detach(|| match strategy {
-            // The draws of `Family::sample`, with the component of each row kept.
-            None => {
-                let (z, which) = f.gmm.sample(n, f.variance_scale, &mut rng);
-                Ok((f.lift(&z), which))
-            }
-            Some(i) => f.sample(n, Some(i), &mut rng).map(|x| (x, vec![i; n])),
-        })
-        .map_err(|e| PyValueError::new_err(e.to_string()))?;
+        let (x, which) = py
+            .detach(|| match strategy {
+                // The draws of `Family::sample`, with the component of each row kept.
+                None => {
+                    let (z, which) = f.gmm.sample(n, f.variance_scale, &mut rng);
+                    Ok((f.lift(&z), which))
+                }
+                Some(i) => f.sample(n, Some(i), &mut rng).map(|x| (x, vec![i; n])),
+            })
+            .map_err(|e| PyValueError::new_err(e.to_string()))?;
         let which: Vec<i64> = which.into_iter().map(|i| i as i64).collect();
         Ok((matrix_to(py, &x), which.into_pyarray(py)))
     }

@@ -58,7 +58,9 @@ impl Evaluator for ChannelEvaluator {
     fn evaluate(&self, theta: &[f64]) -> Outcome {
         // Reached only after a panic inside `evaluate_batch`, which this evaluator never has.
         match self.evaluate_batch(&[theta.to_vec()]) {
-            Ok(mut v) => v.pop().unwrap_or_else(|| Outcome::failure(labels::EVALUATOR_ERROR)),
+            Ok(mut v) => v
+                .pop()
+                .unwrap_or_else(|| Outcome::failure(labels::EVALUATOR_ERROR)),
             Err(_) => Outcome::failure(labels::EVALUATOR_ERROR),
         }
     }
@@ -266,14 +268,13 @@ impl PyRun {
                     stopped: AtomicBool::new(false),
                 };
                 let announce = |key: &StreamKey| {
-                    *evaluator
-                        .next_key
-                        .lock()
-                        .unwrap_or_else(|p| p.into_inner()) = Some(*key);
+                    *evaluator.next_key.lock().unwrap_or_else(|p| p.into_inner()) = Some(*key);
                 };
                 let result =
                     manifam_cli::embed::execute_with(open, &evaluator, threads, quiet, &announce);
-                let _ = to_py.send(ToPy::Finished(result.map(|_| ()).map_err(|e| format!("{e:#}"))));
+                let _ = to_py.send(ToPy::Finished(
+                    result.map(|_| ()).map_err(|e| format!("{e:#}")),
+                ));
             })
             .map_err(|e| PyRuntimeError::new_err(format!("starting the run's thread: {e}")))?;
         let run = PyRun {
