@@ -5,7 +5,8 @@
 //! [`config::RunConfig`]; [`commands`] starts the evaluator (a built-in [`tasks`] entry or an
 //! [`external`] command), opens the [`store`], and runs the core pipeline inside a rayon pool with
 //! [`commands::StoreHooks`], which serve stored batches, record new ones and feed [`progress`];
-//! [`output`] then writes the run directory.
+//! [`output`] then writes the run directory. [`embed`] runs the same pipeline and run directory with
+//! an evaluator supplied by an embedding program (the Python package).
 #![warn(missing_docs)]
 
 pub mod cli;
