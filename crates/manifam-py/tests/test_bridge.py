@@ -57,3 +57,18 @@ def test_the_bridge_answers_in_order_and_leaves_no_process_when_stdin_closes():
     while any(alive(p) for p in below) and time.time() < deadline:
         time.sleep(0.1)
     assert not [p for p in below if alive(p)], "no process outlives the bridge"
+
+
+def test_the_bridge_uses_a_running_scheduler(client):
+    bridge = subprocess.Popen(
+        [sys.executable, "-m", "manifam.dask", "--scheduler", client.scheduler.address, "--",
+         sys.executable, "-m", "manifam.worker", "annulus:evaluate"],
+        stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    thetas = np.random.default_rng(2).uniform(-1, 1, size=(9, 3))
+    for batch in (0, 1):
+        bridge.stdin.write(json.dumps({"batch": batch, "thetas": thetas.tolist()}) + "\n")
+        bridge.stdin.flush()
+        assert json.loads(bridge.stdout.readline()) == {"batch": batch, "outcomes": annulus.evaluate(thetas)}
+    bridge.stdin.close()
+    assert bridge.wait(timeout=60) == 0
+    assert len(client.nthreads()) == 2, "the cluster it did not start is left running"
