@@ -6,6 +6,8 @@ the tests (callback, ask/tell, Dask, the command with the bridge) calls this one
 difference between their outputs comes from manifam, not from arithmetic.
 """
 
+import sys
+
 import numpy as np
 
 import manifam
@@ -15,7 +17,7 @@ TASK = "annulus3"
 SEED = 1
 PARAMS = {"c_succ_rate": 0.9}
 # What `manifam resume` starts to continue a run of `evaluate`.
-COMMAND = ["python3", "-m", "manifam.worker", "annulus:evaluate"]
+COMMAND = [sys.executable, "-m", "manifam.worker", "annulus:evaluate"]
 
 
 def evaluate(thetas):

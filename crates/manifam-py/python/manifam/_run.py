@@ -67,7 +67,7 @@ def _importable_name(fn):
 def evaluator_spec(evaluate, retries=DEFAULT_RETRIES):
     """What the run directory records as its evaluator, so that ``manifam resume`` can start it:
     a built-in task by name; a callable's ``manifam_command`` attribute (a command speaking the
-    JSON Lines protocol); an importable function through ``python3 -m manifam.worker NAME``."""
+    JSON Lines protocol); an importable function through ``<this python> -m manifam.worker NAME``."""
     builtin = _builtin_task(evaluate)
     if builtin is not None:
         return {"builtin": {"name": builtin.name}}
@@ -76,7 +76,8 @@ def evaluator_spec(evaluate, retries=DEFAULT_RETRIES):
         return _command_spec(command, retries)
     name = _importable_name(evaluate)
     if name is not None:
-        return _command_spec(["python3", "-m", "manifam.worker", name], retries)
+        # This interpreter, by its path: `python3` on PATH may be another one, without manifam.
+        return _command_spec([sys.executable, "-m", "manifam.worker", name], retries)
     return _command_spec(NOT_RESTARTABLE, retries)
 
 
