@@ -113,9 +113,9 @@ fn to_py_err(e: anyhow::Error) -> PyErr {
     }
 }
 
+/// What Python knows of the run; locked only briefly, never while waiting, so another thread
+/// that holds the GIL and asks `done` cannot deadlock with one that waits.
 struct State {
-    to_run: Sender<FromPy>,
-    from_run: Mutex<Receiver<ToPy>>,
     thread: Option<JoinHandle<()>>,
     /// The batch asked for and not yet told.
     pending: Option<(StreamKey, Vec<Vec<f64>>)>,
@@ -123,50 +123,70 @@ struct State {
     finished: Option<Result<(), String>>,
 }
 
-impl State {
-    /// Waits for the run's next message, checking for Ctrl-C every 100 ms.
-    fn wait(&mut self, py: Python<'_>) -> PyResult<()> {
-        if self.finished.is_some() || self.pending.is_some() {
-            return Ok(());
-        }
+/// A run of the pipeline whose batches Python evaluates: `ask` for a batch, `tell` its outcomes.
+#[pyclass(module = "manifam._native", name = "Run")]
+pub struct PyRun {
+    to_run: Sender<FromPy>,
+    from_run: Mutex<Receiver<ToPy>>,
+    state: Mutex<State>,
+    dir: PathBuf,
+    dim: usize,
+    log: Log,
+}
+
+impl PyRun {
+    fn state(&self) -> std::sync::MutexGuard<'_, State> {
+        self.state.lock().unwrap_or_else(|p| p.into_inner())
+    }
+
+    /// Waits, with the GIL released, until the run asks for a batch or ends; checks for Ctrl-C
+    /// every 100 ms.
+    fn wait(&self, py: Python<'_>) -> PyResult<()> {
         loop {
-            let rx = &self.from_run;
+            {
+                let s = self.state();
+                if s.finished.is_some() || s.pending.is_some() {
+                    return Ok(());
+                }
+            }
             let got = py.detach(|| {
-                rx.lock()
+                self.from_run
+                    .lock()
                     .unwrap_or_else(|p| p.into_inner())
                     .recv_timeout(Duration::from_millis(100))
             });
             match got {
-                Ok(ToPy::Ask(key, thetas)) => {
-                    self.pending = Some((key, thetas));
-                    return Ok(());
-                }
-                Ok(ToPy::Finished(r)) => {
-                    self.finish(r);
-                    return Ok(());
-                }
+                Ok(ToPy::Ask(key, thetas)) => self.state().pending = Some((key, thetas)),
+                Ok(ToPy::Finished(r)) => self.finish(r),
                 Err(RecvTimeoutError::Timeout) => py.check_signals()?,
                 Err(RecvTimeoutError::Disconnected) => {
-                    self.finish(Err("the run's thread ended without a result".into()));
-                    return Ok(());
+                    self.finish(Err("the run's thread ended without a result".into()))
                 }
             }
         }
     }
 
-    fn finish(&mut self, r: Result<(), String>) {
-        self.finished = Some(r);
-        if let Some(t) = self.thread.take() {
+    fn finish(&self, r: Result<(), String>) {
+        let thread = {
+            let mut s = self.state();
+            s.finished = Some(r);
+            s.thread.take()
+        };
+        if let Some(t) = thread {
+            // It has sent its last message and is returning.
             let _ = t.join();
         }
     }
 
     /// Stops the run if it is still going and waits for its thread to end.
-    fn close(&mut self) {
-        if self.finished.is_some() {
-            return;
+    fn stop(&self) {
+        {
+            let mut s = self.state();
+            if s.finished.is_some() {
+                return;
+            }
+            s.pending = None;
         }
-        self.pending = None;
         let _ = self.to_run.send(FromPy::Stop);
         loop {
             let got = self
@@ -182,21 +202,6 @@ impl State {
                 Err(_) => return self.finish(Err(STOPPED.into())),
             }
         }
-    }
-}
-
-/// A run of the pipeline whose batches Python evaluates: `ask` for a batch, `tell` its outcomes.
-#[pyclass(module = "manifam._native", name = "Run")]
-pub struct PyRun {
-    state: Mutex<State>,
-    dir: PathBuf,
-    dim: usize,
-    log: Log,
-}
-
-impl PyRun {
-    fn state(&self) -> std::sync::MutexGuard<'_, State> {
-        self.state.lock().unwrap_or_else(|p| p.into_inner())
     }
 }
 
@@ -278,9 +283,9 @@ impl PyRun {
             })
             .map_err(|e| PyRuntimeError::new_err(format!("starting the run's thread: {e}")))?;
         let run = PyRun {
+            to_run,
+            from_run: Mutex::new(from_run),
             state: Mutex::new(State {
-                to_run,
-                from_run: Mutex::new(from_run),
                 thread: Some(thread),
                 pending: None,
                 finished: None,
@@ -289,7 +294,7 @@ impl PyRun {
             dim: d,
             log,
         };
-        run.state().wait(py)?;
+        run.wait(py)?;
         Ok(run)
     }
 
@@ -299,9 +304,9 @@ impl PyRun {
         &self,
         py: Python<'py>,
     ) -> PyResult<Option<(PyKey, Bound<'py, numpy::PyArray2<f64>>)>> {
-        let mut state = self.state();
-        state.wait(py)?;
-        Ok(state
+        self.wait(py)?;
+        Ok(self
+            .state()
             .pending
             .as_ref()
             .map(|(key, thetas)| (py_key(key), crate::arrays::thetas_to(py, thetas, self.dim))))
@@ -315,25 +320,28 @@ impl PyRun {
         key: PyKey,
         outcomes: Vec<(bool, Option<f64>, Option<String>)>,
     ) -> PyResult<()> {
-        let mut state = self.state();
-        let Some((pending, thetas)) = state.pending.as_ref() else {
-            return Err(PyRuntimeError::new_err(match &state.finished {
-                Some(_) => "the run is done: nothing to tell".to_string(),
-                None => "no batch is waiting for outcomes: call ask() first".to_string(),
-            }));
-        };
-        if py_key(pending) != key {
-            return Err(PyValueError::new_err(format!(
-                "tell({key:?}): the batch waiting for outcomes is {:?}",
-                py_key(pending)
-            )));
-        }
-        if outcomes.len() != thetas.len() {
-            return Err(PyValueError::new_err(format!(
-                "{} outcomes for a batch of {} θ: give one per row, in order",
-                outcomes.len(),
-                thetas.len()
-            )));
+        {
+            let mut state = self.state();
+            let Some((pending, thetas)) = state.pending.as_ref() else {
+                return Err(PyRuntimeError::new_err(match &state.finished {
+                    Some(_) => "the run is done: nothing to tell".to_string(),
+                    None => "no batch is waiting for outcomes: call ask() first".to_string(),
+                }));
+            };
+            if py_key(pending) != key {
+                return Err(PyValueError::new_err(format!(
+                    "tell({key:?}): the batch waiting for outcomes is {:?}",
+                    py_key(pending)
+                )));
+            }
+            if outcomes.len() != thetas.len() {
+                return Err(PyValueError::new_err(format!(
+                    "{} outcomes for a batch of {} θ: give one per row, in order",
+                    outcomes.len(),
+                    thetas.len()
+                )));
+            }
+            state.pending = None;
         }
         let outcomes = outcomes
             .into_iter()
@@ -346,12 +354,11 @@ impl PyRun {
                 .sanitized()
             })
             .collect();
-        state.pending = None;
-        if state.to_run.send(FromPy::Tell(outcomes)).is_err() {
-            state.finish(Err("the run's thread ended".into()));
+        if self.to_run.send(FromPy::Tell(outcomes)).is_err() {
+            self.finish(Err("the run's thread ended".into()));
             return Ok(());
         }
-        state.wait(py)
+        self.wait(py)
     }
 
     /// Whether the run has ended (finished, or stopped by an error or by `close`).
@@ -382,14 +389,12 @@ impl PyRun {
 
     /// Stops the run if it is still going (it stays resumable) and waits for it to end.
     fn close(&self, py: Python<'_>) {
-        let mut guard = self.state();
-        let state: &mut State = &mut guard;
-        py.detach(|| state.close());
+        py.detach(|| self.stop());
     }
 }
 
 impl Drop for PyRun {
     fn drop(&mut self) {
-        self.state().close();
+        self.stop();
     }
 }

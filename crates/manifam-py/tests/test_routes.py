@@ -3,6 +3,7 @@ model.json and samples.csv, byte for byte; and resume, from Python and from the 
 
 import json
 import sys
+import threading
 
 import numpy as np
 import pytest
@@ -46,6 +47,27 @@ def test_ask_tell_refuses_a_wrong_key_or_count(tmp_path):
         r.tell(wrong, np.ones(len(thetas), dtype=bool))
     r.close()
     assert r.done
+
+
+def test_another_thread_reads_done_while_the_run_waits(reference, tmp_path):
+    r = manifam.Run(annulus.SPACE, tmp_path / "run", annulus.SEED, annulus.PARAMS, quick=True,
+                    task=annulus.TASK, progress=False)
+    stop, reads = threading.Event(), []
+
+    def poll():
+        while not stop.is_set():
+            reads.append(r.done)
+
+    t = threading.Thread(target=poll)
+    t.start()
+    while not r.done:
+        key, thetas = r.ask()
+        r.tell(key, annulus.evaluate(thetas))
+    stop.set()
+    t.join(10)
+    assert not t.is_alive() and False in reads
+    r.result()
+    assert same_outputs(reference, tmp_path / "run")
 
 
 def test_dask_evaluator_gives_the_callback_run(reference, client, tmp_path):
