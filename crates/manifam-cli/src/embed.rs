@@ -179,12 +179,14 @@ pub fn execute_with(
             run.dir.display()
         )
     })?;
+    let errors = run.store.evaluator_errors()?;
     let info = RunInfo {
         config,
         seed: run.seed,
         seconds,
         threads: pool.current_num_threads(),
         times: &times,
+        evaluator_errors: &errors,
     };
     output::write_outputs(&run.dir, &result, &info, &run.store)?;
     run.store.mark_finished()?;
