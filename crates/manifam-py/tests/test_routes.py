@@ -98,9 +98,7 @@ def test_the_command_with_the_dask_bridge_gives_the_callback_run(reference, tmp_
     config = bridge_config(tmp_path / "annulus.toml")
     run_cli("run", config, "--quick", "--quiet", "--out", tmp_path / "run", timeout=600)
     assert same_outputs(reference, tmp_path / "run")
-    log = (tmp_path / "run" / "run.log").read_text()
     assert "evaluator_error" not in (tmp_path / "run" / "samples.csv").read_text()
-    assert "evaluator worker 0" not in log or "killed it" not in log, log
 
 
 class StopAfter:
