@@ -100,6 +100,37 @@ fn main() {
                 row.iter().map(|c| format!("{c:5}")).collect::<String>()
             );
         }
+        // Does Ω hold the successful region? For each dimension, the share of successes in the
+        // outer 2.5% of its range on either side (a uniform spread puts 5% there; 15% is the
+        // limit docs/hand2d.md sets).
+        let edge: Vec<(usize, f64)> = (0..16)
+            .map(|d| {
+                let w = hi[d] - lo[d];
+                let k = succ
+                    .iter()
+                    .filter(|t| t[d] < lo[d] + 0.025 * w || t[d] > hi[d] - 0.025 * w)
+                    .count();
+                (d, 100.0 * k as f64 / succ.len().max(1) as f64)
+            })
+            .collect();
+        println!(
+            "   % of successes in the outer 2.5% per side, by dimension: {}",
+            edge.iter()
+                .map(|(d, p)| format!("{}={p:.0}", space.names()[*d]))
+                .collect::<Vec<_>>()
+                .join(" ")
+        );
+        for (d, p) in &edge {
+            if *p >= 15.0 {
+                let w = hi[*d] - lo[*d];
+                let low = succ.iter().filter(|t| t[*d] < lo[*d] + 0.025 * w).count();
+                println!(
+                    "   {} crowds its bounds: {p:.0}% ({low} at the lower, {} at the upper)",
+                    space.names()[*d],
+                    (p / 100.0 * succ.len() as f64).round() as usize - low
+                );
+            }
+        }
         for t in succ.iter().take(3) {
             println!(
                 "   {:?}",

@@ -5,7 +5,8 @@
 //! Ω is a box of tip target positions: every control point of the left tip ranges over
 //! [`Workspace::left`], the right tip's over its mirror image. It covers where each tip can act
 //! on the rod: from beside its own finger's base across to beyond the middle of the hand, from
-//! low in the palm to above its own straight length (unreachable targets stretch the finger).
+//! low in the palm to above its own straight length (a finger cannot reach an unreachable target:
+//! it bends towards it with its drive saturated).
 
 use crate::hand2d::{Hand2d, HandParams, Rollout};
 use crate::{Result, SimError};

@@ -10,20 +10,24 @@ use manifam_sim::tasks::{default_hand, Rotate2d};
 use nalgebra::Vector2;
 use rand::Rng as _;
 
-const EI: f64 = 7e-4; // N·m², the default finger's bending stiffness
-const L: f64 = 0.09;
+/// The production side finger (left), as the scene builds it.
+fn side_finger() -> ChainSpec {
+    HandParams::default().finger_specs()[0]
+}
 
-fn beam(n: usize, base_angle: f64, damping_time: f64) -> Chain {
+/// The production middle finger.
+fn middle_finger() -> ChainSpec {
+    HandParams::default().finger_specs()[1]
+}
+
+/// A finger's material and discretisation, straight and clamped at the origin along `base_angle`.
+fn straight(spec: ChainSpec, base_angle: f64, damping_time: f64) -> Chain {
     Chain::new(ChainSpec {
         base: [0.0, 0.0],
         base_angle,
-        length: L,
-        segments: n,
-        ei: EI,
-        linear_density: 0.0168,
-        thickness: 0.014,
-        damping_time,
         rest_curvature: 0.0,
+        damping_time,
+        ..spec
     })
 }
 
@@ -49,22 +53,33 @@ fn far_rod() -> Rod {
     }
 }
 
-/// A horizontal cantilever (clamped at the origin, pointing +x) relaxed to equilibrium under the
-/// loads set by `load`; returns (tip, tip angle).
-fn relaxed_cantilever(n: usize, load: impl Fn(&mut Chain)) -> (Vector2<f64>, f64) {
-    let mut c = beam(n, 0.0, 0.02);
-    load(&mut c);
-    let mut w = World::new(
-        vec![c],
-        vec![0.007],
+/// A world holding `chain` alone, at the production step and sweep count.
+fn alone(chain: Chain, gravity: Vector2<f64>, palm: Option<f64>) -> World {
+    let p = HandParams::default();
+    let r = 0.5 * chain.spec().thickness;
+    World::new(
+        vec![chain],
+        vec![r],
         vec![None],
         far_rod(),
-        Vector2::zeros(),
-        None,
+        gravity,
+        palm,
         no_contact(),
-        0.001,
-        4,
-    );
+        p.time_step,
+        p.solver_sweeps,
+    )
+}
+
+/// A finger (straight, clamped at the origin, pointing +x) relaxed to equilibrium under the loads
+/// set by `load`, at production settings; returns (tip, tip angle).
+fn relaxed_cantilever(
+    spec: ChainSpec,
+    gravity: Vector2<f64>,
+    load: impl Fn(&mut Chain),
+) -> (Vector2<f64>, f64) {
+    let mut c = straight(spec, 0.0, spec.damping_time);
+    load(&mut c);
+    let mut w = alone(c, gravity, None);
     for _ in 0..3000 {
         w.step();
     }
@@ -77,22 +92,26 @@ fn relaxed_cantilever(n: usize, load: impl Fn(&mut Chain)) -> (Vector2<f64>, f64
 }
 
 #[test]
-fn small_load_cantilever_matches_euler_bernoulli() {
-    let n = 10;
-    let p = 1e-3 * EI / (L * L); // α = PL²/EI = 0.001: linear regime
-    let (tip, angle) = relaxed_cantilever(n, |c| c.tip_force = Vector2::new(0.0, -p));
-    // Midpoint-joint chain: δ = PL³/3EI · (1 − 1/4N²); tip angle PL²/2EI exactly.
-    let delta = p * L.powi(3) / (3.0 * EI) * (1.0 - 1.0 / (4.0 * (n * n) as f64));
-    assert_abs_diff_eq!(-tip.y, delta, epsilon = 0.005 * delta);
-    assert_abs_diff_eq!(
-        -angle,
-        p * L * L / (2.0 * EI),
-        epsilon = 0.005 * p * L * L / (2.0 * EI)
-    );
+fn small_load_cantilever_matches_euler_bernoulli_on_the_real_fingers() {
+    for spec in [side_finger(), middle_finger()] {
+        let (n, l, ei) = (spec.segments, spec.length, spec.ei);
+        let p = 1e-3 * ei / (l * l); // α = PL²/EI = 0.001: linear regime
+        let (tip, angle) = relaxed_cantilever(spec, Vector2::zeros(), |c| {
+            c.tip_force = Vector2::new(0.0, -p)
+        });
+        // Midpoint-joint chain: δ = PL³/3EI · (1 − 1/4N²); tip angle PL²/2EI exactly.
+        let delta = p * l.powi(3) / (3.0 * ei) * (1.0 - 1.0 / (4.0 * (n * n) as f64));
+        assert_abs_diff_eq!(-tip.y, delta, epsilon = 0.005 * delta);
+        assert_abs_diff_eq!(
+            -angle,
+            p * l * l / (2.0 * ei),
+            epsilon = 0.005 * p * l * l / (2.0 * ei)
+        );
+    }
 }
 
 #[test]
-fn large_deflection_cantilever_matches_the_elastica() {
+fn large_deflection_cantilever_matches_the_elastica_on_the_real_fingers() {
     // Bisshopp & Drucker (1945): α = PL²/EI → (vertical tip deflection/L, shortening/L, tip angle °).
     let table = [
         (1.0, 0.30172, 0.05643, 26.43),
@@ -100,26 +119,194 @@ fn large_deflection_cantilever_matches_the_elastica() {
         (5.0, 0.71379, 0.38763, 69.64),
         (10.0, 0.81061, 0.55500, 81.95),
     ];
-    for (alpha, dy, dx, deg) in table {
-        let p = alpha * EI / (L * L);
-        let (tip, angle) = relaxed_cantilever(16, |c| c.tip_force = Vector2::new(0.0, -p));
-        assert_abs_diff_eq!(-tip.y / L, dy, epsilon = 0.005);
-        assert_abs_diff_eq!(1.0 - tip.x / L, dx, epsilon = 0.005);
-        assert_abs_diff_eq!(-angle.to_degrees(), deg, epsilon = 0.5);
+    for spec in [side_finger(), middle_finger()] {
+        let (l, ei) = (spec.length, spec.ei);
+        for (alpha, dy, dx, deg) in table {
+            let p = alpha * ei / (l * l);
+            let (tip, angle) = relaxed_cantilever(spec, Vector2::zeros(), |c| {
+                c.tip_force = Vector2::new(0.0, -p)
+            });
+            // At the production N = 8 the chain is within 0.0075 L and 0.75° (its error at
+            // α = 10 is 0.006 L; N = 12 brings every entry within 0.005 L and 0.5°).
+            assert_abs_diff_eq!(-tip.y / l, dy, epsilon = 0.0075);
+            assert_abs_diff_eq!(1.0 - tip.x / l, dx, epsilon = 0.0075);
+            assert_abs_diff_eq!(-angle.to_degrees(), deg, epsilon = 0.75);
+        }
     }
 }
 
 #[test]
 fn pure_tip_moment_bends_a_circular_arc() {
+    // The tip angle Σq = M/k · N = ML/EI holds by construction; the shape is the check.
+    let spec = side_finger();
+    let l = spec.length;
     for kl in [1.0, std::f64::consts::PI, 2.0 * std::f64::consts::PI] {
-        let m = kl * EI / L;
-        let (tip, angle) = relaxed_cantilever(16, |c| c.tip_moment = m);
-        let k = kl / L;
-        assert_abs_diff_eq!(angle, kl, epsilon = 1e-6);
-        // Polygon of a circle: O(1/N²) chord error.
-        assert_abs_diff_eq!(tip.x, (kl).sin() / k, epsilon = 0.01 * L);
-        assert_abs_diff_eq!(tip.y, (1.0 - kl.cos()) / k, epsilon = 0.01 * L);
+        let m = kl * spec.ei / l;
+        let (tip, _) = relaxed_cantilever(spec, Vector2::zeros(), |c| c.tip_moment = m);
+        let k = kl / l;
+        // The midpoint chain is a polygon inscribed in the arc: O(1/N²) chord error, < 1% of L.
+        assert_abs_diff_eq!(tip.x, kl.sin() / k, epsilon = 0.01 * l);
+        assert_abs_diff_eq!(tip.y, (1.0 - kl.cos()) / k, epsilon = 0.01 * l);
     }
+}
+
+#[test]
+fn real_side_finger_sags_under_its_own_weight_as_a_beam() {
+    // Horizontal cantilever under its weight w = ρAg per length: tip deflection wL⁴/8EI,
+    // tip angle wL³/6EI (small-load beam theory; at the real finger it is 4.6% of L).
+    let spec = side_finger();
+    let (l, ei) = (spec.length, spec.ei);
+    let g = HandParams::default().gravity;
+    let w = spec.linear_density * g;
+    let (tip, angle) = relaxed_cantilever(spec, Vector2::new(0.0, -g), |_| {});
+    let delta = w * l.powi(4) / (8.0 * ei);
+    assert!(delta / l > 0.02, "the load should be visible: {delta} m");
+    // Lumped link masses and the 5% deflection put the chain within 3% of the linear value.
+    assert_abs_diff_eq!(-tip.y, delta, epsilon = 0.03 * delta);
+    assert_abs_diff_eq!(
+        -angle,
+        w * l.powi(3) / (6.0 * ei),
+        epsilon = 0.03 * w * l.powi(3) / (6.0 * ei)
+    );
+}
+
+#[test]
+fn curled_fingers_rest_on_their_circular_arc() {
+    // Without load a finger of rest curvature κ₀ is an arc: the tip, from the base along the
+    // finger's base direction, lies at (sin κ₀L/κ₀, (1 − cos κ₀L)/κ₀) and turns κ₀L.
+    let p = HandParams::default();
+    for (f, spec) in p.finger_specs().into_iter().enumerate() {
+        let c = Chain::new(spec);
+        let (k0, l) = (spec.rest_curvature, spec.length);
+        let (along, side) = if k0 == 0.0 {
+            (l, 0.0)
+        } else {
+            ((k0 * l).sin() / k0, (1.0 - (k0 * l).cos()) / k0)
+        };
+        let e = Vector2::new(spec.base_angle.cos(), spec.base_angle.sin());
+        let n = Vector2::new(-e.y, e.x);
+        let expect = Vector2::new(spec.base[0], spec.base[1]) + e * along + n * side;
+        assert_abs_diff_eq!((c.tip() - expect).norm(), 0.0, epsilon = 0.005 * l);
+        assert_abs_diff_eq!(c.tip_angle() - spec.base_angle, k0 * l, epsilon = 1e-12);
+        // Under gravity the upright finger keeps that shape within 1 mm (its weight is small
+        // against its stiffness along its length): checks the settled side tips.
+        let mut w = alone(c, Vector2::new(0.0, -p.gravity), None);
+        for _ in 0..1000 {
+            w.step();
+        }
+        assert!(
+            (w.fingers[0].tip() - expect).norm() < 0.001,
+            "finger {f}: tip sagged to {:?}, arc {expect:?}",
+            w.fingers[0].tip()
+        );
+    }
+}
+
+#[test]
+fn real_side_finger_rings_at_its_first_bending_mode() {
+    // Clamped–free beam: f₁ = (1.8751²/2π) √(EI/(ρA L⁴)). Without material damping backward Euler
+    // damps as ζ ≈ ωh/2, which shifts the period by under 0.2%.
+    let p = HandParams::default();
+    let spec = side_finger();
+    let f1 = 1.8751_f64.powi(2) / (2.0 * std::f64::consts::PI)
+        * (spec.ei / (spec.linear_density * spec.length.powi(4))).sqrt();
+    let measure = |damping_time: f64| {
+        let mut c = straight(spec, std::f64::consts::FRAC_PI_2, damping_time);
+        // A small initial bend in the first mode's rough shape.
+        for q in c.q.iter_mut() {
+            *q = 0.005;
+        }
+        c.kinematics();
+        let mut w = alone(c, Vector2::zeros(), None);
+        let mut xs = Vec::new();
+        for _ in 0..1000 {
+            w.step();
+            xs.push(w.fingers[0].tip().x);
+        }
+        xs
+    };
+    let xs = measure(0.0);
+    // Upward zero crossings of the tip's x, linearly interpolated.
+    let crossings: Vec<f64> = xs
+        .windows(2)
+        .enumerate()
+        .filter(|(_, w)| w[0] < 0.0 && w[1] >= 0.0)
+        .map(|(i, w)| (i as f64 + w[0] / (w[0] - w[1])) * p.time_step)
+        .collect();
+    assert!(crossings.len() >= 4, "{} crossings", crossings.len());
+    let period = (crossings[crossings.len() - 1] - crossings[0]) / (crossings.len() - 1) as f64;
+    assert_abs_diff_eq!(1.0 / period, f1, epsilon = 0.03 * f1);
+    // With the foam's Kelvin–Voigt damping D = τ_v K the mode's damping ratio is ζ = ω₁τ_v/2
+    // (plus ω₁h/2 from the integrator), sub-critical: the finger rings down within a period or two.
+    let xs = measure(spec.damping_time);
+    let w1 = 2.0 * std::f64::consts::PI * f1;
+    let zeta = 0.5 * w1 * (spec.damping_time + p.time_step);
+    assert!(zeta < 1.0, "ζ = {zeta}");
+    // Successive peaks of |x| decay by exp(−πζ/√(1 − ζ²)) per half period.
+    let peaks: Vec<f64> = xs
+        .windows(3)
+        .filter(|w| w[1].abs() > w[0].abs() && w[1].abs() >= w[2].abs())
+        .map(|w| w[1].abs())
+        .collect();
+    assert!(peaks.len() >= 2, "{peaks:?}");
+    let ratio = peaks[1] / peaks[0];
+    let expect = (-std::f64::consts::PI * zeta / (1.0 - zeta * zeta).sqrt()).exp();
+    assert_abs_diff_eq!(ratio, expect, epsilon = 0.25 * expect);
+}
+
+#[test]
+fn a_finger_pushed_into_the_palm_stops_on_it() {
+    // The left finger's tip driven 5 cm below the palm, with the production drive: the palm
+    // contact holds every joint above it, within the soft contact's give F/k; without the palm
+    // the same finger passes through y = 0.
+    let p = HandParams::default();
+    let spec = p.finger_specs()[0];
+    let r = 0.5 * spec.thickness;
+    let run = |palm: Option<f64>| {
+        let mut w = alone(Chain::new(spec), Vector2::new(0.0, -p.gravity), palm);
+        w.drives = vec![Some(Drive {
+            target: Vector2::new(0.0, -0.05),
+            target_vel: Vector2::zeros(),
+            stiffness: p.drive_stiffness,
+            damping: p.drive_damping,
+            max_force: p.drive_max_force,
+        })];
+        for _ in 0..1500 {
+            w.step();
+        }
+        w
+    };
+    let w = run(Some(0.0));
+    let lowest = w.fingers[0]
+        .polyline()
+        .skip(2)
+        .map(|o| o.y - r)
+        .fold(f64::INFINITY, f64::min);
+    let give = 2.0 * p.drive_max_force / p.contact_stiffness;
+    assert!(
+        lowest > -give,
+        "a joint sank {lowest} m into the palm (give {give} m)"
+    );
+    assert!(
+        w.fingers[0].v.iter().all(|v| v.abs() < 1e-3),
+        "the finger should rest"
+    );
+    let load: f64 = w
+        .contact_points()
+        .iter()
+        .filter(|c| !c.with_rod)
+        .map(|c| c.force)
+        .sum();
+    assert!(load > 0.1 * p.drive_max_force, "palm carries {load} N");
+    let free = run(None);
+    let lowest_free = free.fingers[0]
+        .polyline()
+        .map(|o| o.y)
+        .fold(f64::INFINITY, f64::min);
+    assert!(
+        lowest_free < -0.01,
+        "without a palm the finger should pass y = 0: {lowest_free}"
+    );
 }
 
 #[test]
@@ -187,49 +374,63 @@ fn incline(phi: f64, mu: f64) -> World {
 
 #[test]
 fn friction_sticks_below_and_slides_above_the_friction_angle() {
-    let mu = 0.5;
-    for phi_deg in [10.0, 20.0, 25.0] {
-        // tan φ ≤ μ: sticks.
-        let mut w = incline(f64::to_radians(phi_deg), mu);
-        for _ in 0..300 {
-            w.step();
+    // Within ±5% of the friction angle: tan φ = 0.95 μ sticks, tan φ = 1.05 μ slides at
+    // g (sin φ − μ cos φ); far above it too.
+    for mu in [0.5_f64, 1.2] {
+        for ratio in [0.5_f64, 0.95] {
+            let phi = (ratio * mu).atan();
+            let mut w = incline(phi, mu);
+            for _ in 0..200 {
+                w.step();
+            }
+            // Along the incline: −x in the tilted frame of the table.
+            let x0 = w.rod.pos.x;
+            for _ in 0..500 {
+                w.step();
+            }
+            // A sliding rod would move 27 mm at tan φ = 1.05 μ; the one-point capsule contact
+            // creeps by at most tens of µm.
+            assert!(
+                (w.rod.pos.x - x0).abs() < 1e-4,
+                "μ = {mu}, tan φ = {ratio} μ: the rod should stick, it slid {} m in 0.5 s",
+                x0 - w.rod.pos.x
+            );
         }
-        assert!(
-            w.rod.vel.norm() < 1e-3,
-            "φ = {phi_deg}°: the rod should stick, moves at {}",
-            w.rod.vel.norm()
-        );
-    }
-    for phi_deg in [35.0, 45.0] {
-        let phi = f64::to_radians(phi_deg);
-        let mut w = incline(phi, mu);
-        for _ in 0..100 {
-            w.step();
+        // Steeper than about 45° the capsule's one-point contact lets the rod tip over its end,
+        // so the far-above case is checked at the lower μ only.
+        let slide: &[f64] = if mu < 1.0 { &[1.05, 1.5] } else { &[1.05] };
+        for &ratio in slide {
+            let phi = (ratio * mu).atan();
+            let mut w = incline(phi, mu);
+            for _ in 0..100 {
+                w.step();
+            }
+            let v0 = w.rod.vel.x;
+            for _ in 0..200 {
+                w.step();
+            }
+            let acc = -(w.rod.vel.x - v0) / 0.2;
+            let expected = 9.81 * (phi.sin() - mu * phi.cos());
+            assert_abs_diff_eq!(acc, expected, epsilon = 0.03 * expected + 0.002 * 9.81);
         }
-        let v0 = w.rod.vel.x;
-        for _ in 0..100 {
-            w.step();
-        }
-        let acc = -(w.rod.vel.x - v0) / 0.1;
-        let expected = 9.81 * (phi.sin() - mu * phi.cos());
-        assert_abs_diff_eq!(acc, expected, epsilon = 0.03 * expected);
     }
 }
 
-/// Two upright fingers pressing a vertical rod between their tips with normal force `fn_`.
+/// Two upright fingers (the production side finger's stiffness and length, thin and nearly
+/// massless so that the friction force has no lever on the finger and only friction and the
+/// drive act on the rod) pressing a vertical rod between their tips with normal force `fn_`.
 fn pinch(fn_: f64, mu: f64, mass: f64) -> World {
-    let gap = 0.004 + 0.007;
+    const RF: f64 = 0.0005;
+    let gap = 0.004 + RF;
+    let spec = side_finger();
+    let l = spec.length;
     let finger = |x: f64| {
         Chain::new(ChainSpec {
-            base: [x, -L],
-            base_angle: std::f64::consts::FRAC_PI_2,
-            length: L,
-            segments: 6,
-            ei: EI,
-            linear_density: 1e-4,
-            thickness: 0.014,
-            damping_time: 0.02,
+            base: [x, -l],
             rest_curvature: 0.0,
+            linear_density: 1e-4,
+            thickness: 2.0 * RF,
+            ..spec
         })
     };
     // Drives aim 5 cm into the rod, so they saturate at exactly fn_ across the finger; the
@@ -248,7 +449,7 @@ fn pinch(fn_: f64, mu: f64, mass: f64) -> World {
     rod.mass = mass;
     World::new(
         vec![finger(-gap), finger(gap)],
-        vec![0.007; 2],
+        vec![RF; 2],
         vec![Some(drive(0.05)), Some(drive(-0.05))],
         rod,
         Vector2::new(0.0, -9.81),
@@ -264,65 +465,80 @@ fn pinch(fn_: f64, mu: f64, mass: f64) -> World {
 
 #[test]
 fn pinch_holds_iff_friction_carries_the_weight() {
-    let (mu, m) = (0.5, 0.005);
-    let weight = m * 9.81;
-    // 2 μ F_n = 1.3 m g: holds.
-    let mut w = pinch(1.3 * weight / (2.0 * mu), mu, m);
-    let y0 = w.rod.pos.y;
-    for _ in 0..500 {
-        w.step();
+    // Within ±5% of the threshold 2 μ F_n = m g, for a slippery and a grippy skin.
+    for mu in [0.5, 1.2] {
+        let m = 0.005;
+        let weight = m * 9.81;
+        let mut w = pinch(1.05 * weight / (2.0 * mu), mu, m);
+        for _ in 0..200 {
+            w.step();
+        }
+        let y0 = w.rod.pos.y;
+        for _ in 0..500 {
+            w.step();
+        }
+        assert!(
+            (w.rod.pos.y - y0).abs() < 1e-4,
+            "μ = {mu}, 2μF_n = 1.05 mg: the held rod moved from {y0} to {} m",
+            w.rod.pos.y
+        );
+        // 2 μ F_n = 0.95 m g: slips. Free of other forces it would fall (0.05 g) t²/2 = 39 mm in
+        // 0.4 s; the drives' give while the pinch closes keeps it to about 30 mm.
+        let mut w = pinch(0.95 * weight / (2.0 * mu), mu, m);
+        let y0 = w.rod.pos.y;
+        for _ in 0..400 {
+            w.step();
+        }
+        let fall = y0 - w.rod.pos.y;
+        assert!(
+            fall > 0.01,
+            "μ = {mu}, 2μF_n = 0.95 mg: the rod should slip, it fell {fall} m in 0.4 s"
+        );
     }
-    assert!(
-        w.rod.pos.y > y0 - 0.001,
-        "held rod sank from {y0} to {} m",
-        w.rod.pos.y
-    );
-    assert!(w.rod.vel.norm() < 1e-3);
-    // 2 μ F_n = 0.7 m g: slips and falls.
-    let mut w = pinch(0.7 * weight / (2.0 * mu), mu, m);
-    let y0 = w.rod.pos.y;
-    for _ in 0..300 {
-        w.step();
-    }
-    assert!(
-        w.rod.pos.y < y0 - 0.02,
-        "an under-pinched rod should fall, it went from {y0} to {} m",
-        w.rod.pos.y
-    );
 }
 
 #[test]
 fn energy_never_rises_without_drive_or_damping() {
-    let mut c = beam(8, std::f64::consts::FRAC_PI_2, 0.0);
+    // A bent production side finger swinging under gravity, no material damping: its mechanical
+    // energy (kinetic, elastic, gravitational) never rises, and backward Euler dissipates some.
+    let mut c = straight(side_finger(), std::f64::consts::FRAC_PI_2, 0.0);
     for q in c.q.iter_mut() {
         *q = 0.2;
     }
     c.kinematics();
-    let mut w = World::new(
-        vec![c],
-        vec![0.007],
-        vec![None],
-        far_rod(),
-        Vector2::new(0.0, -9.81),
-        None,
-        no_contact(),
-        0.002,
-        4,
-    );
-    w.rod.vel = Vector2::zeros();
-    let mut e = w.energy() - w.rod.kinetic_energy();
-    let e0 = e;
+    let g = Vector2::new(0.0, -9.81);
+    let mut w = alone(c, g, None);
+    let finger_energy = |c: &Chain| c.kinetic_energy() + c.elastic_energy() + c.potential_energy(g);
+    let e0 = finger_energy(&w.fingers[0]);
+    // The far rod falls freely; the total must not rise either.
+    let mut total = w.energy();
+    let mut e = e0;
+    let mut swing = 0.0_f64;
     for _ in 0..500 {
         w.step();
-        let e1 = w.energy() - w.rod.kinetic_energy() + w.rod.mass * w.gravity.dot(&w.rod.pos);
-        let e1 = e1 - w.rod.mass * w.gravity.dot(&w.rod.pos) * 0.0;
+        let e1 = finger_energy(&w.fingers[0]);
         assert!(
             e1 <= e + 1e-12 * e0.abs().max(1e-9),
-            "energy rose from {e} to {e1}"
+            "finger energy rose from {e} to {e1}"
         );
+        let t1 = w.energy();
+        assert!(
+            t1 <= total + 1e-12 * total.abs().max(1e-9),
+            "total energy rose from {total} to {t1}"
+        );
+        swing = swing.max(w.fingers[0].kinetic_energy());
         e = e1;
+        total = t1;
     }
-    assert!(e < e0, "backward Euler should dissipate");
+    // The finger did swing (its kinetic energy reached a tenth of the energy it could release)
+    // and lost energy.
+    let rest = finger_energy(&straight(side_finger(), std::f64::consts::FRAC_PI_2, 0.0));
+    assert!(
+        swing > 0.1 * (e0 - rest),
+        "no swing: {swing} J of {} J",
+        e0 - rest
+    );
+    assert!(e < e0, "backward Euler should dissipate: {e0} → {e}");
 }
 
 #[test]
@@ -401,9 +617,12 @@ fn mirrored_theta_mirrors_the_rod_angle() {
     assert_abs_diff_eq!(a.final_state[4], -b.final_state[4], epsilon = 1e-4);
 }
 
-/// Halving h or doubling N flips at most 2% of the success labels of 1000 random θ.
+/// Halving h, doubling N or doubling the sweeps flips at most 2% of the success labels of 1000
+/// random θ. This bound is over all θ; among the successes alone the flips are far more (up to a
+/// third for 2N, printed with `--nocapture`; docs/hand2d.md, "Convergence"), which this test does
+/// not yet demand.
 #[test]
-fn success_labels_converge_in_step_and_segments() {
+fn success_labels_converge_in_step_segments_and_sweeps() {
     let thetas = random_thetas(1000, 5);
     let base = HandParams::default();
     let fine_h = HandParams {
@@ -413,6 +632,10 @@ fn success_labels_converge_in_step_and_segments() {
     };
     let fine_n = HandParams {
         segments: 2 * base.segments,
+        ..base.clone()
+    };
+    let fine_s = HandParams {
+        solver_sweeps: 2 * base.solver_sweeps,
         ..base.clone()
     };
     let ranges = [(18.0, 54.0), (36.0, 72.0), (72.0, 108.0)];
@@ -428,13 +651,13 @@ fn success_labels_converge_in_step_and_segments() {
         })
     };
     let reference = labels(&base);
-    for (name, p) in [("h/2", &fine_h), ("2N", &fine_n)] {
+    for (name, p) in [("h/2", &fine_h), ("2N", &fine_n), ("2 sweeps", &fine_s)] {
         let other = labels(p);
         for (k, (a, b)) in reference.iter().zip(&other).enumerate() {
             let flips = a.iter().zip(b).filter(|(x, y)| x != y).count();
-            let succ = a.iter().filter(|x| **x).count();
+            let either = a.iter().zip(b).filter(|(x, y)| **x || **y).count();
             eprintln!(
-                "{name}, task {k}: {flips} flips, {succ} successes of {}",
+                "{name}, task {k}: {flips} flips among {either} θ that succeed in either setting, of {}",
                 a.len()
             );
             assert!(

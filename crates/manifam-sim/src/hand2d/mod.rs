@@ -336,6 +336,17 @@ impl HandParams {
         }
     }
 
+    /// The three fingers as built in the scene: left (curled clockwise, towards +x), middle
+    /// (straight), right (curled counter-clockwise), bases on the palm at x = −s, 0, +s.
+    pub fn finger_specs(&self) -> [ChainSpec; 3] {
+        let s = self.finger_spacing;
+        [
+            self.chain_spec(-s, self.side_finger_length, -self.side_finger_curl),
+            self.chain_spec(0.0, self.middle_finger_length, 0.0),
+            self.chain_spec(s, self.side_finger_length, self.side_finger_curl),
+        ]
+    }
+
     /// The rod's resting pose on the straight middle finger.
     fn initial_rod(&self) -> Rod {
         let a = 0.5 * self.rod_length - self.rod_radius;
@@ -502,13 +513,7 @@ impl Rollout {
 /// The scene before the grasp settles: fingers at rest, the rod on the middle tip, the side
 /// tips aimed `pinch_depth` inwards.
 fn unsettled_world(params: &HandParams) -> World {
-    let s = params.finger_spacing;
-    // Left finger curls clockwise (towards +x), the right one counter-clockwise.
-    let fingers = vec![
-        Chain::new(params.chain_spec(-s, params.side_finger_length, -params.side_finger_curl)),
-        Chain::new(params.chain_spec(0.0, params.middle_finger_length, 0.0)),
-        Chain::new(params.chain_spec(s, params.side_finger_length, params.side_finger_curl)),
-    ];
+    let fingers: Vec<Chain> = params.finger_specs().into_iter().map(Chain::new).collect();
     let r = params.finger_radius();
     // The side tips are first aimed `pinch_depth` inwards of their rest positions: the pinch.
     let rest_l = fingers[LEFT].tip();
