@@ -5,7 +5,10 @@
 //! (a panic inside an in-process evaluator becomes a failure labelled `evaluator_panic`), and
 //! `hooks.record` sees the outcomes before the pipeline uses them.
 
-use super::{Event, PipelineParams, RunHooks, Stage, StageSummary};
+use super::{
+    CheckedParams, Event, Initial, PipelineParams, RunHooks, RunResult, Selected, Stage,
+    StageSummary,
+};
 use crate::error::{Error, Result};
 use crate::evaluator::{evaluate_within, Evaluator, Outcome};
 use crate::rng::{stream, Rng, StreamKey};
@@ -18,20 +21,26 @@ pub(crate) type BatchGen<'g> = dyn FnMut(&mut Rng, usize, usize) -> Vec<Vec<f64>
 /// The batch index reserved for a stage's model-fitting stream (never a batch of θ).
 pub(crate) const FIT_STREAM: u64 = u64::MAX;
 
-/// State shared by every step of one run.
-pub(crate) struct Ctx<'a> {
-    pub space: &'a ParamSpace,
+/// The evaluation context of one run, passed to every step: Ω, the evaluator, the hooks, the
+/// checked parameters, the seed, and what the run has counted so far (evaluations, successes,
+/// per-stage totals, Θ_all). Every evaluation of a step goes through it, batch by batch, keyed
+/// by [`StreamKey`] (see the [module docs](super) for replay and record).
+pub struct Executor<'a> {
+    pub(crate) space: &'a ParamSpace,
     evaluator: &'a dyn Evaluator,
-    pub params: &'a PipelineParams,
-    pub seed: u64,
-    pub task: &'a str,
+    pub(crate) params: &'a PipelineParams,
+    pub(crate) seed: u64,
+    pub(crate) task: &'a str,
     hooks: &'a mut dyn RunHooks,
-    pub evaluations: u64,
-    pub successes: u64,
+    pub(crate) evaluations: u64,
+    pub(crate) successes: u64,
     stages: Vec<StageSummary>,
-    /// Θ_all: every successful θ seen, in the order seen (rows of d).
-    pub all_successes: Vec<Vec<f64>>,
+    /// Θ_all: every successful θ seen, in the order seen.
+    pub(crate) all_successes: Vec<Vec<f64>>,
 }
+
+/// The name the steps use for their executor.
+pub(crate) type Ctx<'a> = Executor<'a>;
 
 pub(crate) use crate::stats::{matrix_of, rows_of};
 
@@ -45,15 +54,28 @@ pub(crate) fn key(stage: Stage, m: usize, k: usize, iteration: usize, batch: u64
     }
 }
 
-impl<'a> Ctx<'a> {
+impl<'a> Executor<'a> {
+    /// A fresh run on `space` from `seed`; `task` names the run in the models it writes.
+    ///
+    /// Errors: `params` were checked for another dimension than `space`'s.
     pub fn new(
         space: &'a ParamSpace,
         evaluator: &'a dyn Evaluator,
-        params: &'a PipelineParams,
+        params: &'a CheckedParams,
         seed: u64,
         task: &'a str,
         hooks: &'a mut dyn RunHooks,
-    ) -> Self {
+    ) -> Result<Self> {
+        if params.dim() != space.dim() {
+            return Err(Error::invalid(
+                "pipeline parameters",
+                format!(
+                    "checked for d = {} but Ω has dimension {}: check them for this space (PipelineParams::check)",
+                    params.dim(),
+                    space.dim()
+                ),
+            ));
+        }
         let stages = Stage::ALL
             .iter()
             .map(|&stage| StageSummary {
@@ -63,7 +85,7 @@ impl<'a> Ctx<'a> {
                 seconds: 0.0,
             })
             .collect();
-        Ctx {
+        Ok(Executor {
             space,
             evaluator,
             params,
@@ -74,44 +96,89 @@ impl<'a> Ctx<'a> {
             successes: 0,
             stages,
             all_successes: Vec::new(),
-        }
+        })
     }
 
-    pub fn d(&self) -> usize {
+    /// Ω.
+    pub fn space(&self) -> &'a ParamSpace {
+        self.space
+    }
+
+    /// The checked parameters.
+    pub fn params(&self) -> &'a PipelineParams {
+        self.params
+    }
+
+    /// The run's seed.
+    pub fn seed(&self) -> u64 {
+        self.seed
+    }
+
+    /// Evaluations so far (replayed ones included).
+    pub fn evaluations(&self) -> u64 {
+        self.evaluations
+    }
+
+    /// Successes so far.
+    pub fn successes(&self) -> u64 {
+        self.successes
+    }
+
+    /// Θ_all: every successful θ seen so far, in the order seen.
+    pub fn all_successes(&self) -> &[Vec<f64>] {
+        &self.all_successes
+    }
+
+    /// Per-stage totals so far, in the order of [`Stage::ALL`].
+    pub fn stages(&self) -> &[StageSummary] {
+        &self.stages
+    }
+
+    pub(crate) fn d(&self) -> usize {
         self.space.dim()
     }
 
-    pub fn event(&mut self, e: Event) {
+    pub(crate) fn event(&mut self, e: Event) {
         self.hooks.event(&e);
     }
 
-    pub fn message(&mut self, msg: String) {
+    pub(crate) fn message(&mut self, msg: String) {
         self.hooks.event(&Event::Message(msg));
     }
 
     /// The stream for model fitting in a stage and iteration.
-    pub fn fit_rng(&self, stage: Stage, m: usize, k: usize, iteration: usize) -> Rng {
+    pub(crate) fn fit_rng(&self, stage: Stage, m: usize, k: usize, iteration: usize) -> Rng {
         stream(self.seed, key(stage, m, k, iteration, FIT_STREAM))
     }
 
     /// Wall time counted for a stage so far.
-    pub fn stage_seconds(&self, stage: Stage) -> f64 {
+    pub(crate) fn stage_seconds(&self, stage: Stage) -> f64 {
         self.stages[stage as usize].seconds
     }
 
     /// Adds wall time to a stage's summary.
-    pub fn add_seconds(&mut self, stage: Stage, seconds: f64) {
+    pub(crate) fn add_seconds(&mut self, stage: Stage, seconds: f64) {
         self.stages[stage as usize].seconds += seconds;
     }
 
-    pub fn into_stages(self) -> Vec<StageSummary> {
-        self.stages
+    /// The run's result from step 1's result and step 3's: the counters end here.
+    pub fn finish(self, initial: &Initial, selected: Selected) -> RunResult {
+        RunResult {
+            candidates: selected.candidates,
+            best: selected.best,
+            evaluations: self.evaluations,
+            successes: self.successes,
+            test_set_size: selected.test_set.nrows(),
+            stages: self.stages,
+            initial_successes: initial.len(),
+            test_set: selected.test_set,
+        }
     }
 
     /// Draws and runs `n` θ for (stage, m, k, iteration) in batches of `batch_size`; batch b's θ
     /// come from `gen(rng, first, size)` with `rng = stream(seed, (stage, m, k, iteration, b))`
     /// and `first` the index of its first θ within the iteration. Returns θ and outcomes in order.
-    pub fn run(
+    pub(crate) fn run(
         &mut self,
         stage: Stage,
         m: usize,

@@ -36,7 +36,7 @@
 //! A curved but connected region mostly stays one group: neighbouring centres on it are close,
 //! so their segments pass. The test can still split off pieces of it (docs/method.md).
 
-use super::exec::{matrix_of, Ctx};
+use super::exec::{matrix_of, Ctx, Executor};
 use super::params::SegmentTestParams;
 use super::{Event, Stage};
 use crate::error::Result;
@@ -93,9 +93,11 @@ fn segments(ctx: &mut Ctx, iteration: usize, ends: &[(Vec<f64>, Vec<f64>)]) -> R
         .collect())
 }
 
-/// Groups found in the step-1 successes.
-#[derive(Debug, Clone)]
-pub(crate) struct Groups {
+/// Groups found in the step-1 successes by the segment test (the default variant's step 1c);
+/// their separating directions lead every model's basis, and EM starts with components of its
+/// own for every group.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Groups {
     /// Orthonormal rows (q × d, q ≤ groups − 1): the separating directions.
     pub directions: DMatrix<f64>,
     /// The centres in direction coordinates (c × q).
@@ -363,8 +365,11 @@ fn directions(
     Some(groups)
 }
 
-/// Runs the segment test on Θ_initial; `None` when it finds fewer than two groups (or is off).
-pub(crate) fn find(ctx: &mut Ctx, initial: &[Vec<f64>]) -> Result<Option<Groups>> {
+/// Runs the segment test on Θ_initial; `None` when it finds fewer than two groups (or is off,
+/// `group_centres = 0`). [`super::find_groups`] calls it for the `manifam` variant only.
+///
+/// Errors: a failing evaluator or hook.
+pub fn find(ctx: &mut Executor, initial: &[Vec<f64>]) -> Result<Option<Groups>> {
     let p = ctx.params;
     if p.group_centres == 0 || initial.len() < 4 {
         return Ok(None);
@@ -414,9 +419,9 @@ mod tests {
         let rows: Vec<Vec<f64>> = (0..n)
             .map(|i| pts.row(i).iter().copied().collect())
             .collect();
-        let params = PipelineParams::default();
+        let params = PipelineParams::default().check(task.space().dim()).unwrap();
         let mut hooks = Messages(Vec::new());
-        let mut ctx = Ctx::new(task.space(), task, &params, 1, task.name(), &mut hooks);
+        let mut ctx = Ctx::new(task.space(), task, &params, 1, task.name(), &mut hooks).unwrap();
         let g = find(&mut ctx, &rows).unwrap();
         (g, rows, hooks.0)
     }

@@ -23,7 +23,7 @@
 //!   (its successes dominate each refit); centres spread by farthest-point selection keep
 //!   proposing in every region found, whatever its share of the successes.
 
-use super::exec::{matrix_of, Ctx};
+use super::exec::{matrix_of, Ctx, Executor};
 use super::params::{Design, Variant};
 use super::{Event, Stage};
 use crate::error::{Error, Result};
@@ -152,18 +152,69 @@ fn regularised(mean: DVector<f64>, cov: DMatrix<f64>, reg: f64) -> Result<Gaussi
     ))
 }
 
-/// Runs step 1; returns Θ_initial (every success of step 1, in order).
-pub(crate) fn collect(ctx: &mut Ctx) -> Result<Vec<Vec<f64>>> {
+/// Step 1's result: Θ_initial, every success of step 1 in the order found (rows of d). The
+/// later steps only read it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Initial {
+    /// Θ_initial, one θ per row.
+    pub successes: Vec<Vec<f64>>,
+}
+
+impl Initial {
+    /// Number of successes.
+    pub fn len(&self) -> usize {
+        self.successes.len()
+    }
+
+    /// Whether there are none (never so after a successful [`collect`]).
+    pub fn is_empty(&self) -> bool {
+        self.successes.is_empty()
+    }
+}
+
+/// Runs `f` and adds to `stage`'s wall time what it spent outside batches (batches count their
+/// own time).
+fn timed<T>(ctx: &mut Ctx, stage: Stage, f: impl FnOnce(&mut Ctx) -> Result<T>) -> Result<T> {
+    let start = Instant::now();
+    let counted_before = ctx.stage_seconds(stage);
+    let out = f(ctx)?;
+    let in_batches = ctx.stage_seconds(stage) - counted_before;
+    ctx.add_seconds(stage, (start.elapsed().as_secs_f64() - in_batches).max(0.0));
+    Ok(out)
+}
+
+/// The diagonal regulariser of step 1's covariances: `reg_covar` times the mean squared width
+/// of Ω.
+fn step1_reg(ctx: &Ctx) -> f64 {
+    let widths = ctx.space.widths();
+    let mean_w2 = widths.iter().map(|w| w * w).sum::<f64>() / ctx.d() as f64;
+    ctx.params.reg_covar * mean_w2
+}
+
+/// Step 1 (module docs): stratified rounds, then relaxed sampling until n_initial successes.
+///
+/// Errors: fewer than two successes in the stratified rounds ([`Error::TooFewSuccesses`]); a
+/// covariance that cannot be made positive definite; a failing evaluator or hook.
+pub fn collect(ctx: &mut Executor) -> Result<Initial> {
+    let reg = step1_reg(ctx);
+    let (mut initial, done) = timed(ctx, Stage::Stratified, |ctx| stratified(ctx, reg))?;
+    if initial.len() < 2 {
+        return Err(Error::TooFewSuccesses {
+            found: initial.len(),
+            evaluations: done,
+            max_stratified: ctx.params.max_stratified,
+        });
+    }
+    timed(ctx, Stage::Relaxed, |ctx| relaxed(ctx, &mut initial, reg))?;
+    Ok(Initial {
+        successes: initial,
+    })
+}
+
+/// The stratified rounds; their successes and the θ spent.
+fn stratified(ctx: &mut Ctx, reg: f64) -> Result<(Vec<Vec<f64>>, usize)> {
     let p = ctx.params;
     let d = ctx.d();
-    let widths = ctx.space.widths();
-    let mean_w2 = widths.iter().map(|w| w * w).sum::<f64>() / d as f64;
-    let reg = p.reg_covar * mean_w2;
-    let start = Instant::now();
-    // Batches count their own time; add only what the stage spent outside them.
-    let counted_before = ctx.stage_seconds(Stage::Stratified);
-
-    // Stratified rounds.
     let scramble: u32 = stream(
         ctx.seed,
         super::exec::key(Stage::Stratified, 0, 0, 0, super::exec::FIT_STREAM),
@@ -174,32 +225,9 @@ pub(crate) fn collect(ctx: &mut Ctx) -> Result<Vec<Vec<f64>>> {
     let mut round = 0usize;
     loop {
         let n = p.n_stratified.min(p.max_stratified - done);
-        ctx.event(Event::StageStarted {
-            stage: Stage::Stratified,
-            m: 0,
-            k: 0,
-            planned: Some(n as u64),
-        });
-        let space = ctx.space;
-        let design = p.design;
-        let offset = done;
-        let mut gen = |rng: &mut Rng, first: usize, size: usize| {
-            let u = match design {
-                Design::Lhs => latin_hypercube(size, d, rng),
-                Design::Sobol => sobol(offset + first, size, d, scramble, rng),
-            };
-            u.iter().map(|u| space.from_unit(u)).collect()
-        };
-        let known = initial.len();
-        let (thetas, outcomes) = ctx.run(Stage::Stratified, 0, 0, round, n, &mut gen)?;
-        let new: Vec<Vec<f64>> = thetas
-            .into_iter()
-            .zip(outcomes)
-            .filter(|(_, o)| o.success)
-            .map(|(t, _)| t)
-            .collect();
+        let new = stratified_round(ctx, round, done, n, scramble)?;
         done += n;
-        let novel = if p.variant == Variant::Manifam && known >= 2 && !new.is_empty() {
+        let novel = if p.variant == Variant::Manifam && initial.len() >= 2 && !new.is_empty() {
             let proposal = Proposal::build(&matrix_of(&initial, d), ctx, reg)?;
             let thr = chi2_999(d);
             new.iter()
@@ -221,30 +249,120 @@ pub(crate) fn collect(ctx: &mut Ctx) -> Result<Vec<Vec<f64>>> {
             ));
         }
         if !more || done >= p.max_stratified || ctx.evaluations >= p.max_initial_evaluations {
-            break;
+            return Ok((initial, done));
         }
     }
-    let in_batches = ctx.stage_seconds(Stage::Stratified) - counted_before;
-    ctx.add_seconds(
-        Stage::Stratified,
-        (start.elapsed().as_secs_f64() - in_batches).max(0.0),
-    );
-    if initial.len() < 2 {
-        return Err(Error::TooFewSuccesses {
-            found: initial.len(),
-            evaluations: done,
-            max_stratified: p.max_stratified,
-        });
-    }
+}
 
-    // Relaxed-Gaussian iterations.
-    let start = Instant::now();
-    // Batches count their own time; add only what the stage spent outside them.
-    let counted_before = ctx.stage_seconds(Stage::Relaxed);
+/// One stratified round of `n` θ, the design's points from `offset` on; its successes.
+fn stratified_round(
+    ctx: &mut Ctx,
+    round: usize,
+    offset: usize,
+    n: usize,
+    scramble: u32,
+) -> Result<Vec<Vec<f64>>> {
+    let d = ctx.d();
+    ctx.event(Event::StageStarted {
+        stage: Stage::Stratified,
+        m: 0,
+        k: 0,
+        planned: Some(n as u64),
+    });
+    let space = ctx.space;
+    let design = ctx.params.design;
+    let mut gen = |rng: &mut Rng, first: usize, size: usize| {
+        let u = match design {
+            Design::Lhs => latin_hypercube(size, d, rng),
+            Design::Sobol => sobol(offset + first, size, d, scramble, rng),
+        };
+        u.iter().map(|u| space.from_unit(u)).collect()
+    };
+    let (thetas, outcomes) = ctx.run(Stage::Stratified, 0, 0, round, n, &mut gen)?;
+    Ok(successes_of(thetas, outcomes))
+}
+
+/// The θ that succeeded, in order.
+fn successes_of(thetas: Vec<Vec<f64>>, outcomes: Vec<crate::Outcome>) -> Vec<Vec<f64>> {
+    thetas
+        .into_iter()
+        .zip(outcomes)
+        .filter(|(_, o)| o.success)
+        .map(|(t, _)| t)
+        .collect()
+}
+
+/// The random-walk Metropolis chains of the `manifam` variant's relaxed sampling.
+struct Chains {
+    /// Current states; empty until the first iteration starts them.
+    states: Vec<Vec<f64>>,
+    /// λ, the step scale (adapted to the acceptance rate).
+    lambda: f64,
+}
+
+impl Chains {
+    /// One Metropolis step of (up to `n` of) the chains, θ' = θ + N(0, λΣ₀), kept iff it
+    /// succeeds; the θ tried and their outcomes.
+    fn step(
+        &mut self,
+        ctx: &mut Ctx,
+        initial: &[Vec<f64>],
+        iteration: usize,
+        n: usize,
+        reg: f64,
+    ) -> Result<(Vec<Vec<f64>>, Vec<crate::Outcome>)> {
+        let d = ctx.d();
+        let proposal = Proposal::build(&matrix_of(initial, d), ctx, reg)?;
+        let step = regularised(DVector::zeros(d), proposal.prior.clone() * self.lambda, reg)?;
+        if self.states.is_empty() {
+            let n_chains = (ctx.params.n_sample / 4).max(1);
+            self.states = (0..n_chains)
+                .map(|j| initial[j % initial.len()].clone())
+                .collect();
+        }
+        let states = self.states.clone();
+        let n = n.min(states.len());
+        let mut gen = |rng: &mut Rng, first: usize, size: usize| {
+            (first..first + size)
+                .map(|j| {
+                    let dz = step.sample(1.0, rng);
+                    states[j]
+                        .iter()
+                        .zip(dz.iter())
+                        .map(|(a, b)| a + b)
+                        .collect()
+                })
+                .collect()
+        };
+        let (thetas, outcomes) = ctx.run(Stage::Relaxed, 0, 0, iteration, n, &mut gen)?;
+        let accepted = outcomes.iter().filter(|o| o.success).count() as f64 / n as f64;
+        for (j, (t, o)) in thetas.iter().zip(&outcomes).enumerate() {
+            if o.success {
+                self.states[j] = t.clone();
+            }
+        }
+        // Keep the acceptance rate near the random-walk optimum of about 1/4.
+        self.lambda *= if accepted < 0.15 {
+            0.6
+        } else if accepted > 0.4 {
+            1.6
+        } else {
+            1.0
+        };
+        Ok((thetas, outcomes))
+    }
+}
+
+/// Relaxed-Gaussian iterations until `initial` holds n_initial successes or step 1's budget is
+/// spent.
+fn relaxed(ctx: &mut Ctx, initial: &mut Vec<Vec<f64>>, reg: f64) -> Result<()> {
+    let p = ctx.params;
+    let d = ctx.d();
     let mut iteration = 0usize;
-    let n_chains = (p.n_sample / 4).max(1);
-    let mut chains: Vec<Vec<f64>> = Vec::new();
-    let mut lambda = p.s * 2.38 * 2.38 / d as f64;
+    let mut chains = Chains {
+        states: Vec::new(),
+        lambda: p.s * 2.38 * 2.38 / d as f64,
+    };
     while initial.len() < p.n_initial {
         if ctx.evaluations >= p.max_initial_evaluations {
             ctx.message(format!(
@@ -265,72 +383,22 @@ pub(crate) fn collect(ctx: &mut Ctx) -> Result<Vec<Vec<f64>>> {
             k: 0,
             planned: Some(n as u64),
         });
-        let data = matrix_of(&initial, d);
-        let s = p.s;
         let (thetas, outcomes) = match p.variant {
             Variant::Paper => {
+                let data = matrix_of(initial, d);
                 let g = regularised(data.row_mean().transpose(), covariance(&data, reg), reg)?;
+                let s = p.s;
                 let mut gen = |rng: &mut Rng, _first: usize, size: usize| {
                     super::exec::rows_of(&g.sample_n(size, s, rng))
                 };
                 ctx.run(Stage::Relaxed, 0, 0, iteration, n, &mut gen)?
             }
-            Variant::Manifam => {
-                // One Metropolis step of every chain: θ' = θ + N(0, λΣ₀), kept iff it succeeds.
-                let proposal = Proposal::build(&data, ctx, reg)?;
-                let step = regularised(DVector::zeros(d), proposal.prior.clone() * lambda, reg)?;
-                if chains.is_empty() {
-                    chains = (0..n_chains)
-                        .map(|j| initial[j % initial.len()].clone())
-                        .collect();
-                }
-                let states = chains.clone();
-                let n = n.min(states.len());
-                let mut gen = |rng: &mut Rng, first: usize, size: usize| {
-                    (first..first + size)
-                        .map(|j| {
-                            let dz = step.sample(1.0, rng);
-                            states[j]
-                                .iter()
-                                .zip(dz.iter())
-                                .map(|(a, b)| a + b)
-                                .collect()
-                        })
-                        .collect()
-                };
-                let (thetas, outcomes) = ctx.run(Stage::Relaxed, 0, 0, iteration, n, &mut gen)?;
-                let accepted = outcomes.iter().filter(|o| o.success).count() as f64 / n as f64;
-                for (j, (t, o)) in thetas.iter().zip(&outcomes).enumerate() {
-                    if o.success {
-                        chains[j] = t.clone();
-                    }
-                }
-                // Keep the acceptance rate near the random-walk optimum of about 1/4.
-                lambda *= if accepted < 0.15 {
-                    0.6
-                } else if accepted > 0.4 {
-                    1.6
-                } else {
-                    1.0
-                };
-                (thetas, outcomes)
-            }
+            Variant::Manifam => chains.step(ctx, initial, iteration, n, reg)?,
         };
-        initial.extend(
-            thetas
-                .into_iter()
-                .zip(outcomes)
-                .filter(|(_, o)| o.success)
-                .map(|(t, _)| t),
-        );
+        initial.extend(successes_of(thetas, outcomes));
         iteration += 1;
     }
-    let in_batches = ctx.stage_seconds(Stage::Relaxed) - counted_before;
-    ctx.add_seconds(
-        Stage::Relaxed,
-        (start.elapsed().as_secs_f64() - in_batches).max(0.0),
-    );
-    Ok(initial)
+    Ok(())
 }
 
 #[cfg(test)]

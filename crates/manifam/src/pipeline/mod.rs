@@ -49,10 +49,16 @@ pub mod refine;
 pub mod select;
 pub mod variance;
 
+pub use exec::Executor;
+pub use groups::Groups;
+pub use initial::{collect, Initial};
 pub use params::{
-    Design, DistanceReading, PipelineParams, SearchPlan, SegmentTestParams, Selection, Variant,
+    CheckedParams, Design, DistanceReading, PipelineParams, SearchPlan, SegmentTestParams,
+    Selection, Variant,
 };
-pub use select::{log_likelihood, squared_distance, squared_distance_terms};
+pub use plan::{build_candidate, build_candidates, build_round, plan_m_values, showcase};
+pub use refine::Model;
+pub use select::{log_likelihood, select, squared_distance, squared_distance_terms, Selected};
 
 use crate::error::{Error, Result};
 use crate::evaluator::{Evaluator, Outcome};
@@ -210,8 +216,17 @@ pub struct Candidate {
     pub evaluations: u64,
     /// Refinement iterations (calls of BuildModelOnPCA).
     pub refine_iterations: usize,
-    /// The model itself.
+    /// The model itself, as written to a family file.
     pub family: crate::family::Family,
+    /// The model as fitted and scaled, in the PCA and component order the scores use.
+    model: Model,
+}
+
+impl Candidate {
+    /// The model as fitted and scaled (before the family file's canonical order).
+    pub fn model(&self) -> &Model {
+        &self.model
+    }
 }
 
 /// Evaluations, successes and wall time of one stage over the whole run.
@@ -300,7 +315,19 @@ impl RunResult {
     }
 }
 
-/// Runs the method: step 1, every candidate of the plan, selection (see the module docs).
+/// The default variant's groups of step 1 (the segment test, [`groups::find`]); `None` for the
+/// `paper` variant and when the test finds fewer than two groups.
+///
+/// Errors: a failing evaluator or hook.
+pub fn find_groups(ctx: &mut Executor, initial: &Initial) -> Result<Option<Groups>> {
+    match ctx.params.variant {
+        Variant::Manifam => groups::find(ctx, &initial.successes),
+        Variant::Paper => Ok(None),
+    }
+}
+
+/// Runs the method: step 1, every candidate of the plan, selection (see the module docs). The
+/// steps are public; this is their driver.
 ///
 /// Errors: invalid parameters; fewer than two successes in step 1 ([`Error::TooFewSuccesses`]); a failing evaluator
 /// or hook. A run in which no candidate reaches the target is not an error: it returns
@@ -321,12 +348,12 @@ pub fn run(
         // On a worker the check fails, so this recurses once.
         return rayon::scope(|_| run(space, evaluator, params, seed, task, hooks));
     }
-    params.validate(space.dim())?;
-    let mut ctx = exec::Ctx::new(space, evaluator, params, seed, task, hooks);
-    let initial = initial::collect(&mut ctx)?;
-    let groups = match params.variant {
-        Variant::Manifam => groups::find(&mut ctx, &initial)?,
-        Variant::Paper => None,
-    };
-    plan::run_plan(ctx, initial, groups)
+    let params = params.check(space.dim())?;
+    let mut ctx = Executor::new(space, evaluator, &params, seed, task, hooks)?;
+    let initial = collect(&mut ctx)?;
+    let groups = find_groups(&mut ctx, &initial)?;
+    let candidates = build_candidates(&mut ctx, &initial, groups.as_ref())?;
+    let selected = select(&mut ctx, candidates);
+    showcase(&mut ctx, &selected)?;
+    Ok(ctx.finish(&initial, selected))
 }

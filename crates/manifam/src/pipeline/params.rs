@@ -312,6 +312,33 @@ impl Default for PipelineParams {
     }
 }
 
+/// Parameters checked for a space of one dimension ([`PipelineParams::check`]); read through
+/// `Deref`. They cannot be changed: check a new [`PipelineParams`] to run with others.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CheckedParams {
+    params: PipelineParams,
+    dim: usize,
+}
+
+impl CheckedParams {
+    /// The dimension d of Ω they were checked for.
+    pub fn dim(&self) -> usize {
+        self.dim
+    }
+
+    /// The parameters, unchecked again.
+    pub fn into_inner(self) -> PipelineParams {
+        self.params
+    }
+}
+
+impl std::ops::Deref for CheckedParams {
+    type Target = PipelineParams;
+    fn deref(&self) -> &PipelineParams {
+        &self.params
+    }
+}
+
 fn invalid(key: &str, msg: String) -> Error {
     Error::invalid(format!("pipeline.{key}"), msg)
 }
@@ -415,6 +442,16 @@ impl PipelineParams {
             7
         } else {
             ks[(ks.len() - 1) / 2]
+        })
+    }
+
+    /// Checks every field for a space of dimension `d` ([`PipelineParams::validate`]) and returns
+    /// an owned checked copy: the only way into the pipeline's steps ([`super::Executor::new`]).
+    pub fn check(&self, d: usize) -> Result<CheckedParams> {
+        self.validate(d)?;
+        Ok(CheckedParams {
+            params: self.clone(),
+            dim: d,
         })
     }
 

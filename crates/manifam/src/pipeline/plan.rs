@@ -1,35 +1,44 @@
-//! The search plan over (m, k) (§3.5) and the final selection (§3.5.1).
+//! Step 2: one candidate GMM_{m,k} ([`build_candidate`]) and the search plan over (m, k) that
+//! builds them round by round ([`build_candidates`], §3.5); the winner's showcase samples
+//! ([`showcase`]).
+//!
+//! A round is a list of (m, k) whose candidates depend only on Θ_initial, the groups and the
+//! seed (every batch is keyed by its (stage, m, k, iteration, batch)), not on one another: the
+//! grid plan is one round, the line plan two (the line over m at k = `k_first`, then the other
+//! k at the best m, chosen with a provisional test set).
 
-use super::exec::{matrix_of, Ctx};
+use super::exec::{matrix_of, Executor};
 use super::groups::Groups;
-use super::params::SearchPlan;
-use super::params::{Selection, Variant};
+use super::initial::Initial;
+use super::params::{SearchPlan, Variant};
 use super::refine::{refine, Model};
-use super::select::{log_likelihood, squared_distance};
-use super::variance::{search, search_per_strategy};
-use super::{Candidate, DistanceReading, Event, RunResult, Stage};
+use super::select::{best_of, closest_to_target, selection_score, test_set, Selected};
+use super::variance::{search, search_per_strategy, Scaled};
+use super::{Candidate, Event, Stage};
 use crate::error::{Error, Result};
 use crate::family::{canonical_gmm, Family, StrategyTrials};
 use crate::rng::Rng;
-use nalgebra::DMatrix;
 
-struct Built {
-    candidate: Candidate,
-    model: Model,
-}
-
-fn build(
-    ctx: &mut Ctx,
-    initial: &[Vec<f64>],
+/// Builds candidate GMM_{m,k}: refinement ([`super::refine`]), then the variance search
+/// ([`super::variance`]). `None` when its model cannot be fitted (too few points for k, a
+/// degenerate covariance): that loses the candidate, not the run (a message and a
+/// [`Event::CandidateFinished`] say why). A candidate whose success rate misses the target is
+/// returned with `discarded` set.
+///
+/// The result depends only on `initial`, `groups`, the seed and the parameters, not on other
+/// candidates; the candidate's evaluations and successes are added to the executor's counters.
+///
+/// Errors: a failing evaluator or hook.
+pub fn build_candidate(
+    ctx: &mut Executor,
+    initial: &Initial,
     groups: Option<&Groups>,
     m: usize,
     k: usize,
-) -> Result<Option<Built>> {
+) -> Result<Option<Candidate>> {
     let before = ctx.evaluations;
-    let refined = match refine(ctx, initial, groups, m, k) {
+    let refined = match refine(ctx, &initial.successes, groups, m, k) {
         Ok(r) => r,
-        // A fit that cannot be made (too few points for k, a degenerate covariance) loses the
-        // candidate, not the run.
         Err(e @ (Error::Numerical { .. } | Error::Invalid { .. })) => {
             let reason = format!("model could not be fitted: {e}");
             ctx.message(format!("candidate m = {m}, k = {k} skipped: {reason}"));
@@ -44,7 +53,34 @@ fn build(
         }
         Err(e) => return Err(e),
     };
-    let fitted = refined.model;
+    let (model, scaled) = scale(ctx, initial, refined.model, m, k)?;
+    let mut family = family_of(ctx, &model, m, &scaled)?;
+    family.strategies = strategy_trials(&family, &scaled.validation);
+    Ok(Some(Candidate {
+        m,
+        k,
+        r: scaled.r,
+        squared_distance: None,
+        squared_distance_std: None,
+        squared_distance_variance: None,
+        log_likelihood: None,
+        success_rate: scaled.success_rate,
+        discarded: scaled.discarded,
+        evaluations: ctx.evaluations - before,
+        refine_iterations: refined.iterations,
+        family,
+        model,
+    }))
+}
+
+/// The variance search of the variant on a fitted model; the model handed out and its scale.
+fn scale(
+    ctx: &mut Executor,
+    initial: &Initial,
+    fitted: Model,
+    m: usize,
+    k: usize,
+) -> Result<(Model, Scaled)> {
     ctx.event(Event::StageStarted {
         stage: Stage::VarianceSearch,
         m,
@@ -57,7 +93,9 @@ fn build(
             (fitted, scaled)
         }
         Variant::Manifam => {
-            let unbiased = fitted.pca.project(&matrix_of(initial, ctx.d()), m);
+            let unbiased = fitted
+                .pca
+                .project(&matrix_of(&initial.successes, ctx.d()), m);
             search_per_strategy(ctx, &fitted, &unbiased)?
         }
     };
@@ -71,7 +109,12 @@ fn build(
     if let Some(why) = &scaled.discarded {
         ctx.message(format!("candidate m = {m}, k = {k} discarded: {why}"));
     }
-    let mut family = Family {
+    Ok((model, scaled))
+}
+
+/// The family file of a scaled model (without its SS, known only after selection).
+fn family_of(ctx: &Executor, model: &Model, m: usize, scaled: &Scaled) -> Result<Family> {
+    Ok(Family {
         names: ctx.space.names().to_vec(),
         lower: ctx.space.lower().to_vec(),
         upper: ctx.space.upper().to_vec(),
@@ -85,23 +128,7 @@ fn build(
         seed: ctx.seed,
         task: ctx.task.to_string(),
         strategies: Vec::new(),
-    };
-    family.strategies = strategy_trials(&family, &scaled.validation);
-    let candidate = Candidate {
-        m,
-        k,
-        r: scaled.r,
-        squared_distance: None,
-        squared_distance_std: None,
-        squared_distance_variance: None,
-        log_likelihood: None,
-        success_rate: scaled.success_rate,
-        discarded: scaled.discarded,
-        evaluations: ctx.evaluations - before,
-        refine_iterations: refined.iterations,
-        family,
-    };
-    Ok(Some(Built { candidate, model }))
+    })
 }
 
 /// The validation samples per strategy of `family`, by the rule planners use
@@ -125,65 +152,7 @@ fn strategy_trials(family: &Family, validation: &[(Vec<f64>, bool)]) -> Vec<Stra
     trials
 }
 
-/// Θ_test: a downsample of every success seen so far.
-fn test_set(ctx: &Ctx) -> DMatrix<f64> {
-    let all = matrix_of(&ctx.all_successes, ctx.d());
-    let idx = ctx.params.downsampler().select(&all, ctx.params.n_test);
-    all.select_rows(&idx)
-}
-
-/// The selection score, smaller is better: SS, or minus the mean log-density of Θ_test (with SS
-/// breaking ties between candidates without a density, m < d).
-fn selection_score(
-    b: &Built,
-    test: &DMatrix<f64>,
-    rule: Selection,
-    reading: DistanceReading,
-) -> (f64, f64) {
-    let ss = score(b, test, reading);
-    match rule {
-        Selection::SquaredDistance => (ss, 0.0),
-        Selection::LogLikelihood => {
-            let ll = log_likelihood(&b.model.pca, b.model.m, &b.model.gmm, b.candidate.r, test);
-            (-ll, ss)
-        }
-    }
-}
-
-fn score(b: &Built, test: &DMatrix<f64>, reading: DistanceReading) -> f64 {
-    squared_distance(
-        &b.model.pca,
-        b.model.m,
-        &b.model.gmm,
-        b.candidate.r,
-        test,
-        reading,
-    )
-}
-
-/// Index of the candidate with the highest success rate (first on ties); `None` without any.
-fn closest_to_target(built: &[Built]) -> Option<usize> {
-    let mut best: Option<usize> = None;
-    for (i, b) in built.iter().enumerate() {
-        if best.is_none_or(|j| b.candidate.success_rate > built[j].candidate.success_rate) {
-            best = Some(i);
-        }
-    }
-    best
-}
-
-/// Index of the kept candidate with the smallest score (first on ties).
-fn best_of(built: &[Built], scores: &[(f64, f64)]) -> Option<usize> {
-    let mut best: Option<usize> = None;
-    for (i, b) in built.iter().enumerate() {
-        if b.candidate.discarded.is_none() && best.is_none_or(|j| scores[i] < scores[j]) {
-            best = Some(i);
-        }
-    }
-    best
-}
-
-fn over_budget(ctx: &mut Ctx) -> bool {
+fn over_budget(ctx: &mut Executor) -> bool {
     let cap = ctx.params.max_evaluations;
     if cap > 0 && ctx.evaluations >= cap {
         ctx.message(format!("evaluation budget of {cap} spent: no further candidates (raise pipeline.max_evaluations)"));
@@ -193,144 +162,120 @@ fn over_budget(ctx: &mut Ctx) -> bool {
     }
 }
 
-pub(crate) fn run_plan(
-    mut ctx: Ctx,
-    initial: Vec<Vec<f64>>,
-    groups: Option<Groups>,
-) -> Result<RunResult> {
-    let p = ctx.params;
+/// The m of the plan: the parameters' M, raised (with groups) to the number of separating
+/// directions, since a model keeps every one of them.
+pub fn plan_m_values(ctx: &Executor, groups: Option<&Groups>) -> Vec<usize> {
     let d = ctx.d();
-    let mut ms = p.m_values(d);
-    if let Some(g) = &groups {
-        // A model keeps every separating direction: no m below their number.
+    let mut ms = ctx.params.m_values(d);
+    if let Some(g) = groups {
         for m in ms.iter_mut() {
             *m = (*m).max(g.directions.nrows().min(d));
         }
         ms.dedup();
     }
+    ms
+}
+
+/// Builds the candidates of one round in order, appending them to `built`; stops early when the
+/// evaluation budget `max_evaluations` is spent.
+///
+/// Errors: a failing evaluator or hook.
+pub fn build_round(
+    ctx: &mut Executor,
+    initial: &Initial,
+    groups: Option<&Groups>,
+    round: &[(usize, usize)],
+    built: &mut Vec<Candidate>,
+) -> Result<()> {
+    for &(m, k) in round {
+        if over_budget(ctx) {
+            break;
+        }
+        built.extend(build_candidate(ctx, initial, groups, m, k)?);
+    }
+    Ok(())
+}
+
+/// Every candidate of the search plan, in the order built (module docs).
+///
+/// Errors: a failing evaluator or hook.
+pub fn build_candidates(
+    ctx: &mut Executor,
+    initial: &Initial,
+    groups: Option<&Groups>,
+) -> Result<Vec<Candidate>> {
+    let p = ctx.params;
+    let ms = plan_m_values(ctx, groups);
     let ks = p.k_values();
-    let reading = p.distance();
-    let rule = p.selection();
-    let mut built: Vec<Built> = Vec::new();
+    let mut built: Vec<Candidate> = Vec::new();
     match p.search {
         SearchPlan::Grid => {
-            'grid: for &m in &ms {
-                for &k in &ks {
-                    if over_budget(&mut ctx) {
-                        break 'grid;
-                    }
-                    built.extend(build(&mut ctx, &initial, groups.as_ref(), m, k)?);
-                }
-            }
+            let round: Vec<(usize, usize)> = ms
+                .iter()
+                .flat_map(|&m| ks.iter().map(move |&k| (m, k)))
+                .collect();
+            build_round(ctx, initial, groups, &round, &mut built)?;
         }
         SearchPlan::Line => {
             let k1 = p.first_k();
-            for &m in &ms {
-                if over_budget(&mut ctx) {
-                    break;
-                }
-                built.extend(build(&mut ctx, &initial, groups.as_ref(), m, k1)?);
-            }
-            let test = test_set(&ctx);
-            let scores: Vec<(f64, f64)> = built
-                .iter()
-                .map(|b| selection_score(b, &test, rule, reading))
-                .collect();
-            // The best m by SS; when no m reached the target at k1, the m whose samples came
-            // closest to it, since another k may get it there.
-            let line_m = match best_of(&built, &scores) {
-                Some(i) => {
-                    let m = built[i].candidate.m;
-                    ctx.message(format!("line search over m at k = {k1}: best m = {m}"));
-                    Some(m)
-                }
-                None => closest_to_target(&built).map(|i| {
-                    let c = &built[i].candidate;
-                    ctx.message(format!(
-                        "line search over m at k = {k1}: no m reached the target; trying the other k at m = {}, whose success rate {:.3} came closest",
-                        c.m, c.success_rate
-                    ));
-                    c.m
-                }),
-            };
-            if let Some(m) = line_m {
-                for &k in ks.iter().filter(|&&k| k != k1) {
-                    if over_budget(&mut ctx) {
-                        break;
-                    }
-                    built.extend(build(&mut ctx, &initial, groups.as_ref(), m, k)?);
-                }
+            let line: Vec<(usize, usize)> = ms.iter().map(|&m| (m, k1)).collect();
+            build_round(ctx, initial, groups, &line, &mut built)?;
+            if let Some(m) = line_m(ctx, &built, k1) {
+                let rest: Vec<(usize, usize)> =
+                    ks.iter().filter(|&&k| k != k1).map(|&k| (m, k)).collect();
+                build_round(ctx, initial, groups, &rest, &mut built)?;
             }
         }
     }
+    Ok(built)
+}
 
-    let test = test_set(&ctx);
-    let mut scores = Vec::with_capacity(built.len());
-    for b in built.iter_mut() {
-        let ss_std = score(b, &test, DistanceReading::Std);
-        let ss_var = score(b, &test, DistanceReading::Variance);
-        let chosen = match reading {
-            DistanceReading::Std => ss_std,
-            DistanceReading::Variance => ss_var,
-        };
-        scores.push(selection_score(b, &test, rule, reading));
-        if b.candidate.discarded.is_none() {
-            b.candidate.log_likelihood = Some(log_likelihood(
-                &b.model.pca,
-                b.model.m,
-                &b.model.gmm,
-                b.candidate.r,
-                &test,
-            ));
-            b.candidate.squared_distance_std = Some(ss_std);
-            b.candidate.squared_distance_variance = Some(ss_var);
-            b.candidate.squared_distance = Some(chosen);
-            b.candidate.family.squared_distance = Some(chosen);
-        }
-    }
-    let best = best_of(&built, &scores);
-    match best {
+/// The m of the line plan's second round: the best m of the line at k1 by the selection rule on
+/// a provisional test set; when no m reached the target at k1, the m whose samples came
+/// closest to it, since another k may get it there.
+fn line_m(ctx: &mut Executor, built: &[Candidate], k1: usize) -> Option<usize> {
+    let p = ctx.params;
+    let test = test_set(ctx);
+    let scores: Vec<(f64, f64)> = built
+        .iter()
+        .map(|c| selection_score(c, &test, p.selection(), p.distance()))
+        .collect();
+    match best_of(built, &scores) {
         Some(i) => {
-            let c = &built[i].candidate;
-            ctx.message(format!(
-                "best model: m = {}, k = {}, r = {:.4}, success rate {:.3}",
-                c.m, c.k, c.r, c.success_rate
-            ));
+            let m = built[i].m;
+            ctx.message(format!("line search over m at k = {k1}: best m = {m}"));
+            Some(m)
         }
-        None => {
-            let seen = built
-                .iter()
-                .map(|b| b.candidate.success_rate)
-                .fold(0.0, f64::max);
+        None => closest_to_target(built).map(|i| {
+            let c = &built[i];
             ctx.message(format!(
-                "no model reached the target success rate {:.3} ± {:.3}: the best rate seen was {seen:.3}",
-                p.c_succ_rate, p.eps_succ
+                "line search over m at k = {k1}: no m reached the target; trying the other k at m = {}, whose success rate {:.3} came closest",
+                c.m, c.success_rate
             ));
-        }
+            c.m
+        }),
     }
-    if let (Some(i), true) = (best, p.n_showcase > 0) {
-        let b = &built[i];
-        let (m, k) = (b.candidate.m, b.candidate.k);
-        ctx.event(Event::StageStarted {
-            stage: Stage::Showcase,
-            m,
-            k,
-            planned: Some(p.n_showcase as u64),
-        });
-        let model = &b.model;
-        let mut gen =
-            |rng: &mut Rng, _first: usize, size: usize| model.draw(&model.gmm, size, 1.0, rng);
-        ctx.run(Stage::Showcase, m, k, 0, p.n_showcase, &mut gen)?;
-    }
-    let (evaluations, successes) = (ctx.evaluations, ctx.successes);
-    Ok(RunResult {
-        candidates: built.into_iter().map(|b| b.candidate).collect(),
-        best,
-        evaluations,
-        successes,
-        test_set_size: test.nrows(),
-        stages: ctx.into_stages(),
-        initial_successes: initial.len(),
-        test_set: test,
-    })
+}
+
+/// `n_showcase` fresh samples from the winner at r = 1 (before variance reduction), for
+/// figures (stage `showcase`); nothing without a winner or with `n_showcase = 0`.
+///
+/// Errors: a failing evaluator or hook.
+pub fn showcase(ctx: &mut Executor, selected: &Selected) -> Result<()> {
+    let n = ctx.params.n_showcase;
+    let Some(c) = selected.best_candidate().filter(|_| n > 0) else {
+        return Ok(());
+    };
+    let (m, k) = (c.m, c.k);
+    ctx.event(Event::StageStarted {
+        stage: Stage::Showcase,
+        m,
+        k,
+        planned: Some(n as u64),
+    });
+    let model = &c.model;
+    let mut gen =
+        |rng: &mut Rng, _first: usize, size: usize| model.draw(&model.gmm, size, 1.0, rng);
+    ctx.run(Stage::Showcase, m, k, 0, n, &mut gen)?;
+    Ok(())
 }

@@ -26,16 +26,22 @@ use crate::stats::{Gaussian, Gmm, GmmParams, Pca};
 use nalgebra::DMatrix;
 use std::time::Instant;
 
-/// A fitted model: PCA and the unscaled GMM in its space.
-#[derive(Debug, Clone)]
-pub(crate) struct Model {
+/// A fitted model: the PCA of Ω and a GMM in its first m coordinates, as fitted or as
+/// rescaled by the variance search (unscaled by r, and in the component order of the fit, which
+/// the family file canonicalises).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Model {
+    /// The PCA (all d directions).
     pub pca: Pca,
+    /// The PCA dimension kept.
     pub m: usize,
+    /// The mixture in PCA coordinates, before the scale r.
     pub gmm: Gmm,
 }
 
 impl Model {
-    /// `n` θ drawn from the mixture with covariance scale `scale` (or its inverse), lifted to Ω.
+    /// `n` θ drawn from `gmm` (this model's mixture, or its inverse) with covariance scale
+    /// `scale`, lifted to Ω.
     pub fn draw(&self, gmm: &Gmm, n: usize, scale: f64, rng: &mut Rng) -> Vec<Vec<f64>> {
         let (z, _) = gmm.sample(n, scale, rng);
         rows_of(&self.pca.lift(&z))

@@ -1,4 +1,5 @@
-//! Step 3 (§3.5.1): the squared distance SS between a candidate and the test set Θ_test.
+//! Step 3 (§3.5.1): the selection of the winner among the candidates ([`select`]) and the
+//! squared distance SS between a candidate and the test set Θ_test.
 //!
 //! For a candidate with PCA (μ, Q = [Q_red | Q_lost]) and mixture Σᵢ wᵢ N(μᵢ, Σᵢ) at scale r,
 //! with f(θ) = Q_redᵀ(θ − μ) and g(θ) = Q_lostᵀ(θ − μ):
@@ -11,9 +12,139 @@
 //! that is the model the family file hands out, so a model that had to shrink to reach the
 //! success target is charged for the coverage it lost. A lost direction with σ̄ = 0 costs 0.
 
-use super::params::DistanceReading;
+use super::exec::{matrix_of, Executor};
+use super::params::{DistanceReading, Selection};
+use super::Candidate;
 use crate::stats::{Gmm, Pca};
 use nalgebra::DMatrix;
+
+/// Step 3's result: every candidate with its scores, the winner, and the test set they were
+/// scored on.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Selected {
+    /// Every candidate in the order built; kept ones carry their SS and log-likelihood.
+    pub candidates: Vec<Candidate>,
+    /// Index of the winner in `candidates`; `None` when no candidate reached the target.
+    pub best: Option<usize>,
+    /// The test set Θ_test (rows of d).
+    pub test_set: DMatrix<f64>,
+}
+
+impl Selected {
+    /// The winning candidate, if any.
+    pub fn best_candidate(&self) -> Option<&Candidate> {
+        self.best.map(|i| &self.candidates[i])
+    }
+}
+
+/// Selects the winner (§3.5.1): Θ_test is a downsample of every success the executor has seen;
+/// every kept candidate gets its SS (both readings of Σ_lost) and log-likelihood on it, and the
+/// kept candidate with the smallest score by the selection rule wins (first on ties). Makes no
+/// evaluations; reports the winner (or that there is none) as a message.
+pub fn select(ctx: &mut Executor, mut candidates: Vec<Candidate>) -> Selected {
+    let p = ctx.params;
+    let (reading, rule) = (p.distance(), p.selection());
+    let test = test_set(ctx);
+    let mut scores = Vec::with_capacity(candidates.len());
+    for c in candidates.iter_mut() {
+        let ss_std = score(c, &test, DistanceReading::Std);
+        let ss_var = score(c, &test, DistanceReading::Variance);
+        let chosen = match reading {
+            DistanceReading::Std => ss_std,
+            DistanceReading::Variance => ss_var,
+        };
+        scores.push(selection_score(c, &test, rule, reading));
+        if c.discarded.is_none() {
+            c.log_likelihood = Some(log_likelihood(
+                &c.model.pca,
+                c.model.m,
+                &c.model.gmm,
+                c.r,
+                &test,
+            ));
+            c.squared_distance_std = Some(ss_std);
+            c.squared_distance_variance = Some(ss_var);
+            c.squared_distance = Some(chosen);
+            c.family.squared_distance = Some(chosen);
+        }
+    }
+    let best = best_of(&candidates, &scores);
+    match best {
+        Some(i) => {
+            let c = &candidates[i];
+            ctx.message(format!(
+                "best model: m = {}, k = {}, r = {:.4}, success rate {:.3}",
+                c.m, c.k, c.r, c.success_rate
+            ));
+        }
+        None => {
+            let seen = candidates
+                .iter()
+                .map(|c| c.success_rate)
+                .fold(0.0, f64::max);
+            ctx.message(format!(
+                "no model reached the target success rate {:.3} ± {:.3}: the best rate seen was {seen:.3}",
+                p.c_succ_rate, p.eps_succ
+            ));
+        }
+    }
+    Selected {
+        candidates,
+        best,
+        test_set: test,
+    }
+}
+
+/// Θ_test: a downsample of every success seen so far.
+pub(crate) fn test_set(ctx: &Executor) -> DMatrix<f64> {
+    let all = matrix_of(&ctx.all_successes, ctx.d());
+    let idx = ctx.params.downsampler().select(&all, ctx.params.n_test);
+    all.select_rows(&idx)
+}
+
+/// The selection score, smaller is better: SS, or minus the mean log-density of Θ_test (with SS
+/// breaking ties between candidates without a density, m < d).
+pub(crate) fn selection_score(
+    c: &Candidate,
+    test: &DMatrix<f64>,
+    rule: Selection,
+    reading: DistanceReading,
+) -> (f64, f64) {
+    let ss = score(c, test, reading);
+    match rule {
+        Selection::SquaredDistance => (ss, 0.0),
+        Selection::LogLikelihood => {
+            let ll = log_likelihood(&c.model.pca, c.model.m, &c.model.gmm, c.r, test);
+            (-ll, ss)
+        }
+    }
+}
+
+fn score(c: &Candidate, test: &DMatrix<f64>, reading: DistanceReading) -> f64 {
+    squared_distance(&c.model.pca, c.model.m, &c.model.gmm, c.r, test, reading)
+}
+
+/// Index of the candidate with the highest success rate (first on ties); `None` without any.
+pub(crate) fn closest_to_target(built: &[Candidate]) -> Option<usize> {
+    let mut best: Option<usize> = None;
+    for (i, c) in built.iter().enumerate() {
+        if best.is_none_or(|j| c.success_rate > built[j].success_rate) {
+            best = Some(i);
+        }
+    }
+    best
+}
+
+/// Index of the kept candidate with the smallest score (first on ties).
+pub(crate) fn best_of(built: &[Candidate], scores: &[(f64, f64)]) -> Option<usize> {
+    let mut best: Option<usize> = None;
+    for (i, c) in built.iter().enumerate() {
+        if c.discarded.is_none() && best.is_none_or(|j| scores[i] < scores[j]) {
+            best = Some(i);
+        }
+    }
+    best
+}
 
 /// The in-model and out-of-model sums of SS, for a candidate (PCA kept to `m`, unscaled `gmm`,
 /// scale `r`) and the test set (rows of d).
