@@ -159,6 +159,160 @@ struct FamilyJson {
     strategies: Vec<StrategyTrials>,
 }
 
+/// The document of a family file, its format checked first (so a file of another kind gets
+/// that message and not a field error).
+fn read_document(text: &str) -> Result<FamilyJson> {
+    let value: serde_json::Value = serde_json::from_str(text).map_err(|e| Error::ModelFile {
+        path: None,
+        message: "not valid JSON; the file may be truncated".into(),
+        source: Some(e.into()),
+    })?;
+    match value.get("format").and_then(|f| f.as_str()) {
+        Some(FORMAT) => {}
+        Some(other) => {
+            return Err(bad(format!(
+            "format is {other:?}, expected {FORMAT:?}: this is not a family file of this version"
+        )))
+        }
+        None => {
+            return Err(bad(format!(
+                "no \"format\" field: expected a {FORMAT:?} document"
+            )))
+        }
+    }
+    serde_json::from_value(value).map_err(|e| bad(format!("{e}")))
+}
+
+/// The dimension, the lengths of the per-dimension fields and the bounds.
+fn check_bounds(doc: &FamilyJson) -> Result<()> {
+    let d = doc.dim;
+    if d == 0 {
+        return Err(bad("dim is 0"));
+    }
+    let check_len = |what: &str, len: usize, want: usize| {
+        if len == want {
+            Ok(())
+        } else {
+            Err(bad(format!("{what} has {len} entries but dim is {want}")))
+        }
+    };
+    check_len("names", doc.names.len(), d)?;
+    check_len("bounds.lower", doc.bounds.lower.len(), d)?;
+    check_len("bounds.upper", doc.bounds.upper.len(), d)?;
+    check_len("pca.mean", doc.pca.mean.len(), d)?;
+    for (i, (lo, hi)) in doc.bounds.lower.iter().zip(&doc.bounds.upper).enumerate() {
+        if lo.is_nan() || hi.is_nan() || lo >= hi {
+            return Err(bad(format!(
+                "bounds of dimension {i}: lower {lo} is not below upper {hi}"
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// The PCA's m × d unit rows, checked against its explained variances.
+fn pca_components(pca: &PcaJson, d: usize) -> Result<DMatrix<f64>> {
+    let m = pca.components.len();
+    if m == 0 || m > d {
+        return Err(bad(format!(
+            "pca.components has {m} rows: expected between 1 and dim = {d}"
+        )));
+    }
+    let components = matrix(&pca.components, d, "pca.components")?;
+    for i in 0..m {
+        let norm = components.row(i).norm();
+        if (norm - 1.0).abs() > 1e-6 {
+            return Err(bad(format!(
+                "pca.components row {i} has length {norm}, expected a unit vector"
+            )));
+        }
+    }
+    if pca.explained_variance.len() != m {
+        return Err(bad(format!(
+            "pca.explained_variance has {} entries for {m} components",
+            pca.explained_variance.len()
+        )));
+    }
+    Ok(components)
+}
+
+/// The mixture in the PCA's m coordinates.
+fn gmm_of(g: &GmmJson, m: usize) -> Result<Gmm> {
+    let k = g.weights.len();
+    if k == 0 {
+        return Err(bad(
+            "gmm.weights is empty: a family needs at least one strategy",
+        ));
+    }
+    if g.means.len() != k || g.covariances.len() != k {
+        return Err(bad(format!(
+            "gmm has {k} weights, {} means and {} covariances: they must agree",
+            g.means.len(),
+            g.covariances.len()
+        )));
+    }
+    let sum: f64 = g.weights.iter().sum();
+    if g.weights.iter().any(|w| w.is_nan() || *w <= 0.0) || (sum - 1.0).abs() > 1e-9 {
+        return Err(bad(format!(
+            "gmm.weights must be positive and sum to 1; they sum to {sum}"
+        )));
+    }
+    let mut gaussians = Vec::with_capacity(k);
+    for i in 0..k {
+        if g.means[i].len() != m {
+            return Err(bad(format!(
+                "gmm.means[{i}] has {} numbers but the PCA keeps m = {m}",
+                g.means[i].len()
+            )));
+        }
+        if g.covariances[i].len() != m {
+            return Err(bad(format!(
+                "gmm.covariances[{i}] has {} rows, expected m = {m}",
+                g.covariances[i].len()
+            )));
+        }
+        let cov = matrix(&g.covariances[i], m, &format!("gmm.covariances[{i}]"))?;
+        let gaussian = Gaussian::new(DVector::from_vec(g.means[i].clone()), cov).map_err(|e| {
+            bad(format!(
+                "gmm.covariances[{i}] is not a valid covariance ({e})"
+            ))
+        })?;
+        gaussians.push(gaussian);
+    }
+    let mut gmm = Gmm::new(g.weights.clone(), gaussians).map_err(|e| bad(format!("gmm: {e}")))?;
+    gmm.mean_log_likelihood = g.mean_log_likelihood.unwrap_or(f64::NAN);
+    gmm.n_iter = g.n_iter;
+    gmm.converged = g.converged;
+    Ok(gmm)
+}
+
+/// The variance scale, the derived m and k fields, and the per-strategy counts.
+fn check_scale_and_counts(doc: &FamilyJson, m: usize, k: usize) -> Result<()> {
+    if !(doc.variance_scale > 0.0 && doc.variance_scale.is_finite()) {
+        return Err(bad(format!(
+            "variance_scale is {}: it must be a positive number",
+            doc.variance_scale
+        )));
+    }
+    if doc.m.is_some_and(|v| v != m) || doc.k.is_some_and(|v| v != k) {
+        return Err(bad(format!(
+            "m and k fields disagree with the arrays (m = {m}, k = {k})"
+        )));
+    }
+    if !doc.strategies.is_empty() && doc.strategies.len() != k {
+        return Err(bad(format!(
+            "strategies has {} entries for k = {k} strategies",
+            doc.strategies.len()
+        )));
+    }
+    if let Some(i) = doc.strategies.iter().position(|t| t.successes > t.samples) {
+        return Err(bad(format!(
+            "strategies[{i}] has more successes than samples"
+        )));
+    }
+    Ok(())
+}
+
 fn bad(msg: impl Into<String>) -> Error {
     Error::ModelFile {
         path: None,
@@ -355,131 +509,14 @@ impl Family {
 
     /// Parses and validates a `manifam.family.v1` document.
     pub fn from_json(text: &str) -> Result<Family> {
-        // Read the format first, so a file of another kind gets that message and not a field error.
-        let value: serde_json::Value =
-            serde_json::from_str(text).map_err(|e| Error::ModelFile {
-                path: None,
-                message: "not valid JSON; the file may be truncated".into(),
-                source: Some(e.into()),
-            })?;
-        match value.get("format").and_then(|f| f.as_str()) {
-            Some(FORMAT) => {}
-            Some(other) => return Err(bad(format!("format is {other:?}, expected {FORMAT:?}: this is not a family file of this version"))),
-            None => return Err(bad(format!("no \"format\" field: expected a {FORMAT:?} document"))),
-        }
-        let doc: FamilyJson = serde_json::from_value(value).map_err(|e| bad(format!("{e}")))?;
+        let doc = read_document(text)?;
         let d = doc.dim;
-        if d == 0 {
-            return Err(bad("dim is 0"));
-        }
-        let check_len = |what: &str, len: usize, want: usize| {
-            if len == want {
-                Ok(())
-            } else {
-                Err(bad(format!("{what} has {len} entries but dim is {want}")))
-            }
-        };
-        check_len("names", doc.names.len(), d)?;
-        check_len("bounds.lower", doc.bounds.lower.len(), d)?;
-        check_len("bounds.upper", doc.bounds.upper.len(), d)?;
-        check_len("pca.mean", doc.pca.mean.len(), d)?;
-        for (i, (lo, hi)) in doc.bounds.lower.iter().zip(&doc.bounds.upper).enumerate() {
-            if lo.is_nan() || hi.is_nan() || lo >= hi {
-                return Err(bad(format!(
-                    "bounds of dimension {i}: lower {lo} is not below upper {hi}"
-                )));
-            }
-        }
-        let m = doc.pca.components.len();
-        if m == 0 || m > d {
-            return Err(bad(format!(
-                "pca.components has {m} rows: expected between 1 and dim = {d}"
-            )));
-        }
-        let components = matrix(&doc.pca.components, d, "pca.components")?;
-        for i in 0..m {
-            let norm = components.row(i).norm();
-            if (norm - 1.0).abs() > 1e-6 {
-                return Err(bad(format!(
-                    "pca.components row {i} has length {norm}, expected a unit vector"
-                )));
-            }
-        }
-        if doc.pca.explained_variance.len() != m {
-            return Err(bad(format!(
-                "pca.explained_variance has {} entries for {m} components",
-                doc.pca.explained_variance.len()
-            )));
-        }
-        let k = doc.gmm.weights.len();
-        if k == 0 {
-            return Err(bad(
-                "gmm.weights is empty: a family needs at least one strategy",
-            ));
-        }
-        if doc.gmm.means.len() != k || doc.gmm.covariances.len() != k {
-            return Err(bad(format!(
-                "gmm has {k} weights, {} means and {} covariances: they must agree",
-                doc.gmm.means.len(),
-                doc.gmm.covariances.len()
-            )));
-        }
-        let sum: f64 = doc.gmm.weights.iter().sum();
-        if doc.gmm.weights.iter().any(|w| w.is_nan() || *w <= 0.0) || (sum - 1.0).abs() > 1e-9 {
-            return Err(bad(format!(
-                "gmm.weights must be positive and sum to 1; they sum to {sum}"
-            )));
-        }
-        let mut gaussians = Vec::with_capacity(k);
-        for i in 0..k {
-            if doc.gmm.means[i].len() != m {
-                return Err(bad(format!(
-                    "gmm.means[{i}] has {} numbers but the PCA keeps m = {m}",
-                    doc.gmm.means[i].len()
-                )));
-            }
-            if doc.gmm.covariances[i].len() != m {
-                return Err(bad(format!(
-                    "gmm.covariances[{i}] has {} rows, expected m = {m}",
-                    doc.gmm.covariances[i].len()
-                )));
-            }
-            let cov = matrix(&doc.gmm.covariances[i], m, &format!("gmm.covariances[{i}]"))?;
-            let g =
-                Gaussian::new(DVector::from_vec(doc.gmm.means[i].clone()), cov).map_err(|e| {
-                    bad(format!(
-                        "gmm.covariances[{i}] is not a valid covariance ({e})"
-                    ))
-                })?;
-            gaussians.push(g);
-        }
-        let mut gmm =
-            Gmm::new(doc.gmm.weights.clone(), gaussians).map_err(|e| bad(format!("gmm: {e}")))?;
-        gmm.mean_log_likelihood = doc.gmm.mean_log_likelihood.unwrap_or(f64::NAN);
-        gmm.n_iter = doc.gmm.n_iter;
-        gmm.converged = doc.gmm.converged;
-        if !(doc.variance_scale > 0.0 && doc.variance_scale.is_finite()) {
-            return Err(bad(format!(
-                "variance_scale is {}: it must be a positive number",
-                doc.variance_scale
-            )));
-        }
-        if doc.m.is_some_and(|v| v != m) || doc.k.is_some_and(|v| v != k) {
-            return Err(bad(format!(
-                "m and k fields disagree with the arrays (m = {m}, k = {k})"
-            )));
-        }
-        if !doc.strategies.is_empty() && doc.strategies.len() != k {
-            return Err(bad(format!(
-                "strategies has {} entries for k = {k} strategies",
-                doc.strategies.len()
-            )));
-        }
-        if let Some(i) = doc.strategies.iter().position(|t| t.successes > t.samples) {
-            return Err(bad(format!(
-                "strategies[{i}] has more successes than samples"
-            )));
-        }
+        check_bounds(&doc)?;
+        let components = pca_components(&doc.pca, d)?;
+        let m = components.nrows();
+        let gmm = gmm_of(&doc.gmm, m)?;
+        let k = gmm.k();
+        check_scale_and_counts(&doc, m, k)?;
         Ok(Family {
             names: doc.names,
             lower: doc.bounds.lower,

@@ -34,6 +34,43 @@
 //! assert_eq!(actions.shape(), (5, 2));
 //! # Ok::<(), manifam::Error>(())
 //! ```
+//!
+//! # The steps by hand
+//! [`pipeline::run`] is a short driver over public steps; a program that wants to look at or
+//! act between them (a store, a different plan, a step of its own after selection) calls them
+//! itself. Each step takes the run's [`pipeline::Executor`] (evaluator, hooks, seed, counters)
+//! and returns an owned value; here on the built-in test task `ring6`:
+//!
+//! ```
+//! use manifam::pipeline::{self, Executor, NoHooks, PipelineParams};
+//! use manifam::testfns::ring6;
+//! use manifam::Task;
+//!
+//! let task = ring6();
+//! let params = PipelineParams::quick().check(task.space().dim())?;
+//! let mut hooks = NoHooks;
+//! let mut exec = Executor::new(task.space(), &task, &params, 7, task.name(), &mut hooks)?;
+//!
+//! // Step 1: Θ_initial, then (default variant) the groups of the segment test.
+//! let initial = pipeline::collect(&mut exec)?;
+//! assert!(initial.len() >= 2);
+//! let groups = pipeline::find_groups(&mut exec, &initial)?;
+//!
+//! // Step 2: one candidate per (m, k) of the plan, each built from Θ_initial and the groups.
+//! let m = pipeline::plan_m_values(&exec, groups.as_ref())[0];
+//! let k = params.first_k();
+//! let mut candidates = Vec::new();
+//! candidates.extend(pipeline::build_candidate(&mut exec, &initial, groups.as_ref(), m, k)?);
+//!
+//! // Step 3: score on Θ_test (every success seen so far) and pick the winner.
+//! let selected = pipeline::select(&mut exec, candidates);
+//! if let Some(best) = selected.best_candidate() {
+//!     assert!(best.success_rate >= params.c_succ_rate - params.eps_succ);
+//! }
+//! let result = exec.finish(&initial, selected);
+//! assert_eq!(result.initial_successes, initial.len());
+//! # Ok::<(), manifam::Error>(())
+//! ```
 #![warn(missing_docs)]
 
 pub mod error;

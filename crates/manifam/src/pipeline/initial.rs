@@ -206,9 +206,7 @@ pub fn collect(ctx: &mut Executor) -> Result<Initial> {
         });
     }
     timed(ctx, Stage::Relaxed, |ctx| relaxed(ctx, &mut initial, reg))?;
-    Ok(Initial {
-        successes: initial,
-    })
+    Ok(Initial { successes: initial })
 }
 
 /// The stratified rounds; their successes and the θ spent.

@@ -17,6 +17,12 @@
 //! θ that a model proposes outside Ω's bounds are never sent to the evaluator: they count as
 //! evaluations that failed, labelled `out_of_bounds` (the model is charged for proposing them).
 //!
+//! Each step is a public function over the run's [`Executor`] that returns an owned value:
+//! [`PipelineParams::check`] → [`CheckedParams`]; [`collect`] → [`Initial`]; [`find_groups`] →
+//! `Option<`[`Groups`]`>`; [`build_candidate`] (one (m, k)) or [`build_candidates`] (the plan) →
+//! [`Candidate`]s; [`select`] → [`Selected`]; [`showcase`]; [`Executor::finish`] →
+//! [`RunResult`]. [`run`] is the driver over them (the crate docs drive them by hand).
+//!
 //! CONTRACT (shared with the command-line crate; keep these names and meanings):
 //! - [`run`] executes the whole method deterministically from a seed.
 //! - Every batch of evaluations is identified by a [`StreamKey`] (stage, m, k, iteration, batch);

@@ -251,6 +251,23 @@ fn scatter_lower(x: &DMatrix<f64>, chunks: &[EChunk], means: &[Vec<f64>]) -> Vec
     sum_chunks(&partial, k * tri)
 }
 
+/// The d × d covariance from a lower triangle of scatter sums (row by row) over the weight `nk`,
+/// with `reg` on the diagonal.
+fn covariance_from_lower(lower: &[f64], d: usize, nk: f64, reg: f64) -> DMatrix<f64> {
+    let mut cov = DMatrix::zeros(d, d);
+    let mut t = 0;
+    for a in 0..d {
+        for b in 0..=a {
+            let v = lower[t] / nk;
+            cov[(a, b)] = v;
+            cov[(b, a)] = v;
+            t += 1;
+        }
+        cov[(a, a)] += reg;
+    }
+    cov
+}
+
 /// The M-step (scikit-learn's `_estimate_gaussian_parameters` for full covariances);
 /// `Err(i)` names a component whose covariance is not positive definite.
 pub(super) fn m_step(
@@ -273,17 +290,7 @@ pub(super) fn m_step(
     let total: f64 = nk.iter().sum();
     let mut comps = Vec::with_capacity(k);
     for i in 0..k {
-        let mut cov = DMatrix::zeros(d, d);
-        let mut t = 0;
-        for a in 0..d {
-            for b in 0..=a {
-                let v = tot[i * tri + t] / nk[i];
-                cov[(a, b)] = v;
-                cov[(b, a)] = v;
-                t += 1;
-            }
-            cov[(a, a)] += reg;
-        }
+        let cov = covariance_from_lower(&tot[i * tri..(i + 1) * tri], d, nk[i], reg);
         let chol = cholesky_lower(&cov).ok_or(i)?;
         comps.push(Gaussian::from_parts(
             DVector::from_vec(means[i].clone()),

@@ -1,0 +1,129 @@
+//! The pipeline's public steps: driven by hand they give what `run` gives, a candidate depends
+//! only on step 1's result (not on the candidates built before it), and the executor refuses
+//! parameters checked for another space.
+
+use manifam::pipeline::{
+    self, Executor, NoHooks, PipelineParams, RunHooks, RunResult, SearchPlan, StreamKey,
+};
+use manifam::testfns::ring6;
+use manifam::{Error, Outcome, Task};
+
+/// Records the key of every batch evaluated.
+#[derive(Default)]
+struct Keys(Vec<StreamKey>);
+impl RunHooks for Keys {
+    fn record(&mut self, key: &StreamKey, _: &[Vec<f64>], _: &[Outcome]) -> manifam::Result<()> {
+        self.0.push(*key);
+        Ok(())
+    }
+}
+
+/// A grid of two k (and the quick plan's m) so that the plan has several candidates.
+fn grid() -> PipelineParams {
+    PipelineParams {
+        search: SearchPlan::Grid,
+        k_set: vec![3, 5],
+        ..PipelineParams::quick()
+    }
+}
+
+/// Debug text, which prints every float so that it reads back bit for bit (and NaN as NaN, which
+/// `==` would call different).
+fn text(v: &impl std::fmt::Debug) -> String {
+    format!("{v:?}")
+}
+
+/// Everything but wall time.
+fn assert_same(a: &RunResult, b: &RunResult) {
+    assert_eq!(a.candidates.len(), b.candidates.len());
+    for (x, y) in a.candidates.iter().zip(&b.candidates) {
+        assert!(
+            text(x) == text(y),
+            "candidate m = {}, k = {} differs",
+            x.m,
+            x.k
+        );
+    }
+    assert_eq!(a.best, b.best);
+    assert_eq!((a.evaluations, a.successes), (b.evaluations, b.successes));
+    assert_eq!(a.test_set, b.test_set);
+    assert_eq!(a.initial_successes, b.initial_successes);
+    let counts = |r: &RunResult| -> Vec<(u64, u64)> {
+        r.stages
+            .iter()
+            .map(|s| (s.evaluations, s.successes))
+            .collect()
+    };
+    assert_eq!(counts(a), counts(b));
+}
+
+#[test]
+fn steps_by_hand_give_what_run_gives() {
+    let task = ring6();
+    let raw = grid();
+    let mut keys_run = Keys::default();
+    let by_run = pipeline::run(task.space(), &task, &raw, 5, task.name(), &mut keys_run).unwrap();
+    assert!(
+        by_run.candidates.len() >= 2,
+        "the plan builds several candidates"
+    );
+
+    let params = raw.check(task.space().dim()).unwrap();
+    let mut keys = Keys::default();
+    let mut exec = Executor::new(task.space(), &task, &params, 5, task.name(), &mut keys).unwrap();
+    let initial = pipeline::collect(&mut exec).unwrap();
+    let groups = pipeline::find_groups(&mut exec, &initial).unwrap();
+    let mut candidates = Vec::new();
+    for m in pipeline::plan_m_values(&exec, groups.as_ref()) {
+        for k in params.k_values() {
+            let c = pipeline::build_candidate(&mut exec, &initial, groups.as_ref(), m, k).unwrap();
+            candidates.extend(c);
+        }
+    }
+    let selected = pipeline::select(&mut exec, candidates);
+    pipeline::showcase(&mut exec, &selected).unwrap();
+    let by_hand = exec.finish(&initial, selected);
+    assert_same(&by_run, &by_hand);
+    assert_eq!(keys_run.0, keys.0, "the same batches in the same order");
+}
+
+#[test]
+fn a_candidate_depends_only_on_step_one() {
+    let task = ring6();
+    let params = grid().check(task.space().dim()).unwrap();
+    let full = pipeline::run(task.space(), &task, &params, 9, task.name(), &mut NoHooks).unwrap();
+    let last = full.candidates.last().expect("a candidate");
+
+    // The last candidate of the plan alone, right after step 1.
+    let mut hooks = NoHooks;
+    let mut exec = Executor::new(task.space(), &task, &params, 9, task.name(), &mut hooks).unwrap();
+    let initial = pipeline::collect(&mut exec).unwrap();
+    let groups = pipeline::find_groups(&mut exec, &initial).unwrap();
+    let alone = pipeline::build_candidate(&mut exec, &initial, groups.as_ref(), last.m, last.k)
+        .unwrap()
+        .expect("fitted");
+    // Scores come from selection, which this candidate has not been through.
+    assert!(
+        text(&alone.family.gmm) == text(&last.family.gmm),
+        "family differs"
+    );
+    assert!(text(alone.model()) == text(last.model()), "model differs");
+    assert_eq!((alone.r, alone.success_rate), (last.r, last.success_rate));
+    assert_eq!(alone.evaluations, last.evaluations);
+}
+
+#[test]
+fn parameters_checked_for_another_dimension_are_refused() {
+    let task = ring6();
+    let params = PipelineParams::quick()
+        .check(task.space().dim() + 1)
+        .unwrap();
+    let mut hooks = NoHooks;
+    let e = Executor::new(task.space(), &task, &params, 1, task.name(), &mut hooks).err();
+    assert!(matches!(e, Some(Error::Invalid { .. })), "{e:?}");
+    let bad = PipelineParams {
+        n_test: 0,
+        ..PipelineParams::quick()
+    };
+    assert!(matches!(bad.check(6), Err(Error::Invalid { .. })));
+}
