@@ -8,7 +8,7 @@
 //!    GMM_{m,k} by inverse-model sampling ([`refine`], §3.4.1–3.4.2), then binary-search the
 //!    variance scale r to reach c_succ_rate ± ε_succ ([`variance`], §3.4.3).
 //! 3. **Select** the candidate with the smallest squared distance SS to the test set Θ_test, a
-//!    downsample of every success seen ([`select`], §3.5.1).
+//!    downsample of every success seen ([`mod@select`], §3.5.1).
 //!
 //! With the `line` plan, the best m of the first line (over m at k = `k_first`) is chosen with a
 //! provisional test set (a downsample of the successes seen by then); the final choice uses the
@@ -20,7 +20,7 @@
 //! Each step is a public function over the run's [`Executor`] that returns an owned value:
 //! [`PipelineParams::check`] → [`CheckedParams`]; [`collect`] → [`Initial`]; [`find_groups`] →
 //! `Option<`[`Groups`]`>`; [`build_candidate`] (one (m, k)) or [`build_candidates`] (the plan) →
-//! [`Candidate`]s; [`select`] → [`Selected`]; [`showcase`]; [`Executor::finish`] →
+//! [`Candidate`]s; [`select()`] → [`Selected`]; [`showcase`]; [`Executor::finish`] →
 //! [`RunResult`]. [`run`] is the driver over them (the crate docs drive them by hand).
 //!
 //! CONTRACT (shared with the command-line crate; keep these names and meanings):
