@@ -1,6 +1,7 @@
 //! Convergence of the `rotate3d` task itself (validation check 7): halving the time step,
-//! doubling the joints per finger and doubling the solver's sweeps each flip at most 10 % of
-//! the successes, and the successes' final angles move by a median of less than 0.5°.
+//! doubling the joints per finger and doubling the solver's sweeps (with a tenfold tighter
+//! stopping tolerance) each flip at most 10 % of the successes, and the successes' final angles
+//! move by a median of less than 0.5°. Every rollout runs as production does, ending at rest.
 //!
 //! The θ set is the successes of a uniform sample of Ω (2000 θ, seed 1, `examples/omega3d.rs`)
 //! and two copies of each nudged by ±0.5 mm per tendon, so that it holds successes to flip and
@@ -94,9 +95,12 @@ fn halving_h_doubling_n_and_doubling_sweeps_keep_the_successes() {
             },
         ),
         (
+            // The sweep count is a cap under a stopping tolerance: doubling the sweeps means
+            // doubling the cap and tightening the tolerance tenfold.
             "2 sweeps",
             SceneParams {
                 sweeps: 2 * base.sweeps,
+                solver_tolerance: base.solver_tolerance / 10.0,
                 ..base.clone()
             },
         ),

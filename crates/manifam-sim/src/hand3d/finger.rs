@@ -35,7 +35,7 @@
 //! side is an O(N) product too. Every buffer is allocated in [`Finger::new`], so stepping
 //! allocates nothing.
 
-use super::linalg::{left_jacobian_inv, skew};
+use super::linalg::{left_jacobian_inv, skew, spd_inverse4};
 use nalgebra::{Matrix3, Matrix4, Matrix6, Matrix6x4, UnitQuaternion, Vector3, Vector4, Vector6};
 
 /// Unknowns per joint: three rotation rates and one slide rate.
@@ -117,6 +117,9 @@ pub struct Finger {
     pub(crate) parent: Vec<Matrix3<f64>>,
     pub(crate) frame: Vec<Matrix3<f64>>,
     pub(crate) phi: Vec<Vector3<f64>>,
+    /// J_l⁻ᵀ(φᵢ) of each joint, the map from the rotation vector's gradient to the joint's
+    /// generalised force (shared by the elastic force and every tendon's Jacobian).
+    pub(crate) jlt: Vec<Matrix3<f64>>,
     pub(crate) o: Vec<Vector3<f64>>,
     pub(crate) pivot: Vec<Vector3<f64>>,
     pub(crate) sdir: Vec<Vector3<f64>>,
@@ -182,6 +185,7 @@ impl Finger {
             parent: vec![Matrix3::identity(); n],
             frame: vec![Matrix3::identity(); n],
             phi: vec![Vector3::zeros(); n],
+            jlt: vec![Matrix3::identity(); n],
             o: vec![Vector3::zeros(); n + 1],
             pivot: vec![Vector3::zeros(); n],
             sdir: vec![Vector3::zeros(); n],
@@ -287,6 +291,7 @@ impl Finger {
             let r = prev * self.rel[i].to_rotation_matrix().into_inner();
             self.frame[i] = r;
             self.phi[i] = self.rel[i].scaled_axis();
+            self.jlt[i] = left_jacobian_inv(self.phi[i]).transpose();
             let d_prev = prev * z;
             let d = r * z;
             let half = 0.5 * self.slide[i];
@@ -455,7 +460,7 @@ impl Finger {
             let pt = self.parent[i].transpose();
             let tau = pt * n_sub;
             let ext = pt * ((tip - self.pivot[i]).cross(&self.tip_force) + self.tip_moment);
-            let el = left_jacobian_inv(self.phi[i]).transpose()
+            let el = self.jlt[i]
                 * Vector3::new(
                     self.k[0] * self.phi[i].x,
                     self.k[1] * self.phi[i].y,
@@ -479,10 +484,7 @@ impl Finger {
             let d_i = s_i.transpose() * u_i + armature;
             // D is symmetric positive definite (a principal block of an SPD matrix plus a
             // positive diagonal).
-            let dinv = d_i
-                .cholesky()
-                .expect("the articulated joint inertia is positive definite")
-                .inverse();
+            let dinv = spd_inverse4(&d_i);
             carry = ia - u_i * dinv * u_i.transpose();
             self.aba_u[i] = u_i;
             self.aba_dinv[i] = dinv;

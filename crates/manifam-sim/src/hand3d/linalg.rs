@@ -1,6 +1,6 @@
 //! Small dense linear algebra and SO(3) helpers shared by the 3-D finger and its solver.
 
-use nalgebra::{Matrix3, Vector3};
+use nalgebra::{Matrix3, Matrix4, Vector3};
 
 /// The cross-product matrix \[v\]× with \[v\]× u = v × u.
 #[inline]
@@ -21,6 +21,52 @@ pub fn left_jacobian_inv(phi: Vector3<f64>) -> Matrix3<f64> {
         1.0 / t2 - (1.0 + t.cos()) / (2.0 * t * t.sin())
     };
     Matrix3::identity() - 0.5 * s + c * s * s
+}
+
+/// Inverse of a symmetric positive definite 4 × 4 matrix by its Cholesky factor L: A⁻¹ =
+/// L⁻ᵀ L⁻¹, unrolled (the articulated-body recursion inverts one such block per joint and step).
+/// Only the lower triangle of `a` is read. The diagonal floor only guards against round-off.
+#[inline]
+pub fn spd_inverse4(a: &Matrix4<f64>) -> Matrix4<f64> {
+    let mut l = [[0.0f64; 4]; 4];
+    for i in 0..4 {
+        for j in 0..=i {
+            let mut s = a[(i, j)];
+            for k in 0..j {
+                s -= l[i][k] * l[j][k];
+            }
+            l[i][j] = if i == j {
+                s.max(1e-300).sqrt()
+            } else {
+                s / l[j][j]
+            };
+        }
+    }
+    // M = L⁻¹ (lower triangular) by forward substitution.
+    let mut m = [[0.0f64; 4]; 4];
+    for j in 0..4 {
+        m[j][j] = 1.0 / l[j][j];
+        for i in j + 1..4 {
+            let mut s = 0.0;
+            for k in j..i {
+                s -= l[i][k] * m[k][j];
+            }
+            m[i][j] = s / l[i][i];
+        }
+    }
+    // A⁻¹ = Mᵀ M, symmetric.
+    let mut out = Matrix4::zeros();
+    for i in 0..4 {
+        for j in 0..=i {
+            let mut s = 0.0;
+            for k in i..4 {
+                s += m[k][i] * m[k][j];
+            }
+            out[(i, j)] = s;
+            out[(j, i)] = s;
+        }
+    }
+    out
 }
 
 /// In-place Cholesky factor L (lower triangle, row-major) of a symmetric positive definite n × n
@@ -86,6 +132,17 @@ mod tests {
             let r: f64 = (0..n).map(|j| orig[i * n + j] * x[j]).sum();
             assert!((r - b[i]).abs() < 1e-12);
         }
+    }
+
+    #[test]
+    fn spd_inverse4_inverts() {
+        let b = Matrix4::new(
+            2.0, 0.3, -0.1, 0.5, 0.1, 1.5, 0.2, -0.3, 0.0, 0.4, 3.0, 0.2, -0.2, 0.1, 0.3, 1.1,
+        );
+        let a = b * b.transpose() + Matrix4::identity() * 0.1;
+        let inv = spd_inverse4(&a);
+        assert!((a * inv - Matrix4::identity()).norm() < 1e-12);
+        assert!((inv - inv.transpose()).norm() == 0.0);
     }
 
     #[test]

@@ -33,6 +33,17 @@ pub const TENDONS_PER_FINGER: usize = 3;
 pub const FINGERS: usize = 3;
 /// Dimension of θ.
 pub const THETA_DIM: usize = FINGERS * TENDONS_PER_FINGER;
+/// Cuboid speed below which the scene may be at rest (m/s): 0.1 mm/s.
+pub const REST_SPEED: f64 = 1e-4;
+/// Cuboid turning rate below which the scene may be at rest (rad/s): 0.06°/s.
+pub const REST_TURN: f64 = 1e-3;
+/// Finger joint rate (rad/s, and m/s for the slides) below which the scene may be at rest:
+/// 0.01 rad/s moves a fingertip by under 1 mm/s.
+pub const REST_JOINT_RATE: f64 = 1e-2;
+/// Time the scene must stay at rest to end a rollout (s): 20 ms, about half the fingers'
+/// first period (46 ms), so a finger still ringing, which passes through rest for a moment,
+/// does not end it.
+pub const REST_TIME: f64 = 0.02;
 
 /// Every physical and numerical parameter of the 3-D scene, SI units. Defaults and their reasons
 /// are in [`SceneParams::default`] and `docs/hand3d.md`.
@@ -118,8 +129,15 @@ pub struct SceneParams {
     pub hold_time: f64,
     /// Time step h (s). Default 1 ms.
     pub dt: f64,
-    /// Gauss–Seidel sweeps per step. Default 12.
+    /// Largest number of Gauss–Seidel sweeps per step. Default 12.
     pub sweeps: usize,
+    /// The sweeps of a step stop once no row's residual changes by more than this in a sweep
+    /// (m/s). Default 1e-6 m/s: a position error of h · 1e-6 = 1 nm per step. 0 runs every
+    /// sweep.
+    pub solver_tolerance: f64,
+    /// Whether a rollout ends once the scene is at rest after the ramp (see
+    /// [`Hand3d::rollout`]). Default true.
+    pub stop_at_rest: bool,
     /// Time the cuboid settles on the platform before the action starts (s). Default 0.05.
     pub settle_time: f64,
     /// Gravity (m/s², along −z). Default 9.81.
@@ -160,6 +178,8 @@ impl Default for SceneParams {
             hold_time: 0.3,
             dt: 1e-3,
             sweeps: 12,
+            solver_tolerance: 1e-6,
+            stop_at_rest: true,
             settle_time: 0.05,
             gravity: 9.81,
         }
@@ -177,6 +197,8 @@ pub struct Rollout3d {
     pub finite: bool,
     /// Steps taken.
     pub steps: usize,
+    /// Gauss–Seidel sweeps run over all steps.
+    pub sweeps: u64,
     /// The cuboid at the end.
     pub cuboid: Cuboid,
     /// Frames every `record` steps, when asked for.
@@ -291,15 +313,30 @@ impl Hand3d {
 
     /// Runs θ (nine final shortenings, m) from the settled scene; records a frame every
     /// `record` steps if given.
+    ///
+    /// # Stopping at rest
+    /// With `stop_at_rest`, the rollout ends before the hold is over once, after the ramp (so
+    /// every command is constant and the scene is autonomous and dissipative), for
+    /// [`REST_TIME`] the cuboid moves slower than [`REST_SPEED`] and turns
+    /// slower than [`REST_TURN`] and no finger joint moves faster than [`REST_JOINT_RATE`]. A
+    /// scene at rest under constant commands stays at rest, so the final state is the one
+    /// the full hold would reach, up to the creep these speeds allow over the remaining hold
+    /// (under 0.02° of turn in 0.3 s). What it would miss is a state that is momentarily at
+    /// rest and then starts again without a change of command: a contact that is about to
+    /// slip while every speed is below the thresholds for 20 ms. The measured effect on the
+    /// outcome is in `docs/hand3d.md` ("Cost").
     pub fn rollout(&self, theta: &[f64], record: Option<usize>) -> Rollout3d {
         assert_eq!(theta.len(), THETA_DIM, "θ has one shortening per tendon");
         let p = &self.params;
         let mut w = self.settled.clone();
         let q0 = w.cuboid.rot;
+        let sweeps0 = w.sweeps_run;
         let ramp = (p.ramp_time / p.dt).round().max(1.0);
         let steps = self.action_steps();
         let mut frames = Vec::new();
         let mut finite = true;
+        let mut taken = 0;
+        let mut at_rest = 0;
         for step in 0..steps {
             if let Some(k) = record {
                 if step % k.max(1) == 0 {
@@ -314,9 +351,21 @@ impl Hand3d {
             }
             w.step();
             let c = &w.cuboid;
+            taken = step + 1;
             if !(c.pos.iter().all(|x| x.is_finite()) && c.omega.iter().all(|x| x.is_finite())) {
                 finite = false;
                 break;
+            }
+            if p.stop_at_rest && s >= 1.0 {
+                let still = c.vel.norm() < REST_SPEED
+                    && c.omega.norm() < REST_TURN
+                    && w.fingers
+                        .iter()
+                        .all(|u| u.finger.max_speed() < REST_JOINT_RATE);
+                at_rest = if still { at_rest + 1 } else { 0 };
+                if at_rest as f64 * p.dt >= REST_TIME - 0.5 * p.dt {
+                    break;
+                }
             }
         }
         if record.is_some() {
@@ -330,7 +379,8 @@ impl Hand3d {
             angle_deg: angle.to_degrees(),
             axis,
             finite: finite && angle.is_finite(),
-            steps,
+            steps: taken,
+            sweeps: w.sweeps_run - sweeps0,
             cuboid: w.cuboid,
             frames,
         }
@@ -453,6 +503,7 @@ fn build_world(p: &SceneParams) -> World {
         p.dt,
         p.sweeps,
     );
+    w.tolerance = p.solver_tolerance;
     w.set_palm(palm);
     w
 }

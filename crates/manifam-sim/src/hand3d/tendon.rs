@@ -24,7 +24,6 @@
 //! step (see [`super::rig`]).
 
 use super::finger::Finger;
-use super::linalg::left_jacobian_inv;
 use nalgebra::{Vector2, Vector3};
 
 /// Physical description of one tendon, SI units.
@@ -77,23 +76,26 @@ impl Tendon {
         self.spec.line_ea / self.rest_length
     }
 
-    fn piece(&self, f: &Finger, j: usize) -> Vector3<f64> {
-        let rho = self.offset();
-        Vector3::z() * (f.piece_length() + f.slide[j]) + f.phi[j].cross(&rho)
+    fn piece(f: &Finger, rho: &Vector3<f64>, j: usize) -> Vector3<f64> {
+        Vector3::z() * (f.piece_length() + f.slide[j]) + f.phi[j].cross(rho)
     }
 
     /// Length L(q) of the tendon along the finger (m), valid after [`Finger::kinematics`].
     pub fn length(&self, f: &Finger) -> f64 {
-        (0..f.segments()).map(|j| self.piece(f, j).norm()).sum()
+        let rho = self.offset();
+        (0..f.segments())
+            .map(|j| Self::piece(f, &rho, j).norm())
+            .sum()
     }
 
-    /// The length's rate row ∂L/∂u (one entry per unknown of `f`), written into `out`.
+    /// The length's rate row ∂L/∂u (one entry per unknown of `f`), written into `out`; valid
+    /// after [`Finger::kinematics`].
     pub fn jacobian(&self, f: &Finger, out: &mut [f64]) {
         let rho = self.offset();
         for j in 0..f.segments() {
-            let v = self.piece(f, j);
+            let v = Self::piece(f, &rho, j);
             let e = v / v.norm();
-            let g = left_jacobian_inv(f.phi[j]).transpose() * rho.cross(&e);
+            let g = f.jlt[j] * rho.cross(&e);
             out[4 * j] = g.x;
             out[4 * j + 1] = g.y;
             out[4 * j + 2] = g.z;

@@ -226,6 +226,9 @@ struct Row {
     bias: f64,
     gamma: f64,
     inv_m: f64,
+    /// J A⁻¹ Jᵀ + γ = 1/inv_m: a change Δλ of the impulse changes the row's residual by
+    /// Δλ · diag (m/s), the unit of the sweeps' stopping test.
+    diag: f64,
     lambda: f64,
     /// For the first tangent row of a pair: the normal row and μ; NONE for other rows.
     normal_row: usize,
@@ -261,8 +264,14 @@ pub struct World {
     pub contact: ContactParams,
     /// Time step h (s).
     pub h: f64,
-    /// Gauss–Seidel sweeps per step.
+    /// Largest number of Gauss–Seidel sweeps per step.
     pub sweeps: usize,
+    /// The sweeps of a step stop early once no row's residual changed by more than this in a
+    /// whole sweep (m/s for contact and tendon rows); 0 (the default of [`World::new`]) runs
+    /// every sweep. The test depends only on the state, so rollouts stay bitwise reproducible.
+    pub tolerance: f64,
+    /// Sweeps run since the world was built (for measuring the stopping test).
+    pub sweeps_run: u64,
     /// Time (s).
     pub time: f64,
     /// The palm's planes (set with [`World::set_palm`]).
@@ -273,6 +282,10 @@ pub struct World {
     cache: Vec<f64>,
     slot_base: Vec<usize>,
     pair_base: Vec<usize>,
+    /// The cuboid's world inverse inertia for the rows of the current step.
+    inv_inertia: Matrix3<f64>,
+    /// Per finger: a box (min, max corner) around its capsules, grown by radius and margin.
+    bounds: Vec<(Vector3<f64>, Vector3<f64>)>,
 }
 
 /// Cells of the face grid along a half extent h: ⌈2h/spacing⌉, at least 1.
@@ -309,7 +322,11 @@ impl World {
             contact,
             h,
             sweeps,
+            tolerance: 0.0,
+            sweeps_run: 0,
             time: 0.0,
+            inv_inertia: Matrix3::zeros(),
+            bounds: Vec::new(),
             rows: Vec::new(),
             n_rows: 0,
             cache: Vec::new(),
@@ -382,12 +399,14 @@ impl World {
             bias: 0.0,
             gamma: 0.0,
             inv_m: 0.0,
+            diag: 0.0,
             lambda: 0.0,
             normal_row: NONE,
             mu: 0.0,
             second: false,
             slot: 0,
         };
+        self.bounds = Vec::with_capacity(self.fingers.len());
         // Every slot can hold at most one row.
         self.rows = vec![row; total];
         self.cache = vec![0.0; total];
@@ -439,7 +458,7 @@ impl World {
     /// Body part for a force +λ n on the cuboid at p (row velocity n·v_body(p) · sign).
     fn set_body_part(&mut self, ri: usize, p: Vector3<f64>, n: Vector3<f64>, sign: f64) {
         let c = self.cuboid;
-        let inv_i = c.inv_inertia_world();
+        let inv_i = self.inv_inertia;
         let ang = (p - c.pos).cross(&n) * sign;
         let lin = n * sign;
         let wa = inv_i * ang;
@@ -479,7 +498,8 @@ impl World {
         if row.body {
             jw += row.jb.iter().zip(&row.wb).map(|(a, b)| a * b).sum::<f64>();
         }
-        row.inv_m = 1.0 / (jw + row.gamma);
+        row.diag = jw + row.gamma;
+        row.inv_m = 1.0 / row.diag;
     }
 
     fn set_normal(&mut self, ri: usize, gap: f64, (gamma, beta): (f64, f64)) {
@@ -550,6 +570,18 @@ impl World {
         self.n_rows = 0;
         let h = self.h;
         let cp = self.contact;
+        self.inv_inertia = self.cuboid.inv_inertia_world();
+        self.bounds.clear();
+        for u in &self.fingers {
+            let grow = Vector3::repeat(u.radius + 0.5 * cp.margin);
+            let (mut lo, mut hi) = (u.finger.base(), u.finger.base());
+            for i in 0..=u.finger.segments() {
+                let (a, b) = u.finger.capsule(i);
+                lo = lo.inf(&a).inf(&b);
+                hi = hi.sup(&a).sup(&b);
+            }
+            self.bounds.push((lo - grow, hi + grow));
+        }
         for f in 0..self.fingers.len() {
             let base = self.slot_base[f];
             for k in 0..self.fingers[f].tendons.len() {
@@ -645,6 +677,12 @@ impl World {
             for fb in fa + 1..nf {
                 let base = self.pair_base[pair];
                 pair += 1;
+                // Boxes around the two fingers first: a pair of fingers apart skips every
+                // capsule pair (exact: each capsule lies inside its finger's box).
+                let ((la, ha), (lb, hb)) = (self.bounds[fa], self.bounds[fb]);
+                if (0..3).any(|k| la[k] > hb[k] || lb[k] > ha[k]) {
+                    continue;
+                }
                 let (na, nb) = (
                     self.fingers[fa].finger.segments(),
                     self.fingers[fb].finger.segments(),
@@ -696,7 +734,16 @@ impl World {
             for a in 0..3 {
                 let (ua, va) = ((a + 1) % 3, (a + 2) % 3);
                 let (nu, nv) = (cells(half[ua], spacing), cells(half[va], spacing));
+                let r = self.cuboid.rot.to_rotation_matrix().into_inner();
                 for sign in [-1.0, 1.0] {
+                    // The face's lowest point: its centre less the reach of its half extents
+                    // along −z. A face wholly above the margin carries no contact (exact).
+                    let centre_z = self.cuboid.pos.z + sign * half[a] * r[(2, a)];
+                    let low = centre_z - half[ua] * r[(2, ua)].abs() - half[va] * r[(2, va)].abs();
+                    if low - z0 >= cp.margin {
+                        k += nu * nv;
+                        continue;
+                    }
                     for i in 0..nu {
                         for j in 0..nv {
                             let mut local = Vector3::zeros();
@@ -822,6 +869,9 @@ impl World {
             }
         }
         for _ in 0..self.sweeps {
+            // Largest change of a row's residual in this sweep (m/s).
+            let mut worst = 0.0_f64;
+            self.sweeps_run += 1;
             for ri in 0..self.n_rows {
                 if self.rows[ri].second {
                     continue;
@@ -832,8 +882,11 @@ impl World {
                     let row = &self.rows[ri];
                     let old = row.lambda;
                     let new = (old - (vel + row.bias + row.gamma * old) * row.inv_m).max(0.0);
+                    worst = worst.max((new - old).abs() * row.diag);
                     self.rows[ri].lambda = new;
-                    self.apply(ri, new - old);
+                    if new != old {
+                        self.apply(ri, new - old);
+                    }
                 } else {
                     let lim = self.rows[ri].mu * self.rows[nr].lambda;
                     let (o1, o2) = (self.rows[ri].lambda, self.rows[ri + 1].lambda);
@@ -855,11 +908,17 @@ impl World {
                         n1 *= s;
                         n2 *= s;
                     }
+                    worst = worst
+                        .max((n1 - o1).abs() * self.rows[ri].diag)
+                        .max((n2 - o2).abs() * self.rows[ri + 1].diag);
                     self.rows[ri].lambda = n1;
                     self.apply(ri, n1 - o1);
                     self.rows[ri + 1].lambda = n2;
                     self.apply(ri + 1, n2 - o2);
                 }
+            }
+            if worst < self.tolerance {
+                break;
             }
         }
         for ri in 0..self.n_rows {
