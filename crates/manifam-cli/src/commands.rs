@@ -716,29 +716,28 @@ pub fn render(args: RenderArgs) -> Result<()> {
         )));
     }
     let known = tasks::find(&args.task)?;
+    if let Some(task) =
+        manifam_sim::tasks3d::Rotate3d::paper_tasks(manifam_sim::tasks3d::default_hand3d())
+            .into_iter()
+            .find(|t| t.name() == args.task)
+    {
+        check_theta(task.space(), task.name(), &args.theta)?;
+        let outcome = task
+            .render(&args.theta, &args.out)
+            .with_context(|| format!("rendering {}", args.out.display()))?;
+        println!("{}", serde_json::to_string(&outcome)?);
+        return Ok(());
+    }
     let Some(task) = manifam_sim::tasks::Rotate2d::paper_tasks(manifam_sim::tasks::default_hand())
         .into_iter()
         .find(|t| t.name() == args.task)
     else {
         return Err(bad_input(format!(
-            "task {} cannot render: only the soft-hand tasks (rotate2d-a, -b, -c) have pictures",
+            "task {} cannot render: only the soft-hand tasks (rotate2d-a, -b, -c, rotate3d, rotate3d-wide) have pictures",
             known.name()
         )));
     };
-    let d = task.space().dim();
-    if args.theta.len() != d {
-        return Err(bad_input(format!(
-            "--theta has {} values, task {} has {d} dimensions",
-            args.theta.len(),
-            task.name()
-        )));
-    }
-    if !task.space().contains(&args.theta) {
-        return Err(bad_input(format!(
-            "--theta lies outside Ω of task {}",
-            task.name()
-        )));
-    }
+    check_theta(task.space(), task.name(), &args.theta)?;
     let (outcome, rollout) = task.record(&args.theta);
     let traj = rollout
         .trajectory
@@ -746,6 +745,21 @@ pub fn render(args: RenderArgs) -> Result<()> {
     manifam_sim::render::render(&traj, &args.out)
         .with_context(|| format!("rendering {}", args.out.display()))?;
     println!("{}", serde_json::to_string(&outcome)?);
+    Ok(())
+}
+
+/// θ for `manifam render`: one value per dimension, inside Ω.
+fn check_theta(space: &manifam::ParamSpace, task: &str, theta: &[f64]) -> Result<()> {
+    let d = space.dim();
+    if theta.len() != d {
+        return Err(bad_input(format!(
+            "--theta has {} values, task {task} has {d} dimensions",
+            theta.len()
+        )));
+    }
+    if !space.contains(theta) {
+        return Err(bad_input(format!("--theta lies outside Ω of task {task}")));
+    }
     Ok(())
 }
 

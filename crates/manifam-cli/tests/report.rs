@@ -359,9 +359,15 @@ fn the_simulated_hand_gets_a_filmstrip_and_an_animation() {
         "strategy-1",
     )
     .unwrap();
-    let RolloutMedia::Pictures { filmstrip, overlay } = media else {
+    let RolloutMedia::Pictures {
+        filmstrip,
+        overlay,
+        overlay_caption,
+    } = media
+    else {
         panic!("{media:?}")
     };
+    assert_eq!(overlay_caption, None, "the 2-D hand overlays its samples");
     assert_eq!(filmstrip, dir.path().join("strategy-1-filmstrip.png"));
     let strip = image::open(&filmstrip).unwrap();
     assert!(
@@ -378,4 +384,46 @@ fn the_simulated_hand_gets_a_filmstrip_and_an_animation() {
         gif.into_frames().count() > 10,
         "the overlay is an animation"
     );
+}
+
+#[test]
+fn the_3d_hand_gets_a_filmstrip_and_an_animation_of_its_success() {
+    use image::AnimationDecoder as _;
+    use manifam_cli::report::rollouts::{rollout_media, RolloutMedia};
+    let theta = [0.004, 0.0, 0.0, 0.0, 0.0, 0.0, 0.004, 0.0, 0.0];
+    let dir = tempfile::tempdir().unwrap();
+    let media = rollout_media(
+        Some("rotate3d"),
+        Some(&theta),
+        &[theta.to_vec()],
+        dir.path(),
+        "strategy-2",
+    )
+    .unwrap();
+    let RolloutMedia::Pictures {
+        filmstrip,
+        overlay,
+        overlay_caption,
+    } = media
+    else {
+        panic!("{media:?}")
+    };
+    assert!(overlay_caption.is_some());
+    let strip = image::open(&filmstrip).unwrap();
+    assert!(
+        strip.width() > 2 * strip.height(),
+        "a filmstrip is a row of frames: {}×{}",
+        strip.width(),
+        strip.height()
+    );
+    let gif = image::codecs::gif::GifDecoder::new(std::io::BufReader::new(
+        std::fs::File::open(&overlay).unwrap(),
+    ))
+    .unwrap();
+    assert!(gif.into_frames().count() > 10, "an animation");
+    // A θ of the wrong length is explained, not drawn.
+    match rollout_media(Some("rotate3d"), Some(&[0.0; 4]), &[], dir.path(), "x").unwrap() {
+        RolloutMedia::Unavailable(why) => assert!(why.contains("9 values"), "{why}"),
+        other => panic!("{other:?}"),
+    }
 }

@@ -1,7 +1,7 @@
-//! Filmstrips of 3-D hand rollouts: frames side by side, each with a top view (above) and an
-//! oblique view (below) of the fingers, their tendons, the cuboid, the platform and the palm.
-//! Written to a temporary name next to the target and renamed, so a reader never sees half a
-//! picture.
+//! Pictures of 3-D hand rollouts: filmstrips (frames side by side, each with a top view above
+//! an oblique view) and animated GIFs (the two views side by side) of the fingers, their
+//! tendons, the cuboid, the platform and the palm. Written to a temporary name next to the
+//! target and renamed, so a reader never sees half a picture.
 
 use crate::error::{Result, SimError};
 use crate::hand3d::scene::{Frame, Hand3d};
@@ -200,6 +200,80 @@ fn caption<DB: DrawingBackend>(
     ))
 }
 
+fn register_font() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        // The shipped font; registration only fails for a corrupt file, then text is skipped.
+        let _ = plotters::style::register_font(
+            FONT,
+            FontStyle::Normal,
+            include_bytes!("../../../assets/fonts/DejaVuSans.ttf"),
+        );
+    });
+}
+
+/// Frames of a filmstrip drawn by [`render`].
+pub const FILMSTRIP_FRAMES: usize = 5;
+
+/// Writes an animated GIF of a recorded rollout: the top view left of the oblique one, every
+/// recorded frame at 40 ms, the last held for a second; every caption shows the time, the last
+/// frames' add `summary`.
+pub fn animation_gif(hand: &Hand3d, frames: &[Frame], summary: &str, path: &Path) -> Result<()> {
+    if frames.is_empty() {
+        return Err(err(path, "the rollout holds no frames: record it"));
+    }
+    register_font();
+    let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("gif");
+    let tmp = path.with_file_name(format!(".render3d.{}.tmp.{ext}", std::process::id()));
+    {
+        let size = (2 * PANEL.0, PANEL.1 + CAPTION);
+        let root = BitMapBackend::gif(&tmp, size, 40)
+            .map_err(|e| err(path, e))?
+            .into_drawing_area();
+        let last = frames.len() - 1;
+        for i in (0..frames.len()).chain(std::iter::repeat_n(last, 25)) {
+            let frame = &frames[i];
+            root.fill(&WHITE).map_err(|e| err(path, e))?;
+            let (left, right) = root.split_horizontally(PANEL.0);
+            let (top, _) = left.split_vertically(PANEL.1);
+            let (oblique, _) = right.split_vertically(PANEL.1);
+            draw_view(&top, View::Top, hand, frame).map_err(|e| err(path, e))?;
+            draw_view(&oblique, View::Oblique, hand, frame).map_err(|e| err(path, e))?;
+            let text = if i == last {
+                format!("t = {:.2} s, {summary}", frame.time)
+            } else {
+                format!("t = {:.2} s", frame.time)
+            };
+            caption(&root, &text).map_err(|e| err(path, e))?;
+            root.present().map_err(|e| err(path, e))?;
+        }
+    }
+    std::fs::rename(&tmp, path).map_err(|e| err(path, e))
+}
+
+/// Steps between recorded frames for [`render`]'s pictures: 20 ms of the rollout at the
+/// scene's step.
+pub fn record_every(hand: &Hand3d) -> usize {
+    ((0.02 / hand.params().dt).round() as usize).max(1)
+}
+
+/// Draws a recorded rollout of `hand` by the extension of `path`: `.png` a filmstrip of
+/// [`FILMSTRIP_FRAMES`] frames, `.gif` an animation. `summary` goes into the last caption.
+pub fn render(hand: &Hand3d, frames: &[Frame], summary: &str, path: &Path) -> Result<()> {
+    match path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(|e| e.to_ascii_lowercase())
+    {
+        Some(e) if e == "png" => filmstrip_png(hand, frames, summary, path, FILMSTRIP_FRAMES),
+        Some(e) if e == "gif" => animation_gif(hand, frames, summary, path),
+        _ => Err(err(
+            path,
+            "unknown picture format: use a .png (filmstrip) or .gif (animation) file name",
+        )),
+    }
+}
+
 /// Writes `count` evenly spaced frames of a recorded rollout side by side, top view above the
 /// oblique one; the last frame's caption adds `summary` (e.g. the final angle and axis error).
 pub fn filmstrip_png(
@@ -212,15 +286,7 @@ pub fn filmstrip_png(
     if frames.is_empty() {
         return Err(err(path, "the rollout holds no frames: record it"));
     }
-    static ONCE: std::sync::Once = std::sync::Once::new();
-    ONCE.call_once(|| {
-        // The shipped font; registration only fails for a corrupt file, then text is skipped.
-        let _ = plotters::style::register_font(
-            FONT,
-            FontStyle::Normal,
-            include_bytes!("../../../assets/fonts/DejaVuSans.ttf"),
-        );
-    });
+    register_font();
     let n = frames.len();
     let count = count.clamp(1, n);
     let picked: Vec<&Frame> = (0..count)
@@ -280,6 +346,27 @@ mod tests {
         assert!(png.len() > 20_000, "a drawn picture, not a blank one");
         assert!(filmstrip_png(&hand, &[], "x", &path, 3).is_err());
         // No temporary file is left behind.
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
+    }
+
+    #[test]
+    fn an_animation_is_a_gif_with_both_views() {
+        let hand = default_hand3d();
+        let r = hand.rollout(
+            &[0.004, 0.0, 0.0, 0.0, 0.0, 0.0, 0.004, 0.0, 0.0],
+            Some(200),
+        );
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("anim.gif");
+        render(&hand, &r.frames, "test", &path).unwrap();
+        let gif = std::fs::read(&path).unwrap();
+        assert_eq!(&gif[..3], b"GIF");
+        // Logical screen size, little-endian: two panels side by side.
+        let le = |b: &[u8]| u16::from_le_bytes([b[0], b[1]]) as u32;
+        assert_eq!(le(&gif[6..8]), 2 * PANEL.0);
+        assert_eq!(le(&gif[8..10]), PANEL.1 + CAPTION);
+        assert!(render(&hand, &r.frames, "x", &dir.path().join("a.bmp")).is_err());
+        assert!(animation_gif(&hand, &[], "x", &path).is_err());
         assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
     }
 }

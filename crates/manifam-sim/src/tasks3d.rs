@@ -65,6 +65,19 @@ pub fn axis_error(r: &Rollout3d) -> f64 {
     (r.axis - Vector3::z()).norm()
 }
 
+/// A one-line account of a rollout for pictures: the label, the final angle and the axis
+/// error, e.g. `success: 29.8°, ‖â − ẑ‖ = 0.00`.
+pub fn summary(o: &Outcome, r: &Rollout3d) -> String {
+    format!(
+        "{}: {:.1}°, ‖â − ẑ‖ = {:.2}",
+        o.label
+            .as_deref()
+            .unwrap_or(if o.success { "success" } else { "failure" }),
+        r.angle_deg,
+        axis_error(r)
+    )
+}
+
 /// A twisting task on the 3-D hand.
 #[derive(Clone)]
 pub struct Rotate3d {
@@ -127,6 +140,15 @@ impl Rotate3d {
         self.range_deg
     }
 
+    /// Runs θ and draws it by the extension of `path` (`.png` a filmstrip, `.gif` an
+    /// animation; see [`crate::render3d::render`]), the caption ending with [`summary`].
+    /// Returns the outcome.
+    pub fn render(&self, theta: &[f64], path: &std::path::Path) -> Result<Outcome> {
+        let (o, r) = self.record(theta, Some(crate::render3d::record_every(&self.hand)));
+        crate::render3d::render(&self.hand, &r.frames, &summary(&o, &r), path)?;
+        Ok(o)
+    }
+
     /// Runs θ and returns the outcome with the rollout (frames every `record` steps if given).
     pub fn record(&self, theta: &[f64], record: Option<usize>) -> (Outcome, Rollout3d) {
         let r = self.hand.rollout(theta, record);
@@ -184,6 +206,7 @@ mod tests {
             axis,
             finite: true,
             steps: 1,
+            sweeps: 1,
             cuboid: Cuboid {
                 pos: Vector3::zeros(),
                 rot: UnitQuaternion::identity(),

@@ -855,7 +855,11 @@ impl Context_<'_> {
         reasons: &[&str],
     ) -> Result<()> {
         match media {
-            RolloutMedia::Pictures { filmstrip, overlay } => {
+            RolloutMedia::Pictures {
+                filmstrip,
+                overlay,
+                overlay_caption,
+            } => {
                 let file = |p: &PathBuf| {
                     p.file_name()
                         .and_then(|n| n.to_str())
@@ -875,11 +879,14 @@ impl Context_<'_> {
                     "animation",
                     600,
                 );
-                page.raw("<figcaption>")
-                    .text(&format!(
+                let caption = overlay_caption.clone().unwrap_or_else(|| {
+                    format!(
                         "{} sampled rollouts of this strategy overlaid.",
                         self.opts.rollouts_per_strategy.min(samples)
-                    ))
+                    )
+                });
+                page.raw("<figcaption>")
+                    .text(&caption)
                     .raw("</figcaption></figure>");
                 page.raw("<figure>").image(
                     &format!("{ASSETS_DIR}/{scatter}"),
