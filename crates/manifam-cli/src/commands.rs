@@ -5,35 +5,27 @@ use crate::cli::{
     Cli, Cmd, EvalArgs, RenderArgs, ReportArgs, ResumeArgs, RunArgs, SalvageArgs, SampleArgs,
     Threads,
 };
-use crate::config::{self, EvaluatorSpec, RunConfig};
+use crate::config::{self, RunConfig};
 use crate::error::bad_input;
-use crate::external::{ExternalConfig, ExternalEvaluator};
 use crate::lock::RunLock;
 use crate::log::Log;
 use crate::output::{self, RunInfo};
 use crate::progress::Progress;
 use crate::store::{RunMeta, Store};
 use crate::tasks;
-use crate::timing::{StageTimes, TimedEvaluator};
+use crate::timing::TimedEvaluator;
 use anyhow::{Context, Result};
 use manifam::evaluator::{evaluate_within, labels};
 use manifam::family::Family;
-use manifam::pipeline::{self, Event, RunHooks, StreamKey};
-use manifam::{Evaluator, Outcome};
+use manifam::pipeline;
+use manifam_run::dir::{check_out_dir, clear_run, NotStarted};
+use manifam_run::evaluator::{build_evaluator, build_pool, BuiltEvaluator};
+use manifam_run::hooks::{abort_after_from_env, StoreHooks};
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::io::Write;
 use std::path::Path;
-use std::time::{Duration, Instant};
-
-/// Environment variable, a testing aid compiled in only with the `test-hooks` feature (this
-/// crate's own tests): abort the process (as a crash would) right after the N-th batch recorded by
-/// this process. An installed binary ignores it.
-pub const ABORT_ENV: &str = "MANIFAM_TEST_ABORT_AFTER_BATCHES";
-
-/// Every evaluation must have failed as `evaluator_error` for this many batches before a run
-/// with no success stops (fail fast instead of spending the stratified budget).
-pub const FAIL_FAST_BATCHES: u64 = 2;
+use std::time::Instant;
 
 /// Runs the parsed command line.
 pub fn dispatch(cli: Cli) -> Result<()> {
@@ -50,303 +42,6 @@ pub fn dispatch(cli: Cli) -> Result<()> {
         Cmd::Report(a) => report(a),
         Cmd::Salvage(a) => salvage(a),
     }
-}
-
-/// A rayon pool of `threads` threads (default: rayon's choice, one per core).
-pub fn build_pool(threads: &Threads) -> Result<rayon::ThreadPool> {
-    let mut b = rayon::ThreadPoolBuilder::new();
-    if let Some(n) = threads.threads {
-        b = b.num_threads(n as usize);
-    }
-    b.build().context("starting the thread pool")
-}
-
-/// The evaluator of a run: a built-in task or external worker processes.
-pub enum BuiltEvaluator {
-    /// A built-in task.
-    Builtin(Box<dyn Evaluator + Send>),
-    /// An external command's workers.
-    External(Box<ExternalEvaluator>),
-}
-
-impl BuiltEvaluator {
-    /// Why θ ended as `evaluator_error` in this process (external evaluators only).
-    pub fn fault_reason(&self, theta: &[f64]) -> Option<String> {
-        match self {
-            BuiltEvaluator::Builtin(_) => None,
-            BuiltEvaluator::External(e) => e.fault_reason(theta),
-        }
-    }
-}
-
-impl Evaluator for BuiltEvaluator {
-    fn evaluate(&self, theta: &[f64]) -> Outcome {
-        match self {
-            BuiltEvaluator::Builtin(e) => e.evaluate(theta),
-            BuiltEvaluator::External(e) => e.evaluate(theta),
-        }
-    }
-    fn evaluate_batch(&self, thetas: &[Vec<f64>]) -> Result<Vec<Outcome>, manifam::EvaluatorError> {
-        match self {
-            BuiltEvaluator::Builtin(e) => e.evaluate_batch(thetas),
-            BuiltEvaluator::External(e) => e.evaluate_batch(thetas),
-        }
-    }
-}
-
-/// The evaluator a configuration names; external commands are started here. `echo_stderr`:
-/// whether workers' stderr is shown on the terminal too (it always goes to the log).
-pub fn build_evaluator(
-    spec: &EvaluatorSpec,
-    log: &Log,
-    echo_stderr: bool,
-) -> Result<BuiltEvaluator> {
-    Ok(match spec {
-        EvaluatorSpec::Builtin { name } => BuiltEvaluator::Builtin(Box::new(tasks::find(name)?)),
-        EvaluatorSpec::Command {
-            command,
-            workers,
-            timeout_s,
-            retries,
-            dir,
-            max_reply_bytes,
-        } => {
-            let timeout = Duration::try_from_secs_f64(*timeout_s).map_err(|e| {
-                bad_input(format!("config key evaluator.timeout_s = {timeout_s}: {e}"))
-            })?;
-            let cfg = ExternalConfig {
-                command: command.clone(),
-                dir: dir.clone(),
-                workers: *workers,
-                timeout,
-                retries: *retries,
-                max_reply_bytes: *max_reply_bytes,
-                echo_stderr,
-            };
-            // Starting only fails when the command cannot be run at all: a mistake in the config.
-            BuiltEvaluator::External(Box::new(
-                ExternalEvaluator::start(cfg, log.clone())
-                    .map_err(|e| bad_input(format!("config key evaluator.command: {e}")))?,
-            ))
-        }
-    })
-}
-
-/// [`RunHooks`] over the run store: replays stored batches, records new ones, forwards progress.
-pub struct StoreHooks<'a> {
-    store: &'a mut Store,
-    progress: &'a mut Progress,
-    #[cfg_attr(not(feature = "test-hooks"), allow(dead_code))]
-    abort_after: Option<u64>,
-    recorded_batches: u64,
-    timer: Option<&'a TimedEvaluator<'a>>,
-    faults: Option<&'a BuiltEvaluator>,
-    /// Whether any θ so far (stored or new) got an answer other than `evaluator_error`.
-    answered: bool,
-    successes: u64,
-    /// Evaluator and store time per stage, by this process.
-    pub times: StageTimes,
-    /// Evaluations served from the store.
-    pub replayed: u64,
-    /// Evaluations made (and recorded) by this process.
-    pub evaluated: u64,
-}
-
-impl<'a> StoreHooks<'a> {
-    /// Hooks over `store`; aborts the process after `abort_after` recorded batches, if given.
-    pub fn new(store: &'a mut Store, progress: &'a mut Progress, abort_after: Option<u64>) -> Self {
-        StoreHooks {
-            store,
-            progress,
-            abort_after,
-            recorded_batches: 0,
-            timer: None,
-            faults: None,
-            answered: false,
-            successes: 0,
-            times: StageTimes::default(),
-            replayed: 0,
-            evaluated: 0,
-        }
-    }
-
-    /// Stores, with each θ recorded as `evaluator_error`, the reason `evaluator` gives for it.
-    pub fn with_fault_reasons(mut self, evaluator: &'a BuiltEvaluator) -> Self {
-        self.faults = Some(evaluator);
-        self
-    }
-
-    /// Attributes the time `timer` measures to the stage of each recorded batch.
-    pub fn with_timer(mut self, timer: &'a TimedEvaluator<'a>) -> Self {
-        self.timer = Some(timer);
-        self
-    }
-}
-
-impl StoreHooks<'_> {
-    fn note_outcomes<'o>(&mut self, outcomes: impl Iterator<Item = &'o Outcome>) {
-        for o in outcomes {
-            self.successes += o.success as u64;
-            let failed = matches!(
-                o.label.as_deref(),
-                Some(labels::EVALUATOR_ERROR | labels::EVALUATOR_PANIC)
-            );
-            self.answered |= !failed;
-        }
-    }
-}
-
-fn hook_error(e: anyhow::Error) -> manifam::Error {
-    manifam::Error::hook_failed("run store", e)
-}
-
-impl RunHooks for StoreHooks<'_> {
-    fn replay(
-        &mut self,
-        key: &StreamKey,
-        thetas: &[Vec<f64>],
-    ) -> manifam::Result<Option<Vec<Outcome>>> {
-        let start = Instant::now();
-        let stored = self.store.batch(key).map_err(hook_error)?;
-        self.times.add_store(key.stage, start.elapsed());
-        let Some(stored) = stored else {
-            return Ok(None);
-        };
-        let same = stored.len() == thetas.len()
-            && stored.iter().zip(thetas).all(|((s, _), t)| {
-                s.len() == t.len() && s.iter().zip(t).all(|(a, b)| a.to_bits() == b.to_bits())
-            });
-        if !same {
-            return Err(manifam::Error::hook(format!(
-                "the run store holds other θ for batch {key:?} than this run draws: the store belongs to another run; start a new run with another --out or --force"
-            )));
-        }
-        self.replayed += stored.len() as u64;
-        self.note_outcomes(stored.iter().map(|(_, o)| o));
-        Ok(Some(stored.into_iter().map(|(_, o)| o).collect()))
-    }
-
-    fn record(
-        &mut self,
-        key: &StreamKey,
-        thetas: &[Vec<f64>],
-        outcomes: &[Outcome],
-    ) -> manifam::Result<()> {
-        if let Some(timer) = self.timer {
-            self.times.add_evaluator(key.stage, timer.take());
-        }
-        let start = Instant::now();
-        let reasons: Vec<(usize, String)> = outcomes
-            .iter()
-            .enumerate()
-            .filter(|(_, o)| o.label.as_deref() == Some(labels::EVALUATOR_ERROR))
-            .map(|(i, _)| {
-                let reason = self.faults.and_then(|e| e.fault_reason(&thetas[i]));
-                (i, reason.unwrap_or_else(|| "unknown".to_string()))
-            })
-            .collect();
-        self.store
-            .insert_batch_with_reasons(key, thetas, outcomes, &reasons)
-            .map_err(hook_error)?;
-        self.times.add_store(key.stage, start.elapsed());
-        self.evaluated += thetas.len() as u64;
-        self.recorded_batches += 1;
-        #[cfg(feature = "test-hooks")]
-        if self.abort_after == Some(self.recorded_batches) {
-            eprintln!(
-                "{ABORT_ENV}: aborting after {} recorded batches",
-                self.recorded_batches
-            );
-            std::process::abort();
-        }
-        self.note_outcomes(outcomes.iter());
-        if !self.answered && self.successes == 0 && self.recorded_batches >= FAIL_FAST_BATCHES {
-            return Err(manifam::Error::hook(format!(
-                "every θ of the first {} batches failed as {}: the evaluator does not work; see the reasons in the log",
-                self.recorded_batches,
-                labels::EVALUATOR_ERROR
-            )));
-        }
-        Ok(())
-    }
-
-    fn event(&mut self, event: &Event) {
-        self.progress.event(event);
-    }
-}
-
-#[cfg(not(feature = "test-hooks"))]
-fn abort_after_from_env() -> Result<Option<u64>> {
-    Ok(None)
-}
-
-#[cfg(feature = "test-hooks")]
-fn abort_after_from_env() -> Result<Option<u64>> {
-    match std::env::var(ABORT_ENV) {
-        Err(_) => Ok(None),
-        Ok(v) => {
-            v.trim().parse::<u64>().map(Some).map_err(|_| {
-                bad_input(format!("{ABORT_ENV}={v:?}: give a whole number of batches"))
-            })
-        }
-    }
-}
-
-/// Removes a previous run's store and outputs from `dir` (for `--force`, and for the embedding
-/// programs of [`crate::embed`]).
-pub fn clear_run(dir: &Path) -> Result<()> {
-    for name in [
-        crate::store::STORE_FILE,
-        "run.sqlite-wal",
-        "run.sqlite-shm",
-        output::MODEL_FILE,
-        output::SUMMARY_FILE,
-        output::SAMPLES_FILE,
-        output::LOG_FILE,
-    ] {
-        let p = dir.join(name);
-        if p.exists() {
-            std::fs::remove_file(&p).with_context(|| format!("removing {}", p.display()))?;
-        }
-    }
-    let c = dir.join(output::CANDIDATES_DIR);
-    if c.exists() {
-        std::fs::remove_dir_all(&c).with_context(|| format!("removing {}", c.display()))?;
-    }
-    Ok(())
-}
-
-/// The files a run directory may hold before its store exists (a run that stopped before it
-/// started); any other entry means the directory is not a run's.
-const PRE_STORE_FILES: [&str; 2] = [crate::lock::LOCK_FILE, output::LOG_FILE];
-
-/// Refuses, before anything is written, an `--out` that is a file or a non-empty directory that
-/// holds no run (unless `force`): a run would overwrite files that are not its own.
-fn check_out_dir(dir: &Path, force: bool) -> Result<()> {
-    if dir.exists() && !dir.is_dir() {
-        return Err(bad_input(format!(
-            "--out {} is a file, not a directory: choose a directory (it is created if missing)",
-            dir.display()
-        )));
-    }
-    if !dir.is_dir() || Store::path_in(dir).exists() || force {
-        return Ok(());
-    }
-    let entries = std::fs::read_dir(dir)
-        .with_context(|| format!("reading output directory {}", dir.display()))?;
-    for entry in entries {
-        let name = entry?.file_name();
-        if !PRE_STORE_FILES.iter().any(|f| name == *f) {
-            return Err(bad_input(format!(
-                "--out {} holds files but no run ({} among them): choose an empty or new directory, or pass --force to write the run's files ({}, {}, ...) beside them",
-                dir.display(),
-                name.to_string_lossy(),
-                output::SAMPLES_FILE,
-                output::SUMMARY_FILE
-            )));
-        }
-    }
-    Ok(())
 }
 
 /// `manifam run`.
@@ -406,18 +101,6 @@ pub fn run(args: RunArgs) -> Result<()> {
     result
 }
 
-/// Marks an error raised before the pipeline evaluated anything (the evaluator did not start).
-#[derive(Debug)]
-struct NotStarted;
-
-impl std::fmt::Display for NotStarted {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str("the evaluator did not start")
-    }
-}
-
-impl std::error::Error for NotStarted {}
-
 /// `manifam resume`.
 pub fn resume(args: ResumeArgs) -> Result<()> {
     let dir = args.dir.as_path();
@@ -474,7 +157,7 @@ fn execute(
             e.set_known_good(theta);
         }
     }
-    let pool = build_pool(threads)?;
+    let pool = build_pool(threads.threads.map(|n| n as usize))?;
     let mut progress = Progress::new(log.clone(), quiet);
     let start = Instant::now();
     let timed = TimedEvaluator::new(&evaluator);
@@ -647,7 +330,7 @@ pub fn eval(args: EvalArgs) -> Result<()> {
     let config = config::resolve(&args.target, true)?.config;
     let log = Log::stderr();
     let evaluator = build_evaluator(&config.evaluator, &log, true)?;
-    let pool = build_pool(&args.threads)?;
+    let pool = build_pool(args.threads.threads.map(|n| n as usize))?;
     let mut out = std::io::stdout().lock();
     if let Some(theta) = args.theta {
         let d = config.space.dim();

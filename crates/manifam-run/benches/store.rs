@@ -1,10 +1,10 @@
 //! Cost of committing one batch to the run store, by batch size and `synchronous` mode.
 //!
-//! `cargo bench -p manifam-cli --bench store` (figures in docs/cli.md, "Store cost").
+//! `cargo bench -p manifam-run --bench store` (figures in docs/cli.md, "Store cost").
 
 use manifam::pipeline::StreamKey;
 use manifam::Outcome;
-use manifam_cli::store::{RunMeta, Store};
+use manifam_run::store::{RunMeta, Store};
 use rand::{Rng, SeedableRng};
 
 fn main() {

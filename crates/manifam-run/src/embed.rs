@@ -8,10 +8,10 @@
 //! run is the caller's, so `manifam resume DIR` continues such a run when its
 //! [`EvaluatorSpec`](crate::config::EvaluatorSpec) names an evaluator the command can start.
 
-use crate::cli::Threads;
-use crate::commands::{build_pool, StoreHooks};
 use crate::config::RunConfig;
 use crate::error::bad_input;
+use crate::evaluator::build_pool;
+use crate::hooks::StoreHooks;
 use crate::lock::RunLock;
 use crate::log::Log;
 use crate::output::{self, RunInfo};
@@ -53,7 +53,7 @@ pub fn open_run(dir: &Path, config: RunConfig, seed: u64, force: bool) -> Result
     let mut continuing = false;
     if store_path.exists() {
         if force {
-            crate::commands::clear_run(dir)?;
+            crate::dir::clear_run(dir)?;
         } else {
             if Store::is_finished_read_only(&store_path)? {
                 return Err(bad_input(format!(
@@ -144,9 +144,7 @@ pub fn execute_with(
         run.seed,
         run.dir.display()
     ));
-    let pool = build_pool(&Threads {
-        threads: threads.map(|n| n as u64),
-    })?;
+    let pool = build_pool(threads)?;
     let mut progress = Progress::new(log.clone(), quiet);
     let start = Instant::now();
     let timed = TimedEvaluator::new(evaluator);

@@ -1,0 +1,90 @@
+//! The evaluator a run configuration names, and the thread pool a run uses.
+
+use crate::config::EvaluatorSpec;
+use crate::error::bad_input;
+use crate::external::{ExternalConfig, ExternalEvaluator};
+use crate::log::Log;
+use crate::tasks;
+use anyhow::{Context, Result};
+use manifam::{Evaluator, Outcome};
+use std::time::Duration;
+
+/// A rayon pool of `threads` threads (default: rayon's choice, one per core).
+pub fn build_pool(threads: Option<usize>) -> Result<rayon::ThreadPool> {
+    let mut b = rayon::ThreadPoolBuilder::new();
+    if let Some(n) = threads {
+        b = b.num_threads(n);
+    }
+    b.build().context("starting the thread pool")
+}
+
+/// The evaluator of a run: a built-in task or external worker processes.
+pub enum BuiltEvaluator {
+    /// A built-in task.
+    Builtin(Box<dyn Evaluator + Send>),
+    /// An external command's workers.
+    External(Box<ExternalEvaluator>),
+}
+
+impl BuiltEvaluator {
+    /// Why θ ended as `evaluator_error` in this process (external evaluators only).
+    pub fn fault_reason(&self, theta: &[f64]) -> Option<String> {
+        match self {
+            BuiltEvaluator::Builtin(_) => None,
+            BuiltEvaluator::External(e) => e.fault_reason(theta),
+        }
+    }
+}
+
+impl Evaluator for BuiltEvaluator {
+    fn evaluate(&self, theta: &[f64]) -> Outcome {
+        match self {
+            BuiltEvaluator::Builtin(e) => e.evaluate(theta),
+            BuiltEvaluator::External(e) => e.evaluate(theta),
+        }
+    }
+    fn evaluate_batch(&self, thetas: &[Vec<f64>]) -> Result<Vec<Outcome>, manifam::EvaluatorError> {
+        match self {
+            BuiltEvaluator::Builtin(e) => e.evaluate_batch(thetas),
+            BuiltEvaluator::External(e) => e.evaluate_batch(thetas),
+        }
+    }
+}
+
+/// The evaluator a configuration names; external commands are started here. `echo_stderr`:
+/// whether workers' stderr is shown on the terminal too (it always goes to the log).
+pub fn build_evaluator(
+    spec: &EvaluatorSpec,
+    log: &Log,
+    echo_stderr: bool,
+) -> Result<BuiltEvaluator> {
+    Ok(match spec {
+        EvaluatorSpec::Builtin { name } => BuiltEvaluator::Builtin(Box::new(tasks::find(name)?)),
+        EvaluatorSpec::Command {
+            command,
+            workers,
+            timeout_s,
+            retries,
+            dir,
+            max_reply_bytes,
+        } => {
+            let timeout = Duration::try_from_secs_f64(*timeout_s).map_err(|e| {
+                bad_input(format!("config key evaluator.timeout_s = {timeout_s}: {e}"))
+            })?;
+            let cfg = ExternalConfig {
+                command: command.clone(),
+                dir: dir.clone(),
+                workers: *workers,
+                timeout,
+                retries: *retries,
+                max_reply_bytes: *max_reply_bytes,
+                echo_stderr,
+            };
+            // Starting only fails when the command cannot be run at all: a mistake in the config.
+            BuiltEvaluator::External(Box::new(
+                ExternalEvaluator::start(cfg, log.clone())
+                    .map_err(|e| bad_input(format!("config key evaluator.command: {e}")))?,
+            ))
+        }
+    })
+}
