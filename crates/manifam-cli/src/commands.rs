@@ -1,30 +1,26 @@
 //! The subcommands. Each takes its parsed arguments and returns `anyhow::Result`; bad input is
-//! marked with [`crate::error::BadInput`] (exit code 2).
+//! marked with [`manifam_run::error::BadInput`] (exit code 2).
 
 use crate::cli::{
     Cli, Cmd, EvalArgs, RenderArgs, ReportArgs, ResumeArgs, RunArgs, SalvageArgs, SampleArgs,
     Threads,
 };
-use crate::config::{self, RunConfig};
-use crate::error::bad_input;
-use crate::lock::RunLock;
-use crate::log::Log;
-use crate::output::{self, RunInfo};
-use crate::progress::Progress;
-use crate::store::{RunMeta, Store};
-use crate::tasks;
-use crate::timing::TimedEvaluator;
 use anyhow::{Context, Result};
 use manifam::evaluator::{evaluate_within, labels};
-use manifam::family::Family;
-use manifam::pipeline;
-use manifam_run::dir::{check_out_dir, clear_run, NotStarted};
+use manifam_run::config;
+use manifam_run::dir::{check_out_dir, NotStarted};
+use manifam_run::error::bad_input;
 use manifam_run::evaluator::{build_evaluator, build_pool, BuiltEvaluator};
-use manifam_run::hooks::{abort_after_from_env, StoreHooks};
+use manifam_run::hooks::abort_after_from_env;
+use manifam_run::lock::RunLock;
+use manifam_run::log::Log;
+use manifam_run::output;
+use manifam_run::run::{execute_with, open_run, resume_run, ExecuteOptions, Executed, OpenRun};
+use manifam_run::store::Store;
+use manifam_run::tasks;
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::io::Write;
-use std::path::Path;
 use std::time::Instant;
 
 /// Runs the parsed command line.
@@ -48,168 +44,45 @@ pub fn dispatch(cli: Cli) -> Result<()> {
 pub fn run(args: RunArgs) -> Result<()> {
     let resolved = config::resolve(&args.target, args.quick)?;
     let seed = args.seed.or(resolved.seed).unwrap_or(0);
-    let config = resolved.config;
-    let meta = RunMeta::current(seed, serde_json::to_string(&config)?);
-    let dir = args.out.as_path();
-    check_out_dir(dir, args.force)?;
-    let created_dir = !dir.exists();
-    std::fs::create_dir_all(dir)
-        .with_context(|| format!("creating output directory {}", dir.display()))?;
-    let lock = RunLock::acquire(dir)?;
-    let store_path = Store::path_in(dir);
-    let mut continuing = false;
-    if store_path.exists() {
-        if args.force {
-            clear_run(dir)?;
-        } else {
-            if Store::is_finished_read_only(&store_path)? {
-                return Err(bad_input(format!(
-                    "{} already holds a finished run: choose another --out, or pass --force to replace it",
-                    dir.display()
-                )));
-            }
-            Store::open(&store_path)?.check_belongs_to(&meta)?;
-            continuing = true;
-        }
-    }
-    let store = if continuing {
-        Store::open(&store_path)?
-    } else {
-        Store::create(&store_path, &meta)?
-    };
-    let result = execute(
-        dir,
-        store,
-        &config,
-        seed,
-        &args.threads,
-        args.quiet,
-        continuing,
-    );
-    // A new run whose evaluator could not even start leaves nothing behind: fixing the config
-    // and running again is then a new run, not "another configuration".
-    if let Err(e) = &result {
-        if !continuing && e.downcast_ref::<NotStarted>().is_some() {
-            clear_run(dir)?;
-            drop(lock);
-            let _ = std::fs::remove_file(dir.join(crate::lock::LOCK_FILE));
-            if created_dir {
-                let _ = std::fs::remove_dir(dir);
-            }
-        }
-    }
-    result
+    check_out_dir(&args.out, args.force)?;
+    let run = open_run(&args.out, resolved.config, seed, args.force)?;
+    execute(run, &args.threads, args.quiet)
 }
 
 /// `manifam resume`.
 pub fn resume(args: ResumeArgs) -> Result<()> {
-    let dir = args.dir.as_path();
-    let store_path = Store::path_in(dir);
-    let _lock = if store_path.is_file() {
-        Some(RunLock::acquire(dir)?)
-    } else {
-        None
-    };
-    let store = Store::open(&store_path)?;
-    let stored = store.meta()?;
-    store.check_belongs_to(&RunMeta::current(stored.seed, stored.config_json.clone()))?;
-    let config: RunConfig = serde_json::from_str(&stored.config_json).map_err(|e| {
-        bad_input(format!(
-            "run store in {} holds a configuration this manifam cannot read: {e}",
-            dir.display()
-        ))
-    })?;
-    execute(
-        dir,
-        store,
-        &config,
-        stored.seed,
-        &args.threads,
-        args.quiet,
-        true,
-    )
+    execute(resume_run(&args.dir)?, &args.threads, args.quiet)
 }
 
-fn execute(
-    dir: &Path,
-    mut store: Store,
-    config: &RunConfig,
-    seed: u64,
-    threads: &Threads,
-    quiet: bool,
-    continuing: bool,
-) -> Result<()> {
+/// Starts the run's evaluator, executes the run and prints its table and where the model is.
+fn execute(run: OpenRun, threads: &Threads, quiet: bool) -> Result<()> {
     let abort_after = abort_after_from_env()?;
-    let log = Log::open(&dir.join(output::LOG_FILE))
-        .with_context(|| format!("opening the log in {}", dir.display()))?;
-    let stored = store.evaluation_count()?;
-    log.line(&format!(
-        "manifam {}: {} task {} with seed {seed} in {} ({stored} evaluations in the store)",
-        env!("CARGO_PKG_VERSION"),
-        if continuing { "continuing" } else { "starting" },
-        config.task,
-        dir.display()
-    ));
-    let evaluator =
-        build_evaluator(&config.evaluator, &log, !quiet).map_err(|e| e.context(NotStarted))?;
+    let evaluator = match build_evaluator(&run.config.evaluator, &run.log, !quiet) {
+        Ok(e) => e,
+        Err(e) => {
+            run.abandon()?;
+            return Err(e.context(NotStarted));
+        }
+    };
     if let BuiltEvaluator::External(e) = &evaluator {
-        if let Some(theta) = store.last_answered_theta()? {
+        if let Some(theta) = run.last_answered_theta()? {
             e.set_known_good(theta);
         }
     }
-    let pool = build_pool(threads.threads.map(|n| n as usize))?;
-    let mut progress = Progress::new(log.clone(), quiet);
-    let start = Instant::now();
-    let timed = TimedEvaluator::new(&evaluator);
-    let (result, replayed, evaluated, times) = {
-        let mut hooks = StoreHooks::new(&mut store, &mut progress, abort_after)
-            .with_timer(&timed)
-            .with_fault_reasons(&evaluator);
-        let result = pool.install(|| {
-            pipeline::run(
-                &config.space,
-                &timed,
-                &config.pipeline,
-                seed,
-                &config.task,
-                &mut hooks,
-            )
-        });
-        (result, hooks.replayed, hooks.evaluated, hooks.times)
+    let options = ExecuteOptions {
+        threads: threads.threads.map(|n| n as usize),
+        quiet,
+        abort_after,
+        announce: None,
+        faults: Some(&evaluator),
     };
-    progress.finish();
-    let seconds = start.elapsed().as_secs_f64();
-    log.line(&format!(
-        "{replayed} evaluations served from the store, {evaluated} evaluated, {seconds:.1} s"
-    ));
-    let (in_evaluator, in_store) = (
-        times.evaluator.iter().sum::<f64>(),
-        times.store.iter().sum::<f64>(),
-    );
-    log.line(&format!(
-        "time: {in_evaluator:.1} s in the evaluator, {in_store:.1} s in the store, {:.1} s in the rest (fitting, sampling)",
-        (seconds - in_evaluator - in_store).max(0.0)
-    ));
-    let result = result.with_context(|| {
-        format!(
-            "the run stopped, nothing of the failed batch was recorded (the log: {}); once the cause is fixed, `manifam resume {}` continues it",
-            dir.join(output::LOG_FILE).display(),
-            dir.display()
-        )
-    })?;
-    let errors = store.evaluator_errors()?;
-    let info = RunInfo {
-        config,
-        seed,
-        seconds,
-        threads: pool.current_num_threads(),
-        times: &times,
-        evaluator_errors: &errors,
-    };
-    output::write_outputs(dir, &result, &info, &store)?;
-    store.mark_finished()?;
-    drop(store);
-    print!("{}", output::table(&result));
+    let Executed {
+        result,
+        evaluator_errors: errors,
+        dir,
+        log,
+    } = execute_with(run, &evaluator, options)?;
+    print!("{}", crate::table::table(&result));
     if errors.count > 0 {
         let line = format!(
             "{} θ ended as {} ({}): see {}",
@@ -239,34 +112,13 @@ fn execute(
     Ok(())
 }
 
-/// Reads a model file: `model.json` or a candidate, whose `"discarded"` marker (added by
-/// [`output::candidate_json`]) is set aside with a note on stderr. Every failure is bad input.
-pub fn load_model(path: &Path) -> Result<Family> {
-    let text = std::fs::read_to_string(path)
-        .map_err(|e| bad_input(format!("model file {}: {e}", path.display())))?;
-    let mut value: serde_json::Value = serde_json::from_str(&text)
-        .map_err(|e| bad_input(format!("model file {}: not JSON: {e}", path.display())))?;
-    let discarded = value.as_object_mut().and_then(|o| o.remove("discarded"));
-    let family = match discarded {
-        None => Family::from_json(&text),
-        Some(reason) => {
-            eprintln!(
-                "note: {} is a discarded candidate ({reason})",
-                path.display()
-            );
-            Family::from_json(&value.to_string())
-        }
-    };
-    family.map_err(|e| bad_input(format!("{}: {e}", path.display())))
-}
-
 /// θ drawn and written per block by `manifam sample`: memory stays bounded whatever `-n`.
 pub const SAMPLE_BLOCK: usize = 65_536;
 
 /// `manifam sample`: CSV on stdout, written block by block; θ outside the model's Ω (a Gaussian's
 /// tail can reach past the bounds) are written as drawn and counted in a note on stderr.
 pub fn sample(args: SampleArgs) -> Result<()> {
-    let family = load_model(&args.model)?;
+    let family = output::load_model(&args.model)?;
     let mut rng = manifam::rng::from_seed(args.seed);
     let stdout = std::io::stdout();
     let mut w = csv::Writer::from_writer(std::io::BufWriter::new(stdout.lock()));
@@ -301,7 +153,7 @@ pub fn sample(args: SampleArgs) -> Result<()> {
 pub fn salvage(args: SalvageArgs) -> Result<()> {
     let dir = args.dir.as_path();
     let _lock = RunLock::acquire(dir)?;
-    let report = crate::store::salvage(&Store::path_in(dir))?;
+    let report = manifam_run::store::salvage(&Store::path_in(dir))?;
     println!(
         "salvaged {} evaluations in {} batches ({} unreadable rows dropped, {} batches incomplete); the damaged file is {}; `manifam resume {}` continues the run",
         report.evaluations,

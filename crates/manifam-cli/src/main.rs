@@ -3,12 +3,12 @@
 
 use clap::Parser;
 use manifam_cli::cli::Cli;
-use manifam_cli::error::{exit_code, EXIT_OK};
+use manifam_run::error::{exit_code, EXIT_OK};
 
 fn main() {
     let cli = Cli::parse();
     // Before any thread starts: SIGINT/SIGTERM/SIGHUP then kill the evaluator's workers too.
-    manifam_cli::external::kill_workers_on_signals();
+    manifam_run::external::kill_workers_on_signals();
     let code = match manifam_cli::commands::dispatch(cli) {
         Ok(()) => EXIT_OK,
         Err(err) => {

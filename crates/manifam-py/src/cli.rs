@@ -2,7 +2,7 @@
 
 use clap::Parser;
 use manifam_cli::cli::Cli;
-use manifam_cli::error::exit_code;
+use manifam_run::error::exit_code;
 use pyo3::prelude::*;
 
 /// Runs `manifam ARGS…` (`argv[0]` is the program name) and returns its exit code: what the
@@ -18,7 +18,7 @@ pub fn cli_main(py: Python<'_>, argv: Vec<String>) -> i32 {
         }
     };
     py.detach(|| match manifam_cli::commands::dispatch(cli) {
-        Ok(()) => manifam_cli::error::EXIT_OK,
+        Ok(()) => manifam_run::error::EXIT_OK,
         Err(err) => {
             eprintln!("error: {err}");
             for cause in err.chain().skip(1) {

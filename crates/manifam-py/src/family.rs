@@ -48,7 +48,7 @@ impl PyFamily {
                 path.display()
             )));
         }
-        manifam_cli::commands::load_model(&path)
+        manifam_run::output::load_model(&path)
             .map(|inner| PyFamily { inner })
             .map_err(|e| PyValueError::new_err(format!("{e:#}")))
     }

@@ -1,7 +1,7 @@
 //! `manifam._native.Run`: a run driven from Python by ask/tell.
 //!
 //! The pipeline has one entry point that calls an evaluator, so control is inverted: the run
-//! executes on its own thread ([`manifam_cli::embed::execute_with`], the same code path and run
+//! executes on its own thread ([`manifam_run::run::execute_with`], the same code path and run
 //! directory as `manifam run`) with an evaluator that hands each batch to Python over a channel
 //! and blocks until Python tells its outcomes. The pipeline evaluates one batch at a time, in an
 //! order fixed by the seed, so the batches asked for and the results are the same as those of a
@@ -16,10 +16,10 @@ use crate::space::Space;
 use manifam::evaluator::labels;
 use manifam::pipeline::StreamKey;
 use manifam::{Evaluator, EvaluatorError, Outcome};
-use manifam_cli::config::{pipeline_params, EvaluatorSpec, RunConfig};
-use manifam_cli::error::BadInput;
-use manifam_cli::log::Log;
-use manifam_cli::store::stage_from_number;
+use manifam_run::config::{pipeline_params, EvaluatorSpec, RunConfig};
+use manifam_run::error::BadInput;
+use manifam_run::log::Log;
+use manifam_run::store::stage_from_number;
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use std::path::PathBuf;
@@ -258,7 +258,7 @@ impl PyRun {
         };
         let dir = out.clone();
         let open = py
-            .detach(|| manifam_cli::embed::open_run(&out, config, seed, force))
+            .detach(|| manifam_run::run::open_run(&out, config, seed, force))
             .map_err(to_py_err)?;
         let log = open.log.clone();
         let (to_py, from_run) = channel();
@@ -275,8 +275,13 @@ impl PyRun {
                 let announce = |key: &StreamKey| {
                     *evaluator.next_key.lock().unwrap_or_else(|p| p.into_inner()) = Some(*key);
                 };
-                let result =
-                    manifam_cli::embed::execute_with(open, &evaluator, threads, quiet, &announce);
+                let options = manifam_run::run::ExecuteOptions {
+                    threads,
+                    quiet,
+                    announce: Some(&announce),
+                    ..Default::default()
+                };
+                let result = manifam_run::run::execute_with(open, &evaluator, options);
                 let _ = to_py.send(ToPy::Finished(
                     result.map(|_| ()).map_err(|e| format!("{e:#}")),
                 ));

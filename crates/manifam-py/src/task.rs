@@ -27,7 +27,7 @@ pub fn outcome_dict<'py>(py: Python<'py>, o: &Outcome) -> PyResult<Bound<'py, Py
 /// Every built-in task, in the order `manifam tasks` lists them.
 #[pyfunction]
 pub fn tasks() -> Vec<PyTask> {
-    manifam_cli::tasks::builtin_tasks()
+    manifam_run::tasks::builtin_tasks()
         .into_iter()
         .map(|inner| PyTask { inner })
         .collect()
@@ -36,7 +36,7 @@ pub fn tasks() -> Vec<PyTask> {
 /// The built-in task called `name`.
 #[pyfunction]
 pub fn task(name: &str) -> PyResult<PyTask> {
-    manifam_cli::tasks::find(name)
+    manifam_run::tasks::find(name)
         .map(|inner| PyTask { inner })
         .map_err(|e| PyValueError::new_err(e.to_string()))
 }

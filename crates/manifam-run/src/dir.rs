@@ -7,7 +7,7 @@ use anyhow::{Context, Result};
 use std::path::Path;
 
 /// Removes a previous run's store and outputs from `dir` (for `--force`, and for the embedding
-/// programs of [`crate::embed`]).
+/// programs of [`crate::run`]).
 pub fn clear_run(dir: &Path) -> Result<()> {
     for name in [
         crate::store::STORE_FILE,

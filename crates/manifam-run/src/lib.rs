@@ -4,14 +4,13 @@
 //!
 //! Data flow of a run: [`config`] resolves a task name or TOML file into a
 //! [`config::RunConfig`]; [`evaluator`] starts the evaluator it names (a built-in [`tasks`] entry
-//! or an [`external`] command); [`embed`] opens the run directory ([`lock`], [`store`]) and runs
+//! or an [`external`] command); [`run`] opens the run directory ([`lock`], [`store`]) and runs
 //! the core pipeline inside a rayon pool with [`hooks::StoreHooks`], which serve stored batches,
 //! record new ones and feed [`progress`]; [`output`] then writes the run directory.
 #![warn(missing_docs)]
 
 pub mod config;
 pub mod dir;
-pub mod embed;
 pub mod error;
 pub mod evaluator;
 pub mod external;
@@ -20,6 +19,7 @@ pub mod lock;
 pub mod log;
 pub mod output;
 pub mod progress;
+pub mod run;
 pub mod store;
 pub mod tasks;
 pub mod timing;

@@ -2,9 +2,11 @@
 //! `model.json`, `candidates/m{m}_k{k}.json`, `summary.json`, `samples.csv`.
 
 use crate::config::RunConfig;
+use crate::error::bad_input;
 use crate::store::{EvaluatorErrors, Store};
 use crate::timing::StageTimes;
 use anyhow::Result;
+use manifam::family::Family;
 use manifam::pipeline::{Candidate, RunResult};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
@@ -205,66 +207,25 @@ pub fn write_outputs(
     Ok(())
 }
 
-/// The paper's Table 2 for this run, plus success rate and evaluations per candidate, and the winner.
-pub fn table(result: &RunResult) -> String {
-    let mut out =
-        String::from("    m     k        r   squared distance   success rate   evaluations   \n");
-    for (i, c) in result.candidates.iter().enumerate() {
-        let sd = c
-            .squared_distance
-            .map(|x| format!("{x:.1}"))
-            .unwrap_or_else(|| "-".into());
-        let note = match (&c.discarded, result.best == Some(i)) {
-            (_, true) => "  <- best".to_string(),
-            (Some(reason), _) => format!("  discarded: {reason}"),
-            _ => String::new(),
-        };
-        out.push_str(&format!(
-            "{:5} {:5} {:8.3} {:>18} {:14.3} {:13}{note}\n",
-            c.m, c.k, c.r, sd, c.success_rate, c.evaluations
-        ));
-    }
-    match result.best {
-        Some(i) => {
-            let c = &result.candidates[i];
-            out.push_str(&format!(
-                "winner: m = {}, k = {}, r = {:.3}, success rate {:.3}\n",
-                c.m, c.k, c.r, c.success_rate
-            ));
-            out.push_str(&fallbacks(&c.family));
+/// Reads a model file: `model.json` or a candidate, whose `"discarded"` marker (added by
+/// [`candidate_json`]) is set aside with a note on stderr. Every failure is bad input.
+pub fn load_model(path: &Path) -> Result<Family> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| bad_input(format!("model file {}: {e}", path.display())))?;
+    let mut value: serde_json::Value = serde_json::from_str(&text)
+        .map_err(|e| bad_input(format!("model file {}: not JSON: {e}", path.display())))?;
+    let discarded = value.as_object_mut().and_then(|o| o.remove("discarded"));
+    let family = match discarded {
+        None => Family::from_json(&text),
+        Some(reason) => {
+            eprintln!(
+                "note: {} is a discarded candidate ({reason})",
+                path.display()
+            );
+            Family::from_json(&value.to_string())
         }
-        None => match result.model_candidate() {
-            Some(c) => out.push_str(&format!(
-                "no candidate reached the target success rate; model.json holds the closest (target_met: false): m = {}, k = {}, r = {:.3}, success rate {:.3}\n",
-                c.m, c.k, c.r, c.success_rate
-            )),
-            None => out.push_str("no candidate reached the target success rate\n"),
-        },
-    }
-    out.push_str(&format!(
-        "{} evaluations, {} successes\n",
-        result.evaluations, result.successes
-    ));
-    out
-}
-
-/// The winner's strategies in fallback order with their validation counts, one line.
-fn fallbacks(family: &manifam::family::Family) -> String {
-    if family.strategies.is_empty() {
-        return String::new();
-    }
-    let items: Vec<String> = family
-        .fallback_order()
-        .into_iter()
-        .map(|i| {
-            let t = family.strategies[i];
-            format!("{i} ({}/{})", t.successes, t.samples)
-        })
-        .collect();
-    format!(
-        "strategies to try in turn (successes / validation samples): {}\n",
-        items.join(", ")
-    )
+    };
+    family.map_err(|e| bad_input(format!("{}: {e}", path.display())))
 }
 
 #[cfg(test)]
