@@ -21,5 +21,6 @@ pub mod output;
 pub mod progress;
 pub mod run;
 pub mod store;
+pub mod summary;
 pub mod tasks;
 pub mod timing;

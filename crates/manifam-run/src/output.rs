@@ -4,11 +4,11 @@
 use crate::config::RunConfig;
 use crate::error::bad_input;
 use crate::store::{EvaluatorErrors, Store};
+use crate::summary::{BestSummary, CandidateSummary, Discarded, StageSummary, Summary};
 use crate::timing::StageTimes;
 use anyhow::Result;
 use manifam::family::Family;
 use manifam::pipeline::{Candidate, RunResult};
-use serde::Serialize;
 use std::path::{Path, PathBuf};
 
 /// The winning family.
@@ -56,57 +56,6 @@ pub fn model_json(c: &Candidate, target_met: bool) -> String {
     }
 }
 
-#[derive(Serialize)]
-struct Best {
-    m: usize,
-    k: usize,
-    r: f64,
-    squared_distance: Option<f64>,
-    success_rate: f64,
-}
-
-#[derive(Serialize)]
-struct CandidateRow {
-    m: usize,
-    k: usize,
-    r: f64,
-    squared_distance: Option<f64>,
-    success_rate: f64,
-    discarded: Option<String>,
-    evaluations: u64,
-}
-
-#[derive(Serialize)]
-struct StageRow {
-    stage: &'static str,
-    evaluations: u64,
-    successes: u64,
-    seconds: f64,
-    evaluator_seconds: f64,
-    store_seconds: f64,
-}
-
-#[derive(Serialize)]
-struct Summary<'a> {
-    task: &'a str,
-    seed: u64,
-    /// The model written to model.json: the winner, or the closest candidate.
-    best: Option<Best>,
-    /// Whether `best` reached the success target.
-    target_met: bool,
-    candidates: Vec<CandidateRow>,
-    evaluations: u64,
-    successes: u64,
-    seconds: f64,
-    test_set_size: usize,
-    stages: Vec<StageRow>,
-    evaluator_errors: &'a EvaluatorErrors,
-    config: &'a RunConfig,
-    slice_dims: [usize; 2],
-    manifam_version: &'static str,
-    threads: usize,
-}
-
 /// What the summary needs besides the pipeline's result.
 pub struct RunInfo<'a> {
     /// The resolved configuration.
@@ -125,28 +74,31 @@ pub struct RunInfo<'a> {
 
 /// `summary.json`'s text.
 pub fn summary_json(result: &RunResult, info: &RunInfo<'_>) -> String {
-    let best = result.model_candidate().map(|c| Best {
+    let best = result.model_candidate().map(|c| BestSummary {
         m: c.m,
         k: c.k,
         r: c.r,
         squared_distance: c.squared_distance,
-        success_rate: c.success_rate,
+        success_rate: Some(c.success_rate),
     });
     let summary = Summary {
-        task: &info.config.task,
+        task: info.config.task.clone(),
         seed: info.seed,
         best,
         target_met: result.target_met(),
         candidates: result
             .candidates
             .iter()
-            .map(|c| CandidateRow {
+            .map(|c| CandidateSummary {
                 m: c.m,
                 k: c.k,
-                r: c.r,
+                r: Some(c.r),
                 squared_distance: c.squared_distance,
-                success_rate: c.success_rate,
-                discarded: c.discarded.clone(),
+                success_rate: Some(c.success_rate),
+                discarded: match &c.discarded {
+                    None => Discarded::Kept,
+                    Some(reason) => Discarded::Reason(reason.clone()),
+                },
                 evaluations: c.evaluations,
             })
             .collect(),
@@ -159,21 +111,21 @@ pub fn summary_json(result: &RunResult, info: &RunInfo<'_>) -> String {
             .iter()
             .map(|s| {
                 let i = s.stage as usize;
-                StageRow {
-                    stage: s.stage.as_str(),
+                StageSummary {
+                    stage: s.stage.as_str().to_string(),
                     evaluations: s.evaluations,
                     successes: s.successes,
                     seconds: s.seconds,
-                    evaluator_seconds: info.times.evaluator.get(i).copied().unwrap_or(0.0),
-                    store_seconds: info.times.store.get(i).copied().unwrap_or(0.0),
+                    evaluator_seconds: Some(info.times.evaluator.get(i).copied().unwrap_or(0.0)),
+                    store_seconds: Some(info.times.store.get(i).copied().unwrap_or(0.0)),
                 }
             })
             .collect(),
-        evaluator_errors: info.evaluator_errors,
+        evaluator_errors: Some(info.evaluator_errors.clone()),
         config: info.config,
-        slice_dims: [info.config.slice_dims.0, info.config.slice_dims.1],
-        manifam_version: env!("CARGO_PKG_VERSION"),
-        threads: info.threads,
+        slice_dims: Some([info.config.slice_dims.0, info.config.slice_dims.1]),
+        manifam_version: Some(env!("CARGO_PKG_VERSION").to_string()),
+        threads: Some(info.threads as u64),
     };
     let mut s = serde_json::to_string_pretty(&summary).expect("summary serialises");
     s.push('\n');

@@ -64,11 +64,13 @@ pub struct StoredEvaluation {
 pub type StoredBatch = Vec<(Vec<f64>, Outcome)>;
 
 /// How many θ of a run ended as `evaluator_error`, and why (for `summary.json`).
-#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct EvaluatorErrors {
     /// θ labelled `evaluator_error`.
+    #[serde(default)]
     pub count: u64,
     /// Their reasons (e.g. `"no answer within 60 s"`) with the number of θ of each.
+    #[serde(default)]
     pub reasons: std::collections::BTreeMap<String, u64>,
 }
 

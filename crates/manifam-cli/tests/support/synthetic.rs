@@ -266,6 +266,7 @@ pub fn write_run(dir: &Path, seed: u64) -> Result<()> {
         evaluations: w.stages.iter().map(|s| s.evaluations).sum(),
         successes: w.stages.iter().map(|s| s.successes).sum(),
         seconds: w.stages.iter().map(|s| s.seconds).sum(),
+        test_set_size: 0,
         candidates,
         stages: w.stages,
         evaluator_errors: None,
