@@ -181,6 +181,96 @@ struct StageSamples<'a> {
     validate: Vec<&'a Sample>,
 }
 
+/// One Figure 3 panel before it is drawn: points, ellipses, title, caption.
+type PanelSpec = (Vec<ScatterPoint>, Vec<SliceGaussian>, String, String);
+
+/// One strategy of the winner with the validation samples assigned to it.
+struct StrategyRow<'a> {
+    /// The Gaussian's index.
+    index: usize,
+    /// Validation samples (at r) it most likely produced.
+    samples: Vec<&'a Sample>,
+    /// Successes among them.
+    successes: usize,
+    /// Their success rate (none without samples).
+    rate: Option<f64>,
+    /// Success rate of the showcase samples (at r = 1) it most likely produced.
+    rate_showcase: Option<f64>,
+    /// Those showcase samples.
+    showcase: usize,
+}
+
+/// The winner's strategies by weight, heaviest first, each with the samples assigned to it.
+fn strategy_rows<'a>(
+    st: &Strategies,
+    validate: &[&'a Sample],
+    showcase: &[&'a Sample],
+) -> Vec<StrategyRow<'a>> {
+    let assigned: Vec<usize> = validate.iter().map(|s| st.assign(&s.theta)).collect();
+    let assigned_showcase: Vec<usize> = showcase.iter().map(|s| st.assign(&s.theta)).collect();
+    let mut order: Vec<usize> = (0..st.len()).collect();
+    order.sort_by(|&i, &j| st.weight(j).total_cmp(&st.weight(i)).then(i.cmp(&j)));
+    order
+        .into_iter()
+        .map(|i| {
+            let samples: Vec<&Sample> = validate
+                .iter()
+                .zip(&assigned)
+                .filter(|(_, &a)| a == i)
+                .map(|(s, _)| *s)
+                .collect();
+            let successes = samples.iter().filter(|s| s.success).count();
+            let n_show = assigned_showcase.iter().filter(|&&a| a == i).count();
+            let ok_show = showcase
+                .iter()
+                .zip(&assigned_showcase)
+                .filter(|(s, &a)| a == i && s.success)
+                .count();
+            StrategyRow {
+                index: i,
+                rate: (!samples.is_empty()).then(|| successes as f64 / samples.len() as f64),
+                rate_showcase: (n_show > 0).then(|| ok_show as f64 / n_show as f64),
+                showcase: n_show,
+                samples,
+                successes,
+            }
+        })
+        .collect()
+}
+
+/// The table of strategies: weight, success at r and at r = 1.
+fn strategies_table(page: &mut Page, st: &Strategies, rows: &[StrategyRow<'_>], r: f64) {
+    let table_rows: Vec<(String, Vec<String>)> = rows
+        .iter()
+        .map(|row| {
+            (
+                String::new(),
+                vec![
+                    (row.index + 1).to_string(),
+                    format!("{:.3}", st.weight(row.index)),
+                    format!(
+                        "{} ({}/{})",
+                        fmt_rate(row.rate),
+                        row.successes,
+                        row.samples.len()
+                    ),
+                    format!("{} ({})", fmt_rate(row.rate_showcase), row.showcase),
+                ],
+            )
+        })
+        .collect();
+    page.table(
+        "strategies",
+        &[
+            "strategy",
+            "weight",
+            &format!("success at r = {r:.3}"),
+            "success at r = 1",
+        ],
+        &table_rows,
+    );
+}
+
 fn fmt_rate(rate: Option<f64>) -> String {
     rate.map(|r| format!("{:.1}%", 100.0 * r))
         .unwrap_or_else(|| "–".into())
@@ -535,7 +625,37 @@ impl Context_<'_> {
         }
     }
 
+    /// Figure 3: the slice through the data at five stages, one panel each.
     fn figure3(&self, page: &mut Page, colours: &LabelColours) -> Result<()> {
+        self.figure3_intro(page);
+        let winner = self.winner();
+        let samples = self.stage_samples(winner);
+        let rows = self.figure3_points(&samples, colours);
+        let (e1, er, r) = self.winner_ellipses();
+        let all_rows: Vec<&[ScatterPoint]> = rows.iter().map(Vec::as_slice).collect();
+        let (xr, yr) = self.ranges(&all_rows, &[e1.clone(), er.clone()].concat());
+        let specs = self.figure3_specs(rows, &samples, (e1, er, r), winner);
+        // Without a winner only the sampling stages have anything to show.
+        let shown = if winner.is_some() { specs.len() } else { 2 };
+        let panels = self.slice_panels(specs.into_iter().take(shown), (xr, yr))?;
+        legend(page, colours);
+        page.raw("<div class=\"grid\">");
+        for p in &panels {
+            page.raw("<figure>")
+                .image(&format!("{ASSETS_DIR}/{}", p.file), &p.title, 400)
+                .raw("<figcaption>")
+                .text(&p.caption)
+                .raw("</figcaption></figure>");
+        }
+        if winner.is_some() {
+            outcomes_note(page, colours, &samples.showcase, &samples.validate, r);
+        }
+        page.raw("</div>");
+        Ok(())
+    }
+
+    /// Figure 3's heading and the paragraph that explains its slice and rows.
+    fn figure3_intro(&self, page: &mut Page) {
         let (a, b) = self.slice;
         page.element("h2", "", "Sampled data at five stages (the run's Figure 3)");
         page.element(
@@ -549,15 +669,15 @@ impl Context_<'_> {
                 self.name(b)
             ),
         );
-        let success = plot::SUCCESS;
-        let winner = self.winner();
-        let StageSamples {
-            stratified,
-            relaxed,
-            refine,
-            showcase,
-            validate,
-        } = self.stage_samples(winner);
+    }
+
+    /// The points of Figure 3's five panels: the growing successful data set (earlier stages
+    /// grey), then fresh samples of the winner by label.
+    fn figure3_points(
+        &self,
+        s: &StageSamples<'_>,
+        colours: &LabelColours,
+    ) -> [Vec<ScatterPoint>; 5] {
         let carried = |rows: &[&Sample]| {
             rows.iter()
                 .map(|s| self.point(s, plot::CARRIED))
@@ -565,30 +685,43 @@ impl Context_<'_> {
         };
         let fresh = |rows: &[&Sample]| {
             rows.iter()
-                .map(|s| self.point(s, success))
+                .map(|s| self.point(s, plot::SUCCESS))
                 .collect::<Vec<_>>()
         };
-        let labelled = |rows: &[&Sample]| {
-            // Failures first, successes on top, so the family's shape stays visible.
-            let mut pts: Vec<(bool, ScatterPoint)> = rows
-                .iter()
-                .map(|s| {
-                    (
-                        s.success,
-                        self.point(s, colours.colour(s.display_label(), s.success)),
-                    )
-                })
-                .collect();
-            pts.sort_by_key(|(ok, _)| *ok);
-            pts.into_iter().map(|(_, p)| p).collect::<Vec<_>>()
-        };
-        let initial: Vec<&Sample> = stratified.iter().chain(relaxed.iter()).copied().collect();
-        let row1 = fresh(&stratified);
-        let row2 = [carried(&stratified), fresh(&relaxed)].concat();
-        let row3 = [carried(&initial), fresh(&refine)].concat();
-        let row4 = labelled(&showcase);
-        let row5 = labelled(&validate);
+        let initial: Vec<&Sample> = s
+            .stratified
+            .iter()
+            .chain(s.relaxed.iter())
+            .copied()
+            .collect();
+        [
+            fresh(&s.stratified),
+            [carried(&s.stratified), fresh(&s.relaxed)].concat(),
+            [carried(&initial), fresh(&s.refine)].concat(),
+            self.labelled_points(&s.showcase, colours),
+            self.labelled_points(&s.validate, colours),
+        ]
+    }
 
+    /// `rows` coloured by label, failures first and successes on top, so the family's shape
+    /// stays visible.
+    fn labelled_points(&self, rows: &[&Sample], colours: &LabelColours) -> Vec<ScatterPoint> {
+        let mut pts: Vec<(bool, ScatterPoint)> = rows
+            .iter()
+            .map(|s| {
+                (
+                    s.success,
+                    self.point(s, colours.colour(s.display_label(), s.success)),
+                )
+            })
+            .collect();
+        pts.sort_by_key(|(ok, _)| *ok);
+        pts.into_iter().map(|(_, p)| p).collect()
+    }
+
+    /// The winner's Gaussians in the slice at r = 1 and at its variance scale r, and r (1 when
+    /// there is no winner).
+    fn winner_ellipses(&self) -> (Vec<SliceGaussian>, Vec<SliceGaussian>, f64) {
         let strategies = self.family.map(Strategies::new);
         let ellipses = |scale: f64| -> Vec<SliceGaussian> {
             strategies
@@ -604,25 +737,30 @@ impl Context_<'_> {
             .as_ref()
             .map(|s| s.variance_scale())
             .unwrap_or(1.0);
-        let (e1, er) = (ellipses(1.0), ellipses(r));
-        let (xr, yr) = self.ranges(
-            &[&row1, &row2, &row3, &row4, &row5],
-            &[e1.clone(), er.clone()].concat(),
-        );
+        (ellipses(1.0), ellipses(r), r)
+    }
 
+    /// Figure 3's panels: points, ellipses, title and caption of each.
+    fn figure3_specs(
+        &self,
+        [row1, row2, row3, row4, row5]: [Vec<ScatterPoint>; 5],
+        s: &StageSamples<'_>,
+        (e1, er, r): (Vec<SliceGaussian>, Vec<SliceGaussian>, f64),
+        winner: Option<(usize, usize)>,
+    ) -> Vec<PanelSpec> {
         let n_strat = self.rows_of("stratified", None).count();
         let n_relaxed = self.rows_of("relaxed", None).count();
         let mk = winner
             .map(|(m, k)| format!("GMM_{{{m},{k}}}"))
             .unwrap_or_else(|| "no winner".into());
-        let specs: Vec<(Vec<ScatterPoint>, Vec<SliceGaussian>, String, String)> = vec![
+        vec![
             (
                 row1,
                 vec![],
                 "1 · Stratified sampling".into(),
                 format!(
                     "{} successes of {} stratified samples of Ω.",
-                    stratified.len(),
+                    s.stratified.len(),
                     n_strat
                 ),
             ),
@@ -632,7 +770,7 @@ impl Context_<'_> {
                 "2 · Relaxed-Gaussian sampling".into(),
                 format!(
                     "{} successes added from {} samples of relaxed Gaussians N(μ, sΣ).",
-                    relaxed.len(),
+                    s.relaxed.len(),
                     n_relaxed
                 ),
             ),
@@ -642,7 +780,7 @@ impl Context_<'_> {
                 "3 · After refinement".into(),
                 format!(
                     "{} successes added by refining {mk} with its inverse model.",
-                    refine.len()
+                    s.refine.len()
                 ),
             ),
             (
@@ -651,7 +789,7 @@ impl Context_<'_> {
                 "4 · Final GMM, r = 1".into(),
                 format!(
                     "{} fresh samples of {mk} before variance reduction, by label.",
-                    showcase.len()
+                    s.showcase.len()
                 ),
             ),
             (
@@ -660,29 +798,14 @@ impl Context_<'_> {
                 format!("5 · After variance reduction, r = {r:.3}"),
                 format!(
                     "{} fresh samples of {mk} at r = {r:.3}, by label.",
-                    validate.len()
+                    s.validate.len()
                 ),
             ),
-        ];
-        // Without a winner only the sampling stages have anything to show.
-        let shown = if winner.is_some() { specs.len() } else { 2 };
-        let panels = self.slice_panels(specs.into_iter().take(shown), (xr, yr))?;
-        legend(page, colours);
-        page.raw("<div class=\"grid\">");
-        for p in &panels {
-            page.raw("<figure>")
-                .image(&format!("{ASSETS_DIR}/{}", p.file), &p.title, 400)
-                .raw("<figcaption>")
-                .text(&p.caption)
-                .raw("</figcaption></figure>");
-        }
-        if winner.is_some() {
-            outcomes_note(page, colours, &showcase, &validate, r);
-        }
-        page.raw("</div>");
-        Ok(())
+        ]
     }
 
+    /// The section on the winner's strategies: a table of their success rates, then one card
+    /// per strategy with its scatter plot and rollouts.
     fn strategies(&self, page: &mut Page, colours: &LabelColours) -> Result<()> {
         page.element("h2", "", "Strategies of the winning family");
         let (Some(family), Some((m, k))) = (self.family, self.winner()) else {
@@ -708,8 +831,22 @@ impl Context_<'_> {
             .rows_of("showcase", Some((m, k)))
             .chain(self.rows_of("showcase", None).filter(|s| s.m == 0))
             .collect();
-        let assigned: Vec<usize> = validate.iter().map(|s| st.assign(&s.theta)).collect();
-        let assigned_showcase: Vec<usize> = showcase.iter().map(|s| st.assign(&s.theta)).collect();
+        let rows = strategy_rows(&st, &validate, &showcase);
+        strategies_table(page, &st, &rows, r);
+        let media = self.strategy_pictures(&st, &rows, &validate, colours)?;
+        self.strategy_cards(page, &st, &rows, &media, colours)
+    }
+
+    /// Each strategy's scatter plot (its own validation samples over everyone's, grey) and its
+    /// rollouts, in the order of `rows`.
+    fn strategy_pictures(
+        &self,
+        st: &Strategies,
+        rows: &[StrategyRow<'_>],
+        validate: &[&Sample],
+        colours: &LabelColours,
+    ) -> Result<Vec<(String, RolloutMedia)>> {
+        let r = st.variance_scale();
         let all_gaussians: Vec<SliceGaussian> =
             (0..st.len()).map(|i| st.slice(i, self.slice, r)).collect();
         let carried: Vec<ScatterPoint> = validate
@@ -717,70 +854,12 @@ impl Context_<'_> {
             .map(|s| self.point(s, plot::CARRIED))
             .collect();
         let (xr, yr) = self.ranges(&[&carried], &all_gaussians);
-        let mut order: Vec<usize> = (0..st.len()).collect();
-        order.sort_by(|&i, &j| st.weight(j).total_cmp(&st.weight(i)).then(i.cmp(&j)));
-
-        let mut rows = Vec::new();
-        for &i in &order {
-            let mine: Vec<&Sample> = validate
-                .iter()
-                .zip(&assigned)
-                .filter(|(_, &a)| a == i)
-                .map(|(s, _)| *s)
-                .collect();
-            let ok = mine.iter().filter(|s| s.success).count();
-            let mine_show = assigned_showcase.iter().filter(|&&a| a == i).count();
-            let ok_show = showcase
-                .iter()
-                .zip(&assigned_showcase)
-                .filter(|(s, &a)| a == i && s.success)
-                .count();
-            let rate = (!mine.is_empty()).then(|| ok as f64 / mine.len() as f64);
-            let rate_show = (mine_show > 0).then(|| ok_show as f64 / mine_show as f64);
-            rows.push(((i, mine, ok), rate, rate_show, mine_show));
-        }
-        let table_rows: Vec<(String, Vec<String>)> = rows
-            .iter()
-            .map(|((i, mine, ok), rate, rate_show, n_show)| {
-                (
-                    String::new(),
-                    vec![
-                        (i + 1).to_string(),
-                        format!("{:.3}", st.weight(*i)),
-                        format!("{} ({ok}/{})", fmt_rate(*rate), mine.len()),
-                        format!("{} ({n_show})", fmt_rate(*rate_show)),
-                    ],
-                )
-            })
-            .collect();
-        page.table(
-            "strategies",
-            &[
-                "strategy",
-                "weight",
-                &format!("success at r = {r:.3}"),
-                "success at r = 1",
-            ],
-            &table_rows,
-        );
-
-        // Pictures first, so the layout can depend on whether any strategy has rollouts.
         let mut media = Vec::new();
-        for ((i, mine, _), _, _, _) in &rows {
-            let i = *i;
+        for row in rows {
+            let i = row.index;
             let stem = format!("strategy-{}", i + 1);
             let mut points = carried.clone();
-            let mut own: Vec<(bool, ScatterPoint)> = mine
-                .iter()
-                .map(|s| {
-                    (
-                        s.success,
-                        self.point(s, colours.colour(s.display_label(), s.success)),
-                    )
-                })
-                .collect();
-            own.sort_by_key(|(ok, _)| *ok);
-            points.extend(own.into_iter().map(|(_, p)| p));
+            points.extend(self.labelled_points(&row.samples, colours));
             let mut gaussians = all_gaussians.clone();
             gaussians[i].highlight = true;
             let scatter = format!("{stem}-scatter.png");
@@ -795,8 +874,13 @@ impl Context_<'_> {
                 size: (800, 800),
             };
             plot::slice_png(&plot, &self.assets.join(&scatter))?;
-            let success = mine.iter().find(|s| s.success).map(|s| s.theta.as_slice());
-            let sampled: Vec<Vec<f64>> = mine
+            let success = row
+                .samples
+                .iter()
+                .find(|s| s.success)
+                .map(|s| s.theta.as_slice());
+            let sampled: Vec<Vec<f64>> = row
+                .samples
                 .iter()
                 .take(self.opts.rollouts_per_strategy)
                 .map(|s| s.theta.clone())
@@ -812,6 +896,20 @@ impl Context_<'_> {
                 )?,
             ));
         }
+        Ok(media)
+    }
+
+    /// One card per strategy (its line and pictures), after a note when no strategy could be
+    /// animated for one reason.
+    fn strategy_cards(
+        &self,
+        page: &mut Page,
+        st: &Strategies,
+        rows: &[StrategyRow<'_>],
+        media: &[(String, RolloutMedia)],
+        colours: &LabelColours,
+    ) -> Result<()> {
+        let r = st.variance_scale();
         let wide = media
             .iter()
             .any(|(_, m)| matches!(m, RolloutMedia::Pictures { .. }));
@@ -825,20 +923,26 @@ impl Context_<'_> {
         if let Some(first) = reasons.first().filter(|f| reasons.iter().all(|r| r == *f)) {
             page.element("p", "note", &format!("No animation: {first}."));
         }
-
         page.raw(if wide {
             "<div class=\"cards wide\">"
         } else {
             "<div class=\"cards\">"
         });
-        for (((i, mine, ok), rate, _, _), (scatter, media)) in rows.iter().zip(&media) {
-            let i = *i;
+        for (row, (scatter, media)) in rows.iter().zip(media) {
+            let i = row.index;
             page.raw("<div class=\"card\">");
             page.element("h3", "", &format!("Strategy {}", i + 1));
-            let line = strategy_line(st.weight(i), *rate, *ok, mine, r, colours);
+            let line = strategy_line(
+                st.weight(i),
+                row.rate,
+                row.successes,
+                &row.samples,
+                r,
+                colours,
+            );
             page.raw("<p>").raw(&line).raw("</p>");
             page.raw("<div class=\"media\">");
-            self.strategy_media(page, media, scatter, mine.len(), &reasons)?;
+            self.strategy_media(page, media, scatter, row.samples.len(), &reasons)?;
             page.raw("</div></div>");
         }
         page.raw("</div>");
