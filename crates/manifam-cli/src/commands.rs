@@ -7,6 +7,7 @@ use crate::cli::{
 };
 use anyhow::{Context, Result};
 use manifam::evaluator::{evaluate_within, labels};
+use manifam::pipeline::StreamKey;
 use manifam_run::config;
 use manifam_run::dir::{check_out_dir, NotStarted};
 use manifam_run::error::bad_input;
@@ -69,11 +70,18 @@ fn execute(run: OpenRun, threads: &Threads, quiet: bool) -> Result<()> {
             e.set_known_good(theta);
         }
     }
+    // An external command's requests carry each batch's key and the θ's seeds.
+    let seed = run.seed;
+    let announce = |key: &StreamKey| {
+        if let BuiltEvaluator::External(e) = &evaluator {
+            e.announce(seed, key);
+        }
+    };
     let options = ExecuteOptions {
         threads: threads.threads.map(|n| n as usize),
         quiet,
         abort_after,
-        announce: None,
+        announce: Some(&announce),
         faults: Some(&evaluator),
     };
     let Executed {

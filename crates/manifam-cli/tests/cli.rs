@@ -1219,6 +1219,192 @@ fn poison_theta_alone_become_evaluator_errors_counted_with_their_reason() {
 }
 
 #[test]
+fn with_on_error_abort_a_poison_theta_stops_the_run_resumably_and_resume_after_the_fix_gives_the_model(
+) {
+    let tmp = tempfile::tempdir().unwrap();
+    let flag = tmp.path().join("poisoned");
+    let faults = fixture("faults.py");
+    let cfg = command_config(
+        tmp.path(),
+        "abort",
+        &["python3", &faults, "poison", flag.to_str().unwrap()],
+        "workers = 2\nretries = 1\non_error = \"abort\"",
+    );
+    let run = |out: &Path| {
+        manifam()
+            .arg("run")
+            .arg(&cfg)
+            .args(["--quick", "--quiet", "--out"])
+            .arg(out)
+            .output()
+            .unwrap()
+    };
+    let clean = tmp.path().join("clean");
+    let clean_out = run(&clean);
+
+    std::fs::write(&flag, "").unwrap();
+    let dir = tmp.path().join("run");
+    let out = run(&dir);
+    let err = text(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    for needle in ["fails alone", "on_error = \"abort\"", "manifam resume"] {
+        assert!(err.contains(needle), "{needle:?} missing: {err}");
+    }
+    assert!(!dir.join("model.json").exists(), "the run did not finish");
+    let conn = rusqlite::Connection::open(dir.join("run.sqlite")).unwrap();
+    let errors: i64 = conn
+        .query_row(
+            "SELECT COUNT(*) FROM evaluations WHERE label = 'evaluator_error'",
+            [],
+            |r| r.get(0),
+        )
+        .unwrap();
+    assert_eq!(errors, 0, "nothing is recorded as evaluator_error");
+    drop(conn);
+
+    // The simulator is fixed: resuming ends as the run that never met the fault.
+    std::fs::remove_file(&flag).unwrap();
+    let out = manifam().arg("resume").arg(&dir).output().unwrap();
+    assert_eq!(
+        out.status.code(),
+        clean_out.status.code(),
+        "{}",
+        text(&out.stderr)
+    );
+    assert!(dir.join("model.json").exists(), "{}", text(&out.stderr));
+    same_outputs(&clean, &dir);
+}
+
+/// The requests `faults.py keys` logged: (key, θ, seed) for every θ sent with a key.
+fn logged_seeds(path: &Path) -> Vec<(String, Vec<f64>, u64)> {
+    let mut out = Vec::new();
+    for line in std::fs::read_to_string(path).unwrap().lines() {
+        let v: serde_json::Value = serde_json::from_str(line).unwrap();
+        let Some(key) = v["key"].as_str() else {
+            continue;
+        };
+        let thetas = v["thetas"].as_array().unwrap();
+        let seeds = v["seeds"].as_array().unwrap();
+        assert_eq!(thetas.len(), seeds.len(), "one seed per θ: {line}");
+        for (t, s) in thetas.iter().zip(seeds) {
+            let t: Vec<f64> = serde_json::from_value(t.clone()).unwrap();
+            out.push((key.to_string(), t, s.as_u64().unwrap()));
+        }
+    }
+    out
+}
+
+#[test]
+fn requests_carry_a_stable_batch_key_and_seeds_that_do_not_depend_on_the_workers() {
+    let tmp = tempfile::tempdir().unwrap();
+    let faults = fixture("faults.py");
+    let mut logs = Vec::new();
+    for workers in [1, 3] {
+        let log = tmp.path().join(format!("requests{workers}.jsonl"));
+        let cfg = command_config(
+            tmp.path(),
+            &format!("keys{workers}"),
+            &["python3", &faults, "keys", log.to_str().unwrap()],
+            &format!("workers = {workers}"),
+        );
+        let dir = tmp.path().join(format!("run{workers}"));
+        let out = manifam()
+            .arg("run")
+            .arg(&cfg)
+            .args(["--quick", "--quiet", "--out"])
+            .arg(&dir)
+            .output()
+            .unwrap();
+        assert!(dir.join("samples.csv").exists(), "{}", text(&out.stderr));
+        let mut seen = logged_seeds(&log);
+        assert!(!seen.is_empty());
+        assert!(
+            seen.iter().any(|(k, _, _)| k.starts_with("stratified/")),
+            "keys name the stage: {:?}",
+            seen[0]
+        );
+        seen.sort_by(|a, b| a.0.cmp(&b.0).then(a.1.partial_cmp(&b.1).unwrap()));
+        logs.push(seen);
+    }
+    // Another chunking (1 or 3 workers): each θ of each batch has the same key and seed.
+    assert_eq!(logs[0], logs[1]);
+    let mut seeds: Vec<u64> = logs[0].iter().map(|(_, _, s)| *s).collect();
+    let n = seeds.len();
+    seeds.sort_unstable();
+    seeds.dedup();
+    assert_eq!(seeds.len(), n, "every θ of the run has its own seed");
+}
+
+#[test]
+fn a_sigkilled_driver_leaves_no_worker_and_resume_gives_the_same_model() {
+    let tmp = tempfile::tempdir().unwrap();
+    let faults = fixture("faults.py");
+    // A marker in the workers' command lines, to count them.
+    let marker = format!("sigkill-driver-{}", std::process::id());
+    let cfg = command_config(
+        tmp.path(),
+        "killed",
+        &["python3", &faults, "ok", &marker],
+        "workers = 3",
+    );
+    let run = |out: &Path| {
+        let mut c = manifam();
+        c.arg("run")
+            .arg(&cfg)
+            .args(["--quick", "--quiet", "--out"])
+            .arg(out);
+        c
+    };
+    let clean = tmp.path().join("clean");
+    let clean_out = run(&clean).output().unwrap();
+
+    let dir = tmp.path().join("run");
+    let mut child = run(&dir)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
+    while !(dir.join("run.sqlite").exists() && stored_count(&dir) > 0) {
+        assert!(
+            std::time::Instant::now() < deadline,
+            "the run never stored a batch"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    child.kill().unwrap(); // SIGKILL
+    child.wait().unwrap();
+    assert_eq!(
+        poll_processes(&marker, |n| n == 0),
+        0,
+        "the workers end when the driver dies"
+    );
+    let out = manifam().arg("resume").arg(&dir).output().unwrap();
+    assert_eq!(
+        out.status.code(),
+        clean_out.status.code(),
+        "{}",
+        text(&out.stderr)
+    );
+    same_outputs(&clean, &dir);
+}
+
+#[test]
+fn resuming_a_run_of_a_python_function_says_to_resume_from_python() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("run");
+    let mut config = manifam_run::config::for_builtin("ring6", true).unwrap();
+    config.evaluator = manifam_run::config::EvaluatorSpec::Python { function: None };
+    // What the Python package leaves when its run stops before the end.
+    drop(manifam_run::run::open_run(&dir, config, 0, false).unwrap());
+    let out = manifam().arg("resume").arg(&dir).output().unwrap();
+    let err = text(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains("resume the run from Python"), "{err}");
+    assert!(dir.join("run.sqlite").exists(), "the run is kept");
+}
+
+#[test]
 fn timeouts_and_retries_kill_the_worker_process_group() {
     let tmp = tempfile::tempdir().unwrap();
     let marker = tmp.path().join("pg-timeout-marker");

@@ -30,6 +30,7 @@
 //! with the run, so `manifam resume` works from any directory.
 
 use crate::error::bad_input;
+use crate::external::OnError;
 use crate::tasks;
 use anyhow::Result;
 use manifam::pipeline::PipelineParams;
@@ -90,6 +91,17 @@ pub enum EvaluatorSpec {
         /// Longest reply line accepted, in bytes.
         #[serde(default = "default_max_reply_bytes")]
         max_reply_bytes: usize,
+        /// What a θ that fails alone after every retry does: recorded as `evaluator_error`
+        /// (default, not written) or the run stops resumably.
+        #[serde(default, skip_serializing_if = "OnError::is_record")]
+        on_error: OnError,
+    },
+    /// A Python function given to `manifam.run` or a `manifam.Run` driven by ask/tell, which
+    /// only Python can call: `manifam resume` refuses it and says to continue from Python.
+    Python {
+        /// The function's importable name (`module:function`), when it has one.
+        #[serde(default)]
+        function: Option<String>,
     },
 }
 
@@ -145,6 +157,7 @@ struct RawEvaluator {
     timeout_s: Option<f64>,
     retries: Option<i64>,
     max_reply_bytes: Option<i64>,
+    on_error: Option<String>,
 }
 
 /// The pipeline parameters for a run: [`PipelineParams::quick`] or the default, with `overrides`
@@ -303,7 +316,7 @@ pub fn parse(text: &str, default_task: &str, quick: bool) -> Result<Resolved> {
             ))
         }
         (Some(name), None) => {
-            for (key, given) in [("workers", ev.workers.is_some()), ("timeout_s", ev.timeout_s.is_some()), ("retries", ev.retries.is_some()), ("max_reply_bytes", ev.max_reply_bytes.is_some())] {
+            for (key, given) in [("workers", ev.workers.is_some()), ("timeout_s", ev.timeout_s.is_some()), ("retries", ev.retries.is_some()), ("max_reply_bytes", ev.max_reply_bytes.is_some()), ("on_error", ev.on_error.is_some())] {
                 if given {
                     return Err(bad_input(format!(
                         "config key evaluator.{key}: applies to an external `command` only, not to `builtin = {name:?}`"
@@ -337,7 +350,12 @@ pub fn parse(text: &str, default_task: &str, quick: bool) -> Result<Resolved> {
                 Some(r) if (0..=100).contains(&r) => r as u32,
                 Some(r) => return Err(bad_input(format!("config key evaluator.retries = {r}: allowed are whole numbers from 0 to 100"))),
             };
-            (EvaluatorSpec::Command { command, workers, timeout_s, retries, dir: None, max_reply_bytes }, None)
+            let on_error = match ev.on_error.as_deref() {
+                None | Some("record") => OnError::Record,
+                Some("abort") => OnError::Abort,
+                Some(o) => return Err(bad_input(format!("config key evaluator.on_error = {o:?}: allowed are \"record\" (a θ that fails alone is recorded as evaluator_error) and \"abort\" (the run stops, resumably)"))),
+            };
+            (EvaluatorSpec::Command { command, workers, timeout_s, retries, dir: None, max_reply_bytes, on_error }, None)
         }
     };
 
@@ -456,6 +474,7 @@ mod tests {
                 retries: 2,
                 dir: None,
                 max_reply_bytes: crate::external::DEFAULT_MAX_REPLY_BYTES,
+                on_error: OnError::Record,
             }
         );
         assert_eq!(r.config.pipeline, PipelineParams::quick());
@@ -469,6 +488,27 @@ mod tests {
         assert!(e.contains("colour"), "{e}");
         let e = err(&format!("{EXTERNAL}[pipeline]\nno_such_param = 1\n"));
         assert!(e.contains("no_such_param"), "{e}");
+    }
+
+    #[test]
+    fn on_error_takes_record_or_abort_for_commands_only() {
+        let e = err(&format!("{EXTERNAL}on_error = \"skip\"\n"));
+        assert!(
+            e.contains("evaluator.on_error") && e.contains("abort"),
+            "{e}"
+        );
+        let e = err("[evaluator]\nbuiltin = \"ring6\"\non_error = \"abort\"\n");
+        assert!(e.contains("evaluator.on_error"), "{e}");
+        let r = parse(&format!("{EXTERNAL}on_error = \"abort\"\n"), "t", true).unwrap();
+        let EvaluatorSpec::Command { on_error, .. } = r.config.evaluator else {
+            panic!("a command")
+        };
+        assert_eq!(on_error, OnError::Abort);
+        // The default is not written: stored configurations of earlier runs keep their bytes.
+        let r = parse(EXTERNAL, "t", true).unwrap();
+        assert!(!serde_json::to_string(&r.config)
+            .unwrap()
+            .contains("on_error"));
     }
 
     #[test]

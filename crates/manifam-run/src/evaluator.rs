@@ -59,6 +59,15 @@ pub fn build_evaluator(
     echo_stderr: bool,
 ) -> Result<BuiltEvaluator> {
     Ok(match spec {
+        EvaluatorSpec::Python { function } => {
+            let what = match function {
+                Some(f) => format!("the Python function {f}"),
+                None => "a Python function".to_string(),
+            };
+            return Err(bad_input(format!(
+                "this run's evaluator is {what}, which only Python can call: resume the run from Python, by calling manifam.run(space, evaluate, out=DIR) (or manifam.Run(space, DIR, ...) for ask/tell) again with the same output directory"
+            )));
+        }
         EvaluatorSpec::Builtin { name } => BuiltEvaluator::Builtin(Box::new(tasks::find(name)?)),
         EvaluatorSpec::Command {
             command,
@@ -67,6 +76,7 @@ pub fn build_evaluator(
             retries,
             dir,
             max_reply_bytes,
+            on_error,
         } => {
             let timeout = Duration::try_from_secs_f64(*timeout_s).map_err(|e| {
                 bad_input(format!("config key evaluator.timeout_s = {timeout_s}: {e}"))
@@ -75,6 +85,7 @@ pub fn build_evaluator(
                 command: command.clone(),
                 dir: dir.clone(),
                 workers: *workers,
+                on_error: *on_error,
                 timeout,
                 retries: *retries,
                 max_reply_bytes: *max_reply_bytes,

@@ -1,7 +1,9 @@
 //! External evaluators: `workers` copies of a user's command, spoken to in JSON Lines over
 //! stdin/stdout.
 //!
-//! Request (one line): `{"batch": <integer>, "thetas": [[...], ...]}`.
+//! Request (one line): `{"batch": <integer>, "key": <string>, "thetas": [[...], ...], "seeds":
+//! [<integer>, ...]}`; `key` and `seeds` ([`crate::protocol`]) are sent with the batches of a run
+//! (not with health probes or `manifam eval`), and a worker may ignore them.
 //! Response (one line): `{"batch": <same integer>, "outcomes": [{"success": <bool>, "score":
 //! <number or null>, "label": <string or null>}, ...]}`, one outcome per θ, in order.
 //!
@@ -18,7 +20,8 @@
 //! - **poison θ** (θ that make a working evaluator crash or hang): the failed chunk is sent
 //!   again one θ at a time; the θ that fail alone (after `retries` retries each) are failures
 //!   labelled `evaluator_error`, their reason is kept ([`ExternalEvaluator::fault_reason`]) and
-//!   the run goes on. The evaluator counts as working when a θ it answered before (or, at the
+//!   the run goes on; with [`OnError::Abort`] the first such θ stops the run instead, resumably,
+//!   as an outage does. The evaluator counts as working when a θ it answered before (or, at the
 //!   start, the batch's first or last θ alone) is answered again, which is checked after every θ
 //!   that fails alone.
 //!
@@ -31,6 +34,7 @@
 
 use crate::log::Log;
 use manifam::evaluator::labels;
+use manifam::pipeline::StreamKey;
 use manifam::{Evaluator, EvaluatorError, Outcome};
 use serde::Deserialize;
 use std::collections::{BTreeSet, HashMap, VecDeque};
@@ -48,6 +52,42 @@ pub const DEFAULT_MAX_REPLY_BYTES: usize = 16 << 20;
 /// How many of the workers' last stderr lines an outage message quotes.
 const RECENT_STDERR_LINES: usize = 8;
 
+/// What a run does with a θ that fails alone after every retry.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum OnError {
+    /// Record it as a failure labelled `evaluator_error` and go on (the default).
+    #[default]
+    Record,
+    /// Stop the run, recording nothing of the batch: once the simulator is fixed, resuming
+    /// evaluates the batch again.
+    Abort,
+}
+
+impl OnError {
+    /// Whether this is the default, [`OnError::Record`] (left out of stored configurations,
+    /// so that they keep their bytes).
+    pub fn is_record(&self) -> bool {
+        *self == OnError::Record
+    }
+}
+
+/// What one request carries besides θ: the batch's key and each θ's seed.
+#[derive(Clone, Copy)]
+struct Tags<'a> {
+    key: &'a str,
+    seeds: &'a [u64],
+}
+
+impl<'a> Tags<'a> {
+    fn slice(self, range: std::ops::Range<usize>) -> Tags<'a> {
+        Tags {
+            key: self.key,
+            seeds: &self.seeds[range],
+        }
+    }
+}
+
 /// Settings of an external evaluator.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ExternalConfig {
@@ -57,6 +97,8 @@ pub struct ExternalConfig {
     pub dir: Option<PathBuf>,
     /// Processes started.
     pub workers: usize,
+    /// What a θ that fails alone after every retry does to the run.
+    pub on_error: OnError,
     /// Time allowed for one chunk.
     pub timeout: Duration,
     /// Retries of a failed chunk.
@@ -286,9 +328,16 @@ impl Worker {
         &mut self,
         batch: u64,
         thetas: &[Vec<f64>],
+        tags: Option<Tags<'_>>,
         timeout: Duration,
     ) -> Result<Vec<Outcome>, Fault> {
-        let mut line = serde_json::json!({"batch": batch, "thetas": thetas}).to_string();
+        let mut line = match tags {
+            None => serde_json::json!({"batch": batch, "thetas": thetas}),
+            Some(t) => serde_json::json!({
+                "batch": batch, "key": t.key, "thetas": thetas, "seeds": t.seeds
+            }),
+        }
+        .to_string();
         line.push('\n');
         let stdin = self
             .stdin
@@ -476,6 +525,8 @@ pub struct ExternalEvaluator {
     known_good: Mutex<Option<Vec<f64>>>,
     /// Why each poison θ of this process failed.
     faults: Mutex<HashMap<Vec<u64>, String>>,
+    /// The run seed and the key of the batch evaluated next ([`ExternalEvaluator::announce`]).
+    next: Mutex<Option<(u64, StreamKey)>>,
 }
 
 /// A chunk's outcomes, or for each θ the fault it failed with.
@@ -503,6 +554,7 @@ impl ExternalEvaluator {
             recent,
             known_good: Mutex::new(None),
             faults: Mutex::new(HashMap::new()),
+            next: Mutex::new(None),
         })
     }
 
@@ -522,6 +574,12 @@ impl ExternalEvaluator {
         *self.known_good.lock().unwrap_or_else(|p| p.into_inner()) = Some(theta);
     }
 
+    /// The next call of `evaluate_batch` evaluates batch `key` of the run with seed `run_seed`:
+    /// its requests carry the batch's key and the θ's seeds ([`crate::protocol`]).
+    pub fn announce(&self, run_seed: u64, key: &StreamKey) {
+        *self.next.lock().unwrap_or_else(|p| p.into_inner()) = Some((run_seed, *key));
+    }
+
     fn known_good(&self) -> Option<Vec<f64>> {
         self.known_good
             .lock()
@@ -530,14 +588,19 @@ impl ExternalEvaluator {
     }
 
     /// One request of `thetas` to worker `id` (started if needed); a failed worker is killed.
-    fn attempt(&self, id: usize, thetas: &[Vec<f64>]) -> Result<Vec<Outcome>, Fault> {
+    fn attempt(
+        &self,
+        id: usize,
+        thetas: &[Vec<f64>],
+        tags: Option<Tags<'_>>,
+    ) -> Result<Vec<Outcome>, Fault> {
         let mut slot = self.workers[id].lock().unwrap_or_else(|p| p.into_inner());
         if slot.is_none() {
             *slot = Some(Worker::spawn(&self.config, id, &self.log, &self.recent)?);
         }
         let batch = self.next_batch.fetch_add(1, Ordering::Relaxed);
         let worker = slot.as_mut().expect("spawned above");
-        let result = worker.request(batch, thetas, self.config.timeout);
+        let result = worker.request(batch, thetas, tags, self.config.timeout);
         if let Err(fault) = &result {
             worker.kill();
             *slot = None;
@@ -555,11 +618,12 @@ impl ExternalEvaluator {
         &self,
         id: usize,
         thetas: &[Vec<f64>],
+        tags: Option<Tags<'_>>,
         attempts: u32,
     ) -> Result<Vec<Outcome>, Fault> {
         let mut last = None;
         for attempt in 1..=attempts {
-            match self.attempt(id, thetas) {
+            match self.attempt(id, thetas, tags) {
                 Ok(o) => return Ok(o),
                 Err(f) => {
                     if attempt < attempts {
@@ -579,11 +643,17 @@ impl ExternalEvaluator {
     /// that fail alone are errors; θ answered on the way keep their outcomes. After each θ that
     /// fails, the evaluator's health is checked on a θ it answered: `Err` when that fails too
     /// (the evaluator went down, the θ are not to blame).
-    fn isolate(&self, id: usize, thetas: &[Vec<f64>]) -> Result<ChunkResult, Fault> {
+    fn isolate(
+        &self,
+        id: usize,
+        thetas: &[Vec<f64>],
+        tags: Option<Tags<'_>>,
+    ) -> Result<ChunkResult, Fault> {
         let attempts = self.config.retries + 1;
         let mut out = ChunkResult::with_capacity(thetas.len());
-        for theta in thetas {
-            match self.with_retries(id, std::slice::from_ref(theta), attempts) {
+        for (i, theta) in thetas.iter().enumerate() {
+            let tags = tags.map(|t| t.slice(i..i + 1));
+            match self.with_retries(id, std::slice::from_ref(theta), tags, attempts) {
                 Ok(o) => {
                     self.set_known_good(theta.clone());
                     out.extend(o.into_iter().map(Ok));
@@ -598,7 +668,7 @@ impl ExternalEvaluator {
     /// Whether worker `id` answers a θ answered before (one attempt); false if there is none.
     fn answers_known_good(&self, id: usize) -> bool {
         match self.known_good() {
-            Some(t) => self.attempt(id, std::slice::from_ref(&t)).is_ok(),
+            Some(t) => self.attempt(id, std::slice::from_ref(&t), None).is_ok(),
             None => false,
         }
     }
@@ -612,7 +682,7 @@ impl ExternalEvaluator {
             None => Vec::new(),
         };
         for p in probes {
-            if self.attempt(0, std::slice::from_ref(&p)).is_ok() {
+            if self.attempt(0, std::slice::from_ref(&p), None).is_ok() {
                 self.set_known_good(p);
                 return true;
             }
@@ -657,14 +727,31 @@ impl Evaluator for ExternalEvaluator {
         if thetas.is_empty() {
             return Ok(Vec::new());
         }
+        let next = self.next.lock().unwrap_or_else(|p| p.into_inner()).take();
+        let (key, seeds) = match next {
+            Some((seed, key)) => (
+                crate::protocol::batch_key(&key),
+                crate::protocol::theta_seeds(seed, &key, thetas.len()),
+            ),
+            None => (String::new(), Vec::new()),
+        };
+        let tags = next.map(|_| Tags {
+            key: &key,
+            seeds: &seeds,
+        });
         let size = thetas.len().div_ceil(self.workers.len());
         let chunks: Vec<&[Vec<f64>]> = thetas.chunks(size).collect();
+        let chunk_tags =
+            |id: usize| tags.map(|t| t.slice(id * size..(id * size + chunks[id].len())));
         let attempts = self.config.retries + 1;
         let first: Vec<Result<Vec<Outcome>, Fault>> = std::thread::scope(|s| {
             let handles: Vec<_> = chunks
                 .iter()
                 .enumerate()
-                .map(|(id, c)| s.spawn(move || self.with_retries(id, c, attempts)))
+                .map(|(id, c)| {
+                    let t = chunk_tags(id);
+                    s.spawn(move || self.with_retries(id, c, t, attempts))
+                })
                 .collect();
             handles
                 .into_iter()
@@ -691,11 +778,12 @@ impl Evaluator for ExternalEvaluator {
                 .zip(first)
                 .enumerate()
                 .map(|(id, (c, r))| {
+                    let t = chunk_tags(id);
                     s.spawn(move || match r {
                         Ok(o) => Ok(o.into_iter().map(Ok).collect()),
                         Err(f) if c.len() == 1 && self.answers_known_good(id) => Ok(vec![Err(f)]),
                         Err(f) if c.len() == 1 => Err(f),
-                        Err(_) => self.isolate(id, c),
+                        Err(_) => self.isolate(id, c, t),
                     })
                 })
                 .collect();
@@ -717,6 +805,18 @@ impl Evaluator for ExternalEvaluator {
             }
         }
         let results = all;
+        if self.config.on_error == OnError::Abort {
+            if let Some((t, f)) = results
+                .iter()
+                .zip(thetas)
+                .find_map(|(r, t)| r.as_ref().err().map(|f| (t, f)))
+            {
+                return Err(EvaluatorError(format!(
+                    "θ = {t:?} fails alone ({}) after {attempts} attempts, and evaluator.on_error = \"abort\": the run stops with nothing of this batch recorded. Command {:?}; last fault: {}",
+                    f.reason, self.config.command, f.detail
+                )));
+            }
+        }
         let mut faults = self.faults.lock().unwrap_or_else(|p| p.into_inner());
         Ok(results
             .into_iter()

@@ -19,6 +19,7 @@ pub mod lock;
 pub mod log;
 pub mod output;
 pub mod progress;
+pub mod protocol;
 pub mod run;
 pub mod store;
 pub mod summary;
