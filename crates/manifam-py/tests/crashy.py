@@ -34,3 +34,8 @@ def kill_on_poison(thetas):
     if any(row[0] == 0.123 for row in thetas):
         os.kill(os.getpid(), signal.SIGKILL)
     return annulus.evaluate(thetas)
+
+
+def echo_seeds(thetas, seeds=None, key=None):
+    """Fails every θ, labelled with the batch's key and the θ's seed: what reached the worker."""
+    return [{"success": False, "score": None, "label": f"{key}:{s}"} for s in seeds]

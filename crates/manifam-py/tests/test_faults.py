@@ -111,3 +111,36 @@ def test_sigint_stops_a_running_script_and_the_run_resumes(reference, tmp_path):
     assert not (out / "model.json").exists()
     annulus_run(annulus.evaluate, out, command=annulus.COMMAND)
     assert same_outputs(reference, out)
+
+
+def test_with_on_error_abort_a_batch_that_fails_every_retry_stops_the_run_resumably(reference, tmp_path):
+    out = tmp_path / "run"
+    try:
+        annulus_run(FailingCalls({2, 3, 4}), out, command=annulus.COMMAND, on_error="abort")
+    except RuntimeError as e:
+        assert "simulator crashed" in str(e)
+    else:
+        raise AssertionError("the run went on")
+    assert not (out / "model.json").exists()
+    assert 'on_error="abort"' in (out / "run.log").read_text()
+    # Fixed, the run continues where it stopped and ends as the reference.
+    annulus_run(annulus.evaluate, out, command=annulus.COMMAND, on_error="abort")
+    assert same_outputs(reference, out)
+
+
+def test_dask_evaluator_with_on_error_abort_raises_at_a_theta_that_kills_its_worker(client):
+    thetas = np.array([[0.6, 0.0, 0.3], [0.123, 0.5, 0.0]])
+    evaluate = manifam.dask.DaskEvaluator(client, crashy.kill_on_poison, chunk=2, on_error="abort")
+    try:
+        evaluate(thetas)
+    except RuntimeError as e:
+        assert "abort" in str(e)
+    else:
+        raise AssertionError("the poison θ was recorded")
+
+
+def test_dask_evaluator_passes_each_chunk_its_seeds_and_the_batch_key(client):
+    thetas = np.zeros((5, 3))
+    outcomes = manifam.dask.DaskEvaluator(client, crashy.echo_seeds, chunk=2)(
+        thetas, seeds=[11, 12, 13, 14, 15], key="refine/m2/k3/i0/b1")
+    assert [o["label"] for o in outcomes] == [f"refine/m2/k3/i0/b1:{s}" for s in range(11, 16)]

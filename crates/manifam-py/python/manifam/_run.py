@@ -11,12 +11,9 @@ from ._outcomes import EVALUATOR_ERROR, normalize
 
 DEFAULT_RETRIES = 2
 
-# Stored as the evaluator of a run whose callable has no importable name: `manifam resume` then
-# stops at once with "cannot start evaluator command [...]", naming what to do, and records nothing.
-NOT_RESTARTABLE = [
-    "manifam: this run's evaluator is a Python callable without an importable name; "
-    "continue the run from Python with manifam.run(..., out=DIR)"
-]
+# Stored as the evaluator of a run whose callable has no importable name (or of an ask/tell run
+# without a command): `manifam resume` then exits with code 2, saying to resume from Python.
+NOT_RESTARTABLE = {"python": {"function": None}}
 
 
 class Result:
@@ -33,8 +30,11 @@ class Result:
         return f"Result(out={str(self.out)!r}, best={self.summary.get('best')!r})"
 
 
-def _command_spec(command, retries):
-    return {"command": {"command": list(command), "workers": 1, "timeout_s": 60.0, "retries": retries}}
+def _command_spec(command, retries, on_error="record"):
+    spec = {"command": list(command), "workers": 1, "timeout_s": 60.0, "retries": retries}
+    if on_error != "record":  # the default is not stored, as in a config file
+        spec["on_error"] = on_error
+    return {"command": spec}
 
 
 def _builtin_task(evaluate):
@@ -64,7 +64,7 @@ def _importable_name(fn):
     return f"{module}:{qualname}" if obj is fn else None
 
 
-def evaluator_spec(evaluate, retries=DEFAULT_RETRIES):
+def evaluator_spec(evaluate, retries=DEFAULT_RETRIES, on_error="record"):
     """What the run directory records as its evaluator, so that ``manifam resume`` can start it:
     a built-in task by name; a callable's ``manifam_command`` attribute (a command speaking the
     JSON Lines protocol); an importable function through ``<this python> -m manifam.worker NAME``."""
@@ -73,12 +73,12 @@ def evaluator_spec(evaluate, retries=DEFAULT_RETRIES):
         return {"builtin": {"name": builtin.name}}
     command = getattr(evaluate, "manifam_command", None)
     if command:
-        return _command_spec(command, retries)
+        return _command_spec(command, retries, on_error)
     name = _importable_name(evaluate)
     if name is not None:
         # This interpreter, by its path: `python3` on PATH may be another one, without manifam.
-        return _command_spec([sys.executable, "-m", "manifam.worker", name], retries)
-    return _command_spec(NOT_RESTARTABLE, retries)
+        return _command_spec([sys.executable, "-m", "manifam.worker", name], retries, on_error)
+    return NOT_RESTARTABLE
 
 
 class Run:
@@ -104,7 +104,7 @@ class Run:
     def __init__(self, space, out, seed=0, params=None, *, task=None, quick=False, threads=None,
                  force=False, progress=True, command=None, evaluator=None, slice_dims=None):
         if evaluator is None:
-            evaluator = _command_spec(command or NOT_RESTARTABLE, DEFAULT_RETRIES)
+            evaluator = NOT_RESTARTABLE if command is None else _command_spec(command, DEFAULT_RETRIES)
         self._dim = space.dim
         self._native = _native.Run(
             space,
@@ -168,9 +168,10 @@ class Run:
         self.close()
 
 
-def _evaluate_batch(r, evaluate, key, thetas, retries):
+def _evaluate_batch(r, evaluate, key, thetas, retries, on_error="record"):
     """Calls `evaluate` like manifam calls an external worker: an exception (or an answer of the
-    wrong shape) is retried up to `retries` times, then the batch's θ are evaluator_error."""
+    wrong shape) is retried up to `retries` times, then the batch's θ are evaluator_error (or,
+    with ``on_error="abort"``, the exception stops the run, resumably)."""
     n = len(thetas)
     for attempt in range(retries + 1):
         try:
@@ -179,19 +180,24 @@ def _evaluate_batch(r, evaluate, key, thetas, retries):
             what = f"{type(e).__name__}: {e}"
             if attempt < retries:
                 r.log(f"evaluate, batch {key}: {what}; retrying ({attempt + 1} of {retries} retries)")
+            elif on_error == "abort":
+                r.log(f"evaluate, batch {key}: {what}; on_error=\"abort\": the run stops, resumably")
+                raise
             else:
                 r.log(f"evaluate, batch {key}: {what}; giving up: its {n} θ are recorded as {EVALUATOR_ERROR}")
     return [(False, None, EVALUATOR_ERROR)] * n
 
 
 def run(space, evaluate, out, seed=0, params=None, threads=None, *, task=None, quick=False,
-        force=False, retries=DEFAULT_RETRIES, progress=True, command=None):
+        force=False, retries=DEFAULT_RETRIES, progress=True, command=None, on_error="record"):
     """Runs the whole method with ``evaluate(thetas)`` as the evaluator and returns its :class:`Result`.
 
     ``evaluate`` gets a float64 array of shape (n, d), the θ of one batch inside ``space``, and
     returns a bool array of n successes or a list of n dicts ``{"success", "score", "label"}``.
     An exception (or a wrong answer) is retried ``retries`` times, then the batch's θ are
-    recorded as failures labelled ``evaluator_error``, as for a crashing external worker.
+    recorded as failures labelled ``evaluator_error``, as for a crashing external worker; with
+    ``on_error="abort"`` the exception stops the run instead, and calling ``run`` again after the
+    fix continues it.
 
     ``out`` receives the run directory of ``manifam run``; calling ``run`` again with the same
     ``out``, configuration and seed continues an interrupted run (Ctrl-C stops it cleanly), and so
@@ -200,8 +206,11 @@ def run(space, evaluate, out, seed=0, params=None, threads=None, *, task=None, q
     cores); results do not depend on it. ``params``, ``quick``, ``task``, ``force``: as for
     :class:`Run` (``task`` defaults to the built-in task's name, else the directory's name).
     """
+    if on_error not in ("record", "abort"):
+        raise ValueError(f"on_error={on_error!r}: give \"record\" or \"abort\"")
     builtin = _builtin_task(evaluate)
-    spec = evaluator_spec(evaluate, retries) if command is None else _command_spec(command, retries)
+    spec = (evaluator_spec(evaluate, retries, on_error) if command is None
+            else _command_spec(command, retries, on_error))
     r = Run(
         space, out, seed, params,
         task=task or (builtin.name if builtin is not None else None),
@@ -211,7 +220,7 @@ def run(space, evaluate, out, seed=0, params=None, threads=None, *, task=None, q
     try:
         while not r.done:
             key, thetas = r.ask()
-            r._native.tell(key, _evaluate_batch(r, evaluate, key, thetas, retries))
+            r._native.tell(key, _evaluate_batch(r, evaluate, key, thetas, retries, on_error))
     except BaseException:
         r.close()
         raise

@@ -27,9 +27,14 @@ __all__ = ["CommandFunction", "DaskEvaluator"]
 log = logging.getLogger("manifam.dask")
 
 
-def _evaluate_chunk(fn, thetas):
-    # Checked on the worker, so a wrong answer fails this task like an exception does.
-    return as_dicts(normalize(fn(thetas), len(thetas)))
+def _evaluate_chunk(fn, thetas, seeds=None, key=None):
+    # Checked on the worker, so a wrong answer fails this task like an exception does. The
+    # protocol's key and seeds reach `fn` only when the batch came with them.
+    if seeds is None:
+        got = fn(thetas)
+    else:
+        got = fn(thetas, seeds=seeds, key=key)
+    return as_dicts(normalize(got, len(thetas)))
 
 
 class DaskEvaluator:
@@ -45,12 +50,19 @@ class DaskEvaluator:
     resubmits the tasks of a worker that dies; a chunk whose task still fails (its workers kept
     dying, ``distributed.scheduler.allowed-failures`` times, or ``fn`` raised) is resubmitted one
     θ per task, and a θ whose own task fails is recorded as ``evaluator_error``: a θ that kills
-    its worker every time ends there, and the run goes on.
+    its worker every time ends there, and the run goes on. With ``on_error="abort"`` such a θ
+    raises instead (:func:`manifam.run` then stops the run, resumably).
+
+    Called with ``seeds`` (one per θ) and ``key`` (the batch's), as the bridge does with the
+    protocol's fields, it passes each chunk's seeds and the key on: ``fn(thetas, seeds=..., key=...)``.
     """
 
-    def __init__(self, client, fn, chunk=None):
+    def __init__(self, client, fn, chunk=None, on_error="record"):
         if chunk is not None and int(chunk) < 1:
             raise ValueError(f"chunk={chunk}: give a positive number of θ per task, or None")
+        if on_error not in ("record", "abort"):
+            raise ValueError(f"on_error={on_error!r}: give \"record\" or \"abort\"")
+        self.on_error = on_error
         self.client = client
         self.fn = fn
         self.chunk = None if chunk is None else int(chunk)
@@ -77,17 +89,20 @@ class DaskEvaluator:
         finally:
             self.client.cancel([f for f in futures if not f.done()])
 
-    def __call__(self, thetas):
+    def __call__(self, thetas, seeds=None, key=None):
         import numpy as np
 
         thetas = np.asarray(thetas, dtype=np.float64)
+        if seeds is not None and len(seeds) != len(thetas):
+            raise ValueError(f"{len(seeds)} seeds for {len(thetas)} θ: give one seed per θ")
+        part = (lambda a, b: None) if seeds is None else (lambda a, b: list(seeds[a:b]))
         batch = self._batch
         self._batch += 1
         size = self._chunk_size(len(thetas))
         starts = list(range(0, len(thetas), size))
         futures = [
-            self.client.submit(_evaluate_chunk, self.fn, thetas[s:s + size], pure=False,
-                               key=f"manifam-{self._id}-{batch}-{j}")
+            self.client.submit(_evaluate_chunk, self.fn, thetas[s:s + size], part(s, s + size), key,
+                               pure=False, key=f"manifam-{self._id}-{batch}-{j}")
             for j, s in enumerate(starts)
         ]
         outcomes = []
@@ -95,15 +110,17 @@ class DaskEvaluator:
             if ok:
                 outcomes.extend(got)
             else:
-                outcomes.extend(self._one_by_one(batch, j, thetas[s:s + size], got))
+                outcomes.extend(self._one_by_one(batch, j, thetas[s:s + size], got,
+                                                 part(s, s + size), key))
         return outcomes
 
-    def _one_by_one(self, batch, j, chunk, error):
+    def _one_by_one(self, batch, j, chunk, error, seeds=None, key=None):
         log.warning("manifam.dask: batch %d, chunk %d failed (%s: %s); resubmitting its %d θ one per task",
                     batch, j, type(error).__name__, error, len(chunk))
         futures = [
-            self.client.submit(_evaluate_chunk, self.fn, chunk[i:i + 1], pure=False,
-                               key=f"manifam-{self._id}-{batch}-{j}-{i}")
+            self.client.submit(_evaluate_chunk, self.fn, chunk[i:i + 1],
+                               None if seeds is None else seeds[i:i + 1], key,
+                               pure=False, key=f"manifam-{self._id}-{batch}-{j}-{i}")
             for i in range(len(chunk))
         ]
         outcomes = []
@@ -112,6 +129,8 @@ class DaskEvaluator:
                 outcomes.extend(got)
             else:
                 kind = "kept killing its workers" if isinstance(got, KilledWorker) else f"failed ({type(got).__name__}: {got})"
+                if self.on_error == "abort":
+                    raise RuntimeError(f"manifam.dask: batch {batch}, θ {i} of chunk {j} {kind}, and on_error=\"abort\"")
                 log.warning("manifam.dask: batch %d, θ %d of chunk %d %s: recorded as %s",
                             batch, i, j, kind, EVALUATOR_ERROR)
                 outcomes.append({"success": False, "score": None, "label": EVALUATOR_ERROR})

@@ -47,7 +47,10 @@ def main(argv=None):
             if not line.strip():
                 continue
             request = json.loads(line)
-            outcomes = evaluate(request["thetas"]) if request["thetas"] else []
+            # The batch's key and the θ's seeds go on to the workers' processes.
+            seeds = request.get("seeds")
+            outcomes = (evaluate(request["thetas"], seeds=seeds, key=request.get("key"))
+                        if request["thetas"] else [])
             protocol.write(json.dumps({"batch": request["batch"], "outcomes": outcomes}) + "\n")
             protocol.flush()
     finally:

@@ -17,9 +17,12 @@ class _Process:
         self.lock = threading.Lock()
         self.batch = 0
 
-    def request(self, thetas):
+    def request(self, thetas, seeds=None, key=None):
         self.batch += 1
-        self.proc.stdin.write(json.dumps({"batch": self.batch, "thetas": thetas}) + "\n")
+        request = {"batch": self.batch, "thetas": thetas}
+        if seeds is not None:
+            request.update(key=key, seeds=[int(s) for s in seeds])
+        self.proc.stdin.write(json.dumps(request) + "\n")
         self.proc.stdin.flush()
         line = self.proc.stdout.readline()
         if not line:
@@ -37,7 +40,8 @@ class _Process:
 class CommandFunction:
     """``fn(thetas)`` that sends θ to a long-lived process of ``command`` (a list: program and
     arguments) speaking manifam's JSON Lines protocol, one process per Dask worker process.
-    Calls on one worker take turns on its process. A process that exits, or answers garbage, is
+    The protocol's ``seeds`` and ``key``, when given, go with the request. Calls on one worker take
+    turns on its process. A process that exits, or answers garbage, is
     killed and the call raises (Dask then reports the task failed); the next call starts a new one.
     """
 
@@ -52,16 +56,16 @@ class CommandFunction:
                 p = _processes[key] = _Process(self.command)
             return key, p
 
-    def __call__(self, thetas):
-        key, p = self._process()
+    def __call__(self, thetas, seeds=None, key=None):
+        name, p = self._process()
         with p.lock:
             try:
-                return p.request([[float(v) for v in row] for row in thetas])
+                return p.request([[float(v) for v in row] for row in thetas], seeds, key)
             except Exception:
                 p.kill()
                 with _lock:
-                    if _processes.get(key) is p:
-                        del _processes[key]
+                    if _processes.get(name) is p:
+                        del _processes[name]
                 raise
 
     def __repr__(self):
