@@ -2,10 +2,12 @@
 //!
 //! **Coverage** of N model samples: draw N exact points E uniformly from the true region and an
 //! independent exact sample F of the same size; δ = median over e ∈ E of the distance from e to
-//! its nearest point of F, divided by 0.5. Coverage is the fraction of E whose nearest
-//! *successful* model sample lies within δ. An ideal sampler (uniform on the region) scores
-//! close to 1; a sampler that reaches only a slice of each mode scores the slice's share, while
-//! its mode shares can still be right.
+//! its nearest point of F. Coverage is the fraction of E whose nearest *successful* model sample
+//! lies within δ, divided by 0.5, the fraction F itself reaches at that δ: F scores exactly 1,
+//! another exact sample ≈ 1. δ is calibrated per task and N by F; a sampler that reaches only a
+//! slice of each mode, or puts too little density somewhere, scores less, while its mode shares
+//! can still be right. (A δ of twice the median, first used, let exact and badly broken samplers
+//! alike score ≈ 1 in 12–16 dimensions: [`coverage_at`] with `delta_scale` = 2.)
 //!
 //! The **oracle** is a full-covariance mixture with k = 7 fitted to 5 000 exact samples of the
 //! region, its covariances scaled by the one r that brings its samples to the success target.
@@ -59,6 +61,21 @@ pub fn coverage(
     successes: &[bool],
     seed: u64,
 ) -> f64 {
+    coverage_at(task, samples, successes, seed, 1.0) / 0.5
+}
+
+/// The fraction of the exact points E within δ = `delta_scale` × the median nearest-neighbour
+/// distance (E to F) of a successful sample. [`coverage`] is this at `delta_scale` = 1, divided
+/// by the 0.5 that F itself scores there; `delta_scale` = 2 is the wider δ first used, under
+/// which an exact sampler scores ≈ 1 and so do badly broken models in 12–16 dimensions
+/// (docs/method.md).
+pub fn coverage_at(
+    task: &dyn KnownAnswer,
+    samples: &DMatrix<f64>,
+    successes: &[bool],
+    seed: u64,
+    delta_scale: f64,
+) -> f64 {
     assert_eq!(samples.nrows(), successes.len(), "one outcome per sample");
     let n = samples.nrows();
     if n == 0 {
@@ -67,7 +84,7 @@ pub fn coverage(
     let mut rng = from_seed(seed);
     let exact = task.sample_region(n, &mut rng);
     let independent = task.sample_region(n, &mut rng);
-    let delta = median(nearest_distances(&exact, &independent)) / 0.5;
+    let delta = median(nearest_distances(&exact, &independent)) * delta_scale;
     let ok: Vec<usize> = (0..n).filter(|&i| successes[i]).collect();
     let hits = samples.select_rows(&ok);
     let near = nearest_distances(&exact, &hits);
@@ -96,6 +113,9 @@ pub struct Oracle {
     pub success_rate: f64,
     /// Coverage of those samples.
     pub coverage: f64,
+    /// The fraction of the exact points within the wider δ = 2 × the median nearest-neighbour
+    /// distance of those samples ([`coverage_at`] with `delta_scale` = 2).
+    pub coverage_wide: f64,
 }
 
 fn rate_at(task: &dyn KnownAnswer, gmm: &Gmm, r: f64, n: usize, rng: &mut Rng) -> f64 {
@@ -131,12 +151,14 @@ pub fn oracle(task: &dyn KnownAnswer, target: f64, n: usize, seed: u64) -> Resul
     let (x, _) = gmm.sample(n, r, &mut rng);
     let ok = outcomes(task, &x);
     let success_rate = ok.iter().filter(|&&b| b).count() as f64 / n as f64;
+    let coverage_wide = coverage_at(task, &x, &ok, seed ^ 0x5eed, 2.0);
     let coverage = coverage(task, &x, &ok, seed ^ 0x5eed);
     Ok(Oracle {
         gmm,
         r,
         success_rate,
         coverage,
+        coverage_wide,
     })
 }
 
@@ -157,7 +179,7 @@ mod tests {
         assert!(full > 0.9, "exact samples cover {full}");
 
         // Squeeze every point towards its piece's centre along the last six local axes: the
-        // points stay in their mode (the slab is symmetric about 0) but fill a tenth of its width: a 2-D slice of an 8-D mode. In 8 dimensions δ is wide (twice the median nearest-neighbour distance), so even this slice keeps ≈ 0.8 (docs/method.md).
+        // points stay in their mode (the slab is symmetric about 0) but fill a tenth of its width: a 2-D slice of an 8-D mode.
         let mut slice = exact.clone();
         for i in 0..n {
             let t: Vec<f64> = exact.row(i).iter().copied().collect();
@@ -186,13 +208,43 @@ mod tests {
         );
         let thin = coverage(&task, &slice, &all, 7);
         assert!(
-            thin < 0.85 * full,
+            thin < 0.5 * full,
             "a thin slice covers {thin} against {full}"
         );
 
         // Failed samples do not count.
         let none = coverage(&task, &exact, &vec![false; n], 7);
         assert_eq!(none, 0.0);
+    }
+
+    /// In 16 dimensions, exact samples of all but the largest mode (62 % of the volume) lose
+    /// most of the coverage. With δ = twice the median nearest-neighbour distance they kept
+    /// ≈ 1 (the nearest sample of another mode lies within that δ).
+    #[test]
+    fn dropping_a_mode_in_16_dimensions_loses_coverage() {
+        let task = super::super::ellipsoids16();
+        let n = 2_000;
+        let all = vec![true; n];
+        let exact = task.sample_region(n, &mut from_seed(1));
+        let full = coverage(&task, &exact, &all, 7);
+        assert!(full > 0.9, "exact samples cover {full}");
+        let shares = task.mode_shares();
+        let largest = (0..shares.len())
+            .max_by(|&a, &b| shares[a].total_cmp(&shares[b]))
+            .unwrap();
+        let pool = task.sample_region(4 * n, &mut from_seed(2));
+        let rest: Vec<usize> = (0..pool.nrows())
+            .filter(|&i| {
+                task.true_mode(&pool.row(i).iter().copied().collect::<Vec<_>>()) != Some(largest)
+            })
+            .take(n)
+            .collect();
+        assert_eq!(rest.len(), n);
+        let dropped = coverage(&task, &pool.select_rows(&rest), &all, 7);
+        assert!(
+            dropped < 0.6 * full,
+            "without its largest mode a sample covers {dropped} against {full}"
+        );
     }
 
     #[test]

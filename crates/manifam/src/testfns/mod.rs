@@ -28,7 +28,7 @@ mod noisy;
 mod ring;
 mod rotated;
 
-pub use coverage::{coverage, nearest_distances, oracle, outcomes, Oracle};
+pub use coverage::{coverage, coverage_at, nearest_distances, oracle, outcomes, Oracle};
 pub use ellipsoids::{ellipsoids16, regions12, EllipsoidMode, EllipsoidUnion};
 pub use noisy::{noisy_ring6, Noisy};
 pub use ring::{ring6, Ring};
