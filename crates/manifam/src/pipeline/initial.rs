@@ -4,7 +4,8 @@
 //! - Stratified rounds of `n_stratified` θ (Latin hypercube per batch, or one scrambled Sobol
 //!   sequence over all rounds). More rounds run, up to `max_stratified`, while fewer than two
 //!   successes are known; for the `manifam` variant a second round always runs, rounds continue
-//!   until `min_stratified` θ are spent, and further ones
+//!   until `min_stratified` θ are spent and `min_stratified_successes` successes are known, and
+//!   further ones
 //!   while the last round found a success that no relaxed proposal built from the earlier
 //!   successes explains (Mahalanobis² above the χ²_d 0.999 quantile under every proposal
 //!   Gaussian): stratified exploration continues while new regions keep appearing.
@@ -239,7 +240,11 @@ fn stratified(ctx: &mut Ctx, reg: f64) -> Result<(Vec<Vec<f64>>, usize)> {
         let more = if initial.len() < 2 {
             true
         } else {
-            p.variant == Variant::Manifam && (round == 1 || done < p.min_stratified || novel > 0)
+            p.variant == Variant::Manifam
+                && (round == 1
+                    || done < p.min_stratified
+                    || initial.len() < p.min_stratified_successes
+                    || novel > 0)
         };
         if round > 1 && novel > 0 && p.variant == Variant::Manifam {
             ctx.message(format!(

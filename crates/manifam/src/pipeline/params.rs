@@ -94,12 +94,20 @@ pub struct PipelineParams {
     /// Stratified samples of step 1's first round. Default 10 000.
     pub n_stratified: usize,
     /// Cap on stratified samples over all rounds (more rounds run while fewer than 2 successes
-    /// are known, and, for `manifam`, while a round finds a new region). Default 50 000.
+    /// are known, and, for `manifam`, while a round finds a new region or fewer than
+    /// `min_stratified_successes` successes are known). Default 80 000.
     pub max_stratified: usize,
     /// `manifam` only: stratified θ always spent before exploration may stop. A mode holding
     /// 10⁻⁴ of Ω (the small ball of `balls8`) is missed by 20 000 uniform θ with probability
     /// e⁻² ≈ 0.14 and by 40 000 with e⁻⁴ ≈ 0.02. Capped by `max_stratified`. Default 40 000.
     pub min_stratified: usize,
+    /// `manifam` only: stratified rounds continue, up to `max_stratified`, until this many
+    /// stratified successes are known. The successes of uniform θ fall in each mode in
+    /// proportion to its share q of the success volume, so a mode is missed with probability
+    /// ≈ e^(−q·n): with 100, e⁻¹⁰ ≈ 5 · 10⁻⁵ for a 10 % mode, whatever fraction of Ω succeeds
+    /// (a fixed θ count misses a 10 % mode of a region holding 0.12 % of Ω with probability
+    /// e⁻⁴·⁸ at 40 000 θ). 0 turns the rule off. Default 100.
+    pub min_stratified_successes: usize,
     /// n_initial: successes to collect in step 1 before building models. Default 1 000.
     pub n_initial: usize,
     /// n_sample: samples per relaxed-Gaussian iteration. Default 1 000.
@@ -270,8 +278,9 @@ impl Default for PipelineParams {
             variant: Variant::Manifam,
             design: Design::Lhs,
             n_stratified: 10_000,
-            max_stratified: 50_000,
+            max_stratified: 80_000,
             min_stratified: 40_000,
+            min_stratified_successes: 100,
             n_initial: 1_000,
             n_sample: 1_000,
             s: 2.0,
@@ -359,6 +368,7 @@ impl PipelineParams {
             n_stratified: 2_000,
             max_stratified: 8_000,
             min_stratified: 4_000,
+            min_stratified_successes: 0,
             n_initial: 300,
             n_sample: 400,
             max_initial_evaluations: 20_000,
