@@ -139,25 +139,33 @@ pub(crate) fn search(ctx: &mut Ctx, model: &Model) -> Result<Scaled> {
 }
 
 /// Smallest per-strategy scale tried, as a fraction of r_min: a strategy that misses the target
-/// there fails close to its own centre (its samples lie within ≈ 0.14 of its standard deviations
-/// at r_min = 0.2) and is pruned.
-const PRUNE_FRACTION: f64 = 0.1;
+/// there fails at its own centre (its samples lie within ≈ 0.07 of its standard deviations
+/// per direction at r_min = 0.2). At 0.1 · r_min, strategies of the 2-D hand whose centre and
+/// every point of a small ball around it succeed were pruned at 0.96 (docs/method.md).
+const PRUNE_FRACTION: f64 = 0.025;
 
 /// Samples per strategy and probe round, at least.
 const MIN_PER_STRATEGY: usize = 40;
 
-/// The default variant's step 2b: a variance scale rᵢ per strategy, pruning, volume weights.
+/// The default variant's step 2b: a variance scale rᵢ per strategy, splitting or pruning the
+/// strategies that fail near their centre, volume weights.
 ///
 /// 1. Every probe round draws the same number of samples from each live strategy i at its own
 ///    rᵢ (stage `variance_search`, iteration = round). A strategy that reaches c_succ_rate keeps
 ///    its rᵢ as its largest known pass, one that misses it as its smallest known fail; the next
 ///    rᵢ is the geometric midpoint of the two (a quarter of rᵢ while no pass is known). A strategy
-///    that already passes at r_max stays there; one that misses at r_min · 0.1 is pruned.
-/// 2. The weights are refitted to `unbiased` (successes close to uniform on the success set,
+///    that already passes at r_max stays there; one that misses at r_min · 0.025 fails near its
+///    own centre.
+/// 2. **Split before pruning**: each strategy that failed near its centre is split in two along
+///    its widest axis ([`split`]), each half fitted to the successes of `unbiased` it is
+///    responsible for (a Gaussian over two arcs of a curved region has its centre between them;
+///    each half lies on one), and the halves are probed as in 1 (iterations `max_probes` and
+///    on). Halves that fail near their centre too are pruned.
+/// 3. The weights are refitted to `unbiased` (successes close to uniform on the success set,
 ///    in PCA coordinates): weights-only EM with the fitted Gaussians, so each strategy's weight
 ///    is the share of the success volume it explains rather than the even weights the inverse
 ///    model drives refinement to. Every strategy keeps a weight of at least 10⁻³.
-/// 3. The mixture is rebuilt with covariances (rᵢ / r)·Σᵢ and r = maxᵢ rᵢ, so a reader that
+/// 4. The mixture is rebuilt with covariances (rᵢ / r)·Σᵢ and r = maxᵢ rᵢ, so a reader that
 ///    samples N(μᵢ, r·Σᵢ') gets each strategy at its own scale. Validation as in [`search`]: when
 ///    the validated rate is below c − ε/2, r shrinks by a factor 0.85 (at most three
 ///    validations); the candidate is discarded when the last one misses c − ε.
@@ -170,69 +178,40 @@ pub(crate) fn search_per_strategy(
     let (c, eps) = (p.c_succ_rate, p.eps_succ);
     let k = model.gmm.k();
     let floor = p.r_min * PRUNE_FRACTION;
-    let mut r = vec![p.r_max; k];
-    let mut pass: Vec<Option<f64>> = vec![None; k];
-    let mut fail: Vec<Option<f64>> = vec![None; k];
-    let mut pruned = vec![false; k];
-    let mut settled = vec![false; k];
-    for round in 0..p.max_probes {
-        let live: Vec<usize> = (0..k).filter(|&i| !pruned[i] && !settled[i]).collect();
-        if live.is_empty() {
-            break;
+    let parents = model.gmm.components().to_vec();
+    let (parent_scale, parent_history) = probe_strategies(ctx, model, &parents, 0)?;
+    let mut fitted: Vec<crate::stats::Gaussian> = Vec::new();
+    let mut scale: Vec<f64> = Vec::new();
+    let mut log = strategy_log(model, "", &parent_history, &parent_scale);
+    for (g, s) in parents.iter().zip(&parent_scale) {
+        if let Some(s) = s {
+            fitted.push(g.clone());
+            scale.push(*s);
         }
-        let per = (p.n_probe / live.len()).max(MIN_PER_STRATEGY);
-        let scales = r.clone();
-        let gmm = &model.gmm;
-        let mut gen = |rng: &mut Rng, first: usize, size: usize| {
-            // Sample index j belongs to live strategy j / per, whatever the batch split.
-            let mut out = Vec::with_capacity(size);
-            let mut j = first;
-            while j < first + size {
-                let s = live[j / per];
-                let run = ((j / per + 1) * per).min(first + size) - j;
-                let z = gmm.sample_component(s, run, scales[s], rng);
-                out.extend(super::exec::rows_of(&model.pca.lift(&z)));
-                j += run;
-            }
-            out
-        };
-        let (_, outcomes) = ctx.run(
-            Stage::VarianceSearch,
-            model.m,
-            k,
-            round,
-            per * live.len(),
-            &mut gen,
-        )?;
-        for (slot, &s) in live.iter().enumerate() {
-            let ok = outcomes[slot * per..(slot + 1) * per]
-                .iter()
-                .filter(|o| o.success)
-                .count();
-            let rate = ok as f64 / per as f64;
-            if rate >= c {
-                pass[s] = Some(r[s]);
-            } else {
-                fail[s] = Some(r[s]);
-            }
-            match (pass[s], fail[s]) {
-                (Some(_), None) => settled[s] = true, // passes at r_max
-                (None, Some(f)) if f <= floor => pruned[s] = true,
-                (None, Some(f)) => r[s] = (f * 0.25).max(floor),
-                (Some(a), Some(b)) => {
-                    r[s] = (a * b).sqrt();
-                    settled[s] = b / a < 1.3 || (rate - c).abs() < 0.5 * eps;
-                }
-                (None, None) => unreachable!("every probed strategy passed or failed"),
+    }
+    let failed: Vec<usize> = (0..k).filter(|&i| parent_scale[i].is_none()).collect();
+    let halves: Vec<crate::stats::Gaussian> = failed
+        .iter()
+        .flat_map(|&i| split(&model.gmm, i, unbiased))
+        .collect();
+    if !halves.is_empty() {
+        let (half_scale, half_history) = probe_strategies(ctx, model, &halves, p.max_probes)?;
+        log.push_str(&strategy_log(model, "half ", &half_history, &half_scale));
+        for (g, s) in halves.iter().zip(&half_scale) {
+            if let Some(s) = s {
+                fitted.push(g.clone());
+                scale.push(*s);
             }
         }
     }
-    // Strategies still unsettled keep their largest known pass; one never seen to pass is pruned.
-    let scale: Vec<Option<f64>> = (0..k)
-        .map(|i| if pruned[i] { None } else { pass[i] })
-        .collect();
-    let kept: Vec<usize> = (0..k).filter(|&i| scale[i].is_some()).collect();
-    if kept.is_empty() {
+    ctx.message(format!(
+        "per-strategy scales of m = {}, k = {k} ({} of {k} failed near their centre, split into {} halves; {} strategies kept):{log}",
+        model.m,
+        failed.len(),
+        halves.len(),
+        fitted.len()
+    ));
+    if fitted.is_empty() {
         // Every strategy misses the target even near its centre: measure the whole mixture there
         // once (its own validation key, never a probe's), so the candidate still has a rate and
         // can be handed out as the closest one.
@@ -248,14 +227,11 @@ pub(crate) fn search_per_strategy(
         };
         return Ok((model.clone(), scaled));
     }
-    let r_top = kept.iter().map(|&i| scale[i].unwrap()).fold(0.0, f64::max);
-    let comps: Vec<crate::stats::Gaussian> = kept
+    let r_top = scale.iter().copied().fold(0.0, f64::max);
+    let comps: Vec<crate::stats::Gaussian> = fitted
         .iter()
-        .map(|&i| model.gmm.components()[i].scaled(scale[i].unwrap() / r_top))
-        .collect();
-    let fitted: Vec<crate::stats::Gaussian> = kept
-        .iter()
-        .map(|&i| model.gmm.components()[i].clone())
+        .zip(&scale)
+        .map(|(g, s)| g.scaled(s / r_top))
         .collect();
     let weights = volume_weights(&fitted, unbiased)?;
     let gmm = crate::stats::Gmm::new(weights, comps)?;
@@ -296,6 +272,164 @@ pub(crate) fn search_per_strategy(
         }
         rr *= 0.85;
     }
+}
+
+/// Step 1 of [`search_per_strategy`] for the Gaussians `comps` (PCA coordinates of `model`),
+/// probe rounds numbered from `first_round`: each Gaussian's largest scale seen to reach
+/// c_succ_rate (`None`: it missed even at r_min · [`PRUNE_FRACTION`]), and its probes (r, rate).
+#[allow(clippy::type_complexity)]
+fn probe_strategies(
+    ctx: &mut Ctx,
+    model: &Model,
+    comps: &[crate::stats::Gaussian],
+    first_round: usize,
+) -> Result<(Vec<Option<f64>>, Vec<Vec<(f64, f64)>>)> {
+    let p = ctx.params;
+    let c = p.c_succ_rate;
+    let eps = p.eps_succ;
+    let k = comps.len();
+    let key_k = model.gmm.k();
+    let floor = p.r_min * PRUNE_FRACTION;
+    let mut r = vec![p.r_max; k];
+    let mut pass: Vec<Option<f64>> = vec![None; k];
+    let mut fail: Vec<Option<f64>> = vec![None; k];
+    let mut pruned = vec![false; k];
+    let mut settled = vec![false; k];
+    let mut history: Vec<Vec<(f64, f64)>> = vec![Vec::new(); k];
+    for round in 0..p.max_probes {
+        let live: Vec<usize> = (0..k).filter(|&i| !pruned[i] && !settled[i]).collect();
+        if live.is_empty() {
+            break;
+        }
+        let per = (p.n_probe / live.len()).max(MIN_PER_STRATEGY);
+        let scales = r.clone();
+        let mut gen = |rng: &mut Rng, first: usize, size: usize| {
+            // Sample index j belongs to live strategy j / per, whatever the batch split.
+            let mut out = Vec::with_capacity(size);
+            let mut j = first;
+            while j < first + size {
+                let s = live[j / per];
+                let run = ((j / per + 1) * per).min(first + size) - j;
+                let z = comps[s].sample_n(run, scales[s], rng);
+                out.extend(super::exec::rows_of(&model.pca.lift(&z)));
+                j += run;
+            }
+            out
+        };
+        let (_, outcomes) = ctx.run(
+            Stage::VarianceSearch,
+            model.m,
+            key_k,
+            first_round + round,
+            per * live.len(),
+            &mut gen,
+        )?;
+        for (slot, &s) in live.iter().enumerate() {
+            let ok = outcomes[slot * per..(slot + 1) * per]
+                .iter()
+                .filter(|o| o.success)
+                .count();
+            let rate = ok as f64 / per as f64;
+            history[s].push((r[s], rate));
+            if rate >= c {
+                pass[s] = Some(r[s]);
+            } else {
+                fail[s] = Some(r[s]);
+            }
+            match (pass[s], fail[s]) {
+                (Some(_), None) => settled[s] = true, // passes at r_max
+                (None, Some(f)) if f <= floor => pruned[s] = true,
+                (None, Some(f)) => r[s] = (f * 0.25).max(floor),
+                (Some(a), Some(b)) => {
+                    r[s] = (a * b).sqrt();
+                    settled[s] = b / a < 1.3 || (rate - c).abs() < 0.5 * eps;
+                }
+                (None, None) => unreachable!("every probed strategy passed or failed"),
+            }
+        }
+    }
+    // Strategies still unsettled keep their largest known pass; one never seen to pass has none.
+    let scale = (0..k)
+        .map(|i| if pruned[i] { None } else { pass[i] })
+        .collect();
+    Ok((scale, history))
+}
+
+/// Component `i` of `gmm` split in two along its widest axis: the rows of `data` (PCA
+/// coordinates) it is most responsible for, divided by the sign of their offset along that
+/// axis; each half is N(its mean, its covariance shrunk toward the parent's with the axis
+/// narrowed to 0.36 of its variance, m + 1 pseudo-points). Empty when either half has fewer
+/// than two points or cannot be fitted.
+fn split(
+    gmm: &crate::stats::Gmm,
+    i: usize,
+    data: &nalgebra::DMatrix<f64>,
+) -> Vec<crate::stats::Gaussian> {
+    let g = &gmm.components()[i];
+    let m = g.dim();
+    let resp = gmm.responsibilities(data);
+    let eig = g.cov().clone().symmetric_eigen();
+    let top = (0..m)
+        .max_by(|&a, &b| eig.eigenvalues[a].total_cmp(&eig.eigenvalues[b]))
+        .expect("a Gaussian has a dimension");
+    let axis = eig.eigenvectors.column(top).into_owned();
+    let lambda = eig.eigenvalues[top];
+    // The moment-preserving split N(μ ± 0.8√λ v, Σ − 0.64 λ vvᵀ) gives each half's prior.
+    let prior = g.cov() - &axis * axis.transpose() * (0.64 * lambda);
+    let mut sides: [Vec<usize>; 2] = [Vec::new(), Vec::new()];
+    for row in 0..data.nrows() {
+        let mine = (0..gmm.k()).all(|j| resp[(row, j)] <= resp[(row, i)]);
+        if mine {
+            let offset: f64 = (0..m)
+                .map(|c| (data[(row, c)] - g.mean()[c]) * axis[c])
+                .sum();
+            sides[usize::from(offset > 0.0)].push(row);
+        }
+    }
+    if sides.iter().any(|s| s.len() < 2) {
+        return Vec::new();
+    }
+    let nu = (m + 1) as f64;
+    let mut out = Vec::new();
+    for side in &sides {
+        let pts = data.select_rows(side);
+        let n = side.len() as f64;
+        let mean = pts.row_mean().transpose();
+        let cov = (crate::stats::mvn::ml_covariance(&pts) * n + &prior * nu) / (n + nu);
+        let cov = (&cov + cov.transpose()) * 0.5;
+        match crate::stats::Gaussian::new(mean, cov) {
+            Ok(h) => out.push(h),
+            Err(_) => return Vec::new(),
+        }
+    }
+    out
+}
+
+/// Lines per strategy: its fitted weight, every probe (r: rate) and whether it was kept.
+fn strategy_log(
+    model: &Model,
+    what: &str,
+    history: &[Vec<(f64, f64)>],
+    scale: &[Option<f64>],
+) -> String {
+    let mut out = String::new();
+    for (i, h) in history.iter().enumerate() {
+        let probes: Vec<String> = h.iter().map(|(r, v)| format!("{r:.3}: {v:.2}")).collect();
+        let end = match scale[i] {
+            Some(r) => format!("kept at r = {r:.3}"),
+            None => "failed near its centre".to_string(),
+        };
+        let weight = if what.is_empty() {
+            format!(" (weight {:.3})", model.gmm.weights()[i])
+        } else {
+            String::new()
+        };
+        out.push_str(&format!(
+            "\n  {what}strategy {i}{weight}: {}; {end}",
+            probes.join(", ")
+        ));
+    }
+    out
 }
 
 /// Weights-only EM of `components` on `data` (rows in their space): each weight becomes the
