@@ -45,7 +45,11 @@ fn main() {
         .find(|t| t.name() == args[0])
         .expect("a known task");
     let seed: u64 = args[1].parse().unwrap();
-    let c = if task.success_ceiling() < 1.0 { 0.85 } else { 0.97 };
+    let c = if task.success_ceiling() < 1.0 {
+        0.85
+    } else {
+        0.97
+    };
     let params = PipelineParams {
         c_succ_rate: c,
         ..PipelineParams::default()
@@ -54,7 +58,15 @@ fn main() {
         task: task.as_ref(),
         counts: BTreeMap::new(),
     };
-    let res = run(task.space(), task.as_ref(), &params, seed, task.name(), &mut trace).unwrap();
+    let res = run(
+        task.space(),
+        task.as_ref(),
+        &params,
+        seed,
+        task.name(),
+        &mut trace,
+    )
+    .unwrap();
     for ((s, m, k, it), (n, c)) in &trace.counts {
         let stage = Stage::from_number(*s).unwrap().as_str();
         println!("{stage} m={m} k={k} it={it}: {n} θ, successes per mode {c:?}");

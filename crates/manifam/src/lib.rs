@@ -63,7 +63,7 @@
 //! candidates.extend(pipeline::build_candidate(&mut exec, &initial, groups.as_ref(), m, k)?);
 //!
 //! // Step 3: score on Θ_test (every success seen so far) and pick the winner.
-//! let selected = pipeline::select(&mut exec, candidates);
+//! let selected = pipeline::select(&mut exec, &initial, candidates);
 //! if let Some(best) = selected.best_candidate() {
 //!     assert!(best.success_rate >= params.c_succ_rate - params.eps_succ);
 //! }

@@ -80,7 +80,7 @@ fn steps_by_hand_give_what_run_gives() {
             candidates.extend(c);
         }
     }
-    let selected = pipeline::select(&mut exec, candidates);
+    let selected = pipeline::select(&mut exec, &initial, candidates);
     pipeline::showcase(&mut exec, &selected).unwrap();
     let by_hand = exec.finish(&initial, selected);
     assert_same(&by_run, &by_hand);

@@ -25,7 +25,7 @@
 //!   proposing in every region found, whatever its share of the successes.
 
 use super::exec::{matrix_of, Ctx, Executor};
-use super::params::{Design, Variant};
+use super::params::{Design, Selection, Variant};
 use super::{Event, Stage};
 use crate::error::{Error, Result};
 use crate::rng::{stream, Rng};
@@ -171,6 +171,35 @@ impl Initial {
     pub fn is_empty(&self) -> bool {
         self.successes.is_empty()
     }
+
+    /// The successes the models are fitted to under the selection rule `rule`: all of them for
+    /// SS, all but the [`held_out`](Self::held_out) ones for the log-likelihood.
+    pub fn fit_points(&self, rule: Selection) -> Vec<Vec<f64>> {
+        (0..self.len())
+            .filter(|&i| !is_held_out(i, rule))
+            .map(|i| self.successes[i].clone())
+            .collect()
+    }
+
+    /// The successes held out of every fit that score the log-likelihood selection: every
+    /// [`HOLD_OUT`]-th, in the order found (rows of d; none for the SS rule). They are close to
+    /// uniform on the success set and no model sees them.
+    pub fn held_out(&self, rule: Selection) -> DMatrix<f64> {
+        let d = self.successes.first().map_or(0, Vec::len);
+        let rows: Vec<Vec<f64>> = (0..self.len())
+            .filter(|&i| is_held_out(i, rule))
+            .map(|i| self.successes[i].clone())
+            .collect();
+        matrix_of(&rows, d)
+    }
+}
+
+/// One in `HOLD_OUT` step-1 successes is held out of every fit under the log-likelihood
+/// selection ([`Initial::held_out`]).
+pub const HOLD_OUT: usize = 5;
+
+fn is_held_out(i: usize, rule: Selection) -> bool {
+    rule == Selection::LogLikelihood && i % HOLD_OUT == HOLD_OUT - 1
 }
 
 /// Runs `f` and adds to `stage`'s wall time what it spent outside batches (batches count their

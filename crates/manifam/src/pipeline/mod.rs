@@ -8,7 +8,9 @@
 //!    GMM_{m,k} by inverse-model sampling ([`refine`], §3.4.1–3.4.2), then binary-search the
 //!    variance scale r to reach c_succ_rate ± ε_succ ([`variance`], §3.4.3).
 //! 3. **Select** the candidate with the smallest squared distance SS to the test set Θ_test, a
-//!    downsample of every success seen ([`mod@select`], §3.5.1).
+//!    downsample of every success seen ([`mod@select`], §3.5.1); the `manifam` variant instead
+//!    holds every fifth step-1 success out of every fit ([`Initial::held_out`]) and selects by
+//!    their mean log-density under each candidate ([`log_likelihood`]).
 //!
 //! With the `line` plan, the best m of the first line (over m at k = `k_first`) is chosen with a
 //! provisional test set (a downsample of the successes seen by then); the final choice uses the
@@ -211,7 +213,8 @@ pub struct Candidate {
     pub squared_distance_std: Option<f64>,
     /// SS with Σ_lost = diag(σ̄²) (variances); `None` for discarded models.
     pub squared_distance_variance: Option<f64>,
-    /// Mean log-density of Θ_test under the model as sampled ([`log_likelihood`]); `None` for
+    /// Mean log-density under the model as sampled ([`log_likelihood`]) of the held-out step-1
+    /// successes (log-likelihood selection) or of Θ_test (SS selection); `None` for
     /// discarded models, −∞ when m < d.
     pub log_likelihood: Option<f64>,
     /// Success rate of fresh samples at r.
@@ -359,7 +362,7 @@ pub fn run(
     let initial = collect(&mut ctx)?;
     let groups = find_groups(&mut ctx, &initial)?;
     let candidates = build_candidates(&mut ctx, &initial, groups.as_ref())?;
-    let selected = select(&mut ctx, candidates);
+    let selected = select(&mut ctx, &initial, candidates);
     showcase(&mut ctx, &selected)?;
     Ok(ctx.finish(&initial, selected))
 }

@@ -37,7 +37,9 @@ pub fn build_candidate(
     k: usize,
 ) -> Result<Option<Candidate>> {
     let before = ctx.evaluations;
-    let refined = match refine(ctx, &initial.successes, groups, m, k) {
+    // Under the log-likelihood selection the held-out successes stay out of every fit.
+    let fit = initial.fit_points(ctx.params.selection());
+    let refined = match refine(ctx, &fit, groups, m, k) {
         Ok(r) => r,
         Err(e @ (Error::Numerical { .. } | Error::Invalid { .. })) => {
             let reason = format!("model could not be fitted: {e}");
@@ -53,7 +55,7 @@ pub fn build_candidate(
         }
         Err(e) => return Err(e),
     };
-    let (model, scaled) = scale(ctx, initial, refined.model, m, k)?;
+    let (model, scaled) = scale(ctx, &fit, refined.model, m, k)?;
     let mut family = family_of(ctx, &model, m, &scaled)?;
     family.strategies = strategy_trials(&family, &scaled.validation);
     Ok(Some(Candidate {
@@ -74,9 +76,10 @@ pub fn build_candidate(
 }
 
 /// The variance search of the variant on a fitted model; the model handed out and its scale.
+/// `fit` are the step-1 successes the model was fitted to (the volume weights' data).
 fn scale(
     ctx: &mut Executor,
-    initial: &Initial,
+    fit: &[Vec<f64>],
     fitted: Model,
     m: usize,
     k: usize,
@@ -93,9 +96,7 @@ fn scale(
             (fitted, scaled)
         }
         Variant::Manifam => {
-            let unbiased = fitted
-                .pca
-                .project(&matrix_of(&initial.successes, ctx.d()), m);
+            let unbiased = fitted.pca.project(&matrix_of(fit, ctx.d()), m);
             search_per_strategy(ctx, &fitted, &unbiased)?
         }
     };
@@ -220,7 +221,7 @@ pub fn build_candidates(
             let k1 = p.first_k();
             let line: Vec<(usize, usize)> = ms.iter().map(|&m| (m, k1)).collect();
             build_round(ctx, initial, groups, &line, &mut built)?;
-            if let Some(m) = line_m(ctx, &built, k1) {
+            if let Some(m) = line_m(ctx, initial, &built, k1) {
                 let rest: Vec<(usize, usize)> =
                     ks.iter().filter(|&&k| k != k1).map(|&k| (m, k)).collect();
                 build_round(ctx, initial, groups, &rest, &mut built)?;
@@ -233,12 +234,13 @@ pub fn build_candidates(
 /// The m of the line plan's second round: the best m of the line at k1 by the selection rule on
 /// a provisional test set; when no m reached the target at k1, the m whose samples came
 /// closest to it, since another k may get it there.
-fn line_m(ctx: &mut Executor, built: &[Candidate], k1: usize) -> Option<usize> {
+fn line_m(ctx: &mut Executor, initial: &Initial, built: &[Candidate], k1: usize) -> Option<usize> {
     let p = ctx.params;
     let test = test_set(ctx);
+    let held_out = initial.held_out(p.selection());
     let scores: Vec<(f64, f64)> = built
         .iter()
-        .map(|c| selection_score(c, &test, p.selection(), p.distance()))
+        .map(|c| selection_score(c, &test, &held_out, p.selection(), p.distance()))
         .collect();
     match best_of(built, &scores) {
         Some(i) => {

@@ -13,6 +13,7 @@
 //! success target is charged for the coverage it lost. A lost direction with σ̄ = 0 costs 0.
 
 use super::exec::{matrix_of, Executor};
+use super::initial::Initial;
 use super::params::{DistanceReading, Selection};
 use super::Candidate;
 use crate::stats::{Gmm, Pca};
@@ -38,13 +39,21 @@ impl Selected {
 }
 
 /// Selects the winner (§3.5.1): Θ_test is a downsample of every success the executor has seen;
-/// every kept candidate gets its SS (both readings of Σ_lost) and log-likelihood on it, and the
-/// kept candidate with the smallest score by the selection rule wins (first on ties). Makes no
-/// evaluations; reports the winner (or that there is none) as a message.
-pub fn select(ctx: &mut Executor, mut candidates: Vec<Candidate>) -> Selected {
+/// every kept candidate gets its SS on it (both readings of Σ_lost) and its log-likelihood (of
+/// `initial`'s held-out successes under the log-likelihood rule, [`Initial::held_out`]; of
+/// Θ_test under SS), and the kept candidate with the smallest score by the selection rule wins
+/// (first on ties). Makes no evaluations; reports the winner (or that there is none) as a
+/// message.
+pub fn select(ctx: &mut Executor, initial: &Initial, mut candidates: Vec<Candidate>) -> Selected {
     let p = ctx.params;
     let (reading, rule) = (p.distance(), p.selection());
     let test = test_set(ctx);
+    let held_out = initial.held_out(rule);
+    let scored = if held_out.nrows() > 0 {
+        &held_out
+    } else {
+        &test
+    };
     let mut scores = Vec::with_capacity(candidates.len());
     for c in candidates.iter_mut() {
         let ss_std = score(c, &test, DistanceReading::Std);
@@ -53,14 +62,14 @@ pub fn select(ctx: &mut Executor, mut candidates: Vec<Candidate>) -> Selected {
             DistanceReading::Std => ss_std,
             DistanceReading::Variance => ss_var,
         };
-        scores.push(selection_score(c, &test, rule, reading));
+        scores.push(selection_score(c, &test, &held_out, rule, reading));
         if c.discarded.is_none() {
             c.log_likelihood = Some(log_likelihood(
                 &c.model.pca,
                 c.model.m,
                 &c.model.gmm,
                 c.r,
-                &test,
+                scored,
             ));
             c.squared_distance_std = Some(ss_std);
             c.squared_distance_variance = Some(ss_var);
@@ -102,11 +111,12 @@ pub(crate) fn test_set(ctx: &Executor) -> DMatrix<f64> {
     all.select_rows(&idx)
 }
 
-/// The selection score, smaller is better: SS, or minus the mean log-density of Θ_test (with SS
-/// breaking ties between candidates without a density, m < d).
+/// The selection score, smaller is better: SS to Θ_test, or minus the mean log-density of the
+/// held-out successes (with SS breaking ties between candidates without a density, m < d).
 pub(crate) fn selection_score(
     c: &Candidate,
     test: &DMatrix<f64>,
+    held_out: &DMatrix<f64>,
     rule: Selection,
     reading: DistanceReading,
 ) -> (f64, f64) {
@@ -114,7 +124,7 @@ pub(crate) fn selection_score(
     match rule {
         Selection::SquaredDistance => (ss, 0.0),
         Selection::LogLikelihood => {
-            let ll = log_likelihood(&c.model.pca, c.model.m, &c.model.gmm, c.r, test);
+            let ll = log_likelihood(&c.model.pca, c.model.m, &c.model.gmm, c.r, held_out);
             (-ll, ss)
         }
     }
