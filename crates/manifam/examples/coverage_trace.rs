@@ -1,4 +1,5 @@
-//! Per stage, the successes each mode of a test task received during a run.
+//! Per stage and iteration, the θ a default run of a test task evaluated and the successes each
+//! true mode received (the last count: outside every mode); then every candidate.
 //!
 //! ```text
 //! cargo run -p manifam --release --example coverage_trace -- TASK SEED [target]
@@ -9,10 +10,13 @@ use manifam::pipeline::{run, PipelineParams, RunHooks, Stage, StreamKey};
 use manifam::testfns::{builtin_known, KnownAnswer};
 use std::collections::BTreeMap;
 
+/// (stage, m, k, iteration).
+type Key = (u64, u64, u64, u64);
+
 struct Trace<'a> {
     task: &'a dyn KnownAnswer,
     /// (stage, m, k, iteration) → successes per mode (+ outside).
-    counts: BTreeMap<(u64, u64, u64, u64), (usize, Vec<usize>)>,
+    counts: BTreeMap<Key, (usize, Vec<usize>)>,
 }
 
 impl RunHooks for Trace<'_> {
