@@ -1,14 +1,20 @@
 //! The default variant covers the whole success region of every test task: on one seed per task,
 //! its model's fresh samples succeed within ±0.02 of the target (for a noisy task: the success
 //! ceiling times the share of samples in the true region), give every mode ≥ 1 % of the samples,
-//! reach at least 0.8 of the oracle's coverage, within 150,000 evaluations.
+//! reach at least 0.8 of the oracle's share of exact points within the wide δ (twice the median
+//! nearest-neighbour distance, the first definition) and at least 0.4 of the oracle's
+//! coverage (δ = the median: the calibrated metric, under which the default reaches 0.4–0.9 of
+//! the oracle, docs/method.md; 0.4 catches a model shrunk or missing a large mode), within
+//! 150,000 evaluations.
 //!
 //! The full table (seeds 1–3, default settings) is in docs/method.md, made by
 //! `cargo run -p manifam --release --example coverage`.
 
 use manifam::pipeline::{run, NoHooks, PipelineParams};
 use manifam::rng::from_seed;
-use manifam::testfns::{builtin_known, coverage, mode_histogram, oracle, outcomes, KnownAnswer};
+use manifam::testfns::{
+    builtin_known, coverage, coverage_at, mode_histogram, oracle, outcomes, KnownAnswer,
+};
 
 const N: usize = 4_000;
 
@@ -44,9 +50,11 @@ fn check(task: &dyn KnownAnswer, seed: u64) -> Result<String, String> {
         ok.iter().filter(|&&b| b).count() as f64 / N as f64
     };
     let cov = coverage(task, &pts, &ok, 2_000 + seed);
-    let oracle = oracle(task, c, N, 99).unwrap().coverage;
+    let wide = coverage_at(task, &pts, &ok, 2_000 + seed, 2.0);
+    let o = oracle(task, c, N, 99).unwrap();
+    let (oracle, oracle_wide) = (o.coverage, o.coverage_wide);
     let line = format!(
-        "{} seed {seed}: rate {rate:.3} (target {c}), shares {:?}, coverage {cov:.3} / oracle {oracle:.3}, {} evaluations, m = {}, k = {}",
+        "{} seed {seed}: rate {rate:.3} (target {c}), shares {:?}, coverage {cov:.3} / oracle {oracle:.3}, wide δ {wide:.3} / oracle {oracle_wide:.3}, {} evaluations, m = {}, k = {}",
         task.name(),
         &hist[..task.n_modes()],
         res.evaluations,
@@ -62,8 +70,11 @@ fn check(task: &dyn KnownAnswer, seed: u64) -> Result<String, String> {
     if hist[..task.n_modes()].iter().any(|&s| s < 0.01) {
         problems.push("a mode below 1 %");
     }
-    if cov < 0.8 * oracle {
-        problems.push("coverage below 0.8 × the oracle's");
+    if wide < 0.8 * oracle_wide {
+        problems.push("wide-δ coverage below 0.8 × the oracle's");
+    }
+    if cov < 0.4 * oracle {
+        problems.push("coverage below 0.4 × the oracle's");
     }
     if res.evaluations > 150_000 {
         problems.push("more than 150,000 evaluations");
