@@ -31,12 +31,47 @@ pub struct Executor<'a> {
     pub(crate) params: &'a PipelineParams,
     pub(crate) seed: u64,
     pub(crate) task: &'a str,
-    hooks: &'a mut dyn RunHooks,
+    pub(crate) hooks: &'a mut (dyn RunHooks + Send),
     pub(crate) evaluations: u64,
     pub(crate) successes: u64,
-    stages: Vec<StageSummary>,
+    pub(crate) stages: Vec<StageSummary>,
     /// Θ_all: every successful θ seen, in the order seen.
     pub(crate) all_successes: Vec<Vec<f64>>,
+}
+
+/// The read-only parts of an executor, from which child executors are made.
+#[derive(Clone, Copy)]
+pub(crate) struct Shared<'a> {
+    space: &'a ParamSpace,
+    evaluator: &'a dyn Evaluator,
+    params: &'a PipelineParams,
+    seed: u64,
+    task: &'a str,
+}
+
+impl<'a> Shared<'a> {
+    /// A child executor on these parts with its own hooks and nothing counted yet.
+    pub(crate) fn executor<'c>(self, hooks: &'c mut (dyn RunHooks + Send)) -> Executor<'c>
+    where
+        'a: 'c,
+    {
+        Executor::fresh(
+            self.space,
+            self.evaluator,
+            self.params,
+            self.seed,
+            self.task,
+            hooks,
+        )
+    }
+}
+
+/// What an executor counted: evaluations, successes, per-stage totals, successes seen.
+pub(crate) struct Counts {
+    evaluations: u64,
+    successes: u64,
+    stages: Vec<StageSummary>,
+    all_successes: Vec<Vec<f64>>,
 }
 
 /// The name the steps use for their executor.
@@ -64,7 +99,7 @@ impl<'a> Executor<'a> {
         params: &'a CheckedParams,
         seed: u64,
         task: &'a str,
-        hooks: &'a mut dyn RunHooks,
+        hooks: &'a mut (dyn RunHooks + Send),
     ) -> Result<Self> {
         if params.dim() != space.dim() {
             return Err(Error::invalid(
@@ -76,6 +111,18 @@ impl<'a> Executor<'a> {
                 ),
             ));
         }
+        Ok(Executor::fresh(space, evaluator, params, seed, task, hooks))
+    }
+
+    /// An executor with nothing counted yet.
+    fn fresh(
+        space: &'a ParamSpace,
+        evaluator: &'a dyn Evaluator,
+        params: &'a PipelineParams,
+        seed: u64,
+        task: &'a str,
+        hooks: &'a mut (dyn RunHooks + Send),
+    ) -> Self {
         let stages = Stage::ALL
             .iter()
             .map(|&stage| StageSummary {
@@ -85,7 +132,7 @@ impl<'a> Executor<'a> {
                 seconds: 0.0,
             })
             .collect();
-        Ok(Executor {
+        Executor {
             space,
             evaluator,
             params,
@@ -96,7 +143,40 @@ impl<'a> Executor<'a> {
             successes: 0,
             stages,
             all_successes: Vec::new(),
-        })
+        }
+    }
+
+    /// What a child executor shares with this one (everything but the hooks and the counters).
+    pub(crate) fn shared(&self) -> Shared<'a> {
+        Shared {
+            space: self.space,
+            evaluator: self.evaluator,
+            params: self.params,
+            seed: self.seed,
+            task: self.task,
+        }
+    }
+
+    /// Adds a child's counters, per-stage totals and successes to this executor's.
+    pub(crate) fn merge(&mut self, child: Counts) {
+        self.evaluations += child.evaluations;
+        self.successes += child.successes;
+        for (s, c) in self.stages.iter_mut().zip(&child.stages) {
+            s.evaluations += c.evaluations;
+            s.successes += c.successes;
+            s.seconds += c.seconds;
+        }
+        self.all_successes.extend(child.all_successes);
+    }
+
+    /// This executor's counters, per-stage totals and successes (for [`Executor::merge`]).
+    pub(crate) fn into_counts(self) -> Counts {
+        Counts {
+            evaluations: self.evaluations,
+            successes: self.successes,
+            stages: self.stages,
+            all_successes: self.all_successes,
+        }
     }
 
     /// Ω.

@@ -54,6 +54,7 @@ pub mod initial;
 pub mod params;
 mod plan;
 pub mod refine;
+mod round;
 pub mod select;
 pub mod variance;
 

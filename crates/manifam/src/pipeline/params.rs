@@ -183,7 +183,20 @@ pub struct PipelineParams {
     /// Samples from the winner at r = 1, for figures (stage `showcase`); 0 skips. Default 1 000.
     pub n_showcase: usize,
     /// Budget on all evaluations; no new candidate starts once it is spent. 0 (default): none.
+    /// A candidate is built when the evaluations of step 1 and of the candidates before it in
+    /// plan order are below the budget, whatever `concurrent_candidates` (see there).
     pub max_evaluations: u64,
+    /// Candidates of one round built at the same time, each on its own thread of the pool with
+    /// its own streams; ≥ 1. Default 6: the largest round of the default plans (the `paper`
+    /// variant's line over at most `max_m_values` = 6 m; the `manifam` variant's second round
+    /// has 3), so each default round is built at once. 1 builds them one after another. Results,
+    /// counters, events and the run store's batches are the same for every value; a candidate's
+    /// events reach the hooks when it is merged, in plan order. Each candidate in flight holds
+    /// one batch out at a time and one pool thread while its batch is out: the batches in flight
+    /// are at most min(`concurrent_candidates`, threads). With `max_evaluations`, candidates
+    /// after the one that spends the budget may already have been started: their evaluations
+    /// are dropped (not counted, not in the result, their events not sent), though recorded.
+    pub concurrent_candidates: usize,
     /// EM iteration cap per fit. Default 100.
     pub gmm_max_iter: usize,
     /// EM restarts per fit. Default 1.
@@ -314,6 +327,7 @@ impl Default for PipelineParams {
             batch_size: 1_000,
             n_showcase: 1_000,
             max_evaluations: 0,
+            concurrent_candidates: 6,
             gmm_max_iter: 100,
             gmm_n_init: 1,
             reg_covar: 1e-6,
@@ -639,6 +653,11 @@ impl PipelineParams {
     fn validate_fits_and_batches(&self, d: usize) -> Result<()> {
         at_least("n_test", self.n_test as u64, 1)?;
         at_least("batch_size", self.batch_size as u64, 1)?;
+        at_least(
+            "concurrent_candidates",
+            self.concurrent_candidates as u64,
+            1,
+        )?;
         at_least("gmm_max_iter", self.gmm_max_iter as u64, 1)?;
         at_least("gmm_n_init", self.gmm_n_init as u64, 1)?;
         if !(self.reg_covar >= 0.0 && self.reg_covar.is_finite()) {

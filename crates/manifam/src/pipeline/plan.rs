@@ -153,7 +153,8 @@ fn strategy_trials(family: &Family, validation: &[(Vec<f64>, bool)]) -> Vec<Stra
     trials
 }
 
-fn over_budget(ctx: &mut Executor) -> bool {
+/// Whether the evaluation budget is spent (then a message says so).
+pub(crate) fn over_budget(ctx: &mut Executor) -> bool {
     let cap = ctx.params.max_evaluations;
     if cap > 0 && ctx.evaluations >= cap {
         ctx.message(format!("evaluation budget of {cap} spent: no further candidates (raise pipeline.max_evaluations)"));
@@ -177,10 +178,15 @@ pub fn plan_m_values(ctx: &Executor, groups: Option<&Groups>) -> Vec<usize> {
     ms
 }
 
-/// Builds the candidates of one round in order, appending them to `built`; stops early when the
-/// evaluation budget `max_evaluations` is spent.
+/// Builds the candidates of one round, appending them to `built` in plan order; no candidate
+/// starts once the evaluation budget `max_evaluations` is spent by step 1 and the candidates
+/// before it in plan order.
 ///
-/// Errors: a failing evaluator or hook.
+/// Up to `concurrent_candidates` candidates are built at the same time, each on its own child
+/// executor; the hooks, the counters and `built` see them in plan order, so the outcome is the
+/// same for every value (see [`PipelineParams::concurrent_candidates`](super::PipelineParams)).
+///
+/// Errors: a failing evaluator or hook (the first in plan order).
 pub fn build_round(
     ctx: &mut Executor,
     initial: &Initial,
@@ -188,6 +194,12 @@ pub fn build_round(
     round: &[(usize, usize)],
     built: &mut Vec<Candidate>,
 ) -> Result<()> {
+    if ctx.params.concurrent_candidates > 1 && round.len() > 1 {
+        if over_budget(ctx) {
+            return Ok(());
+        }
+        return super::round::build_concurrently(ctx, initial, groups, round, built);
+    }
     for &(m, k) in round {
         if over_budget(ctx) {
             break;
