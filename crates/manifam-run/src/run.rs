@@ -223,6 +223,11 @@ impl RunHooks for AnnouncingHooks<'_> {
     fn event(&mut self, event: &Event) {
         self.inner.event(event);
     }
+
+    /// An announced key is the next batch's: then one batch at a time.
+    fn concurrent(&self) -> bool {
+        self.announce.is_none()
+    }
 }
 
 /// Runs the pipeline of `run` with `evaluator`, then writes the run directory's outputs and marks

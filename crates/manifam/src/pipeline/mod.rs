@@ -145,6 +145,14 @@ pub trait RunHooks {
     fn event(&mut self, event: &Event) {
         let _ = event;
     }
+    /// Whether the candidates of a round may be built at the same time with these hooks
+    /// (`PipelineParams::concurrent_candidates`; the hooks still see every call in plan
+    /// order, one at a time). Hooks that pair a replay with the evaluation that follows it (to
+    /// tell the evaluator which batch comes next) return `false`: the candidates are then built
+    /// one after another, with the same results. Default `true`.
+    fn concurrent(&self) -> bool {
+        true
+    }
 }
 
 /// Hooks that do nothing.

@@ -947,6 +947,10 @@ mod tests {
         rejects("batch_size", |p| p.batch_size = 0);
     }
     #[test]
+    fn rejects_concurrent_candidates() {
+        rejects("concurrent_candidates", |p| p.concurrent_candidates = 0);
+    }
+    #[test]
     fn rejects_gmm_max_iter() {
         rejects("gmm_max_iter", |p| p.gmm_max_iter = 0);
     }

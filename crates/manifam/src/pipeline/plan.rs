@@ -194,7 +194,7 @@ pub fn build_round(
     round: &[(usize, usize)],
     built: &mut Vec<Candidate>,
 ) -> Result<()> {
-    if ctx.params.concurrent_candidates > 1 && round.len() > 1 {
+    if ctx.params.concurrent_candidates > 1 && round.len() > 1 && ctx.hooks.concurrent() {
         if over_budget(ctx) {
             return Ok(());
         }
