@@ -190,12 +190,13 @@ pub struct PipelineParams {
     /// its own streams; ≥ 1. Default 6: the largest round of the default plans (the `paper`
     /// variant's line over at most `max_m_values` = 6 m; the `manifam` variant's second round
     /// has 3), so each default round is built at once. 1 builds them one after another. Results,
-    /// counters, events and the run store's batches are the same for every value; a candidate's
-    /// events reach the hooks when it is merged, in plan order. Each candidate in flight holds
-    /// one batch out at a time and one pool thread while its batch is out: the batches in flight
-    /// are at most min(`concurrent_candidates`, threads). With `max_evaluations`, candidates
-    /// after the one that spends the budget may already have been started: their evaluations
-    /// are dropped (not counted, not in the result, their events not sent), though recorded.
+    /// counters, events and the run store's rows are the same, in the same order, for every
+    /// value: a candidate's records and events reach the hooks once every candidate before it in
+    /// plan order has finished. Each candidate in flight holds one batch out at a time and one
+    /// pool thread while its batch is out: the batches in flight are at most
+    /// min(`concurrent_candidates`, threads). With `max_evaluations`, candidates after the one
+    /// that spends the budget may already have started: they stop at their next batch and what
+    /// they evaluated is dropped (not counted, recorded or reported).
     pub concurrent_candidates: usize,
     /// EM iteration cap per fit. Default 100.
     pub gmm_max_iter: usize,
