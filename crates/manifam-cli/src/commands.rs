@@ -77,11 +77,14 @@ fn execute(run: OpenRun, threads: &Threads, quiet: bool) -> Result<()> {
             e.announce(seed, key);
         }
     };
+    let announce: &(dyn Fn(&StreamKey) + Sync) = &announce;
     let options = ExecuteOptions {
         threads: threads.threads.map(|n| n as usize),
         quiet,
         abort_after,
-        announce: Some(&announce),
+        // Only an external command needs the key; without an announcer the pipeline may build
+        // a round's candidates at once (`concurrent_candidates`).
+        announce: matches!(evaluator, BuiltEvaluator::External(_)).then_some(announce),
         faults: Some(&evaluator),
     };
     let Executed {

@@ -197,6 +197,8 @@ pub struct PipelineParams {
     /// min(`concurrent_candidates`, threads). With `max_evaluations`, candidates after the one
     /// that spends the budget may already have started: they stop at their next batch and what
     /// they evaluated is dropped (not counted, recorded or reported).
+    /// Hooks that announce each batch's key to the evaluator build one at a time
+    /// ([`super::RunHooks::concurrent`]).
     pub concurrent_candidates: usize,
     /// EM iteration cap per fit. Default 100.
     pub gmm_max_iter: usize,
