@@ -32,6 +32,19 @@ pub enum Cmd {
     Report(ReportArgs),
     /// Copy the readable batches of a damaged run store into a fresh one (then `resume`).
     Salvage(SalvageArgs),
+    /// Compare the success volumes of two or more finished runs of the same task and Ω.
+    Compare(CompareArgs),
+}
+
+/// `manifam compare`.
+#[derive(Debug, Args)]
+pub struct CompareArgs {
+    /// Finished run directories; ratios are to the first.
+    #[arg(value_name = "DIR", num_args = 2.., required = true)]
+    pub dirs: Vec<PathBuf>,
+    /// Also draw the volumes with their intervals as a PNG.
+    #[arg(long, value_name = "FILE")]
+    pub plot: Option<PathBuf>,
 }
 
 /// `manifam salvage`.
@@ -137,8 +150,8 @@ pub struct EvalArgs {
 /// `manifam render`.
 #[derive(Debug, Args)]
 pub struct RenderArgs {
-    /// A built-in task that can render.
-    #[arg(value_name = "TASK")]
+    /// A built-in task that can render, or a TOML config of one (its `[hand]` is honoured).
+    #[arg(value_name = "TASK_OR_CONFIG")]
     pub task: String,
     /// θ, comma-separated.
     #[arg(

@@ -2,13 +2,13 @@
 //! marked with [`manifam_run::error::BadInput`] (exit code 2).
 
 use crate::cli::{
-    Cli, Cmd, EvalArgs, RenderArgs, ReportArgs, ResumeArgs, RunArgs, SalvageArgs, SampleArgs,
-    Threads,
+    Cli, Cmd, CompareArgs, EvalArgs, RenderArgs, ReportArgs, ResumeArgs, RunArgs, SalvageArgs,
+    SampleArgs, Threads,
 };
 use anyhow::{Context, Result};
 use manifam::evaluator::{evaluate_within, labels};
 use manifam::pipeline::StreamKey;
-use manifam_run::config;
+use manifam_run::config::{self, EvaluatorSpec};
 use manifam_run::dir::{check_out_dir, NotStarted};
 use manifam_run::error::bad_input;
 use manifam_run::evaluator::{build_evaluator, build_pool, BuiltEvaluator};
@@ -38,6 +38,7 @@ pub fn dispatch(cli: Cli) -> Result<()> {
         Cmd::Render(a) => render(a),
         Cmd::Report(a) => report(a),
         Cmd::Salvage(a) => salvage(a),
+        Cmd::Compare(a) => compare(a),
     }
 }
 
@@ -160,6 +161,17 @@ pub fn sample(args: SampleArgs) -> Result<()> {
     Ok(())
 }
 
+/// `manifam compare`: the table on stdout, the picture with `--plot`.
+pub fn compare(args: CompareArgs) -> Result<()> {
+    let rows = crate::compare::load(&args.dirs)?;
+    print!("{}", crate::compare::table(&rows));
+    if let Some(path) = &args.plot {
+        crate::compare::plot(&rows, path)?;
+        println!("wrote {}", path.display());
+    }
+    Ok(())
+}
+
 /// `manifam salvage`: copies the readable batches of a damaged store into a fresh one.
 pub fn salvage(args: SalvageArgs) -> Result<()> {
     let dir = args.dir.as_path();
@@ -261,12 +273,31 @@ pub fn render(args: RenderArgs) -> Result<()> {
             args.out.display()
         )));
     }
-    let known = tasks::find(&args.task)?;
+    let (name, hand) = if args.task.ends_with(".toml") {
+        match config::resolve(&args.task, false)?.config.evaluator {
+            EvaluatorSpec::Builtin { name, hand } => (name, hand),
+            _ => {
+                return Err(bad_input(format!(
+                    "{} does not run a built-in task: only the built-in soft-hand tasks (rotate2d-a, -b, -c, rotate3d, rotate3d-wide) can render",
+                    args.task
+                )))
+            }
+        }
+    } else {
+        (args.task.clone(), None)
+    };
+    let known = tasks::find(&name)?;
     if let Some(task) =
         manifam_sim::tasks3d::Rotate3d::paper_tasks(manifam_sim::tasks3d::default_hand3d())
             .into_iter()
-            .find(|t| t.name() == args.task)
+            .find(|t| t.name() == name)
     {
+        if hand.is_some() {
+            return Err(bad_input(format!(
+                "{}: [hand] sets the 2-D hand's parameters and does not apply to {name}",
+                args.task
+            )));
+        }
         check_theta(task.space(), task.name(), &args.theta)?;
         let outcome = task
             .render(&args.theta, &args.out)
@@ -274,10 +305,9 @@ pub fn render(args: RenderArgs) -> Result<()> {
         println!("{}", serde_json::to_string(&outcome)?);
         return Ok(());
     }
-    let Some(task) = manifam_sim::tasks::Rotate2d::paper_tasks(manifam_sim::tasks::default_hand())
-        .into_iter()
-        .find(|t| t.name() == args.task)
-    else {
+    let task = manifam_sim::tasks::rotate2d(&name, hand.as_ref())
+        .map_err(|e| bad_input(format!("config section [hand]: {e}")))?;
+    let Some(task) = task else {
         return Err(bad_input(format!(
             "task {} cannot render: only the soft-hand tasks (rotate2d-a, -b, -c, rotate3d, rotate3d-wide) have pictures",
             known.name()

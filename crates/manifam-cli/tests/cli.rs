@@ -417,8 +417,9 @@ fn crash_in_every_stage_then_resume_matches_an_uninterrupted_run() {
     let stages = batches_per_stage(&reference);
     assert_eq!(
         stages.iter().map(|s| s.0).collect::<Vec<_>>(),
-        // Stage numbers in the order they run: the segment test (6) follows step 1.
-        [0, 1, 6, 2, 3, 4, 5],
+        // Stage numbers in the order they run: the segment test (6) follows step 1, the
+        // volume (7) comes last.
+        [0, 1, 6, 2, 3, 4, 5, 7],
         "every stage runs: {stages:?}"
     );
     for (stage, first, count) in stages {
@@ -1190,6 +1191,10 @@ fn poison_theta_alone_become_evaluator_errors_counted_with_their_reason() {
     let (mut poison, mut errors) = (0u64, 0u64);
     for line in csv.lines().skip(1) {
         let f: Vec<&str> = line.split(',').collect();
+        if f[8] == "out_of_bounds" {
+            // Never sent to the evaluator (the volume's widened Gaussians reach past Ω).
+            continue;
+        }
         let theta0: f64 = f[9].parse().unwrap();
         let is_error = f[8] == "evaluator_error";
         assert_eq!(
@@ -1785,4 +1790,159 @@ fn the_3d_task_is_usable_by_name_and_as_a_builtin_in_a_config() {
     let (o, _) = eval_theta(&cfg, "0,0,0,0,0,0,0,0,0");
     assert_eq!(o["success"], false);
     assert_eq!(o["label"], "angle_out_of_range");
+}
+
+/// `compare` prints the volumes of two runs of one task with their ratio, draws them, and refuses
+/// a run over another Ω or of another task, naming both directories.
+#[test]
+fn compare_tabulates_volumes_and_refuses_other_tasks() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (a, b) = (tmp.path().join("a"), tmp.path().join("b"));
+    run_ok(quick_run(&a, 1).arg("--quiet"));
+    run_ok(quick_run(&b, 2).arg("--quiet"));
+    for dir in [&a, &b] {
+        let summary: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(dir.join("summary.json")).unwrap()).unwrap();
+        let model: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(dir.join("model.json")).unwrap()).unwrap();
+        assert_eq!(summary["volume"], model["volume"]);
+        for key in ["fraction", "low", "high", "evaluations"] {
+            assert!(
+                summary["volume"][key].is_number(),
+                "{key}: {}",
+                summary["volume"]
+            );
+        }
+    }
+    let png = tmp.path().join("compare.png");
+    let out = run_ok(
+        manifam()
+            .arg("compare")
+            .arg(&a)
+            .arg(&b)
+            .arg("--plot")
+            .arg(&png),
+    );
+    let table = text(&out.stdout);
+    let lines: Vec<&str> = table.lines().collect();
+    assert!(
+        lines[0].contains("ratio to first") && lines[0].contains("95 % interval"),
+        "{table}"
+    );
+    assert!(lines[1].contains("1 (reference)"), "{table}");
+    let summary = |d: &Path| -> serde_json::Value {
+        serde_json::from_slice(&std::fs::read(d.join("summary.json")).unwrap()).unwrap()
+    };
+    let (va, vb) = (
+        summary(&a)["volume"]["fraction"].as_f64().unwrap(),
+        summary(&b)["volume"]["fraction"].as_f64().unwrap(),
+    );
+    assert!(lines[2].contains(&format!("{:.3}", vb / va)), "{table}");
+    assert!(png.is_file() && std::fs::metadata(&png).unwrap().len() > 1000);
+
+    let other = tmp.path().join("other");
+    run_ok(
+        manifam()
+            .args(["run", "ring6", "--quick", "--quiet", "--out"])
+            .arg(&other),
+    );
+    let out = manifam()
+        .arg("compare")
+        .arg(&a)
+        .arg(&other)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let err = text(&out.stderr);
+    assert!(
+        err.contains("different Ω") && err.contains("other"),
+        "{err}"
+    );
+
+    let renamed = tmp.path().join("renamed");
+    let cfg = renamed.with_extension("toml");
+    std::fs::write(
+        &cfg,
+        format!(
+            "task = \"another\"\n[evaluator]\nbuiltin = {TASK:?}\n[pipeline]\nc_succ_rate = 0.9\n"
+        ),
+    )
+    .unwrap();
+    run_ok(
+        manifam()
+            .arg("run")
+            .arg(&cfg)
+            .args(["--quick", "--quiet", "--out"])
+            .arg(&renamed),
+    );
+    let out = manifam()
+        .arg("compare")
+        .arg(&a)
+        .arg(&renamed)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(
+        text(&out.stderr).contains("different task criteria"),
+        "{}",
+        text(&out.stderr)
+    );
+}
+
+/// The worked example of docs/cli.md at quick settings: two designs of the 2-D hand (the side
+/// fingers 115 mm, the default, and 105 mm) on task A. The design is stored with the run,
+/// `eval` honours it, and `compare` accepts the two runs (same Ω and task, different hands)
+/// with the ratio of their volumes.
+#[test]
+fn two_hand_designs_compare_on_task_a() {
+    let tmp = tempfile::tempdir().unwrap();
+    let common = "[evaluator]\nbuiltin = \"rotate2d-a\"\n[pipeline.volume]\nevaluations = 1000\n";
+    let configs = [
+        ("default", common.to_string()),
+        (
+            "short-finger",
+            format!("{common}[hand]\nside_finger_length = 0.105\n"),
+        ),
+    ];
+    let mut dirs = Vec::new();
+    for (name, text) in &configs {
+        let cfg = tmp.path().join(format!("{name}.toml"));
+        std::fs::write(&cfg, text).unwrap();
+        let dir = tmp.path().join(name);
+        run_ok(
+            manifam()
+                .arg("run")
+                .arg(&cfg)
+                .args(["--quick", "--seed", "1", "--quiet", "--out"])
+                .arg(&dir),
+        );
+        let summary: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(dir.join("summary.json")).unwrap()).unwrap();
+        let hand = &summary["config"]["evaluator"]["builtin"]["hand"];
+        if *name == "default" {
+            assert!(hand.is_null(), "{hand}");
+        } else {
+            assert_eq!(hand["side_finger_length"], 0.105);
+        }
+        assert_eq!(summary["volume"]["evaluations"], 1000);
+        let eval = run_ok(manifam().arg("eval").arg(&cfg).args(["--random", "40"]));
+        dirs.push((dir, text_of_counts(&eval.stdout)));
+    }
+    assert_ne!(
+        dirs[0].1, dirs[1].1,
+        "eval ran both configs on the same hand"
+    );
+    let out = run_ok(manifam().arg("compare").arg(&dirs[0].0).arg(&dirs[1].0));
+    let table = text(&out.stdout);
+    assert_eq!(table.lines().count(), 3, "{table}");
+    assert!(
+        table.lines().nth(2).unwrap().contains("short-finger"),
+        "{table}"
+    );
+}
+
+/// The outcome counts of an `eval --random` answer, without its timings.
+fn text_of_counts(stdout: &[u8]) -> String {
+    let v: serde_json::Value = serde_json::from_slice(stdout).unwrap();
+    format!("{} {}", v["successes"], v["labels"])
 }

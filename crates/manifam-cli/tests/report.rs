@@ -311,6 +311,7 @@ fn tasks_without_a_simulator_say_why_there_is_no_animation() {
     let theta = vec![0.0; 6];
     match rollout_media(
         Some("ring6"),
+        None,
         Some(&theta),
         std::slice::from_ref(&theta),
         dir.path(),
@@ -324,6 +325,7 @@ fn tasks_without_a_simulator_say_why_there_is_no_animation() {
         other => panic!("{other:?}"),
     }
     match rollout_media(
+        None,
         None,
         Some(&theta),
         std::slice::from_ref(&theta),
@@ -353,6 +355,7 @@ fn the_simulated_hand_gets_a_filmstrip_and_an_animation() {
     let dir = tempfile::tempdir().unwrap();
     let media = rollout_media(
         Some("rotate2d-a"),
+        None,
         Some(&rest),
         &[rest.clone(), nudged],
         dir.path(),

@@ -73,6 +73,10 @@ pub enum EvaluatorSpec {
     Builtin {
         /// The task's name.
         name: String,
+        /// The config's `[hand]` table: fields of the 2-D hand's `HandParams` that differ from
+        /// the defaults (2-D hand tasks only; absent: the default hand).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        hand: Option<serde_json::Map<String, serde_json::Value>>,
     },
     /// An external command speaking the JSON Lines protocol (see [`crate::external`]).
     Command {
@@ -138,6 +142,7 @@ struct RawConfig {
     space: Option<RawSpace>,
     evaluator: RawEvaluator,
     pipeline: Option<toml::Table>,
+    hand: Option<toml::Table>,
 }
 
 #[derive(Deserialize)]
@@ -217,6 +222,7 @@ pub fn for_builtin(name: &str, quick: bool) -> Result<RunConfig> {
         space,
         evaluator: EvaluatorSpec::Builtin {
             name: name.to_string(),
+            hand: None,
         },
         pipeline,
     })
@@ -305,6 +311,9 @@ pub fn parse(text: &str, default_task: &str, quick: bool) -> Result<Resolved> {
         bad_input(format!("{at}{message}"))
     })?;
 
+    if raw.hand.is_some() && raw.evaluator.builtin.is_none() {
+        return Err(bad_input("config section [hand]: sets the built-in 2-D hand's parameters, so it needs `builtin = \"rotate2d-a\"` (or -b, -c) in [evaluator]; an external evaluator builds its own hand"));
+    }
     let ev = raw.evaluator;
     let (evaluator, builtin_task) = match (ev.builtin, ev.command) {
         (Some(_), Some(_)) => {
@@ -323,8 +332,15 @@ pub fn parse(text: &str, default_task: &str, quick: bool) -> Result<Resolved> {
                     )));
                 }
             }
-            let task = tasks::find(&name)?;
-            (EvaluatorSpec::Builtin { name }, Some(task))
+            let hand = match &raw.hand {
+                None => None,
+                Some(t) => match serde_json::to_value(t) {
+                    Ok(serde_json::Value::Object(map)) => Some(map),
+                    _ => return Err(bad_input("config section [hand]: must be a table of HandParams fields, e.g. side_finger_length = 0.09")),
+                },
+            };
+            let task = tasks::find_with_hand(&name, hand.as_ref())?;
+            (EvaluatorSpec::Builtin { name, hand }, Some(task))
         }
         (None, Some(command)) => {
             if command.is_empty() || command[0].is_empty() {

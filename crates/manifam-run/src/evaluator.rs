@@ -68,7 +68,9 @@ pub fn build_evaluator(
                 "this run's evaluator is {what}, which only Python can call: resume the run from Python, by calling manifam.run(space, evaluate, out=DIR) (or manifam.Run(space, DIR, ...) for ask/tell) again with the same output directory"
             )));
         }
-        EvaluatorSpec::Builtin { name } => BuiltEvaluator::Builtin(Box::new(tasks::find(name)?)),
+        EvaluatorSpec::Builtin { name, hand } => {
+            BuiltEvaluator::Builtin(Box::new(tasks::find_with_hand(name, hand.as_ref())?))
+        }
         EvaluatorSpec::Command {
             command,
             workers,

@@ -121,6 +121,7 @@ pub fn summary_json(result: &RunResult, info: &RunInfo<'_>) -> String {
                 }
             })
             .collect(),
+        volume: result.volume,
         evaluator_errors: Some(info.evaluator_errors.clone()),
         config: info.config,
         slice_dims: Some([info.config.slice_dims.0, info.config.slice_dims.1]),

@@ -7,6 +7,9 @@ use anyhow::{Context, Result};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
+/// `summary.json`'s `volume`: the pipeline's estimate as written.
+pub use manifam::pipeline::Volume as VolumeSummary;
+
 /// `summary.json` of a finished run. The run writes it as `Summary<&RunConfig>`; readers (the
 /// report) take the configuration as JSON (`Summary`), so that runs of other versions still read.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -40,6 +43,10 @@ pub struct Summary<C = serde_json::Value> {
     /// Per-stage totals.
     #[serde(default)]
     pub stages: Vec<StageSummary>,
+    /// The task's success volume as a fraction of Ω, with its 95 % interval and the evaluations
+    /// spent on it (absent when the run did not estimate it).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub volume: Option<VolumeSummary>,
     /// θ recorded as `evaluator_error`, and why (absent in older summaries).
     #[serde(default)]
     pub evaluator_errors: Option<EvaluatorErrors>,

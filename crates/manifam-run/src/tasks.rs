@@ -23,6 +23,26 @@ pub fn find(name: &str) -> Result<Box<dyn Task>> {
     })
 }
 
+/// The built-in task called `name` on the hand of a `[hand]` table (`None`: as [`find`]). Only
+/// the 2-D hand tasks take a hand; a bad key or value is a [`crate::error::BadInput`].
+pub fn find_with_hand(
+    name: &str,
+    hand: Option<&serde_json::Map<String, serde_json::Value>>,
+) -> Result<Box<dyn Task>> {
+    let Some(hand) = hand else {
+        return find(name);
+    };
+    let task = find(name)?;
+    match manifam_sim::tasks::rotate2d(name, Some(hand)) {
+        Ok(Some(t)) => Ok(Box::new(t)),
+        Ok(None) => Err(bad_input(format!(
+            "config section [hand]: task {:?} does not run on the 2-D hand; [hand] applies to rotate2d-a, rotate2d-b and rotate2d-c",
+            task.name()
+        ))),
+        Err(e) => Err(bad_input(format!("config section [hand]: {e}"))),
+    }
+}
+
 /// One line per task: name, dimension, what succeeds.
 pub fn listing() -> String {
     let tasks = builtin_tasks();

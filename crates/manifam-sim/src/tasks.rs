@@ -191,6 +191,68 @@ pub fn default_hand() -> Arc<Hand2d> {
     .clone()
 }
 
+/// The default [`HandParams`] with the fields of `overrides` replaced (a `[hand]` table of a run
+/// configuration, as JSON). A field left out keeps its default; nested tables replace only the
+/// keys they give. A key that `HandParams` does not have is refused by name, and the result is
+/// validated ([`HandParams::validate`]).
+pub fn hand_params(overrides: &serde_json::Map<String, serde_json::Value>) -> Result<HandParams> {
+    fn merge(
+        into: &mut serde_json::Value,
+        from: &serde_json::Map<String, serde_json::Value>,
+        path: &str,
+    ) -> Result<()> {
+        for (k, v) in from {
+            let key = format!("{path}{k}");
+            let Some(slot) = into.get_mut(k) else {
+                return Err(SimError::InvalidParam {
+                    field: "hand",
+                    message: format!(
+                        "hand.{key} is not a parameter of the 2-D hand: see HandParams in docs/hand2d.md for the names"
+                    ),
+                });
+            };
+            match (slot.is_object(), v.as_object()) {
+                (true, Some(inner)) => merge(slot, inner, &format!("{key}."))?,
+                _ => *slot = v.clone(),
+            }
+        }
+        Ok(())
+    }
+    let mut value = serde_json::to_value(HandParams::default()).expect("hand parameters serialise");
+    merge(&mut value, overrides, "")?;
+    let params: HandParams = serde_json::from_value(value).map_err(|e| SimError::InvalidParam {
+        field: "hand",
+        message: format!("[hand]: {e}"),
+    })?;
+    params.validate()?;
+    Ok(params)
+}
+
+/// The paper's 2-D task `name` (`rotate2d-a`, `-b` or `-c`) on the hand of `overrides`
+/// ([`hand_params`]; `None`: the default hand, shared). Ω stays the default hand's (its
+/// [`Workspace::for_hand`]), so that designs of the hand are compared over the same actions.
+/// `Ok(None)` when `name` is not a 2-D hand task.
+pub fn rotate2d(
+    name: &str,
+    overrides: Option<&serde_json::Map<String, serde_json::Value>>,
+) -> Result<Option<Rotate2d>> {
+    let Some(range) = Rotate2d::paper_tasks(default_hand())
+        .into_iter()
+        .find(|t| t.name() == name)
+        .map(|t| t.range_deg())
+    else {
+        return Ok(None);
+    };
+    let hand = match overrides {
+        None => default_hand(),
+        Some(o) => Arc::new(Hand2d::new(hand_params(o)?)?),
+    };
+    let workspace = Workspace::for_hand(&HandParams::default());
+    Ok(Some(Rotate2d::with_workspace(
+        name, hand, range, workspace,
+    )?))
+}
+
 /// Records one rollout of the built-in task `name` (`rotate2d-a`, `-b` or `-c`) for drawing:
 /// the outcome and the trajectory, labelled by the task. For `manifam render`.
 pub fn record(name: &str, theta: &[f64]) -> Result<(Outcome, crate::hand2d::Trajectory)> {
@@ -231,6 +293,34 @@ pub fn builtin_tasks() -> Vec<Box<dyn Task>> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A `[hand]` table changes only the fields it names, refuses a key `HandParams` lacks by
+    /// name, and the task on that hand keeps the default hand's Ω.
+    #[test]
+    fn hand_overrides_change_only_their_fields() {
+        let table: serde_json::Map<String, serde_json::Value> =
+            serde_json::from_str(r#"{"side_finger_length": 0.105}"#).unwrap();
+        let p = hand_params(&table).unwrap();
+        assert_eq!(p.side_finger_length, 0.105);
+        assert_eq!(
+            HandParams {
+                side_finger_length: HandParams::default().side_finger_length,
+                ..p
+            },
+            HandParams::default()
+        );
+        let typo: serde_json::Map<String, serde_json::Value> =
+            serde_json::from_str(r#"{"side_fnger_length": 0.105}"#).unwrap();
+        let e = hand_params(&typo).unwrap_err().to_string();
+        assert!(e.contains("hand.side_fnger_length"), "{e}");
+        let task = rotate2d("rotate2d-a", Some(&table)).unwrap().unwrap();
+        assert_eq!(task.hand().params().side_finger_length, 0.105);
+        assert_eq!(
+            task.space(),
+            &Workspace::for_hand(&HandParams::default()).space()
+        );
+        assert!(rotate2d("ring6", Some(&table)).unwrap().is_none());
+    }
 
     #[test]
     fn builtin_tasks_have_the_paper_names_and_slice() {

@@ -11,8 +11,11 @@
 //!   "pca": {"mean": [d], "components": [m rows of d], "explained_variance": [m]},
 //!   "gmm": {"weights": [k], "means": [k rows of m], "covariances": [k matrices m×m]},
 //!   "variance_scale": r, "success_rate": ..., "squared_distance": ..., "seed": ..., "task": "...",
-//!   "strategies": [{"samples": n, "successes": s}, ... k entries] }
+//!   "strategies": [{"samples": n, "successes": s}, ... k entries],
+//!   "volume": {"fraction": V, "low": ..., "high": ..., "evaluations": n} }
 //! ```
+//! `volume` (present when the run measured it) is the task's success volume as a fraction of Ω's
+//! volume with its 95 % interval and the evaluations spent on it ([`crate::pipeline::volume`]).
 //! `strategies` (present when measured) counts the run's validation samples at r by the strategy
 //! [`Family::strategy_of`] assigns them to, so a planner can try strategies in the order of
 //! [`Family::fallback_order`] and knows which one rarely works.
@@ -45,6 +48,7 @@
 //!     seed: 1,
 //!     task: "demo".into(),
 //!     strategies: Vec::new(),
+//!     volume: None,
 //! };
 //! let back = Family::from_json(&family.to_json()).unwrap();
 //! assert_eq!(back.to_json(), family.to_json());
@@ -53,6 +57,7 @@
 //! ```
 
 use crate::error::{Error, Result};
+use crate::pipeline::volume::Volume;
 use crate::stats::{Gaussian, Gmm};
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
@@ -91,6 +96,9 @@ pub struct Family {
     /// Per strategy, the validation samples assigned to it and how many succeeded; empty when
     /// not measured, else one entry per Gaussian.
     pub strategies: Vec<StrategyTrials>,
+    /// The task's success volume estimated around this model, when the run measured it
+    /// ([`crate::pipeline::volume`]).
+    pub volume: Option<Volume>,
 }
 
 /// How one strategy's samples fared: the run's validation samples at r that
@@ -157,6 +165,8 @@ struct FamilyJson {
     k: Option<usize>,
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     strategies: Vec<StrategyTrials>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    volume: Option<Volume>,
 }
 
 /// The document of a family file, its format checked first (so a file of another kind gets
@@ -501,6 +511,7 @@ impl Family {
             m: Some(self.m()),
             k: Some(self.k()),
             strategies: self.strategies.clone(),
+            volume: self.volume,
         };
         let mut s = serde_json::to_string_pretty(&doc).expect("a family always serialises");
         s.push('\n');
@@ -531,6 +542,7 @@ impl Family {
             seed: doc.seed,
             task: doc.task,
             strategies: doc.strategies,
+            volume: doc.volume,
         })
     }
 
@@ -604,6 +616,12 @@ mod tests {
                     successes: 29,
                 },
             ],
+            volume: Some(Volume {
+                fraction: 0.001_234,
+                low: 0.001_2,
+                high: 0.001_27,
+                evaluations: 20_000,
+            }),
         }
     }
 

@@ -63,11 +63,15 @@
 //! candidates.extend(pipeline::build_candidate(&mut exec, &initial, groups.as_ref(), m, k)?);
 //!
 //! // Step 3: score on Θ_test (every success seen so far) and pick the winner.
-//! let selected = pipeline::select(&mut exec, &initial, candidates);
+//! let mut selected = pipeline::select(&mut exec, &initial, candidates);
 //! if let Some(best) = selected.best_candidate() {
 //!     assert!(best.success_rate >= params.c_succ_rate - params.eps_succ);
 //! }
-//! let result = exec.finish(&initial, selected);
+//!
+//! // After selection: the task's success volume around the model handed out.
+//! let volume = pipeline::volume::estimate_selected(&mut exec, &mut selected)?;
+//! let mut result = exec.finish(&initial, selected);
+//! result.volume = volume;
 //! assert_eq!(result.initial_successes, initial.len());
 //! # Ok::<(), manifam::Error>(())
 //! ```

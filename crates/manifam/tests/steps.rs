@@ -80,9 +80,11 @@ fn steps_by_hand_give_what_run_gives() {
             candidates.extend(c);
         }
     }
-    let selected = pipeline::select(&mut exec, &initial, candidates);
+    let mut selected = pipeline::select(&mut exec, &initial, candidates);
     pipeline::showcase(&mut exec, &selected).unwrap();
-    let by_hand = exec.finish(&initial, selected);
+    let volume = pipeline::volume::estimate_selected(&mut exec, &mut selected).unwrap();
+    let mut by_hand = exec.finish(&initial, selected);
+    by_hand.volume = volume;
     assert_same(&by_run, &by_hand);
     assert_eq!(keys_run.0, keys.0, "the same batches in the same order");
 }

@@ -4,7 +4,9 @@
 use anyhow::{bail, Context, Result};
 use std::path::Path;
 
-pub use manifam_run::summary::{BestSummary, CandidateSummary, Discarded, StageSummary, Summary};
+pub use manifam_run::summary::{
+    BestSummary, CandidateSummary, Discarded, StageSummary, Summary, VolumeSummary,
+};
 
 /// One row of `samples.csv`: an evaluated θ.
 #[derive(Debug, Clone, PartialEq)]

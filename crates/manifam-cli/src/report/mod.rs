@@ -4,7 +4,8 @@
 //! `model.json`) and writes `DIR/report.html` with its pictures in `DIR/report_files/`. The page
 //! needs no network and runs no script; it shows
 //! - the run's Table 2 (Sun, King and Pollard 2021, §4.1): every candidate GMM_{m,k} with its
-//!   variance scale r, squared distance to the test set, success rate and evaluations;
+//!   variance scale r, squared distance to the test set, success rate and evaluations; the
+//!   success volume with its 95 % interval when the run estimated it;
 //! - the run's Figure 3 (§4.3) on a 2-D slice of θ: the data after stratified sampling, after
 //!   relaxed-Gaussian sampling, after refinement, samples of the final mixture at r = 1 and at the
 //!   reduced r, coloured by outcome label, with the winner's Gaussians as 1σ and 2σ ellipses;
@@ -342,6 +343,17 @@ impl Context_<'_> {
         }
     }
 
+    /// The run's `[hand]` table (`evaluator.builtin.hand`), when it set one.
+    fn hand(&self) -> Option<serde_json::Map<String, serde_json::Value>> {
+        self.summary
+            .config
+            .get("evaluator")?
+            .get("builtin")?
+            .get("hand")?
+            .as_object()
+            .cloned()
+    }
+
     fn name(&self, i: usize) -> String {
         self.samples.names[i].clone()
     }
@@ -412,6 +424,18 @@ impl Context_<'_> {
                 facts.push(("Success rate at r", fmt_rate(b.success_rate)));
             }
             None => facts.push(("Winner", "none".into())),
+        }
+        if let Some(v) = &s.volume {
+            facts.push((
+                "Success volume (of Ω)",
+                format!(
+                    "{:.3e} (95 %: {:.3e} – {:.3e}; {} evaluations)",
+                    v.fraction,
+                    v.low,
+                    v.high,
+                    fmt_count(v.evaluations)
+                ),
+            ));
         }
         page.raw("<div class=\"facts\">");
         for (k, v) in facts {
@@ -889,6 +913,7 @@ impl Context_<'_> {
                 scatter,
                 rollouts::rollout_media(
                     self.simulator().as_deref(),
+                    self.hand().as_ref(),
                     success,
                     &sampled,
                     self.assets,

@@ -9,7 +9,7 @@
 
 use anyhow::{Context, Result};
 use manifam::Task as _;
-use manifam_sim::tasks::{default_hand, Rotate2d};
+use manifam_sim::tasks::{rotate2d, Rotate2d};
 use rayon::prelude::*;
 use std::path::{Path, PathBuf};
 
@@ -33,19 +33,25 @@ pub enum RolloutMedia {
 /// Frames in a filmstrip.
 const FILMSTRIP_FRAMES: usize = 6;
 
-/// The simulated task called `simulator`, when there is one.
-fn simulated_task(simulator: Option<&str>) -> Option<Rotate2d> {
-    let name = simulator?;
-    Rotate2d::paper_tasks(default_hand())
-        .into_iter()
-        .find(|t| t.name() == name)
+/// The simulated task called `simulator` on the run's hand (`hand`, the configuration's
+/// `[hand]`), when there is one.
+fn simulated_task(
+    simulator: Option<&str>,
+    hand: Option<&serde_json::Map<String, serde_json::Value>>,
+) -> Result<Option<Rotate2d>> {
+    let Some(name) = simulator else {
+        return Ok(None);
+    };
+    rotate2d(name, hand).with_context(|| format!("building the run's hand for {name}"))
 }
 
 /// Draws the rollout pictures of one strategy into `dir` as `<stem>-filmstrip.png` and
 /// `<stem>-overlay.gif`. `simulator` is the built-in evaluator the run used (`None` for external
-/// evaluators), `success` a successful θ of the strategy, `sampled` several fresh θ of it.
+/// evaluators), `hand` its `[hand]` table, `success` a successful θ of the strategy, `sampled`
+/// several fresh θ of it.
 pub fn rollout_media(
     simulator: Option<&str>,
+    hand: Option<&serde_json::Map<String, serde_json::Value>>,
     success: Option<&[f64]>,
     sampled: &[Vec<f64>],
     dir: &Path,
@@ -58,7 +64,7 @@ pub fn rollout_media(
     }) {
         return rollout_media3d(&task, success, dir, stem);
     }
-    let Some(task) = simulated_task(simulator) else {
+    let Some(task) = simulated_task(simulator, hand)? else {
         let what = match simulator {
             Some(name) => format!("the evaluator “{name}” is not a simulated hand"),
             None => "the run used an external evaluator".to_string(),

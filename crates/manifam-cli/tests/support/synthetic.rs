@@ -75,6 +75,7 @@ pub fn family(seed: u64) -> Result<Family> {
         seed,
         task: TASK.to_string(),
         strategies: Vec::new(),
+        volume: None,
     })
 }
 
@@ -270,6 +271,7 @@ pub fn write_run(dir: &Path, seed: u64) -> Result<()> {
         candidates,
         stages: w.stages,
         evaluator_errors: None,
+        volume: None,
         config: serde_json::json!({
             "task": TASK,
             "seed": seed,

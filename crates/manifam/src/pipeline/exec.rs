@@ -242,6 +242,7 @@ impl<'a> Executor<'a> {
     }
 
     /// The run's result from step 1's result and step 3's: the counters end here.
+    /// `volume` is set by the caller when it ran the volume step.
     pub fn finish(self, initial: &Initial, selected: Selected) -> RunResult {
         RunResult {
             candidates: selected.candidates,
@@ -252,6 +253,7 @@ impl<'a> Executor<'a> {
             stages: self.stages,
             initial_successes: initial.len(),
             test_set: selected.test_set,
+            volume: None,
         }
     }
 

@@ -11,6 +11,9 @@
 //!    downsample of every success seen ([`mod@select`], §3.5.1); the `manifam` variant instead
 //!    holds every fifth step-1 success out of every fit ([`Initial::held_out`]) and selects by
 //!    their mean log-density under each candidate ([`log_likelihood`]).
+//! 4. **Volume** (not in the paper; `volume.evaluations` > 0): the success volume of the task
+//!    as a fraction of Ω's, estimated by defensive importance sampling from the model handed out,
+//!    with a 95 % interval ([`mod@volume`]).
 //!
 //! With the `line` plan, the best m of the first line (over m at k = `k_first`) is chosen with a
 //! provisional test set (a downsample of the successes seen by then); the final choice uses the
@@ -57,6 +60,7 @@ pub mod refine;
 mod round;
 pub mod select;
 pub mod variance;
+pub mod volume;
 
 pub use exec::Executor;
 pub use groups::Groups;
@@ -68,6 +72,7 @@ pub use params::{
 pub use plan::{build_candidate, build_candidates, build_round, plan_m_values, showcase};
 pub use refine::Model;
 pub use select::{log_likelihood, select, squared_distance, squared_distance_terms, Selected};
+pub use volume::{Volume, VolumeParams};
 
 use crate::error::{Error, Result};
 use crate::evaluator::{Evaluator, Outcome};
@@ -96,6 +101,9 @@ pub enum Stage {
     /// them ([`groups`]). Iteration 0 holds the first neighbour segments, 1 the merge tests, 2
     /// the other neighbour segments.
     SegmentTest = 6,
+    /// After selection: draws from the final model and uniformly over Ω that estimate the
+    /// success volume ([`volume`]). Iteration 0 is the pilot, 1 the main round.
+    Volume = 7,
 }
 
 impl Stage {
@@ -109,11 +117,12 @@ impl Stage {
             Stage::Validate => "validate",
             Stage::Showcase => "showcase",
             Stage::SegmentTest => "segment_test",
+            Stage::Volume => "volume",
         }
     }
 
     /// Every stage, in the order of their numbers.
-    pub const ALL: [Stage; 7] = [
+    pub const ALL: [Stage; 8] = [
         Stage::Stratified,
         Stage::Relaxed,
         Stage::Refine,
@@ -121,6 +130,7 @@ impl Stage {
         Stage::Validate,
         Stage::Showcase,
         Stage::SegmentTest,
+        Stage::Volume,
     ];
 
     /// The stage numbered `n` (its `StreamKey::stage`).
@@ -279,6 +289,9 @@ pub struct RunResult {
     pub initial_successes: usize,
     /// The test set Θ_test (rows of d).
     pub test_set: nalgebra::DMatrix<f64>,
+    /// The success volume estimated around the model handed out ([`volume`]); `None` when
+    /// `volume.evaluations` is 0 or there is no model.
+    pub volume: Option<Volume>,
 }
 
 impl RunResult {
@@ -371,7 +384,10 @@ pub fn run(
     let initial = collect(&mut ctx)?;
     let groups = find_groups(&mut ctx, &initial)?;
     let candidates = build_candidates(&mut ctx, &initial, groups.as_ref())?;
-    let selected = select(&mut ctx, &initial, candidates);
+    let mut selected = select(&mut ctx, &initial, candidates);
     showcase(&mut ctx, &selected)?;
-    Ok(ctx.finish(&initial, selected))
+    let volume = volume::estimate_selected(&mut ctx, &mut selected)?;
+    let mut result = ctx.finish(&initial, selected);
+    result.volume = volume;
+    Ok(result)
 }

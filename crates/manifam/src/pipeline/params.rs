@@ -207,6 +207,8 @@ pub struct PipelineParams {
     /// Regulariser added to every EM covariance diagonal, in units of the squared mean width of
     /// Ω. Default 1e-6.
     pub reg_covar: f64,
+    /// The success-volume estimate after selection (`[pipeline.volume]`, stage `volume`).
+    pub volume: VolumeParams,
 }
 
 /// Tuning of the segment test that groups step 1's successes (`manifam` variant; the steps
@@ -288,6 +290,71 @@ impl SegmentTestParams {
     }
 }
 
+/// Parameters of the volume estimate (`[pipeline.volume]` in a run configuration; the method is
+/// in the module docs of `volume`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct VolumeParams {
+    /// Extra evaluations spent on the estimate; 0 turns the estimate off. Default 20 000.
+    pub evaluations: usize,
+    /// Share α of the draws taken uniformly from Ω (the defensive part), in (0, 1).
+    /// Default 0.3: every weight is at most 1/α ≈ 3.3.
+    pub uniform_share: f64,
+    /// Factors on the model's fitted covariances (before the variance scale r), one copy of the
+    /// model's mixture per factor, sharing the non-uniform draws equally; each > 0. Defaults to
+    /// 2, 4, 8 and 16 (measured in docs/method.md, "The success volume").
+    pub scales: Vec<f64>,
+}
+
+impl Default for VolumeParams {
+    fn default() -> Self {
+        VolumeParams {
+            evaluations: 20_000,
+            uniform_share: 0.3,
+            scales: vec![2.0, 4.0, 8.0, 16.0],
+        }
+    }
+}
+
+impl VolumeParams {
+    /// Checks every field; keys are named `pipeline.volume.…`.
+    pub fn validate(&self) -> Result<()> {
+        if !(self.uniform_share > 0.0 && self.uniform_share < 1.0) {
+            return Err(invalid(
+                "volume.uniform_share",
+                format!(
+                    "volume.uniform_share = {}: must lie strictly between 0 and 1",
+                    self.uniform_share
+                ),
+            ));
+        }
+        if self.scales.is_empty() {
+            return Err(invalid(
+                "volume.scales",
+                "volume.scales is empty: give at least one factor, e.g. [2.0, 4.0, 8.0, 16.0]"
+                    .into(),
+            ));
+        }
+        if let Some(s) = self.scales.iter().find(|s| !(**s > 0.0 && s.is_finite())) {
+            return Err(invalid(
+                "volume.scales",
+                format!("volume.scales holds {s}: every factor must be a finite number > 0"),
+            ));
+        }
+        let uniform = (self.evaluations as f64 * self.uniform_share).round();
+        if self.evaluations > 0 && (self.evaluations < 100 || uniform < 10.0) {
+            return Err(invalid(
+                "volume.evaluations",
+                format!(
+                    "volume.evaluations = {}: too few for an estimate with {uniform} uniform draws; use at least 1000, or 0 to skip the estimate",
+                    self.evaluations
+                ),
+            ));
+        }
+        Ok(())
+    }
+}
+
 impl Default for PipelineParams {
     fn default() -> Self {
         PipelineParams {
@@ -334,6 +401,7 @@ impl Default for PipelineParams {
             gmm_max_iter: 100,
             gmm_n_init: 1,
             reg_covar: 1e-6,
+            volume: VolumeParams::default(),
         }
     }
 }
@@ -379,7 +447,7 @@ impl PipelineParams {
     }
 
     /// A small, fast configuration for smoke tests: two m values, k = 5, fewer samples
-    /// everywhere (about 10 000 evaluations on a 16-D task).
+    /// everywhere (about 10 000 evaluations on a 16-D task, and 2 000 for the volume).
     pub fn quick() -> Self {
         PipelineParams {
             n_stratified: 2_000,
@@ -401,6 +469,10 @@ impl PipelineParams {
             n_test: 300,
             batch_size: 500,
             n_showcase: 100,
+            volume: VolumeParams {
+                evaluations: 2_000,
+                ..VolumeParams::default()
+            },
             ..Default::default()
         }
     }
@@ -487,6 +559,7 @@ impl PipelineParams {
     pub fn validate(&self, d: usize) -> Result<()> {
         self.validate_step1()?;
         self.segment_test.validate()?;
+        self.volume.validate()?;
         self.validate_plan(d)?;
         self.validate_models()?;
         self.validate_variance_search()?;
@@ -708,6 +781,10 @@ mod tests {
             (
                 "SegmentTestParams",
                 serde_json::to_value(SegmentTestParams::default()).unwrap(),
+            ),
+            (
+                "VolumeParams",
+                serde_json::to_value(VolumeParams::default()).unwrap(),
             ),
         ];
         let mut checked = 0;

@@ -129,6 +129,7 @@ fn family_of(ctx: &Executor, model: &Model, m: usize, scaled: &Scaled) -> Result
         seed: ctx.seed,
         task: ctx.task.to_string(),
         strategies: Vec::new(),
+        volume: None,
     })
 }
 

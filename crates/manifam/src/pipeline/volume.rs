@@ -1,0 +1,392 @@
+//! The success volume of the task, as a fraction of Ω's volume, by defensive importance sampling
+//! from the final model (stage `volume`, after the run's selection).
+//!
+//! The quantity is V = |S| / |Ω| = ∫_Ω 1_S(θ) dθ / |Ω|, with S the θ the evaluator calls a
+//! success (for a noisy evaluator, ∫ P(success | θ) dθ / |Ω|). For any density q on ℝᵈ that is
+//! positive wherever 1_S is, V = E_q(w) with w(θ) = 1_S(θ) / (|Ω| q(θ)), so the mean of w over
+//! draws from q estimates V without bias.
+//!
+//! The proposal is a *defensive mixture* (Hesterberg 1995): q = α U_Ω + (1 − α) Σᵢ πᵢ N(θ; μᵢ, Cᵢ),
+//! with U_Ω the uniform density on Ω and α = `uniform_share`. Since q ≥ α / |Ω| on all of Ω,
+//! every w ≤ 1/α: a part of S the model misses is still sampled (at rate α per draw and unit
+//! of volume fraction) and the estimate stays unbiased; what the model misses only costs
+//! variance. The draws are allocated to the mixture's parts in fixed proportions (stratified:
+//! nₛ = n·share of part s) and weighted by the whole mixture's density, which keeps the estimate
+//! unbiased (the deterministic mixture of Owen and Zhou 2000) and lowers its variance.
+//!
+//! The Gaussians are the model's strategies lifted to Ω as fitted, before the variance scale r
+//! (the family's `covariances`; for m < d the dropped directions get the smallest kept PCA
+//! variance), each widened by every factor of `scales`: the model's mixture once per factor, the
+//! copies sharing the non-uniform draws equally (a mixture over scales, robust to how much of
+//! the region the fitted model leaves out; docs/method.md has the measurement).
+//!
+//! The 95 % interval is V̂ ± 1.96·SE with the stratified standard error
+//! SE² = Σₛ (nₛ/n)² s²ₛ / nₛ (sₛ² the sample variance of w in part s), clipped at 0. With no
+//! success at all, V̂ = 0 and the upper end is the rule of three over the n_U uniform draws,
+//! 3 / n_U. The interval is the sampling error of what was sampled: a part of S that neither
+//! the uniform draws nor the widened Gaussians reach is missing from both (docs/method.md, "The
+//! success volume").
+//!
+//! Batch b draws from the stream (stage `volume`, m, k, 0, b), with (m, k) the candidate's of the
+//! search plan; a run store records and replays it like any other batch.
+
+use super::exec::Executor;
+use super::select::Selected;
+use super::{Event, Stage};
+use crate::error::{Error, Result};
+use crate::family::Family;
+use crate::rng::Rng;
+use crate::space::ParamSpace;
+use crate::stats::{log_sum_exp, Gaussian};
+use nalgebra::DMatrix;
+use rand::Rng as _;
+use serde::{Deserialize, Serialize};
+
+pub use super::params::VolumeParams;
+
+/// z of the two-sided 95 % normal interval.
+const Z95: f64 = 1.959_963_984_540_054;
+
+/// The estimate: `"volume"` in `model.json` and `summary.json`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Volume {
+    /// V̂, the success volume as a fraction of Ω's volume.
+    pub fraction: f64,
+    /// Lower end of the 95 % interval.
+    pub low: f64,
+    /// Upper end of the 95 % interval.
+    pub high: f64,
+    /// Evaluations spent (pilot and main round).
+    pub evaluations: u64,
+}
+
+impl Volume {
+    /// Half the interval's width relative to the estimate (∞ when the estimate is 0).
+    pub fn relative_half_width(&self) -> f64 {
+        0.5 * (self.high - self.low) / self.fraction
+    }
+}
+
+/// A defensive mixture over Ω: a uniform part and Gaussians, with draws allocated to the parts in
+/// fixed counts (see the module docs).
+#[derive(Debug, Clone)]
+pub struct Proposal {
+    space: ParamSpace,
+    log_volume: f64,
+    gaussians: Vec<Gaussian>,
+    /// Draws per part: `counts[0]` uniform, `counts[1 + i]` from Gaussian i.
+    counts: Vec<usize>,
+    /// ln(nₛ / n) per part.
+    log_shares: Vec<f64>,
+}
+
+impl Proposal {
+    /// `n` draws, `uniform_share` of them uniform over Ω and the rest split over `gaussians`
+    /// (in Ω's coordinates) in proportion to `weights` (largest remainders; ties to the first).
+    pub fn new(
+        space: &ParamSpace,
+        gaussians: Vec<Gaussian>,
+        weights: &[f64],
+        uniform_share: f64,
+        n: usize,
+    ) -> Proposal {
+        assert_eq!(gaussians.len(), weights.len(), "one weight per Gaussian");
+        assert!(
+            gaussians.iter().all(|g| g.dim() == space.dim()),
+            "Gaussians must live in Ω"
+        );
+        let n_uniform = if gaussians.is_empty() {
+            n
+        } else {
+            (n as f64 * uniform_share).round() as usize
+        };
+        let rest = n - n_uniform.min(n);
+        let total: f64 = weights.iter().sum();
+        let exact: Vec<f64> = weights.iter().map(|w| w / total * rest as f64).collect();
+        let mut counts: Vec<usize> = exact.iter().map(|e| e.floor() as usize).collect();
+        let mut left = rest - counts.iter().sum::<usize>();
+        let mut order: Vec<usize> = (0..counts.len()).collect();
+        order.sort_by(|&a, &b| {
+            let fa = exact[a] - exact[a].floor();
+            let fb = exact[b] - exact[b].floor();
+            fb.total_cmp(&fa).then(a.cmp(&b))
+        });
+        for &i in &order {
+            if left == 0 {
+                break;
+            }
+            counts[i] += 1;
+            left -= 1;
+        }
+        // Parts without draws carry no density: drop them.
+        let (gaussians, counts): (Vec<Gaussian>, Vec<usize>) = gaussians
+            .into_iter()
+            .zip(counts)
+            .filter(|(_, c)| *c > 0)
+            .unzip();
+        let mut all = vec![n_uniform];
+        all.extend(counts);
+        let log_shares = all.iter().map(|&c| (c as f64 / n as f64).ln()).collect();
+        Proposal {
+            space: space.clone(),
+            log_volume: space.volume().ln(),
+            gaussians,
+            counts: all,
+            log_shares,
+        }
+    }
+
+    /// Total draws n.
+    pub fn n(&self) -> usize {
+        self.counts.iter().sum()
+    }
+
+    /// Draws per part: the uniform part first, then each Gaussian.
+    pub fn counts(&self) -> &[usize] {
+        &self.counts
+    }
+
+    /// The Gaussians (in Ω).
+    pub fn gaussians(&self) -> &[Gaussian] {
+        &self.gaussians
+    }
+
+    /// The part draw `j` comes from (0 uniform, 1 + i Gaussian i).
+    pub fn part_of(&self, j: usize) -> usize {
+        let mut end = 0;
+        for (s, c) in self.counts.iter().enumerate() {
+            end += c;
+            if j < end {
+                return s;
+            }
+        }
+        panic!("draw {j} beyond the proposal's {end} draws");
+    }
+
+    /// Draw `j` (its part by [`Proposal::part_of`]), from `rng`.
+    pub fn draw(&self, j: usize, rng: &mut Rng) -> Vec<f64> {
+        match self.part_of(j) {
+            0 => {
+                let u: Vec<f64> = (0..self.space.dim()).map(|_| rng.random::<f64>()).collect();
+                self.space.from_unit(&u)
+            }
+            s => self.gaussians[s - 1]
+                .sample(1.0, rng)
+                .iter()
+                .copied()
+                .collect(),
+        }
+    }
+
+    /// ln q(θ) of the whole mixture (a density on ℝᵈ).
+    pub fn log_density(&self, theta: &[f64]) -> f64 {
+        let mut terms = Vec::with_capacity(self.counts.len());
+        if self.counts[0] > 0 && self.space.contains(theta) {
+            terms.push(self.log_shares[0] - self.log_volume);
+        }
+        for (g, ls) in self.gaussians.iter().zip(&self.log_shares[1..]) {
+            terms.push(ls + g.log_pdf(theta));
+        }
+        if terms.is_empty() {
+            return f64::NEG_INFINITY;
+        }
+        log_sum_exp(&terms)
+    }
+
+    /// The weight w = 1_S / (|Ω| q) of a draw.
+    pub fn weight(&self, theta: &[f64], success: bool) -> f64 {
+        if success {
+            (-self.log_volume - self.log_density(theta)).exp()
+        } else {
+            0.0
+        }
+    }
+
+    /// V̂, its stratified standard error and the successes, from the n draws in order (θ of
+    /// draw j at index j) and their success flags.
+    pub fn estimate(&self, thetas: &[Vec<f64>], successes: &[bool]) -> (f64, f64, usize) {
+        assert_eq!(thetas.len(), self.n(), "one θ per draw");
+        assert_eq!(successes.len(), self.n(), "one outcome per draw");
+        let n = self.n() as f64;
+        let (mut mean, mut var) = (0.0, 0.0);
+        let mut first = 0;
+        for &c in &self.counts {
+            if c == 0 {
+                continue;
+            }
+            let w: Vec<f64> = (first..first + c)
+                .map(|j| self.weight(&thetas[j], successes[j]))
+                .collect();
+            let m = w.iter().sum::<f64>() / c as f64;
+            let s2 = if c > 1 {
+                w.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (c - 1) as f64
+            } else {
+                0.0
+            };
+            let share = c as f64 / n;
+            mean += share * m;
+            var += share * share * s2 / c as f64;
+            first += c;
+        }
+        (mean, var.sqrt(), successes.iter().filter(|s| **s).count())
+    }
+
+    /// The interval of a round's estimate (module docs).
+    pub fn volume(&self, thetas: &[Vec<f64>], successes: &[bool], evaluations: u64) -> Volume {
+        let (fraction, se, hits) = self.estimate(thetas, successes);
+        if hits == 0 {
+            return Volume {
+                fraction: 0.0,
+                low: 0.0,
+                high: (3.0 / self.counts[0].max(1) as f64).min(1.0),
+                evaluations,
+            };
+        }
+        Volume {
+            fraction,
+            low: (fraction - Z95 * se).max(0.0),
+            high: fraction + Z95 * se,
+            evaluations,
+        }
+    }
+}
+
+/// The model's Gaussians in Ω as fitted (before r) and its weights: the pilot's mixture.
+pub fn model_gaussians(family: &Family) -> Result<(Vec<Gaussian>, Vec<f64>)> {
+    let d = family.dim();
+    let c = &family.pca_components; // m × d, orthonormal rows
+    let projector = c.transpose() * c;
+    let floor = family
+        .explained_variance
+        .iter()
+        .copied()
+        .fold(f64::INFINITY, f64::min);
+    let lost = DMatrix::<f64>::identity(d, d) - &projector;
+    let mut out = Vec::with_capacity(family.k());
+    for g in family.gmm.components() {
+        let mean = &family.pca_mean + c.transpose() * g.mean();
+        let mut cov = c.transpose() * g.cov() * c;
+        if family.m() < d && floor.is_finite() && floor > 0.0 {
+            cov += &lost * floor;
+        }
+        out.push(Gaussian::new(mean, symmetric(cov))?);
+    }
+    Ok((out, family.gmm.weights().iter().copied().collect()))
+}
+
+fn symmetric(a: DMatrix<f64>) -> DMatrix<f64> {
+    (&a + a.transpose()) * 0.5
+}
+
+/// The step after selection: estimates the success volume around the model a run hands out (the
+/// winner, or the candidate whose success rate came closest to the target, first on ties) and
+/// writes it into that candidate's family; `None` without candidates or with
+/// `volume.evaluations = 0`.
+///
+/// Errors: a failing evaluator or hook.
+pub fn estimate_selected(ctx: &mut Executor, selected: &mut Selected) -> Result<Option<Volume>> {
+    let model = selected.best.or_else(|| {
+        let mut best: Option<usize> = None;
+        for (i, c) in selected.candidates.iter().enumerate() {
+            if best.is_none_or(|b| c.success_rate > selected.candidates[b].success_rate) {
+                best = Some(i);
+            }
+        }
+        best
+    });
+    let Some(i) = model else {
+        return Ok(None);
+    };
+    let c = &selected.candidates[i];
+    let volume = estimate(ctx, &c.family, (c.m, c.k))?;
+    selected.candidates[i].family.volume = volume;
+    Ok(volume)
+}
+
+/// Estimates the success volume around `family` with the run's `volume` parameters; `None` when
+/// they set no evaluations. `(m, k)` key the batches: the candidate's plan values (its mixture
+/// may hold fewer Gaussians after pruning).
+///
+/// Errors: a failing evaluator or hook; a model whose Gaussians cannot be lifted to Ω.
+pub fn estimate(
+    ctx: &mut Executor,
+    family: &Family,
+    (m, k): (usize, usize),
+) -> Result<Option<Volume>> {
+    let p = &ctx.params.volume;
+    if p.evaluations == 0 {
+        return Ok(None);
+    }
+    let n = p.evaluations;
+    let proposal = proposal(ctx.space, family, p)?;
+    ctx.event(Event::StageStarted {
+        stage: Stage::Volume,
+        m,
+        k,
+        planned: Some(n as u64),
+    });
+    let mut gen = |rng: &mut Rng, first: usize, size: usize| {
+        (first..first + size)
+            .map(|j| proposal.draw(j, rng))
+            .collect::<Vec<_>>()
+    };
+    let (thetas, outcomes) = ctx.run(Stage::Volume, m, k, 0, n, &mut gen)?;
+    let successes: Vec<bool> = outcomes.iter().map(|o| o.success).collect();
+    let volume = proposal.volume(&thetas, &successes, n as u64);
+    ctx.message(format!(
+        "success volume: {:.4e} of Ω (95 % interval {:.4e} to {:.4e}, {} evaluations)",
+        volume.fraction, volume.low, volume.high, volume.evaluations
+    ));
+    Ok(Some(volume))
+}
+
+/// The defensive mixture of the module docs for `family`, with `params.evaluations` draws.
+pub fn proposal(space: &ParamSpace, family: &Family, params: &VolumeParams) -> Result<Proposal> {
+    let (fitted, weights) = model_gaussians(family)?;
+    let mut gaussians = Vec::with_capacity(fitted.len() * params.scales.len());
+    let mut shares = Vec::with_capacity(gaussians.capacity());
+    for &s in &params.scales {
+        for (g, w) in fitted.iter().zip(&weights) {
+            gaussians.push(g.scaled(s));
+            shares.push(*w);
+        }
+    }
+    Ok(Proposal::new(
+        space,
+        gaussians,
+        &shares,
+        params.uniform_share,
+        params.evaluations,
+    ))
+}
+
+/// Estimates the success volume of `evaluator` around `family` outside a run, with the streams a
+/// run of `seed` would use (no store): for measurements and tests.
+pub fn estimate_volume(
+    space: &ParamSpace,
+    evaluator: &dyn crate::evaluator::Evaluator,
+    family: &Family,
+    params: &VolumeParams,
+    seed: u64,
+) -> Result<Volume> {
+    let run_params = super::PipelineParams {
+        volume: params.clone(),
+        ..Default::default()
+    }
+    .check(space.dim())?;
+    let mut hooks = super::NoHooks;
+    let mut ctx = Executor::new(
+        space,
+        evaluator,
+        &run_params,
+        seed,
+        &family.task,
+        &mut hooks,
+    )?;
+    estimate(&mut ctx, family, (family.m(), family.k()))?.ok_or_else(|| {
+        Error::invalid(
+            "volume.evaluations",
+            "volume.evaluations = 0: set a budget of at least 1000 evaluations",
+        )
+    })
+}

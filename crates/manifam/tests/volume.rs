@@ -1,0 +1,250 @@
+//! The success-volume estimate (stage `volume`) against test tasks whose volume is known exactly:
+//! its 95 % interval holds the truth, it sees a part of the region the model misses, it is
+//! recorded and replayed like every batch, and its parameters are checked.
+
+use manifam::family::Family;
+use manifam::pipeline::volume::{estimate_volume, proposal};
+use manifam::pipeline::{run, NoHooks, PipelineParams, RunHooks, Stage, StreamKey, VolumeParams};
+use manifam::rng::from_seed;
+use manifam::stats::GmmParams;
+use manifam::testfns::{balls8, basins8, mode_histogram, ring6, KnownAnswer};
+use manifam::{Error, Outcome, Task};
+use nalgebra::{DMatrix, DVector};
+use std::collections::BTreeMap;
+
+/// A family in Ω's coordinates (identity PCA) fitted to exact samples of the region; with
+/// `only_mode`, to the samples of that mode alone (a model that misses the others).
+fn family_of(task: &dyn KnownAnswer, k: usize, only_mode: Option<usize>, seed: u64) -> Family {
+    let mut rng = from_seed(seed);
+    let all = task.sample_region(4_000, &mut rng);
+    let d = task.space().dim();
+    let rows: Vec<usize> = (0..all.nrows())
+        .filter(|&i| {
+            let theta: Vec<f64> = all.row(i).iter().copied().collect();
+            only_mode.is_none_or(|m| task.true_mode(&theta) == Some(m))
+        })
+        .collect();
+    let data = DMatrix::from_fn(rows.len(), d, |i, j| all[(rows[i], j)]);
+    let gmm = GmmParams::new(k).fit(&data, &mut rng).unwrap();
+    Family {
+        names: task.space().names().to_vec(),
+        lower: task.space().lower().to_vec(),
+        upper: task.space().upper().to_vec(),
+        pca_mean: DVector::zeros(d),
+        pca_components: DMatrix::identity(d, d),
+        explained_variance: DVector::from_element(d, 0.01),
+        gmm,
+        variance_scale: 0.5,
+        success_rate: None,
+        squared_distance: None,
+        seed,
+        task: task.name().into(),
+        strategies: Vec::new(),
+        volume: None,
+    }
+}
+
+fn params(evaluations: usize) -> VolumeParams {
+    VolumeParams {
+        evaluations,
+        ..VolumeParams::default()
+    }
+}
+
+/// On three tasks and five seeds each, the 95 % interval holds the exact volume at least four
+/// times in five, and it is narrow enough to tell designs apart (half-width under 25 %).
+#[test]
+fn the_interval_covers_the_exact_volume() {
+    let tasks: Vec<Box<dyn KnownAnswer>> =
+        vec![Box::new(ring6()), Box::new(balls8()), Box::new(basins8())];
+    for task in &tasks {
+        let family = family_of(task.as_ref(), 5, None, 3);
+        let truth = task.success_volume_fraction();
+        let mut covered = 0;
+        for seed in 1..=5 {
+            let v = estimate_volume(task.space(), task.as_ref(), &family, &params(10_000), seed)
+                .unwrap();
+            assert_eq!(v.evaluations, 10_000);
+            assert!(v.low <= v.fraction && v.fraction <= v.high, "{v:?}");
+            assert!(
+                v.relative_half_width() < 0.25,
+                "{} seed {seed}: half-width {:.3} of the estimate",
+                task.name(),
+                v.relative_half_width()
+            );
+            if v.low <= truth && truth <= v.high {
+                covered += 1;
+            }
+        }
+        assert!(
+            covered >= 4,
+            "{}: the interval held the truth {truth} in {covered} of 5 seeds",
+            task.name()
+        );
+    }
+}
+
+/// A model of one of `balls8`'s three balls: the uniform share still finds the other two, so
+/// the estimate is not the one ball's volume, and over seeds it averages to the whole region.
+#[test]
+fn a_missed_mode_is_still_counted() {
+    let task = balls8();
+    let family = family_of(&task, 3, Some(0), 5);
+    let pts = family.sample(2_000, None, &mut from_seed(1)).unwrap();
+    assert!(
+        mode_histogram(&task, &pts)[1] < 0.01,
+        "the model was meant to miss mode 1"
+    );
+    let truth = task.success_volume_fraction();
+    let one_ball = truth * task.mode_shares()[0];
+    let mut sum = 0.0;
+    let seeds = 8;
+    for seed in 1..=seeds {
+        let v = estimate_volume(task.space(), &task, &family, &params(20_000), seed).unwrap();
+        sum += v.fraction;
+        assert!(
+            v.high > one_ball,
+            "seed {seed}: {v:?} sees only the modelled ball"
+        );
+    }
+    let mean = sum / seeds as f64;
+    assert!(
+        (mean - truth).abs() < 0.25 * truth,
+        "mean estimate {mean} over {seeds} seeds, exact volume {truth}"
+    );
+}
+
+/// The proposal allocates the uniform share exactly and its density integrates the uniform part
+/// to α: q(θ) ≥ α / |Ω| at every θ of Ω.
+#[test]
+fn the_proposal_is_defensive() {
+    let task = ring6();
+    let family = family_of(&task, 3, None, 1);
+    let p = params(1_000);
+    let q = proposal(task.space(), &family, &p).unwrap();
+    assert_eq!(q.n(), 1_000);
+    assert_eq!(q.counts()[0], 300);
+    assert_eq!(q.gaussians().len(), 3 * p.scales.len());
+    let floor = (p.uniform_share / task.space().volume()).ln();
+    let mut rng = from_seed(2);
+    for j in 0..q.n() {
+        let theta = q.draw(j, &mut rng);
+        if task.space().contains(&theta) {
+            assert!(q.log_density(&theta) >= floor - 1e-12);
+            assert!(q.weight(&theta, true) <= 1.0 / p.uniform_share + 1e-9);
+        }
+    }
+}
+
+#[derive(Default)]
+struct Store {
+    batches: BTreeMap<StreamKeyOrd, Vec<Outcome>>,
+    evaluated: u64,
+}
+type StreamKeyOrd = (u64, u64, u64, u64, u64);
+fn ord(k: &StreamKey) -> StreamKeyOrd {
+    (k.stage, k.m, k.k, k.iteration, k.batch)
+}
+impl RunHooks for Store {
+    fn replay(&mut self, key: &StreamKey, _: &[Vec<f64>]) -> manifam::Result<Option<Vec<Outcome>>> {
+        Ok(self.batches.get(&ord(key)).cloned())
+    }
+    fn record(
+        &mut self,
+        key: &StreamKey,
+        thetas: &[Vec<f64>],
+        out: &[Outcome],
+    ) -> manifam::Result<()> {
+        self.evaluated += thetas.len() as u64;
+        self.batches.insert(ord(key), out.to_vec());
+        Ok(())
+    }
+}
+
+/// A run estimates the volume after selection, writes it into the model, spends exactly the
+/// budget in stage `volume`, and a second run over the same store replays it without evaluating.
+#[test]
+fn a_run_records_and_replays_its_volume() {
+    let task = ring6();
+    let params = PipelineParams::quick();
+    let mut store = Store::default();
+    let first = run(task.space(), &task, &params, 4, task.name(), &mut store).unwrap();
+    let v = first
+        .volume
+        .expect("the quick settings estimate the volume");
+    assert_eq!(v.evaluations, params.volume.evaluations as u64);
+    let stage = &first.stages[Stage::Volume as usize];
+    assert_eq!(stage.stage, Stage::Volume);
+    assert_eq!(stage.evaluations, v.evaluations);
+    assert_eq!(first.model_candidate().unwrap().family.volume, Some(v));
+    assert!(store.batches.keys().any(|k| k.0 == Stage::Volume as u64));
+    let evaluated = store.evaluated;
+    let again = run(task.space(), &task, &params, 4, task.name(), &mut store).unwrap();
+    assert_eq!(store.evaluated, evaluated, "the replay evaluated again");
+    assert_eq!(again.volume, first.volume);
+    let off = PipelineParams {
+        volume: VolumeParams {
+            evaluations: 0,
+            ..VolumeParams::default()
+        },
+        ..PipelineParams::quick()
+    };
+    let none = run(task.space(), &task, &off, 4, task.name(), &mut NoHooks).unwrap();
+    assert_eq!(none.volume, None);
+    assert_eq!(none.stages[Stage::Volume as usize].evaluations, 0);
+}
+
+/// Every rejected value of `[pipeline.volume]` names its key.
+#[test]
+fn bad_volume_parameters_are_refused_by_name() {
+    let d = ring6().space().dim();
+    for (bad, key) in [
+        (
+            VolumeParams {
+                uniform_share: 0.0,
+                ..VolumeParams::default()
+            },
+            "uniform_share",
+        ),
+        (
+            VolumeParams {
+                uniform_share: 1.0,
+                ..VolumeParams::default()
+            },
+            "uniform_share",
+        ),
+        (
+            VolumeParams {
+                scales: vec![],
+                ..VolumeParams::default()
+            },
+            "scales",
+        ),
+        (
+            VolumeParams {
+                scales: vec![2.0, -1.0],
+                ..VolumeParams::default()
+            },
+            "scales",
+        ),
+        (
+            VolumeParams {
+                evaluations: 20,
+                ..VolumeParams::default()
+            },
+            "evaluations",
+        ),
+    ] {
+        let p = PipelineParams {
+            volume: bad,
+            ..PipelineParams::default()
+        };
+        match p.validate(d) {
+            Err(Error::Invalid { what, .. }) => assert_eq!(what, format!("pipeline.volume.{key}")),
+            other => panic!("{key}: {other:?}"),
+        }
+    }
+    let toml_like: Result<PipelineParams, _> =
+        serde_json::from_str(r#"{"volume": {"evaluations": 5000, "budget": 3}}"#);
+    assert!(toml_like.unwrap_err().to_string().contains("budget"));
+}
