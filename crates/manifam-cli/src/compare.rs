@@ -10,10 +10,10 @@
 //! the same task criteria (the configuration's task name and evaluator). What may differ is how
 //! the hand is built (the `hand` table) and the pipeline's settings and seed.
 
-use manifam_run::error::bad_input;
 use crate::plot::{ensure_font, FONT, SUCCESS};
 use crate::report::input::Summary;
 use anyhow::{anyhow, Context, Result};
+use manifam_run::error::bad_input;
 use plotters::prelude::*;
 use serde_json::Value;
 use std::fmt::Write as _;
@@ -61,9 +61,9 @@ pub fn load(dirs: &[PathBuf]) -> Result<Vec<Row>> {
         .map(|d| {
             Ok(Row {
                 dir: d.clone(),
-                summary: Summary::load(&d.join(manifam_run::output::SUMMARY_FILE)).map_err(|e| {
-                    bad_input(format!("{} is not a finished run: {e:#}", d.display()))
-                })?,
+                summary: Summary::load(&d.join(manifam_run::output::SUMMARY_FILE)).map_err(
+                    |e| bad_input(format!("{} is not a finished run: {e:#}", d.display())),
+                )?,
             })
         })
         .collect::<Result<_>>()?;
