@@ -397,6 +397,7 @@ fn the_3d_hand_gets_a_filmstrip_and_an_animation_of_its_success() {
     let dir = tempfile::tempdir().unwrap();
     let media = rollout_media(
         Some("rotate3d"),
+        None,
         Some(&theta),
         &[theta.to_vec()],
         dir.path(),
@@ -425,7 +426,16 @@ fn the_3d_hand_gets_a_filmstrip_and_an_animation_of_its_success() {
     .unwrap();
     assert!(gif.into_frames().count() > 10, "an animation");
     // A θ of the wrong length is explained, not drawn.
-    match rollout_media(Some("rotate3d"), Some(&[0.0; 4]), &[], dir.path(), "x").unwrap() {
+    match rollout_media(
+        Some("rotate3d"),
+        None,
+        Some(&[0.0; 4]),
+        &[],
+        dir.path(),
+        "x",
+    )
+    .unwrap()
+    {
         RolloutMedia::Unavailable(why) => assert!(why.contains("9 values"), "{why}"),
         other => panic!("{other:?}"),
     }
