@@ -133,12 +133,14 @@ fn every_concurrency_and_thread_count_gives_the_same_run() {
 
 #[test]
 fn the_budget_cuts_the_round_where_it_would_one_by_one() {
-    // Unlimited: how many evaluations step 1 and the first two candidates take.
+    // Unlimited: how many evaluations step 1 and the first two candidates take (the showcase
+    // and the volume estimate come after the round).
     let (full, _, _) = run_with(&grid(), 1, 1);
     assert!(full.candidates.len() >= 3);
     let before_round = full.evaluations
         - full.candidates.iter().map(|c| c.evaluations).sum::<u64>()
-        - full.stages[pipeline::Stage::Showcase as usize].evaluations;
+        - full.stages[pipeline::Stage::Showcase as usize].evaluations
+        - full.stages[pipeline::Stage::Volume as usize].evaluations;
     let cap = before_round + full.candidates[0].evaluations + full.candidates[1].evaluations;
     let capped = PipelineParams {
         max_evaluations: cap,
