@@ -553,19 +553,7 @@ impl Store {
     /// one row per stored evaluation in the order recorded.
     pub fn write_samples_csv<W: std::io::Write>(&self, names: &[String], out: W) -> Result<()> {
         let mut w = csv::Writer::from_writer(out);
-        let mut header: Vec<String> = [
-            "stage",
-            "m",
-            "k",
-            "iteration",
-            "batch",
-            "index",
-            "success",
-            "score",
-            "label",
-        ]
-        .map(String::from)
-        .to_vec();
+        let mut header: Vec<String> = crate::config::SAMPLES_COLUMNS.map(String::from).to_vec();
         header.extend(names.iter().cloned());
         w.write_record(&header)?;
         for e in self.evaluations()? {

@@ -53,18 +53,8 @@ pub struct Samples {
     pub rows: Vec<Sample>,
 }
 
-/// The fixed leading columns of `samples.csv`.
-pub const FIXED_COLUMNS: [&str; 9] = [
-    "stage",
-    "m",
-    "k",
-    "iteration",
-    "batch",
-    "index",
-    "success",
-    "score",
-    "label",
-];
+/// The fixed leading columns of `samples.csv`, as the run writes them.
+pub use manifam_run::config::SAMPLES_COLUMNS as FIXED_COLUMNS;
 
 impl Samples {
     /// Reads `samples.csv` with a quoted-field CSV parser (labels are arbitrary user text).
