@@ -724,21 +724,45 @@ impl Evaluator for ExternalEvaluator {
     }
 
     fn evaluate_batch(&self, thetas: &[Vec<f64>]) -> Result<Vec<Outcome>, EvaluatorError> {
+        let next = self.next.lock().unwrap_or_else(|p| p.into_inner()).take();
+        match next {
+            Some((seed, key)) => {
+                let key_text = crate::protocol::batch_key(&key);
+                let seeds = crate::protocol::theta_seeds(seed, &key, thetas.len());
+                self.evaluate_tagged(
+                    thetas,
+                    Some(Tags {
+                        key: &key_text,
+                        seeds: &seeds,
+                    }),
+                )
+            }
+            None => self.evaluate_tagged(thetas, None),
+        }
+    }
+
+    fn evaluate_request(
+        &self,
+        request: &manifam::batch::BatchRequest<'_>,
+    ) -> Result<Vec<Outcome>, EvaluatorError> {
+        let tags = Tags {
+            key: request.key,
+            seeds: request.seeds,
+        };
+        self.evaluate_tagged(request.thetas, Some(tags))
+    }
+}
+
+impl ExternalEvaluator {
+    /// One batch over the workers; `tags` carry the batch's key and seeds when it is a run's.
+    fn evaluate_tagged(
+        &self,
+        thetas: &[Vec<f64>],
+        tags: Option<Tags<'_>>,
+    ) -> Result<Vec<Outcome>, EvaluatorError> {
         if thetas.is_empty() {
             return Ok(Vec::new());
         }
-        let next = self.next.lock().unwrap_or_else(|p| p.into_inner()).take();
-        let (key, seeds) = match next {
-            Some((seed, key)) => (
-                crate::protocol::batch_key(&key),
-                crate::protocol::theta_seeds(seed, &key, thetas.len()),
-            ),
-            None => (String::new(), Vec::new()),
-        };
-        let tags = next.map(|_| Tags {
-            key: &key,
-            seeds: &seeds,
-        });
         let size = thetas.len().div_ceil(self.workers.len());
         let chunks: Vec<&[Vec<f64>]> = thetas.chunks(size).collect();
         let chunk_tags =

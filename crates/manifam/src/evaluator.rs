@@ -4,6 +4,7 @@
 //! parallel implementation. Results never depend on the thread count, because each θ is evaluated
 //! on its own and results are returned in input order.
 
+use crate::batch::{BatchId, BatchRequest};
 use crate::space::ParamSpace;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -86,6 +87,14 @@ pub trait Evaluator: Sync {
     fn evaluate_batch(&self, thetas: &[Vec<f64>]) -> Result<Vec<Outcome>, EvaluatorError> {
         Ok(thetas.par_iter().map(|t| self.evaluate(t)).collect())
     }
+
+    /// Evaluates a batch of a run, with its stable key and one seed per θ
+    /// ([`crate::batch`]). A run calls this, never [`Evaluator::evaluate_batch`] directly, and
+    /// may call it from several threads at once when it builds candidates concurrently
+    /// (`PipelineParams::concurrent_candidates`). The default ignores key and seeds.
+    fn evaluate_request(&self, request: &BatchRequest<'_>) -> Result<Vec<Outcome>, EvaluatorError> {
+        self.evaluate_batch(request.thetas)
+    }
 }
 
 impl<E: Evaluator + ?Sized> Evaluator for &E {
@@ -95,6 +104,9 @@ impl<E: Evaluator + ?Sized> Evaluator for &E {
     fn evaluate_batch(&self, thetas: &[Vec<f64>]) -> Result<Vec<Outcome>, EvaluatorError> {
         (**self).evaluate_batch(thetas)
     }
+    fn evaluate_request(&self, request: &BatchRequest<'_>) -> Result<Vec<Outcome>, EvaluatorError> {
+        (**self).evaluate_request(request)
+    }
 }
 
 impl<E: Evaluator + ?Sized + Send> Evaluator for Box<E> {
@@ -103,6 +115,9 @@ impl<E: Evaluator + ?Sized + Send> Evaluator for Box<E> {
     }
     fn evaluate_batch(&self, thetas: &[Vec<f64>]) -> Result<Vec<Outcome>, EvaluatorError> {
         (**self).evaluate_batch(thetas)
+    }
+    fn evaluate_request(&self, request: &BatchRequest<'_>) -> Result<Vec<Outcome>, EvaluatorError> {
+        (**self).evaluate_request(request)
     }
 }
 
@@ -117,6 +132,26 @@ pub fn evaluate_within(
     space: &ParamSpace,
     thetas: &[Vec<f64>],
 ) -> crate::Result<Vec<Outcome>> {
+    within(evaluator, space, thetas, None)
+}
+
+/// [`evaluate_within`] for batch `id` of a run: the θ inside Ω reach
+/// [`Evaluator::evaluate_request`] with the batch's key and their seeds ([`crate::batch`]).
+pub fn evaluate_batch_within(
+    evaluator: &dyn Evaluator,
+    space: &ParamSpace,
+    thetas: &[Vec<f64>],
+    id: &BatchId,
+) -> crate::Result<Vec<Outcome>> {
+    within(evaluator, space, thetas, Some(id))
+}
+
+fn within(
+    evaluator: &dyn Evaluator,
+    space: &ParamSpace,
+    thetas: &[Vec<f64>],
+    id: Option<&BatchId>,
+) -> crate::Result<Vec<Outcome>> {
     let inside: Vec<usize> = (0..thetas.len())
         .filter(|&i| space.contains(&thetas[i]))
         .collect();
@@ -125,7 +160,15 @@ pub fn evaluate_within(
         return Ok(out);
     }
     let todo: Vec<Vec<f64>> = inside.iter().map(|&i| thetas[i].clone()).collect();
-    let results = match catch_unwind(AssertUnwindSafe(|| evaluator.evaluate_batch(&todo))) {
+    let whole = || match id {
+        Some(id) => evaluator.evaluate_request(&BatchRequest {
+            key: &id.key_text(),
+            thetas: &todo,
+            seeds: &id.seeds(todo.len()),
+        }),
+        None => evaluator.evaluate_batch(&todo),
+    };
+    let results = match catch_unwind(AssertUnwindSafe(whole)) {
         Ok(r) => r?,
         // Find the θ that panic one by one; the others keep their outcomes.
         Err(_) => todo

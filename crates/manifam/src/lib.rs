@@ -77,6 +77,7 @@
 //! ```
 #![warn(missing_docs)]
 
+pub mod batch;
 pub mod error;
 pub mod evaluator;
 pub mod family;

@@ -9,8 +9,9 @@ use super::{
     CheckedParams, Event, Initial, PipelineParams, RunHooks, RunResult, Selected, Stage,
     StageSummary,
 };
+use crate::batch::BatchId;
 use crate::error::{Error, Result};
-use crate::evaluator::{evaluate_within, Evaluator, Outcome};
+use crate::evaluator::{evaluate_batch_within, Evaluator, Outcome};
 use crate::rng::{stream, Rng, StreamKey};
 use crate::space::ParamSpace;
 use std::time::Instant;
@@ -313,7 +314,7 @@ impl<'a> Executor<'a> {
                 (stored, true)
             }
             None => {
-                let out = self.evaluate(thetas)?;
+                let out = self.evaluate(key, thetas)?;
                 self.hooks.record(&key, thetas, &out)?;
                 (out, false)
             }
@@ -342,8 +343,13 @@ impl<'a> Executor<'a> {
         Ok(outcomes)
     }
 
-    /// Evaluates the θ inside Ω; the others are `out_of_bounds` failures.
-    fn evaluate(&self, thetas: &[Vec<f64>]) -> Result<Vec<Outcome>> {
-        evaluate_within(self.evaluator, self.space, thetas)
+    /// Evaluates the θ inside Ω as batch `key` of this run; the others are `out_of_bounds`
+    /// failures.
+    fn evaluate(&self, key: StreamKey, thetas: &[Vec<f64>]) -> Result<Vec<Outcome>> {
+        let id = BatchId {
+            run_seed: self.seed,
+            key,
+        };
+        evaluate_batch_within(self.evaluator, self.space, thetas, &id)
     }
 }
