@@ -711,6 +711,9 @@ def config_meta(runs: list[Run], paper_all: dict) -> dict:
             p = run.summary.get("config", {}).get("pipeline", {})
             meta.update({k: p.get(k) for k in ("variant", "c_succ_rate", "n_initial", "max_initial_evaluations", "n_test", "search")})
             meta["distance"] = p.get("distance") or "std"  # the pipeline's default reading of Σ_lost
+            # Unset n_initial means the variant's default (PipelineParams::n_initial).
+            if meta.get("n_initial") is None:
+                meta["n_initial"] = 1_000 if meta.get("variant") == "paper" else 3_000
             # Empty sets and an unset k_first mean the pipeline's defaults (crates/manifam/src/pipeline/params.rs).
             meta["k_values"] = p.get("k_set") or [5, 7, 9, 11]
             meta["k_first"] = p.get("k_first") or (7 if 7 in meta["k_values"] else meta["k_values"][len(meta["k_values"]) // 2])

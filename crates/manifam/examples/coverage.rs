@@ -10,7 +10,11 @@
 //! ```text
 //! cargo run -p manifam --release --example coverage -- [--quick] [--seeds 1,2,3]
 //!     [--tasks balls8,basins8] [--variant manifam|paper] [--m-set 8] [--selection]
+//!     [--params '{"n_initial": 3000}']
 //! ```
+//!
+//! `--params` overrides fields of the pipeline parameters (a JSON object, keys as in
+//! `[pipeline]` of a run configuration). Each run's evaluations by stage go to stderr.
 //!
 //! `--break` instead measures the metric itself: the oracle's mixture as a model, then broken on
 //! purpose (covariances × 0.3 and × 0.1, the largest or smallest mode dropped, every sample
@@ -66,6 +70,9 @@ fn main() {
     };
     let m_set: Vec<usize> = arg(&args, "--m-set").map_or(Vec::new(), |s| list(&s));
     let compare = args.iter().any(|a| a == "--selection");
+    let overrides: serde_json::Value = arg(&args, "--params").map_or(serde_json::json!({}), |s| {
+        serde_json::from_str(&s).expect("--params takes a JSON object")
+    });
     if args.iter().any(|a| a == "--break") {
         broken_models(names.as_deref());
         return;
@@ -97,12 +104,15 @@ fn main() {
             } else {
                 PipelineParams::default()
             };
-            let params = PipelineParams {
-                variant,
-                c_succ_rate: c,
-                m_set: m_set.clone(),
-                ..base
-            };
+            let params = with_overrides(
+                PipelineParams {
+                    variant,
+                    c_succ_rate: c,
+                    m_set: m_set.clone(),
+                    ..base
+                },
+                &overrides,
+            );
             let res = run(
                 task.space(),
                 task.as_ref(),
@@ -112,6 +122,16 @@ fn main() {
                 &mut NoHooks,
             )
             .expect("run");
+            let stages: Vec<String> = res
+                .stages
+                .iter()
+                .map(|s| format!("{} {}", s.stage.as_str(), s.evaluations))
+                .collect();
+            eprintln!(
+                "{} seed {seed}: evaluations by stage: {}",
+                task.name(),
+                stages.join(", ")
+            );
             let Some(model) = res.model_candidate() else {
                 println!(
                     "| {} | {seed} | {c} | no model | | | | | | | | | | | | {} |",
@@ -159,6 +179,15 @@ fn main() {
             );
         }
     }
+}
+
+/// `params` with the fields of the JSON object `overrides` replaced.
+fn with_overrides(params: PipelineParams, overrides: &serde_json::Value) -> PipelineParams {
+    let mut value = serde_json::to_value(&params).expect("parameters serialise");
+    for (key, v) in overrides.as_object().expect("--params takes a JSON object") {
+        value[key] = v.clone();
+    }
+    serde_json::from_value(value).expect("--params names fields of the pipeline parameters")
 }
 
 /// Mean log-density of the rows under `family` as sampled.

@@ -395,14 +395,14 @@ fn relaxed(ctx: &mut Ctx, initial: &mut Vec<Vec<f64>>, reg: f64) -> Result<()> {
         states: Vec::new(),
         lambda: p.s * 2.38 * 2.38 / d as f64,
     };
-    while initial.len() < p.n_initial {
+    while initial.len() < p.n_initial() {
         if ctx.evaluations >= p.max_initial_evaluations {
             ctx.message(format!(
                 "step 1 budget of {} evaluations spent with {} of n_initial = {} successes: continuing with those \
                  (raise pipeline.max_initial_evaluations to collect more)",
                 p.max_initial_evaluations,
                 initial.len(),
-                p.n_initial
+                p.n_initial()
             ));
             break;
         }

@@ -108,8 +108,11 @@ pub struct PipelineParams {
     /// (a fixed θ count misses a 10 % mode of a region holding 0.12 % of Ω with probability
     /// e⁻⁴·⁸ at 40 000 θ). 0 turns the rule off. Default 100.
     pub min_stratified_successes: usize,
-    /// n_initial: successes to collect in step 1 before building models. Default 1 000.
-    pub n_initial: usize,
+    /// n_initial: successes to collect in step 1 before building models; default by variant:
+    /// 1 000 for `paper` (the paper's value), 2 500 for `manifam`, whose chains start from the
+    /// few stratified successes and need the longer walk to spread over the region
+    /// (docs/method.md, "Covering the region"). Read it through [`PipelineParams::n_initial`].
+    pub n_initial: Option<usize>,
     /// n_sample: samples per relaxed-Gaussian iteration. Default 1 000.
     pub n_sample: usize,
     /// s: covariance scale of the relaxed Gaussians N(μ, sΣ) (§3.3). Default 2.
@@ -142,8 +145,11 @@ pub struct PipelineParams {
     pub max_fit_points: usize,
     /// Samples drawn from each inverse model (one refinement iteration). Default 1 000.
     pub n_refine: usize,
-    /// Cap on refinement iterations (calls of BuildModelOnPCA) per candidate. Default 4.
-    pub max_refine_iterations: usize,
+    /// Cap on refinement iterations (calls of BuildModelOnPCA) per candidate; default by
+    /// variant: 4 for `paper`, 2 for `manifam` (its weights come from the success volume, not
+    /// from refinement; the evaluations go to step 1 instead). Read it through
+    /// [`PipelineParams::max_refine_iterations`].
+    pub max_refine_iterations: Option<usize>,
     /// ε_w_std: refinement stops when max |wᵢ − 1/k| < ε_w_std. Default 0.02.
     pub eps_w_std: f64,
     /// ε_w_diff: refinement stops when the sorted weights moved less than this in total
@@ -364,7 +370,7 @@ impl Default for PipelineParams {
             max_stratified: 80_000,
             min_stratified: 40_000,
             min_stratified_successes: 100,
-            n_initial: 1_000,
+            n_initial: None,
             n_sample: 1_000,
             s: 2.0,
             max_initial_evaluations: 300_000,
@@ -379,7 +385,7 @@ impl Default for PipelineParams {
             n_sub: 1_000,
             max_fit_points: 4_000,
             n_refine: 1_000,
-            max_refine_iterations: 4,
+            max_refine_iterations: None,
             eps_w_std: 0.02,
             eps_w_diff: 0.01,
             c_succ_rate: 0.97,
@@ -454,7 +460,7 @@ impl PipelineParams {
             max_stratified: 8_000,
             min_stratified: 4_000,
             min_stratified_successes: 0,
-            n_initial: 300,
+            n_initial: Some(300),
             n_sample: 400,
             max_initial_evaluations: 20_000,
             k_set: vec![5],
@@ -462,7 +468,7 @@ impl PipelineParams {
             n_sub: 300,
             max_fit_points: 1_200,
             n_refine: 400,
-            max_refine_iterations: 2,
+            max_refine_iterations: Some(2),
             n_probe: 150,
             max_probes: 5,
             n_validate: 300,
@@ -475,6 +481,22 @@ impl PipelineParams {
             },
             ..Default::default()
         }
+    }
+
+    /// n_initial in use (see the field).
+    pub fn n_initial(&self) -> usize {
+        self.n_initial.unwrap_or(match self.variant {
+            Variant::Manifam => 2_500,
+            Variant::Paper => 1_000,
+        })
+    }
+
+    /// The cap on refinement iterations in use (see the field).
+    pub fn max_refine_iterations(&self) -> usize {
+        self.max_refine_iterations.unwrap_or(match self.variant {
+            Variant::Manifam => 2,
+            Variant::Paper => 4,
+        })
     }
 
     /// The downsampler in use.
@@ -585,7 +607,7 @@ impl PipelineParams {
                 ),
             ));
         }
-        at_least("n_initial", self.n_initial as u64, 2)?;
+        at_least("n_initial", self.n_initial() as u64, 2)?;
         at_least("n_sample", self.n_sample as u64, 1)?;
         if !(self.s.is_finite() && self.s >= 1.0) {
             return Err(invalid(
@@ -668,7 +690,7 @@ impl PipelineParams {
         at_least("n_refine", self.n_refine as u64, 1)?;
         at_least(
             "max_refine_iterations",
-            self.max_refine_iterations as u64,
+            self.max_refine_iterations() as u64,
             1,
         )?;
         if !(self.eps_w_std > 0.0 && self.eps_w_std < 1.0) {
@@ -864,7 +886,10 @@ mod tests {
         .unwrap();
         assert_eq!(p.variant, Variant::Paper);
         assert_eq!(p.downsampler(), Downsampler::FarthestPoint);
-        assert_eq!(p.n_initial, 1_000);
+        assert_eq!(p.n_initial(), 1_000);
+        assert_eq!(PipelineParams::default().n_initial(), 2_500);
+        assert_eq!(p.max_refine_iterations(), 4);
+        assert_eq!(PipelineParams::default().max_refine_iterations(), 2);
         assert!(serde_json::from_str::<PipelineParams>(r#"{"n_intial": 5}"#).is_err());
         let back: PipelineParams =
             serde_json::from_str(&serde_json::to_string(&PipelineParams::quick()).unwrap())
@@ -924,7 +949,7 @@ mod tests {
     }
     #[test]
     fn rejects_n_initial() {
-        rejects("n_initial", |p| p.n_initial = 1);
+        rejects("n_initial", |p| p.n_initial = Some(1));
     }
     #[test]
     fn rejects_n_sample() {
@@ -980,7 +1005,9 @@ mod tests {
     }
     #[test]
     fn rejects_max_refine_iterations() {
-        rejects("max_refine_iterations", |p| p.max_refine_iterations = 0);
+        rejects("max_refine_iterations", |p| {
+            p.max_refine_iterations = Some(0)
+        });
     }
     #[test]
     fn rejects_eps_w_std() {

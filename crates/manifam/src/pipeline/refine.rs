@@ -206,7 +206,7 @@ pub(crate) fn refine(
                 .sum::<f64>()
                 <= p.eps_w_diff
         });
-        if even || stalled || iteration >= p.max_refine_iterations || new.nrows() == 0 {
+        if even || stalled || iteration >= p.max_refine_iterations() || new.nrows() == 0 {
             return Ok(Refined {
                 model,
                 iterations: iteration,

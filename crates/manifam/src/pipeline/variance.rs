@@ -8,7 +8,8 @@
 //! within ε or `max_probes` probes are spent, keeping the largest r seen to reach c − ε.
 //! A validation batch of `n_validate` fresh samples (stage `validate`) then measures the success
 //! rate reported for the candidate. If it falls below c − ε the search continues below r (up to
-//! `max_validations` validations).
+//! `max_validations` validations). This is the `paper` variant's search; the default's scale per
+//! strategy, widened past r_max where its strategies allow, is [`search_per_strategy`].
 
 use super::exec::Ctx;
 use super::refine::Model;
@@ -153,9 +154,9 @@ const MIN_PER_STRATEGY: usize = 40;
 /// 1. Every probe round draws the same number of samples from each live strategy i at its own
 ///    rᵢ (stage `variance_search`, iteration = round). A strategy that reaches c_succ_rate keeps
 ///    its rᵢ as its largest known pass, one that misses it as its smallest known fail; the next
-///    rᵢ is the geometric midpoint of the two (a quarter of rᵢ while no pass is known). A strategy
-///    that already passes at r_max stays there; one that misses at r_min · 0.025 fails near its
-///    own centre.
+///    rᵢ is the geometric midpoint of the two (a quarter of rᵢ while no pass is known, twice rᵢ
+///    while no fail is known, up to [`WIDEN_LIMIT`] · r_max: [`next_scale`]). A strategy that
+///    misses at r_min · 0.025 fails near its own centre.
 /// 2. **Split before pruning**: each strategy that failed near its centre is split in two along
 ///    its widest axis ([`split`]), each half fitted to the successes of `unbiased` it is
 ///    responsible for (a Gaussian over two arcs of a curved region has its centre between them;
@@ -166,9 +167,9 @@ const MIN_PER_STRATEGY: usize = 40;
 ///    is the share of the success volume it explains rather than the even weights the inverse
 ///    model drives refinement to. Every strategy keeps a weight of at least 10⁻³.
 /// 4. The mixture is rebuilt with covariances (rᵢ / r)·Σᵢ and r = maxᵢ rᵢ, so a reader that
-///    samples N(μᵢ, r·Σᵢ') gets each strategy at its own scale. Validation as in [`search`]: when
-///    the validated rate is below c − ε/2, r shrinks by a factor 0.85 (at most three
-///    validations); the candidate is discarded when the last one misses c − ε.
+///    samples N(μᵢ, r·Σᵢ') gets each strategy at its own scale. Validation aims r at the middle
+///    of the band from both sides ([`centre_in_band`]); the candidate is discarded when the
+///    validation handed out misses c − ε.
 pub(crate) fn search_per_strategy(
     ctx: &mut Ctx,
     model: &Model,
@@ -240,38 +241,108 @@ pub(crate) fn search_per_strategy(
         m: model.m,
         gmm,
     };
-    let mut rr = r_top;
-    let mut validations = 0usize;
-    loop {
+    let (rr, v, batch) = centre_in_band(ctx, &scaled_model, k, r_top)?;
+    let discarded = (v < c - eps).then(|| {
+        format!(
+            "validated success rate {v:.3} at r = {rr:.4} is below c_succ_rate − eps_succ = {:.3}",
+            c - eps
+        )
+    });
+    Ok((
+        scaled_model,
+        Scaled {
+            r: rr,
+            success_rate: v,
+            discarded,
+            validation: batch,
+        },
+    ))
+}
+
+/// Validations of the default variant's rescaled mixture (batches keyed by the candidate's `k`).
+/// Three at most: a fourth cost a noisy task 3 000 evaluations per run and passed the
+/// 150 000-evaluation budget (docs/method.md).
+const CENTRE_VALIDATIONS: usize = 3;
+
+/// Validates `model` from scale `r` on, aiming at the middle of the band c ± ε/2: a rate under
+/// it shrinks r (probes that passed by luck leave the mixture a little below c), a rate over it
+/// widens r (strategies whose probes fell below c by chance, or an evaluator that fails at
+/// random, leave it above), by [`next_validation_scale`], at most [`CENTRE_VALIDATIONS`]
+/// validations. The validation handed out is the one in the middle of the band, else the one
+/// closest to c of those reaching c − ε/2 (c itself for a widened r), else the last:
+/// (r, rate, batch).
+#[allow(clippy::type_complexity)]
+fn centre_in_band(
+    ctx: &mut Ctx,
+    model: &Model,
+    k: usize,
+    r: f64,
+) -> Result<(f64, f64, Vec<(Vec<f64>, bool)>)> {
+    let p = ctx.params;
+    let (c, eps) = (p.c_succ_rate, p.eps_succ);
+    let mut rr = r;
+    let mut seen: Vec<(f64, f64, Vec<(Vec<f64>, bool)>)> = Vec::new();
+    for validation in 0..CENTRE_VALIDATIONS {
         let batch = trial_as(
             ctx,
-            &scaled_model,
+            model,
             Some(k),
             Stage::Validate,
-            validations,
+            validation,
             p.n_validate,
             rr,
         )?;
         let v = success_rate(&batch);
-        validations += 1;
-        // Aim at the middle of the band: probes that passed by luck leave the mixture a little
-        // below c, so a rate under c − ε/2 shrinks r once more.
-        if v >= c - 0.5 * eps || validations >= 3 {
-            let discarded = (v < c - eps).then(|| {
-                format!("validated success rate {v:.3} at r = {rr:.4} is below c_succ_rate − eps_succ = {:.3}", c - eps)
-            });
-            return Ok((
-                scaled_model,
-                Scaled {
-                    r: rr,
-                    success_rate: v,
-                    discarded,
-                    validation: batch,
-                },
-            ));
+        seen.push((rr, v, batch));
+        if (v - c).abs() <= 0.5 * eps {
+            break;
         }
-        rr *= 0.85;
+        let passed_before = seen[..seen.len() - 1]
+            .iter()
+            .any(|(_, u, _)| *u >= c - 0.5 * eps);
+        if v < c - 0.5 * eps && passed_before {
+            // Widened past the band: the earlier pass stands.
+            break;
+        }
+        let so_far: Vec<(f64, f64)> = seen.iter().map(|(s, u, _)| (*s, *u)).collect();
+        rr = next_validation_scale(&so_far, c);
     }
+    // A widened scale must reach c itself: the widest of several lucky batches would otherwise
+    // be handed out below the band.
+    let best = seen
+        .iter()
+        .enumerate()
+        .filter(|(_, (s, v, _))| *v >= if *s > r { c } else { c - 0.5 * eps })
+        .min_by(|a, b| (a.1 .1 - c).abs().total_cmp(&(b.1 .1 - c).abs()))
+        .map_or(seen.len() - 1, |(i, _)| i);
+    Ok(seen.swap_remove(best))
+}
+
+/// Fixed factor of a validation's scale step: down when the rate is below c, up (1 / it) above.
+const CENTRE_STEP: f64 = 0.85;
+
+/// The scale of the next validation from the validations so far, (r, rate) in order, aiming at
+/// rate c: the secant through the last two on log r, its step clamped to a factor of ½ to 2,
+/// when their rates fall as r grows (as they must, up to sampling noise); else r times
+/// [`CENTRE_STEP`] (rate below c) or divided by it (above).
+fn next_validation_scale(seen: &[(f64, f64)], c: f64) -> f64 {
+    let &(r1, v1) = seen.last().expect("at least one validation");
+    let fixed = r1
+        * if v1 > c {
+            1.0 / CENTRE_STEP
+        } else {
+            CENTRE_STEP
+        };
+    let [.., (r0, v0), _] = seen else {
+        return fixed;
+    };
+    let slope = (v1 - v0) / (r1.ln() - r0.ln());
+    if !(slope.is_finite() && slope < 0.0) {
+        return fixed;
+    }
+    r1 * ((c - v1) / slope)
+        .clamp(-std::f64::consts::LN_2, std::f64::consts::LN_2)
+        .exp()
 }
 
 /// Step 1 of [`search_per_strategy`] for the Gaussians `comps` (PCA coordinates of `model`),
@@ -336,15 +407,14 @@ fn probe_strategies(
             } else {
                 fail[s] = Some(r[s]);
             }
-            match (pass[s], fail[s]) {
-                (Some(_), None) => settled[s] = true, // passes at r_max
-                (None, Some(f)) if f <= floor => pruned[s] = true,
-                (None, Some(f)) => r[s] = (f * 0.25).max(floor),
-                (Some(a), Some(b)) => {
-                    r[s] = (a * b).sqrt();
-                    settled[s] = b / a < 1.3 || (rate - c).abs() < 0.5 * eps;
+            match next_scale(pass[s], fail[s], floor, p.r_max * WIDEN_LIMIT) {
+                Next::Prune => pruned[s] = true,
+                Next::Settle => settled[s] = true,
+                Next::Probe(next) => {
+                    r[s] = next;
+                    settled[s] = matches!((pass[s], fail[s]),
+                        (Some(a), Some(b)) if b / a < 1.3 || (rate - c).abs() < 0.5 * eps);
                 }
-                (None, None) => unreachable!("every probed strategy passed or failed"),
             }
         }
     }
@@ -353,6 +423,36 @@ fn probe_strategies(
         .map(|i| if pruned[i] { None } else { pass[i] })
         .collect();
     Ok((scale, history))
+}
+
+/// Largest per-strategy scale, as a multiple of r_max: a strategy that still passes there
+/// stays there. Strategies fitted to the interior of a region (the Gaussians of step 1's
+/// successes sit inside it) often pass at r_max and cover more of it when widened.
+const WIDEN_LIMIT: f64 = 4.0;
+
+/// What a strategy's probes say next.
+#[derive(Debug, PartialEq)]
+enum Next {
+    /// Probe at this scale.
+    Probe(f64),
+    /// Keep its largest pass.
+    Settle,
+    /// It failed near its own centre.
+    Prune,
+}
+
+/// The next probe of one strategy from its largest known pass and smallest known fail: twice
+/// the pass while no fail is known (up to `limit`), a quarter of the fail while no pass is
+/// known (down to `floor`), else their geometric midpoint.
+fn next_scale(pass: Option<f64>, fail: Option<f64>, floor: f64, limit: f64) -> Next {
+    match (pass, fail) {
+        (Some(a), None) if a >= limit => Next::Settle,
+        (Some(a), None) => Next::Probe((2.0 * a).min(limit)),
+        (None, Some(f)) if f <= floor => Next::Prune,
+        (None, Some(f)) => Next::Probe((f * 0.25).max(floor)),
+        (Some(a), Some(b)) => Next::Probe((a * b).sqrt()),
+        (None, None) => unreachable!("every probed strategy passed or failed"),
+    }
 }
 
 /// Component `i` of `gmm` split in two along its widest axis: the rows of `data` (PCA
@@ -454,4 +554,70 @@ fn volume_weights(
         w = raw.iter().map(|v| v / sum).collect();
     }
     Ok(w)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const FLOOR: f64 = 0.005;
+    const LIMIT: f64 = 4.0;
+
+    #[test]
+    fn a_strategy_passing_without_a_fail_widens_up_to_the_limit() {
+        assert_eq!(next_scale(Some(1.0), None, FLOOR, LIMIT), Next::Probe(2.0));
+        assert_eq!(next_scale(Some(3.0), None, FLOOR, LIMIT), Next::Probe(4.0));
+        assert_eq!(next_scale(Some(4.0), None, FLOOR, LIMIT), Next::Settle);
+    }
+
+    #[test]
+    fn a_strategy_failing_without_a_pass_narrows_down_to_the_floor_then_is_pruned() {
+        assert_eq!(next_scale(None, Some(1.0), FLOOR, LIMIT), Next::Probe(0.25));
+        assert_eq!(
+            next_scale(None, Some(0.01), FLOOR, LIMIT),
+            Next::Probe(FLOOR)
+        );
+        assert_eq!(next_scale(None, Some(FLOOR), FLOOR, LIMIT), Next::Prune);
+    }
+
+    #[test]
+    fn the_first_validation_step_is_fixed() {
+        assert_eq!(
+            next_validation_scale(&[(1.0, 0.99)], 0.97),
+            1.0 / CENTRE_STEP
+        );
+        assert_eq!(next_validation_scale(&[(1.0, 0.90)], 0.97), CENTRE_STEP);
+    }
+
+    #[test]
+    fn later_validation_steps_follow_the_secant_on_log_r() {
+        // Rate 0.99 at r = 1 and 0.98 at r = √e: the secant reaches 0.97 at r = e.
+        let e = std::f64::consts::E;
+        let r = next_validation_scale(&[(1.0, 0.99), (e.sqrt(), 0.98)], 0.97);
+        assert!((r - e).abs() < 1e-9, "r = {r}");
+        // Far from c: at most a factor of 2 either way.
+        let r = next_validation_scale(&[(1.0, 0.99), (1.1, 0.989)], 0.97);
+        assert!((r - 2.2).abs() < 1e-12, "r = {r}");
+        let r = next_validation_scale(&[(1.0, 0.90), (0.9, 0.905)], 0.97);
+        assert!((r - 0.45).abs() < 1e-12, "r = {r}");
+    }
+
+    #[test]
+    fn a_rate_rising_with_r_falls_back_to_the_fixed_step() {
+        // Sampling noise: a wider r measured a higher rate.
+        let r = next_validation_scale(&[(1.0, 0.95), (0.85, 0.94)], 0.97);
+        assert!((r - 0.85 * CENTRE_STEP).abs() < 1e-12, "r = {r}");
+    }
+
+    #[test]
+    fn a_pass_and_a_fail_bisect_on_the_log_scale() {
+        assert_eq!(
+            next_scale(Some(1.0), Some(4.0), FLOOR, LIMIT),
+            Next::Probe(2.0)
+        );
+        assert_eq!(
+            next_scale(Some(0.25), Some(1.0), FLOOR, LIMIT),
+            Next::Probe(0.5)
+        );
+    }
 }
