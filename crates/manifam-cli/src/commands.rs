@@ -7,11 +7,10 @@ use crate::cli::{
 };
 use anyhow::{Context, Result};
 use manifam::evaluator::{evaluate_within, labels};
-use manifam::pipeline::StreamKey;
 use manifam_run::config::{self, EvaluatorSpec};
 use manifam_run::dir::{check_out_dir, NotStarted};
 use manifam_run::error::bad_input;
-use manifam_run::evaluator::{build_evaluator, build_pool, BuiltEvaluator};
+use manifam_run::evaluator::{build_evaluator, build_pool, run_threads, BuiltEvaluator};
 use manifam_run::hooks::abort_after_from_env;
 use manifam_run::lock::RunLock;
 use manifam_run::log::Log;
@@ -71,21 +70,15 @@ fn execute(run: OpenRun, threads: &Threads, quiet: bool) -> Result<()> {
             e.set_known_good(theta);
         }
     }
-    // An external command's requests carry each batch's key and the θ's seeds.
-    let seed = run.seed;
-    let announce = |key: &StreamKey| {
-        if let BuiltEvaluator::External(e) = &evaluator {
-            e.announce(seed, key);
-        }
-    };
-    let announce: &(dyn Fn(&StreamKey) + Sync) = &announce;
+    let threads = run_threads(
+        threads.threads.map(|n| n as usize),
+        &evaluator,
+        run.config.pipeline.concurrent_candidates,
+    );
     let options = ExecuteOptions {
-        threads: threads.threads.map(|n| n as usize),
+        threads,
         quiet,
         abort_after,
-        // Only an external command needs the key; without an announcer the pipeline may build
-        // a round's candidates at once (`concurrent_candidates`).
-        announce: matches!(evaluator, BuiltEvaluator::External(_)).then_some(announce),
         faults: Some(&evaluator),
     };
     let Executed {

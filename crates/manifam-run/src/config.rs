@@ -11,6 +11,7 @@
 //! builtin = "ring6"         # or:
 //! command = ["python3", "my_sim.py"]  # started in the config file's directory
 //! workers = 4               # processes started for an external command (default 1)
+//! chunk = 50                # most θ per request (default: each batch cut into `workers` chunks)
 //! timeout_s = 60            # seconds allowed per batch (default 60, at most a year)
 //! retries = 2               # retries of a failed batch (default 2)
 //! max_reply_bytes = 16777216  # longest reply line accepted (default 16 MiB)
@@ -99,6 +100,9 @@ pub enum EvaluatorSpec {
         /// (default, not written) or the run stops resumably.
         #[serde(default, skip_serializing_if = "OnError::is_record")]
         on_error: OnError,
+        /// Most θ per request (`None`, not written: each batch is cut into one chunk per worker).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        chunk: Option<usize>,
     },
     /// A Python function given to `manifam.run` or a `manifam.Run` driven by ask/tell, which
     /// only Python can call: `manifam resume` refuses it and says to continue from Python.
@@ -163,6 +167,7 @@ struct RawEvaluator {
     retries: Option<i64>,
     max_reply_bytes: Option<i64>,
     on_error: Option<String>,
+    chunk: Option<i64>,
 }
 
 /// The pipeline parameters for a run: [`PipelineParams::quick`] or the default, with `overrides`
@@ -325,7 +330,7 @@ pub fn parse(text: &str, default_task: &str, quick: bool) -> Result<Resolved> {
             ))
         }
         (Some(name), None) => {
-            for (key, given) in [("workers", ev.workers.is_some()), ("timeout_s", ev.timeout_s.is_some()), ("retries", ev.retries.is_some()), ("max_reply_bytes", ev.max_reply_bytes.is_some()), ("on_error", ev.on_error.is_some())] {
+            for (key, given) in [("workers", ev.workers.is_some()), ("timeout_s", ev.timeout_s.is_some()), ("retries", ev.retries.is_some()), ("max_reply_bytes", ev.max_reply_bytes.is_some()), ("on_error", ev.on_error.is_some()), ("chunk", ev.chunk.is_some())] {
                 if given {
                     return Err(bad_input(format!(
                         "config key evaluator.{key}: applies to an external `command` only, not to `builtin = {name:?}`"
@@ -371,7 +376,12 @@ pub fn parse(text: &str, default_task: &str, quick: bool) -> Result<Resolved> {
                 Some("abort") => OnError::Abort,
                 Some(o) => return Err(bad_input(format!("config key evaluator.on_error = {o:?}: allowed are \"record\" (a θ that fails alone is recorded as evaluator_error) and \"abort\" (the run stops, resumably)"))),
             };
-            (EvaluatorSpec::Command { command, workers, timeout_s, retries, dir: None, max_reply_bytes, on_error }, None)
+            let chunk = match ev.chunk {
+                None => None,
+                Some(c) if c >= 1 => Some(usize::try_from(c).unwrap_or(usize::MAX)),
+                Some(c) => return Err(bad_input(format!("config key evaluator.chunk = {c}: allowed are whole numbers from 1 (the most θ sent in one request); leave it out to cut each batch into one chunk per worker"))),
+            };
+            (EvaluatorSpec::Command { command, workers, timeout_s, retries, dir: None, max_reply_bytes, on_error, chunk }, None)
         }
     };
 
@@ -491,6 +501,7 @@ mod tests {
                 dir: None,
                 max_reply_bytes: crate::external::DEFAULT_MAX_REPLY_BYTES,
                 on_error: OnError::Record,
+                chunk: None,
             }
         );
         assert_eq!(r.config.pipeline, PipelineParams::quick());
@@ -525,6 +536,24 @@ mod tests {
         assert!(!serde_json::to_string(&r.config)
             .unwrap()
             .contains("on_error"));
+    }
+
+    #[test]
+    fn chunk_takes_a_whole_number_from_1_for_commands_only() {
+        for bad in ["0", "-3"] {
+            let e = err(&format!("{EXTERNAL}chunk = {bad}\n"));
+            assert!(e.contains(&format!("evaluator.chunk = {bad}")), "{e}");
+        }
+        let e = err("[evaluator]\nbuiltin = \"ring6\"\nchunk = 5\n");
+        assert!(e.contains("evaluator.chunk"), "{e}");
+        let r = parse(&format!("{EXTERNAL}chunk = 50\n"), "t", true).unwrap();
+        let EvaluatorSpec::Command { chunk, .. } = r.config.evaluator else {
+            panic!("a command")
+        };
+        assert_eq!(chunk, Some(50));
+        // Left out when not given: stored configurations of earlier runs keep their bytes.
+        let r = parse(EXTERNAL, "t", true).unwrap();
+        assert!(!serde_json::to_string(&r.config).unwrap().contains("chunk"));
     }
 
     #[test]

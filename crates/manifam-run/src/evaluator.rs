@@ -18,6 +18,26 @@ pub fn build_pool(threads: Option<usize>) -> Result<rayon::ThreadPool> {
     b.build().context("starting the thread pool")
 }
 
+/// The pool size for a run of `evaluator`: `requested` (`--threads`) if given, else the default
+/// (one per core), except that an external command gets at least `concurrent_candidates`
+/// threads. A candidate holds its thread while its batch is out at the workers, so that a
+/// round's candidates are out at once the pool needs a thread for each; thread counts do not
+/// change results.
+pub fn run_threads(
+    requested: Option<usize>,
+    evaluator: &BuiltEvaluator,
+    concurrent_candidates: usize,
+) -> Option<usize> {
+    match (requested, evaluator) {
+        (Some(n), _) => Some(n),
+        (None, BuiltEvaluator::External(_)) => {
+            let cores = std::thread::available_parallelism().map_or(1, usize::from);
+            Some(cores.max(concurrent_candidates))
+        }
+        (None, BuiltEvaluator::Builtin(_)) => None,
+    }
+}
+
 /// The evaluator of a run: a built-in task or external worker processes.
 pub enum BuiltEvaluator {
     /// A built-in task.
@@ -47,6 +67,15 @@ impl Evaluator for BuiltEvaluator {
         match self {
             BuiltEvaluator::Builtin(e) => e.evaluate_batch(thetas),
             BuiltEvaluator::External(e) => e.evaluate_batch(thetas),
+        }
+    }
+    fn evaluate_request(
+        &self,
+        request: &manifam::batch::BatchRequest<'_>,
+    ) -> Result<Vec<Outcome>, manifam::EvaluatorError> {
+        match self {
+            BuiltEvaluator::Builtin(e) => e.evaluate_request(request),
+            BuiltEvaluator::External(e) => e.evaluate_request(request),
         }
     }
 }
@@ -79,6 +108,7 @@ pub fn build_evaluator(
             dir,
             max_reply_bytes,
             on_error,
+            chunk,
         } => {
             let timeout = Duration::try_from_secs_f64(*timeout_s).map_err(|e| {
                 bad_input(format!("config key evaluator.timeout_s = {timeout_s}: {e}"))
@@ -87,6 +117,7 @@ pub fn build_evaluator(
                 command: command.clone(),
                 dir: dir.clone(),
                 workers: *workers,
+                chunk: *chunk,
                 on_error: *on_error,
                 timeout,
                 retries: *retries,

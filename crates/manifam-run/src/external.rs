@@ -7,10 +7,18 @@
 //! Response (one line): `{"batch": <same integer>, "outcomes": [{"success": <bool>, "score":
 //! <number or null>, "label": <string or null>}, ...]}`, one outcome per θ, in order.
 //!
-//! A batch is split by position into `workers` fixed chunks, sent concurrently, so which θ goes
-//! to which process never depends on timing. A worker that exits, hangs past the timeout, writes
+//! The workers are one pool shared by every batch in flight (a run builds several candidates at
+//! once, `concurrent_candidates`, each calling `evaluate_request` from its own thread): each
+//! batch is cut by position into chunks, each chunk waits on a thread of its own for the next
+//! free worker (first come, first served) and reads its answer from the worker it holds, so
+//! outcomes go back to the batch that sent them. The cut depends only on the batch's size,
+//! `workers` and `chunk` (by default `min(n, workers)` chunks, with `chunk = c` `ceil(n / c)`
+//! chunks, sizes differing by at most one θ), never on timing; which worker serves which chunk
+//! does, and is never seen in the results, which a worker must compute from θ (and its seed)
+//! alone. A worker serves one request at a time. A worker that exits, hangs past the timeout, writes
 //! malformed JSON, a reply line longer than `max_reply_bytes` or the wrong number of outcomes is
-//! killed (its whole process group) and restarted, and its chunk retried up to `retries` times.
+//! killed (its whole process group) and restarted, and its chunk retried up to `retries` times,
+//! each time on whichever worker is free.
 //!
 //! A chunk that still fails is one of two things, and they are told apart:
 //! - **the evaluator is down** (every worker fails whatever θ it gets: a simulator that cannot
@@ -34,7 +42,6 @@
 
 use crate::log::Log;
 use manifam::evaluator::labels;
-use manifam::pipeline::StreamKey;
 use manifam::{Evaluator, EvaluatorError, Outcome};
 use serde::Deserialize;
 use std::collections::{BTreeSet, HashMap, VecDeque};
@@ -43,7 +50,7 @@ use std::path::PathBuf;
 use std::process::{Child, ChildStdin, Command, Stdio};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc::{Receiver, RecvTimeoutError};
-use std::sync::{Arc, Mutex};
+use std::sync::{Arc, Condvar, Mutex};
 use std::time::{Duration, Instant};
 
 /// Default cap on one reply line of a worker, in bytes (16 MiB).
@@ -97,6 +104,8 @@ pub struct ExternalConfig {
     pub dir: Option<PathBuf>,
     /// Processes started.
     pub workers: usize,
+    /// Most θ per request (`None`: each batch is cut into one chunk per worker).
+    pub chunk: Option<usize>,
     /// What a θ that fails alone after every retry does to the run.
     pub on_error: OnError,
     /// Time allowed for one chunk.
@@ -147,9 +156,14 @@ pub fn kill_workers_on_signals() {
             if libc::sigwait(&set, &mut sig) != 0 {
                 return;
             }
-            for pgid in groups().iter() {
+            // The registry stays locked until the process is gone: a request that sees its
+            // worker die now would otherwise start a new one (a retry) between these kills and
+            // the exit, and that worker, in a group of its own, would outlive manifam.
+            let registry = groups();
+            for pgid in registry.iter() {
                 kill_group(*pgid);
             }
+            std::mem::forget(registry);
             // Die of the signal, as without the handler (shells report 130 / 143).
             libc::signal(sig, libc::SIG_DFL);
             let mut one: libc::sigset_t = std::mem::zeroed();
@@ -517,7 +531,7 @@ fn theta_key(theta: &[f64]) -> Vec<u64> {
 /// An [`Evaluator`] backed by worker processes speaking the JSON Lines protocol.
 pub struct ExternalEvaluator {
     config: ExternalConfig,
-    workers: Vec<Mutex<Option<Worker>>>,
+    pool: Pool,
     next_batch: AtomicU64,
     log: Log,
     recent: Recent,
@@ -525,8 +539,105 @@ pub struct ExternalEvaluator {
     known_good: Mutex<Option<Vec<f64>>>,
     /// Why each poison θ of this process failed.
     faults: Mutex<HashMap<Vec<u64>, String>>,
-    /// The run seed and the key of the batch evaluated next ([`ExternalEvaluator::announce`]).
-    next: Mutex<Option<(u64, StreamKey)>>,
+}
+
+/// The worker processes, shared by every batch in flight: requests take the free workers in
+/// the order they asked (first come, first served, so no batch's chunks wait behind later
+/// batches), each the longest idle one, and give them back when answered.
+struct Pool {
+    /// Worker `id`'s process, `None` until (re)started.
+    slots: Vec<Mutex<Option<Worker>>>,
+    queue: Mutex<Queue>,
+    /// Signalled when a worker is given back.
+    freed: Condvar,
+}
+
+/// Who gets the next free worker.
+struct Queue {
+    /// Ids of the workers no request holds, longest idle first.
+    free: VecDeque<usize>,
+    /// The ticket the next request to ask gets.
+    next_ticket: u64,
+    /// The ticket served next: requests are served in ticket order.
+    serving: u64,
+}
+
+/// A worker held by one request; given back to the pool when dropped.
+struct Lease<'p> {
+    pool: &'p Pool,
+    id: usize,
+}
+
+impl Pool {
+    fn new(slots: Vec<Mutex<Option<Worker>>>) -> Pool {
+        let free = (0..slots.len()).collect();
+        Pool {
+            slots,
+            queue: Mutex::new(Queue {
+                free,
+                next_ticket: 0,
+                serving: 0,
+            }),
+            freed: Condvar::new(),
+        }
+    }
+
+    fn len(&self) -> usize {
+        self.slots.len()
+    }
+
+    fn queue(&self) -> std::sync::MutexGuard<'_, Queue> {
+        self.queue.lock().unwrap_or_else(|p| p.into_inner())
+    }
+
+    /// Waits for this request's turn and a free worker, and holds it.
+    fn lease(&self) -> Lease<'_> {
+        let mut q = self.queue();
+        let ticket = q.next_ticket;
+        q.next_ticket += 1;
+        loop {
+            if q.serving == ticket {
+                if let Some(id) = q.free.pop_front() {
+                    q.serving += 1;
+                    drop(q);
+                    // The next in line may find a free worker too.
+                    self.freed.notify_all();
+                    return Lease { pool: self, id };
+                }
+            }
+            q = self.freed.wait(q).unwrap_or_else(|p| p.into_inner());
+        }
+    }
+}
+
+impl Drop for Lease<'_> {
+    fn drop(&mut self) {
+        self.pool.queue().free.push_back(self.id);
+        // Every waiter checks whether it is the one in line.
+        self.pool.freed.notify_all();
+    }
+}
+
+/// Where batch `n` (of `n` θ) is cut: `(start, end)` of each chunk, in order, cut by position
+/// only (never by timing). By default `min(n, workers)` chunks; with a chunk cap `c`,
+/// `ceil(n / c)` chunks. Chunk sizes differ by at most one θ.
+fn chunk_ranges(n: usize, workers: usize, cap: Option<usize>) -> Vec<(usize, usize)> {
+    if n == 0 {
+        return Vec::new();
+    }
+    let k = match cap {
+        Some(c) => n.div_ceil(c.max(1)),
+        None => n.min(workers.max(1)),
+    };
+    let (base, extra) = (n / k, n % k);
+    let mut out = Vec::with_capacity(k);
+    let mut start = 0;
+    for i in 0..k {
+        let len = base + usize::from(i < extra);
+        out.push((start, start + len));
+        start += len;
+    }
+    out
 }
 
 /// A chunk's outcomes, or for each θ the fault it failed with.
@@ -548,13 +659,12 @@ impl ExternalEvaluator {
         }
         Ok(ExternalEvaluator {
             config,
-            workers,
+            pool: Pool::new(workers),
             next_batch: AtomicU64::new(0),
             log,
             recent,
             known_good: Mutex::new(None),
             faults: Mutex::new(HashMap::new()),
-            next: Mutex::new(None),
         })
     }
 
@@ -574,12 +684,6 @@ impl ExternalEvaluator {
         *self.known_good.lock().unwrap_or_else(|p| p.into_inner()) = Some(theta);
     }
 
-    /// The next call of `evaluate_batch` evaluates batch `key` of the run with seed `run_seed`:
-    /// its requests carry the batch's key and the θ's seeds ([`crate::protocol`]).
-    pub fn announce(&self, run_seed: u64, key: &StreamKey) {
-        *self.next.lock().unwrap_or_else(|p| p.into_inner()) = Some((run_seed, *key));
-    }
-
     fn known_good(&self) -> Option<Vec<f64>> {
         self.known_good
             .lock()
@@ -587,14 +691,14 @@ impl ExternalEvaluator {
             .clone()
     }
 
-    /// One request of `thetas` to worker `id` (started if needed); a failed worker is killed.
-    fn attempt(
-        &self,
-        id: usize,
-        thetas: &[Vec<f64>],
-        tags: Option<Tags<'_>>,
-    ) -> Result<Vec<Outcome>, Fault> {
-        let mut slot = self.workers[id].lock().unwrap_or_else(|p| p.into_inner());
+    /// One request of `thetas` to whichever worker is free first (started if needed); a failed
+    /// worker is killed.
+    fn attempt(&self, thetas: &[Vec<f64>], tags: Option<Tags<'_>>) -> Result<Vec<Outcome>, Fault> {
+        let lease = self.pool.lease();
+        let id = lease.id;
+        let mut slot = self.pool.slots[id]
+            .lock()
+            .unwrap_or_else(|p| p.into_inner());
         if slot.is_none() {
             *slot = Some(Worker::spawn(&self.config, id, &self.log, &self.recent)?);
         }
@@ -613,22 +717,22 @@ impl ExternalEvaluator {
         result
     }
 
-    /// `attempts` tries of one chunk on worker `id`; the last fault if all fail.
+    /// `attempts` tries of one chunk, each on whichever worker is free; the last fault if all fail.
     fn with_retries(
         &self,
-        id: usize,
         thetas: &[Vec<f64>],
         tags: Option<Tags<'_>>,
         attempts: u32,
     ) -> Result<Vec<Outcome>, Fault> {
         let mut last = None;
         for attempt in 1..=attempts {
-            match self.attempt(id, thetas, tags) {
+            match self.attempt(thetas, tags) {
                 Ok(o) => return Ok(o),
                 Err(f) => {
                     if attempt < attempts {
                         self.log.line(&format!(
-                            "evaluator worker {id}: restarting it and retrying ({attempt} of {} retries)",
+                            "evaluator: retrying the {} θ ({attempt} of {} retries)",
+                            thetas.len(),
                             attempts - 1
                         ));
                     }
@@ -643,32 +747,27 @@ impl ExternalEvaluator {
     /// that fail alone are errors; θ answered on the way keep their outcomes. After each θ that
     /// fails, the evaluator's health is checked on a θ it answered: `Err` when that fails too
     /// (the evaluator went down, the θ are not to blame).
-    fn isolate(
-        &self,
-        id: usize,
-        thetas: &[Vec<f64>],
-        tags: Option<Tags<'_>>,
-    ) -> Result<ChunkResult, Fault> {
+    fn isolate(&self, thetas: &[Vec<f64>], tags: Option<Tags<'_>>) -> Result<ChunkResult, Fault> {
         let attempts = self.config.retries + 1;
         let mut out = ChunkResult::with_capacity(thetas.len());
         for (i, theta) in thetas.iter().enumerate() {
             let tags = tags.map(|t| t.slice(i..i + 1));
-            match self.with_retries(id, std::slice::from_ref(theta), tags, attempts) {
+            match self.with_retries(std::slice::from_ref(theta), tags, attempts) {
                 Ok(o) => {
                     self.set_known_good(theta.clone());
                     out.extend(o.into_iter().map(Ok));
                 }
-                Err(f) if self.answers_known_good(id) => out.push(Err(f)),
+                Err(f) if self.answers_known_good() => out.push(Err(f)),
                 Err(f) => return Err(f),
             }
         }
         Ok(out)
     }
 
-    /// Whether worker `id` answers a θ answered before (one attempt); false if there is none.
-    fn answers_known_good(&self, id: usize) -> bool {
+    /// Whether a worker answers a θ answered before (one attempt); false if there is none.
+    fn answers_known_good(&self) -> bool {
         match self.known_good() {
-            Some(t) => self.attempt(id, std::slice::from_ref(&t), None).is_ok(),
+            Some(t) => self.attempt(std::slice::from_ref(&t), None).is_ok(),
             None => false,
         }
     }
@@ -682,7 +781,7 @@ impl ExternalEvaluator {
             None => Vec::new(),
         };
         for p in probes {
-            if self.attempt(0, std::slice::from_ref(&p), None).is_ok() {
+            if self.attempt(std::slice::from_ref(&p), None).is_ok() {
                 self.set_known_good(p);
                 return true;
             }
@@ -723,22 +822,10 @@ impl Evaluator for ExternalEvaluator {
         }
     }
 
+    /// A batch without key or seeds (`manifam eval`); a run's batches come with both through
+    /// [`Evaluator::evaluate_request`].
     fn evaluate_batch(&self, thetas: &[Vec<f64>]) -> Result<Vec<Outcome>, EvaluatorError> {
-        let next = self.next.lock().unwrap_or_else(|p| p.into_inner()).take();
-        match next {
-            Some((seed, key)) => {
-                let key_text = crate::protocol::batch_key(&key);
-                let seeds = crate::protocol::theta_seeds(seed, &key, thetas.len());
-                self.evaluate_tagged(
-                    thetas,
-                    Some(Tags {
-                        key: &key_text,
-                        seeds: &seeds,
-                    }),
-                )
-            }
-            None => self.evaluate_tagged(thetas, None),
-        }
+        self.evaluate_tagged(thetas, None)
     }
 
     fn evaluate_request(
@@ -763,18 +850,19 @@ impl ExternalEvaluator {
         if thetas.is_empty() {
             return Ok(Vec::new());
         }
-        let size = thetas.len().div_ceil(self.workers.len());
-        let chunks: Vec<&[Vec<f64>]> = thetas.chunks(size).collect();
-        let chunk_tags =
-            |id: usize| tags.map(|t| t.slice(id * size..(id * size + chunks[id].len())));
+        let ranges = chunk_ranges(thetas.len(), self.pool.len(), self.config.chunk);
+        let chunks: Vec<&[Vec<f64>]> = ranges.iter().map(|&(a, b)| &thetas[a..b]).collect();
+        let chunk_tags = |i: usize| tags.map(|t| t.slice(ranges[i].0..ranges[i].1));
         let attempts = self.config.retries + 1;
+        // One thread per chunk; each waits for a free worker of the shared pool, so the chunks
+        // of every batch in flight are served in turn by whichever worker is free.
         let first: Vec<Result<Vec<Outcome>, Fault>> = std::thread::scope(|s| {
             let handles: Vec<_> = chunks
                 .iter()
                 .enumerate()
-                .map(|(id, c)| {
-                    let t = chunk_tags(id);
-                    s.spawn(move || self.with_retries(id, c, t, attempts))
+                .map(|(i, c)| {
+                    let t = chunk_tags(i);
+                    s.spawn(move || self.with_retries(c, t, attempts))
                 })
                 .collect();
             handles
@@ -790,7 +878,7 @@ impl ExternalEvaluator {
                 return Err(self.outage(
                     &fault,
                     &format!(
-                        "every worker failed on its θ ({attempts} attempts each) and no θ was answered"
+                        "every chunk of a batch failed ({attempts} attempts each) and no θ was answered"
                     ),
                 ));
             }
@@ -801,13 +889,13 @@ impl ExternalEvaluator {
                 .iter()
                 .zip(first)
                 .enumerate()
-                .map(|(id, (c, r))| {
-                    let t = chunk_tags(id);
+                .map(|(i, (c, r))| {
+                    let t = chunk_tags(i);
                     s.spawn(move || match r {
                         Ok(o) => Ok(o.into_iter().map(Ok).collect()),
-                        Err(f) if c.len() == 1 && self.answers_known_good(id) => Ok(vec![Err(f)]),
+                        Err(f) if c.len() == 1 && self.answers_known_good() => Ok(vec![Err(f)]),
                         Err(f) if c.len() == 1 => Err(f),
-                        Err(_) => self.isolate(id, c, t),
+                        Err(_) => self.isolate(c, t),
                     })
                 })
                 .collect();
@@ -875,6 +963,85 @@ mod tests {
             quote_non_finite(r#"{"label": "a\"NaN"}"#),
             r#"{"label": "a\"NaN"}"#
         );
+    }
+
+    /// A pool of `n` workers that were never started (leasing does not start them).
+    fn idle_pool(n: usize) -> Pool {
+        Pool::new((0..n).map(|_| Mutex::new(None)).collect())
+    }
+
+    #[test]
+    fn the_pool_lends_each_worker_to_one_request_at_a_time() {
+        let pool = idle_pool(3);
+        let held = Mutex::new(BTreeSet::new());
+        let most = AtomicU64::new(0);
+        std::thread::scope(|s| {
+            for _ in 0..12 {
+                s.spawn(|| {
+                    for _ in 0..20 {
+                        let lease = pool.lease();
+                        let n = {
+                            let mut h = held.lock().unwrap();
+                            assert!(h.insert(lease.id), "worker {} lent twice", lease.id);
+                            h.len() as u64
+                        };
+                        most.fetch_max(n, Ordering::SeqCst);
+                        std::thread::sleep(Duration::from_micros(200));
+                        held.lock().unwrap().remove(&lease.id);
+                    }
+                });
+            }
+        });
+        assert_eq!(
+            most.load(Ordering::SeqCst),
+            3,
+            "every worker was used at once"
+        );
+        assert_eq!(pool.queue().free.len(), 3, "every worker was given back");
+    }
+
+    #[test]
+    fn the_pool_serves_requests_in_the_order_they_asked() {
+        // One worker: each request gets it only once the one before has given it back.
+        let pool = idle_pool(1);
+        let first = pool.lease();
+        let order = Mutex::new(Vec::new());
+        std::thread::scope(|s| {
+            for i in 0..6u64 {
+                let (pool, order) = (&pool, &order);
+                s.spawn(move || {
+                    let _lease = pool.lease();
+                    order.lock().unwrap().push(i);
+                });
+                // Request i holds its ticket before request i + 1 asks.
+                while pool.queue().next_ticket < 2 + i {
+                    std::thread::yield_now();
+                }
+            }
+            drop(first);
+        });
+        assert_eq!(*order.lock().unwrap(), (0..6).collect::<Vec<_>>());
+    }
+
+    #[test]
+    fn batches_are_cut_by_position_into_nearly_equal_chunks() {
+        let sizes = |n, w, c| -> Vec<usize> {
+            let r = chunk_ranges(n, w, c);
+            assert!(r.windows(2).all(|p| p[0].1 == p[1].0), "contiguous: {r:?}");
+            assert_eq!(r.first().map_or(0, |x| x.0), 0);
+            assert_eq!(r.last().map_or(0, |x| x.1), n);
+            r.iter().map(|(a, b)| b - a).collect()
+        };
+        // 33 θ on 32 workers: every worker gets work, not 17 chunks of 2.
+        let s = sizes(33, 32, None);
+        assert_eq!((s.len(), s[0], s[31]), (32, 2, 1));
+        assert_eq!(sizes(10, 4, None), vec![3, 3, 2, 2]);
+        assert_eq!(sizes(3, 8, None), vec![1, 1, 1]);
+        assert_eq!(sizes(10, 4, Some(4)), vec![4, 3, 3]);
+        // A cap larger than the batch: the whole batch in one request (a bridge to a cluster).
+        assert_eq!(sizes(500, 6, Some(100_000)), vec![500]);
+        assert_eq!(sizes(5, 2, Some(1)), vec![1; 5]);
+        assert!(sizes(0, 4, None).is_empty());
     }
 
     #[test]

@@ -122,7 +122,7 @@ impl RunHooks for StoreHooks<'_> {
         outcomes: &[Outcome],
     ) -> manifam::Result<()> {
         if let Some(timer) = self.timer {
-            self.times.add_evaluator(key.stage, timer.take());
+            self.times.add_evaluator(key.stage, timer.take(key));
         }
         let start = Instant::now();
         let reasons: Vec<(usize, String)> = outcomes

@@ -21,8 +21,8 @@ use crate::progress::Progress;
 use crate::store::{EvaluatorErrors, RunMeta, Store};
 use crate::timing::TimedEvaluator;
 use anyhow::{Context, Result};
-use manifam::pipeline::{self, Event, RunHooks, RunResult, StreamKey};
-use manifam::{Evaluator, Outcome};
+use manifam::pipeline::{self, RunResult};
+use manifam::Evaluator;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -172,10 +172,6 @@ pub struct ExecuteOptions<'a> {
     pub quiet: bool,
     /// Abort the process after this many recorded batches (the crash tests' hook).
     pub abort_after: Option<u64>,
-    /// Receives, before each batch the store does not hold, its key; the pipeline then calls
-    /// the evaluator's `evaluate_batch` with the θ of that batch that lie inside Ω, on the same
-    /// thread.
-    pub announce: Option<&'a (dyn Fn(&StreamKey) + Sync)>,
     /// The evaluator the configuration names, asked why a θ ended as `evaluator_error`.
     pub faults: Option<&'a BuiltEvaluator>,
 }
@@ -192,44 +188,6 @@ pub struct Executed {
     pub log: Log,
 }
 
-/// [`StoreHooks`] that also tell the embedding program which batch is evaluated next.
-struct AnnouncingHooks<'a> {
-    inner: StoreHooks<'a>,
-    announce: Option<&'a (dyn Fn(&StreamKey) + Sync)>,
-}
-
-impl RunHooks for AnnouncingHooks<'_> {
-    fn replay(
-        &mut self,
-        key: &StreamKey,
-        thetas: &[Vec<f64>],
-    ) -> manifam::Result<Option<Vec<Outcome>>> {
-        let stored = self.inner.replay(key, thetas)?;
-        if let (None, Some(announce)) = (&stored, self.announce) {
-            announce(key);
-        }
-        Ok(stored)
-    }
-
-    fn record(
-        &mut self,
-        key: &StreamKey,
-        thetas: &[Vec<f64>],
-        outcomes: &[Outcome],
-    ) -> manifam::Result<()> {
-        self.inner.record(key, thetas, outcomes)
-    }
-
-    fn event(&mut self, event: &Event) {
-        self.inner.event(event);
-    }
-
-    /// An announced key is the next batch's: then one batch at a time.
-    fn concurrent(&self) -> bool {
-        self.announce.is_none()
-    }
-}
-
 /// Runs the pipeline of `run` with `evaluator`, then writes the run directory's outputs and marks
 /// the store finished. An error leaves the store unfinished: the run can be continued.
 pub fn execute_with(
@@ -244,15 +202,11 @@ pub fn execute_with(
     let start = Instant::now();
     let timed = TimedEvaluator::new(evaluator);
     let (result, replayed, evaluated, times) = {
-        let mut inner =
+        let mut hooks =
             StoreHooks::new(&mut run.store, &mut progress, options.abort_after).with_timer(&timed);
         if let Some(faults) = options.faults {
-            inner = inner.with_fault_reasons(faults);
+            hooks = hooks.with_fault_reasons(faults);
         }
-        let mut hooks = AnnouncingHooks {
-            inner,
-            announce: options.announce,
-        };
         let result = pool.install(|| {
             pipeline::run(
                 &config.space,
@@ -263,8 +217,7 @@ pub fn execute_with(
                 &mut hooks,
             )
         });
-        let h = hooks.inner;
-        (result, h.replayed, h.evaluated, h.times)
+        (result, hooks.replayed, hooks.evaluated, hooks.times)
     };
     progress.finish();
     let seconds = start.elapsed().as_secs_f64();

@@ -2,10 +2,15 @@
 //! workers) and inside the run store, per pipeline stage. The rest of a stage's time is the
 //! pipeline's own numerics (PCA, EM, downsampling, distances) and sampling.
 //!
-//! The pipeline calls `evaluate_batch` between a batch's `replay` and its `record`, one batch at a
-//! time, so the evaluator time measured since the last `record` belongs to the batch being recorded.
+//! A run's batches reach the evaluator through `evaluate_request` with their key, possibly
+//! several at once (concurrent candidates): the time of each is kept under its key until the
+//! batch is recorded ([`TimedEvaluator::take`]). With batches in flight at once, the evaluator
+//! seconds add up to more than the wall time.
 
+use manifam::batch::{batch_key, BatchRequest};
+use manifam::pipeline::StreamKey;
 use manifam::{Evaluator, EvaluatorError, Outcome};
+use std::collections::HashMap;
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
@@ -15,7 +20,10 @@ pub const STAGES: usize = manifam::pipeline::Stage::ALL.len();
 /// An evaluator that adds the wall time of each batch to a running total.
 pub struct TimedEvaluator<'a> {
     inner: &'a dyn Evaluator,
+    /// Time of calls without a key, not yet taken.
     pending: Mutex<Duration>,
+    /// Time of each keyed batch not yet recorded, by key.
+    keyed: Mutex<HashMap<String, Duration>>,
 }
 
 impl<'a> TimedEvaluator<'a> {
@@ -24,12 +32,20 @@ impl<'a> TimedEvaluator<'a> {
         TimedEvaluator {
             inner,
             pending: Mutex::new(Duration::ZERO),
+            keyed: Mutex::new(HashMap::new()),
         }
     }
 
-    /// Evaluator time since the last call, reset to zero.
-    pub fn take(&self) -> Duration {
-        std::mem::take(&mut *self.pending.lock().unwrap_or_else(|p| p.into_inner()))
+    /// The evaluator time of batch `key` plus that of calls without a key since the last call,
+    /// reset to zero.
+    pub fn take(&self, key: &StreamKey) -> Duration {
+        let keyed = self
+            .keyed
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .remove(&batch_key(key))
+            .unwrap_or_default();
+        keyed + std::mem::take(&mut *self.pending.lock().unwrap_or_else(|p| p.into_inner()))
     }
 }
 
@@ -45,6 +61,18 @@ impl Evaluator for TimedEvaluator<'_> {
         let start = Instant::now();
         let outcomes = self.inner.evaluate_batch(thetas);
         *self.pending.lock().unwrap_or_else(|p| p.into_inner()) += start.elapsed();
+        outcomes
+    }
+
+    fn evaluate_request(&self, request: &BatchRequest<'_>) -> Result<Vec<Outcome>, EvaluatorError> {
+        let start = Instant::now();
+        let outcomes = self.inner.evaluate_request(request);
+        *self
+            .keyed
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .entry(request.key.to_string())
+            .or_default() += start.elapsed();
         outcomes
     }
 }
@@ -90,10 +118,31 @@ mod tests {
     fn evaluator_time_is_counted_then_reset() {
         let slow = Slow;
         let timed = TimedEvaluator::new(&slow);
+        let key = |batch| StreamKey {
+            stage: 2,
+            m: 0,
+            k: 0,
+            iteration: 0,
+            batch,
+        };
         let out = timed.evaluate_batch(&[vec![0.0], vec![1.0]]).unwrap();
         assert_eq!(out.len(), 2);
-        assert!(timed.take() >= Duration::from_millis(5));
-        assert_eq!(timed.take(), Duration::ZERO);
+        assert!(timed.take(&key(0)) >= Duration::from_millis(5));
+        assert_eq!(timed.take(&key(0)), Duration::ZERO);
+        // Two keyed batches in flight: each one's time goes to its own record.
+        let (a, b) = (batch_key(&key(1)), batch_key(&key(2)));
+        let thetas = [vec![0.0]];
+        for k in [&a, &b, &b] {
+            let request = BatchRequest {
+                key: k,
+                thetas: &thetas,
+                seeds: &[0],
+            };
+            timed.evaluate_request(&request).unwrap();
+        }
+        let (ta, tb) = (timed.take(&key(1)), timed.take(&key(2)));
+        assert!(ta >= Duration::from_millis(5) && tb >= Duration::from_millis(10));
+        assert_eq!(timed.take(&key(2)), Duration::ZERO);
         let mut times = StageTimes::default();
         times.add_evaluator(2, Duration::from_millis(1500));
         times.add_store(2, Duration::from_millis(250));
