@@ -2,106 +2,109 @@
 //!
 //! The pipeline has one entry point that calls an evaluator, so control is inverted: the run
 //! executes on its own thread ([`manifam_run::run::execute_with`], the same code path and run
-//! directory as `manifam run`) with an evaluator that hands each batch to Python over a channel
-//! and blocks until Python tells its outcomes. The pipeline evaluates one batch at a time, in an
-//! order fixed by the seed, so the batches asked for and the results are the same as those of a
-//! run whose evaluator returned the same outcomes, whatever the thread count.
+//! directory as `manifam run`) with an evaluator that hands each batch, with its key and seeds
+//! ([`manifam::batch`]), to Python and blocks until Python tells its outcomes. The pipeline builds
+//! the candidates of a round concurrently (`concurrent_candidates`), so several batches can wait
+//! for outcomes at once, each on its own pool thread; they are told in any order, and the results
+//! are the same as those of a run whose evaluator returned the same outcomes, whatever the order,
+//! the concurrency or the thread count.
 //!
-//! After every `tell` (and on creation) the Python side waits, with the GIL released, until the
-//! run either asks for its next batch or ends, so `done` is exact. Ctrl-C while waiting raises
-//! `KeyboardInterrupt`; `close` then stops the run: the evaluator answers the pipeline with an
-//! error, nothing more is recorded, and the store stays unfinished and resumable.
+//! Python waits (for a batch to ask, or after a `tell`) with the GIL released, on a condition
+//! variable the run's threads signal, and checks for Ctrl-C every 100 ms, raising
+//! `KeyboardInterrupt`; `close` then stops the run: every batch waiting and every later one is
+//! answered with an error, nothing more is recorded, and the store stays unfinished and
+//! resumable.
 
 use crate::space::Space;
+use manifam::batch::BatchRequest;
 use manifam::evaluator::labels;
-use manifam::pipeline::StreamKey;
 use manifam::{Evaluator, EvaluatorError, Outcome};
 use manifam_run::config::{pipeline_params, EvaluatorSpec, RunConfig};
 use manifam_run::error::BadInput;
 use manifam_run::log::Log;
-use manifam_run::store::stage_from_number;
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use std::path::PathBuf;
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::mpsc::{channel, Receiver, RecvTimeoutError, Sender};
-use std::sync::Mutex;
+use std::sync::mpsc::{channel, Sender};
+use std::sync::{Arc, Condvar, Mutex, MutexGuard};
 use std::thread::JoinHandle;
-use std::time::Duration;
-
-/// What the run's thread sends to Python.
-enum ToPy {
-    /// Evaluate these θ (the ones of batch `key` inside Ω).
-    Ask(StreamKey, Vec<Vec<f64>>),
-    /// The run ended: outputs written, or the error that stopped it.
-    Finished(Result<(), String>),
-}
-
-/// What Python sends to the run's thread.
-enum FromPy {
-    Tell(Vec<Outcome>),
-    Stop,
-}
+use std::time::{Duration, Instant};
 
 /// The message an evaluator returns to the pipeline when Python stops the run.
 const STOPPED: &str = "the run was stopped from Python before this batch was evaluated";
 
-/// An evaluator whose outcomes come from Python, one batch at a time.
+/// A batch the run asked for and Python has not told yet.
+struct Waiting {
+    key: String,
+    thetas: Vec<Vec<f64>>,
+    seeds: Vec<u64>,
+    /// Whether `ask` or `pending` has returned it.
+    handed: bool,
+    /// Where its outcomes go; `None` stops the batch.
+    reply: Sender<Option<Vec<Outcome>>>,
+}
+
+/// What Python and the run's threads share; locked only briefly, never while waiting.
+struct State {
+    thread: Option<JoinHandle<()>>,
+    /// The batches waiting for outcomes, in the order the run asked for them.
+    waiting: Vec<Waiting>,
+    /// Set by `close`: every batch from then on is answered with an error.
+    stopped: bool,
+    /// Set once the run's thread has ended.
+    finished: Option<Result<(), String>>,
+}
+
+struct Shared {
+    state: Mutex<State>,
+    /// Signalled when a batch is asked for and when the run ends.
+    changed: Condvar,
+}
+
+impl Shared {
+    fn state(&self) -> MutexGuard<'_, State> {
+        self.state.lock().unwrap_or_else(|p| p.into_inner())
+    }
+}
+
+/// An evaluator whose outcomes come from Python; it may be called from several threads at once.
 struct ChannelEvaluator {
-    next_key: Mutex<Option<StreamKey>>,
-    to_py: Sender<ToPy>,
-    from_py: Mutex<Receiver<FromPy>>,
-    stopped: AtomicBool,
+    shared: Arc<Shared>,
 }
 
 impl Evaluator for ChannelEvaluator {
-    fn evaluate(&self, theta: &[f64]) -> Outcome {
-        // Reached only after a panic inside `evaluate_batch`, which this evaluator never has.
-        match self.evaluate_batch(&[theta.to_vec()]) {
-            Ok(mut v) => v
-                .pop()
-                .unwrap_or_else(|| Outcome::failure(labels::EVALUATOR_ERROR)),
-            Err(_) => Outcome::failure(labels::EVALUATOR_ERROR),
-        }
+    fn evaluate(&self, _: &[f64]) -> Outcome {
+        // Reached only after a panic inside `evaluate_request`, which this evaluator never has.
+        Outcome::failure(labels::EVALUATOR_ERROR)
     }
 
-    fn evaluate_batch(&self, thetas: &[Vec<f64>]) -> Result<Vec<Outcome>, EvaluatorError> {
-        if self.stopped.load(Ordering::SeqCst) {
-            return Err(EvaluatorError(STOPPED.into()));
-        }
-        let key = self
-            .next_key
-            .lock()
-            .unwrap_or_else(|p| p.into_inner())
-            .take()
-            .expect("the hooks announce every batch before it is evaluated");
-        if self.to_py.send(ToPy::Ask(key, thetas.to_vec())).is_err() {
-            self.stopped.store(true, Ordering::SeqCst);
-            return Err(EvaluatorError(STOPPED.into()));
-        }
-        let answer = self
-            .from_py
-            .lock()
-            .unwrap_or_else(|p| p.into_inner())
-            .recv();
-        match answer {
-            Ok(FromPy::Tell(outcomes)) => Ok(outcomes),
-            Ok(FromPy::Stop) | Err(_) => {
-                self.stopped.store(true, Ordering::SeqCst);
-                Err(EvaluatorError(STOPPED.into()))
+    fn evaluate_batch(&self, _: &[Vec<f64>]) -> Result<Vec<Outcome>, EvaluatorError> {
+        Err(EvaluatorError(
+            "a batch without its key reached the Python evaluator; runs hand every batch with its key".into(),
+        ))
+    }
+
+    fn evaluate_request(&self, request: &BatchRequest<'_>) -> Result<Vec<Outcome>, EvaluatorError> {
+        let (reply, answer) = channel();
+        {
+            let mut s = self.shared.state();
+            if s.stopped {
+                return Err(EvaluatorError(STOPPED.into()));
             }
+            s.waiting.push(Waiting {
+                key: request.key.to_string(),
+                thetas: request.thetas.to_vec(),
+                seeds: request.seeds.to_vec(),
+                handed: false,
+                reply,
+            });
+        }
+        self.shared.changed.notify_all();
+        match answer.recv() {
+            Ok(Some(outcomes)) => Ok(outcomes),
+            Ok(None) | Err(_) => Err(EvaluatorError(STOPPED.into())),
         }
     }
-}
-
-/// A batch key as Python sees it: `(stage, m, k, iteration, batch)`, the stage by name.
-type PyKey = (String, u64, u64, u64, u64);
-
-fn py_key(key: &StreamKey) -> PyKey {
-    let stage = stage_from_number(key.stage)
-        .map(|s| s.as_str().to_string())
-        .unwrap_or_else(|| key.stage.to_string());
-    (stage, key.m, key.k, key.iteration, key.batch)
 }
 
 fn to_py_err(e: anyhow::Error) -> PyErr {
@@ -113,67 +116,71 @@ fn to_py_err(e: anyhow::Error) -> PyErr {
     }
 }
 
-/// What Python knows of the run; locked only briefly, never while waiting, so another thread
-/// that holds the GIL and asks `done` cannot deadlock with one that waits.
-struct State {
-    thread: Option<JoinHandle<()>>,
-    /// The batch asked for and not yet told.
-    pending: Option<(StreamKey, Vec<Vec<f64>>)>,
-    /// Set once the run's thread has ended.
-    finished: Option<Result<(), String>>,
-}
+/// A batch as Python gets it: key, θ of shape (n, d), seeds of shape (n,).
+type PyBatch<'py> = (
+    String,
+    Bound<'py, numpy::PyArray2<f64>>,
+    Bound<'py, numpy::PyArray1<u64>>,
+);
 
-/// A run of the pipeline whose batches Python evaluates: `ask` for a batch, `tell` its outcomes.
+/// A run of the pipeline whose batches Python evaluates: `ask` for batches, `tell` their outcomes.
 #[pyclass(module = "manifam._native", name = "Run")]
 pub struct PyRun {
-    to_run: Sender<FromPy>,
-    from_run: Mutex<Receiver<ToPy>>,
-    state: Mutex<State>,
+    shared: Arc<Shared>,
     dir: PathBuf,
     dim: usize,
     log: Log,
 }
 
 impl PyRun {
-    fn state(&self) -> std::sync::MutexGuard<'_, State> {
-        self.state.lock().unwrap_or_else(|p| p.into_inner())
-    }
-
-    /// Waits, with the GIL released, until the run asks for a batch or ends; checks for Ctrl-C
-    /// every 100 ms.
-    fn wait(&self, py: Python<'_>) -> PyResult<()> {
+    /// Waits, with the GIL released, until `ready` holds of the state or the run ends (or
+    /// `timeout` passes); checks for Ctrl-C every 100 ms.
+    fn wait_for(
+        &self,
+        py: Python<'_>,
+        timeout: Option<Duration>,
+        ready: impl Fn(&State) -> bool + Send + Sync,
+    ) -> PyResult<()> {
+        let start = Instant::now();
         loop {
-            {
-                let s = self.state();
-                if s.finished.is_some() || s.pending.is_some() {
-                    return Ok(());
+            let slice = match timeout {
+                None => Duration::from_millis(100),
+                Some(t) => match t.checked_sub(start.elapsed()) {
+                    Some(left) if !left.is_zero() => left.min(Duration::from_millis(100)),
+                    _ => return Ok(()),
+                },
+            };
+            let done = py.detach(|| {
+                let s = self.shared.state();
+                if s.finished.is_some() || ready(&s) {
+                    return true;
                 }
-            }
-            let got = py.detach(|| {
-                self.from_run
-                    .lock()
-                    .unwrap_or_else(|p| p.into_inner())
-                    .recv_timeout(Duration::from_millis(100))
+                let (s, _) = self
+                    .shared
+                    .changed
+                    .wait_timeout(s, slice)
+                    .unwrap_or_else(|p| p.into_inner());
+                s.finished.is_some() || ready(&s)
             });
-            match got {
-                Ok(ToPy::Ask(key, thetas)) => self.state().pending = Some((key, thetas)),
-                Ok(ToPy::Finished(r)) => self.finish(r),
-                Err(RecvTimeoutError::Timeout) => py.check_signals()?,
-                Err(RecvTimeoutError::Disconnected) => {
-                    self.finish(Err("the run's thread ended without a result".into()))
-                }
+            if done {
+                self.reap();
+                return Ok(());
             }
+            py.check_signals()?;
         }
     }
 
-    fn finish(&self, r: Result<(), String>) {
+    /// Joins the run's thread once it has ended.
+    fn reap(&self) {
         let thread = {
-            let mut s = self.state();
-            s.finished = Some(r);
+            let mut s = self.shared.state();
+            if s.finished.is_none() {
+                return;
+            }
             s.thread.take()
         };
         if let Some(t) = thread {
-            // It has sent its last message and is returning.
+            // It has set `finished` and is returning.
             let _ = t.join();
         }
     }
@@ -181,27 +188,30 @@ impl PyRun {
     /// Stops the run if it is still going and waits for its thread to end.
     fn stop(&self) {
         {
-            let mut s = self.state();
-            if s.finished.is_some() {
-                return;
-            }
-            s.pending = None;
-        }
-        let _ = self.to_run.send(FromPy::Stop);
-        loop {
-            let got = self
-                .from_run
-                .lock()
-                .unwrap_or_else(|p| p.into_inner())
-                .recv();
-            match got {
-                Ok(ToPy::Ask(..)) => {
-                    let _ = self.to_run.send(FromPy::Stop);
-                }
-                Ok(ToPy::Finished(r)) => return self.finish(r),
-                Err(_) => return self.finish(Err(STOPPED.into())),
+            let mut s = self.shared.state();
+            s.stopped = true;
+            for w in s.waiting.drain(..) {
+                let _ = w.reply.send(None);
             }
         }
+        let mut s = self.shared.state();
+        while s.finished.is_none() {
+            s = self
+                .shared
+                .changed
+                .wait(s)
+                .unwrap_or_else(|p| p.into_inner());
+        }
+        drop(s);
+        self.reap();
+    }
+
+    fn batch<'py>(&self, py: Python<'py>, w: &Waiting) -> PyBatch<'py> {
+        (
+            w.key.clone(),
+            crate::arrays::thetas_to(py, &w.thetas, self.dim),
+            numpy::PyArray1::from_slice(py, &w.seeds),
+        )
     }
 }
 
@@ -238,6 +248,7 @@ impl PyRun {
             })?),
         };
         let pipeline = pipeline_params(overrides.as_ref(), quick, d).map_err(to_py_err)?;
+        let concurrent = pipeline.concurrent_candidates;
         let evaluator: EvaluatorSpec = serde_json::from_str(evaluator)
             .map_err(|e| PyValueError::new_err(format!("evaluator: {e}")))?;
         if task.trim().is_empty() {
@@ -261,93 +272,127 @@ impl PyRun {
             .detach(|| manifam_run::run::open_run(&out, config, seed, force))
             .map_err(to_py_err)?;
         let log = open.log.clone();
-        let (to_py, from_run) = channel();
-        let (to_run, from_py) = channel();
+        // A candidate holds a pool thread while its batch is out: enough threads for every
+        // candidate of a round to have its batch out at once.
+        let threads = Some(threads.unwrap_or_else(|| {
+            let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+            cores.max(concurrent)
+        }));
+        let shared = Arc::new(Shared {
+            state: Mutex::new(State {
+                thread: None,
+                waiting: Vec::new(),
+                stopped: false,
+                finished: None,
+            }),
+            changed: Condvar::new(),
+        });
+        let for_run = shared.clone();
         let thread = std::thread::Builder::new()
             .name("manifam-run".into())
             .spawn(move || {
                 let evaluator = ChannelEvaluator {
-                    next_key: Mutex::new(None),
-                    to_py: to_py.clone(),
-                    from_py: Mutex::new(from_py),
-                    stopped: AtomicBool::new(false),
-                };
-                let announce = |key: &StreamKey| {
-                    *evaluator.next_key.lock().unwrap_or_else(|p| p.into_inner()) = Some(*key);
+                    shared: for_run.clone(),
                 };
                 let options = manifam_run::run::ExecuteOptions {
                     threads,
                     quiet,
-                    announce: Some(&announce),
                     ..Default::default()
                 };
                 let result = manifam_run::run::execute_with(open, &evaluator, options);
-                let _ = to_py.send(ToPy::Finished(
-                    result.map(|_| ()).map_err(|e| format!("{e:#}")),
-                ));
+                for_run.state().finished =
+                    Some(result.map(|_| ()).map_err(|e| format!("{e:#}")));
+                for_run.changed.notify_all();
             })
             .map_err(|e| PyRuntimeError::new_err(format!("starting the run's thread: {e}")))?;
+        shared.state().thread = Some(thread);
         let run = PyRun {
-            to_run,
-            from_run: Mutex::new(from_run),
-            state: Mutex::new(State {
-                thread: Some(thread),
-                pending: None,
-                finished: None,
-            }),
+            shared,
             dir,
             dim: d,
             log,
         };
-        run.wait(py)?;
+        run.wait_for(py, None, |s| !s.waiting.is_empty())?;
         Ok(run)
     }
 
-    /// The next batch: `(key, thetas)` with thetas of shape (n, d), or None once the run is done.
-    /// Asking again before telling returns the same batch.
-    fn ask<'py>(
-        &self,
-        py: Python<'py>,
-    ) -> PyResult<Option<(PyKey, Bound<'py, numpy::PyArray2<f64>>)>> {
-        self.wait(py)?;
-        Ok(self
-            .state()
-            .pending
-            .as_ref()
-            .map(|(key, thetas)| (py_key(key), crate::arrays::thetas_to(py, thetas, self.dim))))
+    /// The oldest batch waiting for outcomes that neither `ask` nor `pending` has returned:
+    /// `(key, thetas, seeds)`. Waits (up to `timeout` seconds; None: without limit) for the run
+    /// to ask for one; None once the run is done or when the time is up.
+    #[pyo3(signature = (timeout=None))]
+    fn ask<'py>(&self, py: Python<'py>, timeout: Option<f64>) -> PyResult<Option<PyBatch<'py>>> {
+        let timeout = match timeout {
+            Some(t) if !(t >= 0.0 && t.is_finite()) => {
+                return Err(PyValueError::new_err(format!(
+                    "timeout={t}: give a number of seconds ≥ 0, or None to wait without limit"
+                )))
+            }
+            t => t.map(Duration::from_secs_f64),
+        };
+        self.wait_for(py, timeout, |s| s.waiting.iter().any(|w| !w.handed))?;
+        let mut s = self.shared.state();
+        Ok(s.waiting.iter_mut().find(|w| !w.handed).map(|w| {
+            w.handed = true;
+            w
+        }).map(|w| self.batch(py, w)))
     }
 
-    /// The outcomes of the batch `key`, one `(success, score, label)` per θ, in order. Returns
-    /// once the run has asked for its next batch or ended.
+    /// Every batch waiting for outcomes, in the order the run asked for them, once at least one
+    /// is waiting (an empty list once the run is done).
+    fn pending<'py>(&self, py: Python<'py>) -> PyResult<Vec<PyBatch<'py>>> {
+        self.wait_for(py, None, |s| !s.waiting.is_empty())?;
+        let mut s = self.shared.state();
+        Ok(s
+            .waiting
+            .iter_mut()
+            .map(|w| {
+                w.handed = true;
+                self.batch(py, w)
+            })
+            .collect())
+    }
+
+    /// The number of θ of batch `key` if it waits for outcomes.
+    fn size(&self, key: &str) -> Option<usize> {
+        let s = self.shared.state();
+        s.waiting.iter().find(|w| w.key == key).map(|w| w.thetas.len())
+    }
+
+    /// The outcomes of the batch `key`, one `(success, score, label)` per θ, in order. With
+    /// `wait`, returns once the run has asked for a batch not yet returned, or ended, or while
+    /// other batches wait for outcomes (the run may need them first), so that `done` is exact
+    /// in a loop that tells each batch before asking the next.
+    #[pyo3(signature = (key, outcomes, wait=true))]
     fn tell(
         &self,
         py: Python<'_>,
-        key: PyKey,
+        key: &str,
         outcomes: Vec<(bool, Option<f64>, Option<String>)>,
+        wait: bool,
     ) -> PyResult<()> {
-        {
-            let mut state = self.state();
-            let Some((pending, thetas)) = state.pending.as_ref() else {
-                return Err(PyRuntimeError::new_err(match &state.finished {
+        let waiting = {
+            let mut s = self.shared.state();
+            let Some(at) = s.waiting.iter().position(|w| w.key == key) else {
+                return Err(PyRuntimeError::new_err(match &s.finished {
                     Some(_) => "the run is done: nothing to tell".to_string(),
-                    None => "no batch is waiting for outcomes: call ask() first".to_string(),
+                    None if s.waiting.is_empty() => {
+                        format!("tell({key:?}): no batch is waiting for outcomes: call ask() first")
+                    }
+                    None => format!(
+                        "tell({key:?}): no such batch is waiting for outcomes; waiting: {}",
+                        s.waiting.iter().map(|w| format!("{:?}", w.key)).collect::<Vec<_>>().join(", ")
+                    ),
                 }));
             };
-            if py_key(pending) != key {
+            if outcomes.len() != s.waiting[at].thetas.len() {
                 return Err(PyValueError::new_err(format!(
-                    "tell({key:?}): the batch waiting for outcomes is {:?}",
-                    py_key(pending)
-                )));
-            }
-            if outcomes.len() != thetas.len() {
-                return Err(PyValueError::new_err(format!(
-                    "{} outcomes for a batch of {} θ: give one per row, in order",
+                    "tell({key:?}): {} outcomes for a batch of {} θ: give one per row, in order",
                     outcomes.len(),
-                    thetas.len()
+                    s.waiting[at].thetas.len()
                 )));
             }
-            state.pending = None;
-        }
+            s.waiting.remove(at)
+        };
         let outcomes = outcomes
             .into_iter()
             .map(|(success, score, label)| {
@@ -359,23 +404,24 @@ impl PyRun {
                 .sanitized()
             })
             .collect();
-        if self.to_run.send(FromPy::Tell(outcomes)).is_err() {
-            self.finish(Err("the run's thread ended".into()));
-            return Ok(());
+        // The run's thread may have stopped meanwhile; then there is nothing to wait for.
+        let _ = waiting.reply.send(Some(outcomes));
+        if wait {
+            self.wait_for(py, None, |s| !s.waiting.is_empty())?;
         }
-        self.wait(py)
+        Ok(())
     }
 
     /// Whether the run has ended (finished, or stopped by an error or by `close`).
     #[getter]
     fn done(&self) -> bool {
-        self.state().finished.is_some()
+        self.shared.state().finished.is_some()
     }
 
     /// None while running or when the outputs were written; the error that stopped the run.
     #[getter]
     fn error(&self) -> Option<String> {
-        match &self.state().finished {
+        match &self.shared.state().finished {
             Some(Err(e)) => Some(e.clone()),
             _ => None,
         }

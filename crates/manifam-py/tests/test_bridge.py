@@ -72,3 +72,21 @@ def test_the_bridge_uses_a_running_scheduler(client):
     bridge.stdin.close()
     assert bridge.wait(timeout=60) == 0
     assert len(client.nthreads()) == 2, "the cluster it did not start is left running"
+
+
+def test_the_bridge_passes_each_requests_key_and_seeds_to_the_workers_command(client):
+    bridge = subprocess.Popen(
+        [sys.executable, "-m", "manifam.dask", "--scheduler", client.scheduler.address, "--chunk", "2",
+         "--", sys.executable, "-m", "manifam.worker", "crashy:echo_seeds"],
+        stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    thetas = np.random.default_rng(3).uniform(-1, 1, size=(5, 3))
+    seeds = [2**53 - 1, 7, 123456789012345, 0, 42]
+    for batch, key in ((3, "refine/m2/k3/i0/b1"), (4, "validate/m2/k3/i0/b0")):
+        bridge.stdin.write(json.dumps({"batch": batch, "key": key, "thetas": thetas.tolist(),
+                                       "seeds": seeds}) + "\n")
+        bridge.stdin.flush()
+        reply = json.loads(bridge.stdout.readline())
+        assert reply["batch"] == batch
+        assert [o["label"] for o in reply["outcomes"]] == [f"{key}:{s}" for s in seeds]
+    bridge.stdin.close()
+    assert bridge.wait(timeout=60) == 0

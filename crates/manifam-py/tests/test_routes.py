@@ -39,12 +39,16 @@ def test_ask_tell_gives_the_callback_run(reference, tmp_path):
 def test_ask_tell_refuses_a_wrong_key_or_count(tmp_path):
     r = manifam.Run(annulus.SPACE, tmp_path / "run", annulus.SEED, annulus.PARAMS, quick=True, progress=False)
     key, thetas = r.ask()
-    assert r.ask()[0] == key, "asking again gives the same batch"
+    assert isinstance(key, str) and key.startswith("stratified/")
+    # Step 1 has one batch out at a time: nothing new comes until it is told.
+    assert r.ask(timeout=0.2) is None
+    assert [b.key for b in r.pending()] == [key], "pending() lists the batch asked and not told"
     with pytest.raises(ValueError, match=r"for \d+ θ"):
         r.tell(key, np.ones(len(thetas) - 1, dtype=bool))
-    wrong = (key[0], key[1], key[2], key[3], key[4] + 1)
-    with pytest.raises(ValueError, match="waiting for outcomes"):
-        r.tell(wrong, np.ones(len(thetas), dtype=bool))
+    with pytest.raises(RuntimeError, match="no such batch is waiting for outcomes; waiting: "):
+        r.tell(key + "x", np.ones(len(thetas), dtype=bool))
+    with pytest.raises(ValueError, match="timeout"):
+        r.ask(timeout=-1)
     r.close()
     assert r.done
 

@@ -5,6 +5,7 @@
 //! The pipeline calls `evaluate_batch` between a batch's `replay` and its `record`, one batch at a
 //! time, so the evaluator time measured since the last `record` belongs to the batch being recorded.
 
+use manifam::batch::BatchRequest;
 use manifam::{Evaluator, EvaluatorError, Outcome};
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
@@ -44,6 +45,13 @@ impl Evaluator for TimedEvaluator<'_> {
     fn evaluate_batch(&self, thetas: &[Vec<f64>]) -> Result<Vec<Outcome>, EvaluatorError> {
         let start = Instant::now();
         let outcomes = self.inner.evaluate_batch(thetas);
+        *self.pending.lock().unwrap_or_else(|p| p.into_inner()) += start.elapsed();
+        outcomes
+    }
+
+    fn evaluate_request(&self, request: &BatchRequest<'_>) -> Result<Vec<Outcome>, EvaluatorError> {
+        let start = Instant::now();
+        let outcomes = self.inner.evaluate_request(request);
         *self.pending.lock().unwrap_or_else(|p| p.into_inner()) += start.elapsed();
         outcomes
     }

@@ -1,5 +1,7 @@
 """Outcomes as evaluators give them (a bool array, or dicts of the JSON Lines protocol), checked."""
 
+import inspect
+
 import numpy as np
 
 EVALUATOR_ERROR = "evaluator_error"
@@ -58,3 +60,22 @@ def _one(o, i):
 def as_dicts(outcomes):
     """``(success, score, label)`` tuples as the protocol's dicts."""
     return [{"success": s, "score": sc, "label": lb} for s, sc, lb in outcomes]
+
+
+def _keywords(fn):
+    """Which of ``seeds`` and ``key`` ``fn`` takes by keyword."""
+    try:
+        params = inspect.signature(fn).parameters.values()
+    except (TypeError, ValueError):  # a builtin without a signature: thetas only
+        return ()
+    if any(p.kind is p.VAR_KEYWORD for p in params):
+        return ("seeds", "key")
+    by_keyword = (inspect.Parameter.POSITIONAL_OR_KEYWORD, inspect.Parameter.KEYWORD_ONLY)
+    return tuple(p.name for p in params if p.name in ("seeds", "key") and p.kind in by_keyword)
+
+
+def call(fn, thetas, seeds=None, key=None):
+    """``fn(thetas)``, with ``seeds=`` and ``key=`` too when ``fn`` takes them by keyword (a
+    parameter of that name, or ``**kwargs``)."""
+    given = {"seeds": seeds, "key": key}
+    return fn(thetas, **{name: given[name] for name in _keywords(fn)})

@@ -4,16 +4,33 @@ import importlib
 import json
 import os
 import sys
+import threading
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 from . import _native
-from ._outcomes import EVALUATOR_ERROR, normalize
+from ._outcomes import EVALUATOR_ERROR, call, normalize
 
 DEFAULT_RETRIES = 2
 
 # Stored as the evaluator of a run whose callable has no importable name (or of an ask/tell run
 # without a command): `manifam resume` then exits with code 2, saying to resume from Python.
 NOT_RESTARTABLE = {"python": {"function": None}}
+
+
+class Batch(tuple):
+    """A batch waiting for outcomes. It unpacks as ``key, thetas`` and has ``key`` (text, stable
+    across resume, e.g. ``"refine/m4/k5/i2/b0"``), ``thetas`` (float64, shape (n, d)) and ``seeds``
+    (uint64, shape (n,): one seed per θ, below 2**53, for stochastic simulators; see
+    ``manifam::batch``)."""
+
+    def __new__(cls, key, thetas, seeds):
+        batch = super().__new__(cls, (key, thetas))
+        batch.key, batch.thetas, batch.seeds = key, thetas, seeds
+        return batch
+
+    def __repr__(self):
+        return f"Batch(key={self.key!r}, n={len(self.thetas)})"
 
 
 class Result:
@@ -90,15 +107,22 @@ class Run:
             r.tell(key, outcomes)          # a bool array or n dicts {"success", "score", "label"}
         result = r.result()
 
-    The batches asked for, and the results, are those of :func:`run` given the same outcomes. The
-    run directory and its resume are those of ``manifam run``: creating a ``Run`` on the ``out`` of
-    an unfinished run of the same configuration and seed continues it (batches already told are
-    not asked again). ``close()`` (or Ctrl-C while it waits) stops it; it stays resumable.
+    The run builds the candidates of a round concurrently (``concurrent_candidates``), so several
+    batches can wait for outcomes at once: each :meth:`ask` returns the next batch not returned
+    before, :meth:`pending` every batch waiting, and :meth:`tell` takes them in any order, from
+    any thread. Each batch (a :class:`Batch`) carries ``seeds``, one per θ. The batches asked for,
+    and the results, are those of :func:`run` given the same outcomes, whatever the order of the
+    tells. The run directory and its resume are those of ``manifam run``: creating a ``Run`` on
+    the ``out`` of an unfinished run of the same configuration and seed continues it (batches
+    already recorded are not asked again). ``close()`` (or Ctrl-C while it waits) stops it; it
+    stays resumable.
 
     ``params``: a dict of pipeline hyper-parameters (the ``[pipeline]`` keys of a config file);
     ``quick``: start from the small configuration of ``manifam run --quick``; ``task``: the name
     in the outputs (default: the output directory's name); ``command``: the JSON Lines command
-    that ``manifam resume`` should start to continue the run without Python.
+    that ``manifam resume`` should start to continue the run without Python; ``threads``: the
+    pool the numerics run on (default: the cores, but at least ``concurrent_candidates``, since a
+    candidate holds a thread while its batch is out; results do not depend on it).
     """
 
     def __init__(self, space, out, seed=0, params=None, *, task=None, quick=False, threads=None,
@@ -130,20 +154,36 @@ class Run:
         """The run directory."""
         return Path(self._native.out)
 
-    def ask(self):
-        """The next batch ``(key, thetas)``; the same batch again until it is told."""
-        batch = self._native.ask()
+    def ask(self, timeout=None):
+        """The next batch waiting for outcomes that neither ``ask`` nor :meth:`pending` returned
+        before, as a :class:`Batch` (``key, thetas = r.ask()``), waiting for the run to ask for
+        one. Raises ``RuntimeError`` once the run is done. With ``timeout`` (seconds), returns None
+        if no new batch came in that time: while batches you were given are not told, the run may
+        need their outcomes before it asks for anything new, so without a timeout a single
+        thread must tell them first (or use :meth:`pending`)."""
+        batch = self._native.ask(timeout)
         if batch is None:
-            raise RuntimeError("the run is done: call result()" if self._native.error is None else self._native.error)
-        return batch
+            if self._native.done:
+                raise RuntimeError("the run is done: call result()" if self._native.error is None
+                                   else self._native.error)
+            return None
+        return Batch(*batch)
+
+    def pending(self):
+        """Every batch waiting for outcomes (told or not asked yet), in the order the run asked
+        for them, as :class:`Batch` es; waits until there is one. An empty list once the run is
+        done."""
+        return [Batch(*b) for b in self._native.pending()]
 
     def tell(self, key, outcomes):
         """The outcomes of batch ``key``: a bool array of n successes, or n dicts
-        ``{"success", "score", "label"}``, in the order of the θ asked."""
-        batch = self._native.ask()
-        if batch is None:
-            raise RuntimeError("the run is done: nothing to tell")
-        self._native.tell(tuple(key), normalize(outcomes, len(batch[1])))
+        ``{"success", "score", "label"}``, in the order of the θ asked. Batches may be told in
+        any order, from any thread. Returns once the run has asked for another batch, or ended,
+        or while other batches wait for outcomes, so that :attr:`done` is exact after it."""
+        key = str(key)
+        n = self._native.size(key)
+        # An unknown key: the native call says which batches are waiting.
+        self._native.tell(key, [] if n is None else normalize(outcomes, n))
 
     def log(self, message):
         """Appends a line to the run's ``run.log``."""
@@ -168,14 +208,14 @@ class Run:
         self.close()
 
 
-def _evaluate_batch(r, evaluate, key, thetas, retries, on_error="record"):
+def _evaluate_batch(r, evaluate, batch, retries, on_error="record"):
     """Calls `evaluate` like manifam calls an external worker: an exception (or an answer of the
     wrong shape) is retried up to `retries` times, then the batch's θ are evaluator_error (or,
     with ``on_error="abort"``, the exception stops the run, resumably)."""
-    n = len(thetas)
+    key, thetas, n = batch.key, batch.thetas, len(batch.thetas)
     for attempt in range(retries + 1):
         try:
-            return normalize(evaluate(thetas.copy()), n)
+            return normalize(call(evaluate, thetas.copy(), seeds=batch.seeds.copy(), key=key), n)
         except Exception as e:  # noqa: BLE001 - a failing evaluator must not stop the run
             what = f"{type(e).__name__}: {e}"
             if attempt < retries:
@@ -188,23 +228,39 @@ def _evaluate_batch(r, evaluate, key, thetas, retries, on_error="record"):
     return [(False, None, EVALUATOR_ERROR)] * n
 
 
+# Threads calling `evaluate`: at most one per batch in flight, which is at most the run's pool
+# threads; more batches than this wait their turn.
+MAX_CALLS = 64
+
+
 def run(space, evaluate, out, seed=0, params=None, threads=None, *, task=None, quick=False,
         force=False, retries=DEFAULT_RETRIES, progress=True, command=None, on_error="record"):
     """Runs the whole method with ``evaluate(thetas)`` as the evaluator and returns its :class:`Result`.
 
     ``evaluate`` gets a float64 array of shape (n, d), the θ of one batch inside ``space``, and
     returns a bool array of n successes or a list of n dicts ``{"success", "score", "label"}``.
+    If it takes a keyword argument ``seeds`` (or ``key``, or ``**kwargs``), it also gets the
+    batch's seeds (uint64, one per θ, for a stochastic simulator) and its key (text, e.g.
+    ``"refine/m4/k5/i2/b0"``), both stable across resume; ``evaluate(thetas)`` alone works too.
+    The run builds the candidates of a round concurrently (``concurrent_candidates``, default
+    6), so ``evaluate`` is called from several threads at once, one call per batch in flight:
+    it must be thread-safe, and one that waits (for a cluster, a robot) lets the other batches
+    go on. Results do not depend on the order in which calls return.
+
     An exception (or a wrong answer) is retried ``retries`` times, then the batch's θ are
     recorded as failures labelled ``evaluator_error``, as for a crashing external worker; with
-    ``on_error="abort"`` the exception stops the run instead, and calling ``run`` again after the
-    fix continues it.
+    ``on_error="abort"`` the exception stops the run instead (as does an exception that is not
+    an ``Exception``, such as ``KeyboardInterrupt``), is raised here, and calling ``run`` again
+    after the fix continues it.
 
     ``out`` receives the run directory of ``manifam run``; calling ``run`` again with the same
-    ``out``, configuration and seed continues an interrupted run (Ctrl-C stops it cleanly), and so
-    does ``manifam resume out`` when ``evaluate`` is a built-in task, an importable function, or
-    has a ``manifam_command`` attribute. ``threads``: the pool the numerics run on (default: all
-    cores); results do not depend on it. ``params``, ``quick``, ``task``, ``force``: as for
-    :class:`Run` (``task`` defaults to the built-in task's name, else the directory's name).
+    ``out``, configuration and seed continues an interrupted run (Ctrl-C stops it cleanly; calls
+    in flight then return in the background, their outcomes unrecorded), and so does ``manifam
+    resume out`` when ``evaluate`` is a built-in task, an importable function, or has a
+    ``manifam_command`` attribute. ``threads``: the pool the numerics run on (default: the
+    cores, at least ``concurrent_candidates``); results do not depend on it. ``params``,
+    ``quick``, ``task``, ``force``: as for :class:`Run` (``task`` defaults to the built-in task's
+    name, else the directory's name).
     """
     if on_error not in ("record", "abort"):
         raise ValueError(f"on_error={on_error!r}: give \"record\" or \"abort\"")
@@ -217,11 +273,34 @@ def run(space, evaluate, out, seed=0, params=None, threads=None, *, task=None, q
         quick=quick, threads=threads, force=force, progress=progress, evaluator=spec,
         slice_dims=builtin.slice_dims if builtin is not None else None,
     )
-    try:
-        while not r.done:
-            key, thetas = r.ask()
-            r._native.tell(key, _evaluate_batch(r, evaluate, key, thetas, retries, on_error))
-    except BaseException:
+    stopping, failure = threading.Event(), []
+
+    def stop(e):
+        failure.append(e)
+        stopping.set()
         r.close()
+
+    def work(batch):
+        try:
+            outcomes = _evaluate_batch(r, evaluate, batch, retries, on_error)
+            r._native.tell(batch.key, outcomes, wait=False)
+        except BaseException as e:  # noqa: BLE001 - stops the run; raised by the main thread
+            if not stopping.is_set():  # else: the run stopped meanwhile, nothing to tell
+                stop(e)
+
+    calls = ThreadPoolExecutor(max_workers=MAX_CALLS, thread_name_prefix="manifam-evaluate")
+    try:
+        while True:
+            batch = r._native.ask()
+            if batch is None:
+                break
+            calls.submit(work, Batch(*batch))
+    except BaseException:
+        stopping.set()
+        r.close()
+        calls.shutdown(wait=False, cancel_futures=True)
         raise
+    calls.shutdown(wait=not failure, cancel_futures=True)
+    if failure:
+        raise failure[0]
     return r.result()

@@ -5,19 +5,18 @@
 ``if __name__ == "__main__":``). The function gets a float64 array (n, d) and returns a bool array
 or n outcome dicts, as for ``manifam.run``. This is what ``manifam resume`` starts to continue a
 run begun with ``manifam.run``. An exception ends the process: manifam restarts it and retries.
-A function with a ``seeds`` parameter also gets the request's seeds (an int64 array, one per θ)
-and, with a ``key`` parameter, the batch's key.
+A function that takes ``seeds`` by keyword (or ``**kwargs``) also gets the request's seeds (a
+uint64 array, one per θ), and one that takes ``key`` the batch's key, as for ``manifam.run``.
 """
 
 import importlib
 import importlib.util
-import inspect
 import json
 import sys
 
 import numpy as np
 
-from ._outcomes import as_dicts, normalize
+from ._outcomes import as_dicts, call, normalize
 
 
 def load(name):
@@ -41,21 +40,15 @@ def load(name):
 
 def serve(evaluate, stdin=sys.stdin, stdout=sys.stdout):
     """Answers JSON Lines requests with `evaluate` until stdin closes."""
-    try:
-        params = inspect.signature(evaluate).parameters
-    except (TypeError, ValueError):
-        params = {}
     for line in stdin:
         if not line.strip():
             continue
         request = json.loads(line)
         thetas = np.asarray(request["thetas"], dtype=np.float64)
-        extra = {}
-        if "seeds" in params and request.get("seeds") is not None:
-            extra["seeds"] = np.asarray(request["seeds"], dtype=np.int64)
-        if "key" in params and request.get("key") is not None:
-            extra["key"] = request["key"]
-        outcomes = as_dicts(normalize(evaluate(thetas, **extra), len(thetas)))
+        seeds = request.get("seeds")
+        seeds = None if seeds is None else np.asarray(seeds, dtype=np.uint64)
+        outcomes = as_dicts(normalize(call(evaluate, thetas, seeds=seeds, key=request.get("key")),
+                                      len(thetas)))
         stdout.write(json.dumps({"batch": request["batch"], "outcomes": outcomes}) + "\n")
         stdout.flush()
 

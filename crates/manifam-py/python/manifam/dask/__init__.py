@@ -13,13 +13,14 @@ chunks, maps ``fn`` over them on the cluster and gathers the outcomes in order::
 the JSON Lines protocol, for ``manifam run CONFIG`` (see ``docs/distributed.md``).
 """
 
+import itertools
 import logging
 import math
 import uuid
 
 from distributed.scheduler import KilledWorker
 
-from .._outcomes import EVALUATOR_ERROR, as_dicts, normalize
+from .._outcomes import EVALUATOR_ERROR, as_dicts, call, normalize
 from ._command import CommandFunction
 
 __all__ = ["CommandFunction", "DaskEvaluator"]
@@ -29,12 +30,8 @@ log = logging.getLogger("manifam.dask")
 
 def _evaluate_chunk(fn, thetas, seeds=None, key=None):
     # Checked on the worker, so a wrong answer fails this task like an exception does. The
-    # protocol's key and seeds reach `fn` only when the batch came with them.
-    if seeds is None:
-        got = fn(thetas)
-    else:
-        got = fn(thetas, seeds=seeds, key=key)
-    return as_dicts(normalize(got, len(thetas)))
+    # batch's key and the chunk's seeds reach `fn` when it takes them by keyword.
+    return as_dicts(normalize(call(fn, thetas, seeds=seeds, key=key), len(thetas)))
 
 
 class DaskEvaluator:
@@ -45,16 +42,20 @@ class DaskEvaluator:
     (a module-level function, or an object such as :class:`CommandFunction`).
 
     Each batch is cut by position into chunks of ``chunk`` θ (default: one chunk per worker
-    thread), each submitted as one task (``pure=False``, key ``manifam-<id>-<batch>-<chunk>``), and
-    gathered in order, so outcomes do not depend on which worker ran what, or when. Dask itself
+    thread), each submitted as one task (``pure=False``, key
+    ``manifam-<id>-<call>-<batch key>-<chunk>``, unique per call and chunk), and gathered in order,
+    so outcomes do not depend on which worker ran what, or when. :func:`manifam.run` calls it
+    from several threads at once, one call per batch in flight, so the chunks of several batches
+    share the cluster; each call waits only for its own. Dask itself
     resubmits the tasks of a worker that dies; a chunk whose task still fails (its workers kept
     dying, ``distributed.scheduler.allowed-failures`` times, or ``fn`` raised) is resubmitted one
     θ per task, and a θ whose own task fails is recorded as ``evaluator_error``: a θ that kills
     its worker every time ends there, and the run goes on. With ``on_error="abort"`` such a θ
     raises instead (:func:`manifam.run` then stops the run, resumably).
 
-    Called with ``seeds`` (one per θ) and ``key`` (the batch's), as the bridge does with the
-    protocol's fields, it passes each chunk's seeds and the key on: ``fn(thetas, seeds=..., key=...)``.
+    Called with ``seeds`` (one per θ) and ``key`` (the batch's), as :func:`manifam.run` and the
+    bridge do, it passes each chunk's seeds and the key on to an ``fn`` that takes them by keyword:
+    ``fn(thetas, seeds=..., key=...)``; ``fn(thetas)`` alone gets the θ only.
     """
 
     def __init__(self, client, fn, chunk=None, on_error="record"):
@@ -67,7 +68,7 @@ class DaskEvaluator:
         self.fn = fn
         self.chunk = None if chunk is None else int(chunk)
         self._id = uuid.uuid4().hex[:12]
-        self._batch = 0
+        self._calls = itertools.count()  # next() is atomic: calls come from several threads
 
     def _chunk_size(self, n):
         if self.chunk is not None:
@@ -93,11 +94,14 @@ class DaskEvaluator:
         import numpy as np
 
         thetas = np.asarray(thetas, dtype=np.float64)
-        if seeds is not None and len(seeds) != len(thetas):
-            raise ValueError(f"{len(seeds)} seeds for {len(thetas)} θ: give one seed per θ")
-        part = (lambda a, b: None) if seeds is None else (lambda a, b: list(seeds[a:b]))
-        batch = self._batch
-        self._batch += 1
+        if seeds is not None:
+            seeds = np.asarray(seeds, dtype=np.uint64)
+            if len(seeds) != len(thetas):
+                raise ValueError(f"{len(seeds)} seeds for {len(thetas)} θ: give one seed per θ")
+        part = (lambda a, b: None) if seeds is None else (lambda a, b: seeds[a:b])
+        call_number = next(self._calls)
+        # What the log and the task keys call this batch: its run key when given.
+        batch = f"{call_number}" if key is None else f"{call_number}-{str(key).replace('/', '.')}"
         size = self._chunk_size(len(thetas))
         starts = list(range(0, len(thetas), size))
         futures = [
@@ -115,7 +119,7 @@ class DaskEvaluator:
         return outcomes
 
     def _one_by_one(self, batch, j, chunk, error, seeds=None, key=None):
-        log.warning("manifam.dask: batch %d, chunk %d failed (%s: %s); resubmitting its %d θ one per task",
+        log.warning("manifam.dask: batch %s, chunk %d failed (%s: %s); resubmitting its %d θ one per task",
                     batch, j, type(error).__name__, error, len(chunk))
         futures = [
             self.client.submit(_evaluate_chunk, self.fn, chunk[i:i + 1],
@@ -131,7 +135,7 @@ class DaskEvaluator:
                 kind = "kept killing its workers" if isinstance(got, KilledWorker) else f"failed ({type(got).__name__}: {got})"
                 if self.on_error == "abort":
                     raise RuntimeError(f"manifam.dask: batch {batch}, θ {i} of chunk {j} {kind}, and on_error=\"abort\"")
-                log.warning("manifam.dask: batch %d, θ %d of chunk %d %s: recorded as %s",
+                log.warning("manifam.dask: batch %s, θ %d of chunk %d %s: recorded as %s",
                             batch, i, j, kind, EVALUATOR_ERROR)
                 outcomes.append({"success": False, "score": None, "label": EVALUATOR_ERROR})
         return outcomes
