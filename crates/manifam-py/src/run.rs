@@ -300,8 +300,7 @@ impl PyRun {
                     ..Default::default()
                 };
                 let result = manifam_run::run::execute_with(open, &evaluator, options);
-                for_run.state().finished =
-                    Some(result.map(|_| ()).map_err(|e| format!("{e:#}")));
+                for_run.state().finished = Some(result.map(|_| ()).map_err(|e| format!("{e:#}")));
                 for_run.changed.notify_all();
             })
             .map_err(|e| PyRuntimeError::new_err(format!("starting the run's thread: {e}")))?;
@@ -333,8 +332,8 @@ impl PyRun {
         let mut s = self.shared.state();
         Ok(s.waiting.iter_mut().find(|w| !w.handed).map(|w| {
             w.handed = true;
-            w
-        }).map(|w| self.batch(py, w)))
+            self.batch(py, w)
+        }))
     }
 
     /// Every batch waiting for outcomes, in the order the run asked for them, once at least one
@@ -342,8 +341,7 @@ impl PyRun {
     fn pending<'py>(&self, py: Python<'py>) -> PyResult<Vec<PyBatch<'py>>> {
         self.wait_for(py, None, |s| !s.waiting.is_empty())?;
         let mut s = self.shared.state();
-        Ok(s
-            .waiting
+        Ok(s.waiting
             .iter_mut()
             .map(|w| {
                 w.handed = true;
@@ -355,7 +353,10 @@ impl PyRun {
     /// The number of θ of batch `key` if it waits for outcomes.
     fn size(&self, key: &str) -> Option<usize> {
         let s = self.shared.state();
-        s.waiting.iter().find(|w| w.key == key).map(|w| w.thetas.len())
+        s.waiting
+            .iter()
+            .find(|w| w.key == key)
+            .map(|w| w.thetas.len())
     }
 
     /// The outcomes of the batch `key`, one `(success, score, label)` per θ, in order. With
@@ -380,7 +381,11 @@ impl PyRun {
                     }
                     None => format!(
                         "tell({key:?}): no such batch is waiting for outcomes; waiting: {}",
-                        s.waiting.iter().map(|w| format!("{:?}", w.key)).collect::<Vec<_>>().join(", ")
+                        s.waiting
+                            .iter()
+                            .map(|w| format!("{:?}", w.key))
+                            .collect::<Vec<_>>()
+                            .join(", ")
                     ),
                 }));
             };

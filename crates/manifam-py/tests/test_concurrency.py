@@ -4,6 +4,9 @@ and DaskEvaluator give the outputs of candidates built one at a time, byte for b
 The annulus task with a grid of three k: one round of three candidates (the quick line search
 has one candidate per round in three dimensions)."""
 
+import threading
+import time
+
 import numpy as np
 import pytest
 
@@ -86,6 +89,34 @@ def test_ask_tell_told_in_a_shuffled_order_gives_the_callback_run(sequential, tm
             assert held[i].seeds.shape == (len(thetas),)
             r.tell(key, annulus.evaluate(thetas))
     assert most >= 2, "several batches waited for outcomes at once"
+    r.result()
+    assert same_outputs(sequential, tmp_path / "run")
+
+
+def test_ask_tell_told_from_other_threads_gives_the_callback_run(sequential, tmp_path):
+    """Each batch told by a thread of its own after a random delay, so tells come from several
+    threads at once and out of order; the main thread only takes the batches as they come."""
+    rng = np.random.default_rng(11)
+    r = manifam.Run(annulus.SPACE, tmp_path / "run", annulus.SEED, GRID, quick=True,
+                    task=annulus.TASK, progress=False)
+    errors, tellers, keys = [], [], []
+
+    def tell_later(batch, delay):
+        try:
+            time.sleep(delay)
+            r.tell(batch.key, annulus.evaluate(batch.thetas))
+        except BaseException as e:  # noqa: BLE001 - reported by the main thread
+            errors.append(e)
+            r.close()  # the batch stays untold: end batches() instead of waiting for it
+
+    for batch in r.batches():
+        keys.append(batch.key)
+        tellers.append(threading.Thread(target=tell_later, args=(batch, rng.uniform(0, 0.05))))
+        tellers[-1].start()
+    for t in tellers:
+        t.join(60)
+    assert not errors, errors
+    assert len(set(keys)) == len(keys) > 10, "batches() gives each batch once"
     r.result()
     assert same_outputs(sequential, tmp_path / "run")
 

@@ -109,8 +109,9 @@ class Run:
 
     The run builds the candidates of a round concurrently (``concurrent_candidates``), so several
     batches can wait for outcomes at once: each :meth:`ask` returns the next batch not returned
-    before, :meth:`pending` every batch waiting, and :meth:`tell` takes them in any order, from
-    any thread. Each batch (a :class:`Batch`) carries ``seeds``, one per θ. The batches asked for,
+    before, :meth:`pending` every batch waiting, :meth:`batches` each new batch until the run
+    ends (for a loop that hands them to other threads), and :meth:`tell` takes them in any
+    order, from any thread. Each batch (a :class:`Batch`) carries ``seeds``, one per θ. The batches asked for,
     and the results, are those of :func:`run` given the same outcomes, whatever the order of the
     tells. The run directory and its resume are those of ``manifam run``: creating a ``Run`` on
     the ``out`` of an unfinished run of the same configuration and seed continues it (batches
@@ -168,6 +169,18 @@ class Run:
                                    else self._native.error)
             return None
         return Batch(*batch)
+
+    def batches(self):
+        """Yields each batch the run asks for, as a :class:`Batch`, once, as soon as it is asked
+        for, until the run ends: for a loop that hands the batches to other threads (or robots),
+        which :meth:`tell` them in any order. Unlike :meth:`ask` it does not raise when the run
+        ends while it waits, which, with tells from other threads, is how every run ends; call
+        :meth:`result` afterwards (it raises the error that stopped the run, if any)."""
+        while True:
+            batch = self._native.ask()
+            if batch is None:
+                return
+            yield Batch(*batch)
 
     def pending(self):
         """Every batch waiting for outcomes (told or not asked yet), in the order the run asked
@@ -290,11 +303,8 @@ def run(space, evaluate, out, seed=0, params=None, threads=None, *, task=None, q
 
     calls = ThreadPoolExecutor(max_workers=MAX_CALLS, thread_name_prefix="manifam-evaluate")
     try:
-        while True:
-            batch = r._native.ask()
-            if batch is None:
-                break
-            calls.submit(work, Batch(*batch))
+        for batch in r.batches():
+            calls.submit(work, batch)
     except BaseException:
         stopping.set()
         r.close()
