@@ -172,11 +172,18 @@ pub fn pipeline_params(
     quick: bool,
     d: usize,
 ) -> Result<PipelineParams> {
-    let base = if quick {
-        PipelineParams::quick()
-    } else {
-        PipelineParams::default()
-    };
+    pipeline_params_for(None, overrides, quick, d)
+}
+
+/// As [`pipeline_params`], on the defaults of built-in task `task` when it has its own
+/// ([`tasks::pipeline_defaults`]: the 3-D hand's target and budgets).
+pub fn pipeline_params_for(
+    task: Option<&str>,
+    overrides: Option<&toml::Table>,
+    quick: bool,
+    d: usize,
+) -> Result<PipelineParams> {
+    let base = tasks::pipeline_defaults(task.unwrap_or(""), quick);
     let params = match overrides {
         None => base,
         Some(table) => {
@@ -215,7 +222,7 @@ pub fn pipeline_params(
 pub fn for_builtin(name: &str, quick: bool) -> Result<RunConfig> {
     let task = tasks::find(name)?;
     let space = task.space().clone();
-    let pipeline = pipeline_params(None, quick, space.dim())?;
+    let pipeline = pipeline_params_for(Some(name), None, quick, space.dim())?;
     Ok(RunConfig {
         task: name.to_string(),
         slice_dims: task.slice_dims(),
@@ -410,7 +417,13 @@ pub fn parse(text: &str, default_task: &str, quick: bool) -> Result<Resolved> {
         (None, Some(b)) => b.name().to_string(),
         (None, None) => default_task.to_string(),
     };
-    let pipeline = pipeline_params(raw.pipeline.as_ref(), quick, space.dim())?;
+    let builtin_name = builtin_task.as_ref().map(|t| t.name().to_string());
+    let pipeline = pipeline_params_for(
+        builtin_name.as_deref(),
+        raw.pipeline.as_ref(),
+        quick,
+        space.dim(),
+    )?;
     Ok(Resolved {
         config: RunConfig {
             task,
@@ -473,6 +486,38 @@ mod tests {
         let e = parse(text, "t", true).unwrap_err();
         assert_eq!(exit_code(&e), EXIT_BAD_INPUT);
         e.to_string()
+    }
+
+    #[test]
+    fn the_3d_tasks_run_on_their_own_defaults() {
+        for quick in [false, true] {
+            let own = tasks::rotate3d_pipeline(quick);
+            for name in tasks::HAND3D_TASKS {
+                let by_name = for_builtin(name, quick).unwrap().pipeline;
+                assert_eq!(by_name, own, "{name}");
+                assert_eq!(by_name.c_succ_rate, 0.90);
+                let text = format!("[evaluator]\nbuiltin = \"{name}\"\n");
+                assert_eq!(parse(&text, "t", quick).unwrap().config.pipeline, own);
+            }
+            // A [pipeline] table still overrides them, key by key.
+            let text = "[evaluator]\nbuiltin = \"rotate3d\"\n[pipeline]\nn_refine = 200\n";
+            let p = parse(text, "t", quick).unwrap().config.pipeline;
+            assert_eq!(
+                (p.n_refine, p.c_succ_rate, p.k_set.clone()),
+                (200, 0.90, own.k_set)
+            );
+            // Other tasks keep the general defaults.
+            let general = if quick {
+                PipelineParams::quick()
+            } else {
+                PipelineParams::default()
+            };
+            assert_eq!(for_builtin("ring6", quick).unwrap().pipeline, general);
+            assert_eq!(
+                parse(EXTERNAL, "t", quick).unwrap().config.pipeline,
+                general
+            );
+        }
     }
 
     #[test]

@@ -2,6 +2,7 @@
 
 use crate::error::bad_input;
 use anyhow::Result;
+use manifam::pipeline::{PipelineParams, SearchPlan, VolumeParams};
 use manifam::Task;
 
 /// Every built-in task, test functions first, in a fixed order.
@@ -9,6 +10,97 @@ pub fn builtin_tasks() -> Vec<Box<dyn Task>> {
     let mut tasks = manifam::testfns::builtin_tasks();
     tasks.extend(manifam_sim::tasks::builtin_tasks());
     tasks
+}
+
+/// The 3-D hand's tasks, whose runs use [`rotate3d_pipeline`].
+pub const HAND3D_TASKS: [&str; 2] = ["rotate3d", "rotate3d-wide"];
+
+/// The pipeline defaults of built-in task `name` (quick or full): the 3-D hand's tasks have
+/// their own ([`rotate3d_pipeline`]); every other task (and an external one, `""`) uses
+/// [`PipelineParams::default`] or [`PipelineParams::quick`].
+pub fn pipeline_defaults(name: &str, quick: bool) -> PipelineParams {
+    if HAND3D_TASKS.contains(&name) {
+        rotate3d_pipeline(quick)
+    } else if quick {
+        PipelineParams::quick()
+    } else {
+        PipelineParams::default()
+    }
+}
+
+/// The paper's 3-D plan (§4.2, Table 2's last rows) at the 3-D hand's speed.
+///
+/// - Target 90 % (`c_succ_rate` 0.90, ε 0.02): the paper's 3-D target.
+/// - Plan: (m, k) = (3, 5), (5, 5), then k = 3 at the better m, a line search with
+///   `k_first` = 5 over M = {3, 5}, K = {3, 5}: Table 2's three 3-D rows when m = 5 wins, as in
+///   the paper.
+/// - Stages of 100 samples (`n_refine`, `n_probe`), as the paper's 3-D Figure 3 column; a
+///   validation of 500 θ measures a candidate's success rate to ±1.3 % (one standard error at
+///   90 %), so that 90 % ± 2 % can be told.
+/// - Step 1: 4 000 stratified θ (about 36 successes at the 0.9 % of Ω that succeeds), more
+///   rounds up to 12 000 until 30 successes are known (a mode holding 10 % of the successes is
+///   then missed with probability e⁻³ ≈ 5 %), then relaxed Gaussians until 300 successes
+///   (the paper collected 1 170 in 4 h of SOFA); 30 segment-test centres (about 800 θ).
+/// - No volume estimate (20 000 θ would be longer than the rest of the run; set
+///   `[pipeline.volume] evaluations` to ask for one).
+///
+/// About 12 000 evaluations in all: at ≈ 13 rollouts/s per core, under 10 minutes on 2 cores.
+/// Quick: the same plan with about a third of the samples.
+pub fn rotate3d_pipeline(quick: bool) -> PipelineParams {
+    let full = PipelineParams {
+        c_succ_rate: 0.90,
+        eps_succ: 0.02,
+        search: SearchPlan::Line,
+        m_set: vec![3, 5],
+        k_set: vec![3, 5],
+        k_first: Some(5),
+        n_stratified: 4_000,
+        min_stratified: 4_000,
+        max_stratified: 12_000,
+        min_stratified_successes: 30,
+        n_initial: 300,
+        n_sample: 300,
+        max_initial_evaluations: 20_000,
+        group_centres: 30,
+        n_sub: 300,
+        max_fit_points: 1_000,
+        n_refine: 100,
+        max_refine_iterations: 3,
+        n_probe: 100,
+        max_probes: 6,
+        n_validate: 500,
+        max_validations: 2,
+        n_test: 300,
+        n_showcase: 100,
+        batch_size: 100,
+        volume: VolumeParams {
+            evaluations: 0,
+            ..VolumeParams::default()
+        },
+        ..PipelineParams::default()
+    };
+    if !quick {
+        return full;
+    }
+    PipelineParams {
+        n_stratified: 1_500,
+        min_stratified: 1_500,
+        max_stratified: 4_000,
+        min_stratified_successes: 10,
+        n_initial: 100,
+        n_sample: 100,
+        max_initial_evaluations: 6_000,
+        group_centres: 10,
+        n_sub: 100,
+        max_fit_points: 300,
+        max_refine_iterations: 2,
+        max_probes: 4,
+        n_validate: 200,
+        max_validations: 1,
+        n_test: 100,
+        n_showcase: 50,
+        ..full
+    }
 }
 
 /// The built-in task called `name`, or a [`crate::error::BadInput`] listing the names.
