@@ -16,7 +16,7 @@ use crate::space::Space;
 use manifam::evaluator::labels;
 use manifam::pipeline::StreamKey;
 use manifam::{Evaluator, EvaluatorError, Outcome};
-use manifam_run::config::{pipeline_params, EvaluatorSpec, RunConfig};
+use manifam_run::config::{pipeline_params_for, EvaluatorSpec, RunConfig};
 use manifam_run::error::BadInput;
 use manifam_run::log::Log;
 use manifam_run::store::stage_from_number;
@@ -237,9 +237,15 @@ impl PyRun {
                 ))
             })?),
         };
-        let pipeline = pipeline_params(overrides.as_ref(), quick, d).map_err(to_py_err)?;
         let evaluator: EvaluatorSpec = serde_json::from_str(evaluator)
             .map_err(|e| PyValueError::new_err(format!("evaluator: {e}")))?;
+        // A built-in task starts from its own defaults, as on the command line.
+        let builtin = match &evaluator {
+            EvaluatorSpec::Builtin { name, .. } => Some(name.as_str()),
+            _ => None,
+        };
+        let pipeline =
+            pipeline_params_for(builtin, overrides.as_ref(), quick, d).map_err(to_py_err)?;
         if task.trim().is_empty() {
             return Err(PyValueError::new_err("task: give a non-empty name"));
         }

@@ -37,15 +37,17 @@ pub fn pipeline_defaults(name: &str, quick: bool) -> PipelineParams {
 /// - Stages of 100 samples (`n_refine`, `n_probe`), as the paper's 3-D Figure 3 column; a
 ///   validation of 500 θ measures a candidate's success rate to ±1.3 % (one standard error at
 ///   90 %), so that 90 % ± 2 % can be told.
-/// - Step 1: 4 000 stratified θ (about 36 successes at the 0.9 % of Ω that succeeds), more
-///   rounds up to 12 000 until 30 successes are known (a mode holding 10 % of the successes is
-///   then missed with probability e⁻³ ≈ 5 %), then relaxed Gaussians until 300 successes
-///   (the paper collected 1 170 in 4 h of SOFA); 30 segment-test centres (about 800 θ).
+/// - Step 1: 4 000 stratified θ in two rounds of 2 000 (the default variant always runs a
+///   second round; about 36 successes at the 0.9 % of Ω that succeeds), more rounds up to
+///   12 000 until 30 successes are known (a mode holding 10 % of the successes is then missed
+///   with probability e⁻³ ≈ 5 %) or while a round finds successes in new regions, then the
+///   relaxed stage until 300 successes (the paper collected 1 170 in 4 h of SOFA); 30
+///   segment-test centres (about 800 θ).
 /// - No volume estimate (20 000 θ would be longer than the rest of the run; set
 ///   `[pipeline.volume] evaluations` to ask for one).
 ///
 /// About 12 000 evaluations in all: at ≈ 13 rollouts/s per core, under 10 minutes on 2 cores.
-/// Quick: the same plan with about a third of the samples.
+/// Quick: the same plan with about a third of the samples (two stratified rounds of 1 500).
 pub fn rotate3d_pipeline(quick: bool) -> PipelineParams {
     let full = PipelineParams {
         c_succ_rate: 0.90,
@@ -54,7 +56,7 @@ pub fn rotate3d_pipeline(quick: bool) -> PipelineParams {
         m_set: vec![3, 5],
         k_set: vec![3, 5],
         k_first: Some(5),
-        n_stratified: 4_000,
+        n_stratified: 2_000,
         min_stratified: 4_000,
         max_stratified: 12_000,
         min_stratified_successes: 30,
@@ -149,4 +151,41 @@ pub fn listing() -> String {
         ));
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rotate3d_runs_the_papers_3d_plan_at_90_percent() {
+        let d = find("rotate3d").unwrap().space().dim();
+        for quick in [false, true] {
+            let p = rotate3d_pipeline(quick);
+            p.validate(d).unwrap();
+            assert_eq!((p.c_succ_rate, p.eps_succ), (0.90, 0.02), "quick {quick}");
+            // Table 2's 3-D rows: (3, 5) and (5, 5) on the line over m, then k = 3 at the best m.
+            assert_eq!(p.search, SearchPlan::Line);
+            assert_eq!(p.m_values(d), [3, 5]);
+            assert_eq!(p.k_values(), [3, 5]);
+            assert_eq!(p.first_k(), 5);
+            // Stages of 100 samples, as the paper's 3-D column of Figure 3.
+            assert_eq!((p.n_refine, p.n_probe), (100, 100));
+            assert_eq!(p.volume.evaluations, 0);
+        }
+        let (full, quick) = (rotate3d_pipeline(false), rotate3d_pipeline(true));
+        let budgets = |p: &PipelineParams| {
+            [
+                p.n_stratified as u64,
+                p.max_stratified as u64,
+                p.n_initial as u64,
+                p.max_initial_evaluations,
+                p.n_validate as u64,
+                p.n_test as u64,
+            ]
+        };
+        for (f, q) in budgets(&full).into_iter().zip(budgets(&quick)) {
+            assert!(q < f, "quick spends less: {q} against {f}");
+        }
+    }
 }
