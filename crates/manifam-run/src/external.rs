@@ -731,7 +731,7 @@ impl ExternalEvaluator {
                 Err(f) => {
                     if attempt < attempts {
                         self.log.line(&format!(
-                            "evaluator: retrying the {} θ ({attempt} of {} retries)",
+                            "evaluator: restarting it and retrying the {} θ on the next free worker ({attempt} of {} retries)",
                             thetas.len(),
                             attempts - 1
                         ));
