@@ -5,9 +5,10 @@
 //! `cargo run --release -p manifam-sim --example convergence -- [N] [SEED]`
 //!
 //! `HAND='{"segments": 12}'` overrides fields of the default `HandParams` for the reference
-//! setting; each refinement starts from it. `ALSO='{"contact_stiffness": 4000}'` adds one more
+//! setting; each refinement starts from it. `ALSO='{"foam_modulus": 3e5}'` adds one more
 //! comparison, the reference with those fields changed (to see how sensitive the labels are to a
-//! physical parameter). A flip counts θ that succeed in one setting and not the other; the share
+//! physical parameter). `REFINE=2N` (a comma-separated list of `h/2`, `2N`, `2 sweeps`) runs only
+//! those refinements. A flip counts θ that succeed in one setting and not the other; the share
 //! is of the θ that succeed in either.
 use manifam::Task;
 use manifam_sim::hand2d::{Hand2d, HandParams, Rollout};
@@ -67,6 +68,16 @@ fn main() {
             },
         ),
     ];
+    if let Ok(only) = std::env::var("REFINE") {
+        let only: Vec<&str> = only.split(',').map(str::trim).collect();
+        for name in &only {
+            assert!(
+                ["h/2", "2N", "2 sweeps"].contains(name),
+                "REFINE: unknown refinement {name:?}; use h/2, 2N or 2 sweeps"
+            );
+        }
+        variants.retain(|(name, _)| only.contains(name));
+    }
     if let Ok(also) = std::env::var("ALSO") {
         let mut v = serde_json::to_value(&base).expect("params serialise");
         let o: serde_json::Value = serde_json::from_str(&also).expect("ALSO must be a JSON object");

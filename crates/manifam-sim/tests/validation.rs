@@ -31,12 +31,11 @@ fn straight(spec: ChainSpec, base_angle: f64, damping_time: f64) -> Chain {
     })
 }
 
+/// The production contact material, with μ = 0.8.
 fn no_contact() -> Contact {
     Contact {
-        stiffness: 2000.0,
-        damping: 1.0,
         friction: 0.8,
-        margin: 0.001,
+        ..HandParams::default().contact()
     }
 }
 
@@ -257,7 +256,7 @@ fn real_side_finger_rings_at_its_first_bending_mode() {
 #[test]
 fn a_finger_pushed_into_the_palm_stops_on_it() {
     // The left finger's tip driven 5 cm below the palm, with the production drive: the palm
-    // contact holds every joint above it, within the soft contact's give F/k; without the palm
+    // contact holds every joint above it, within the foam's give; without the palm
     // the same finger passes through y = 0.
     let p = HandParams::default();
     let spec = p.finger_specs()[0];
@@ -282,7 +281,10 @@ fn a_finger_pushed_into_the_palm_stops_on_it() {
         .skip(2)
         .map(|o| o.y - r)
         .fold(f64::INFINITY, f64::min);
-    let give = 2.0 * p.drive_max_force / p.contact_stiffness;
+    // The foam's give under 2 F_max: a round end of radius r sunk δ overlaps the palm over
+    // ≈ (4/3)√(2r) δ^1.5 (the disc's segment); twice that depth allows for a joint's corner.
+    let lens = p.palm_contact_stiffness() * 4.0 / 3.0 * (2.0 * r).sqrt();
+    let give = 2.0 * (2.0 * p.drive_max_force / lens).powf(2.0 / 3.0);
     assert!(
         lowest > -give,
         "a joint sank {lowest} m into the palm (give {give} m)"
@@ -339,6 +341,109 @@ fn free_rod_keeps_its_momentum() {
     assert_abs_diff_eq!(w.rod.angle, 5.0 * 2.0, epsilon = 1e-9);
 }
 
+/// Area of a disc of radius r cut off by a line at depth d (m²).
+fn disc_segment(r: f64, d: f64) -> f64 {
+    r * r * (1.0 - d / r).acos() - (r - d) * (2.0 * r * d - d * d).sqrt()
+}
+
+/// The depth δ at which `area(δ)` · k_A carries the load, by bisection.
+fn winkler_depth(load: f64, k_a: f64, area: impl Fn(f64) -> f64) -> f64 {
+    let (mut lo, mut hi) = (0.0, 0.003);
+    for _ in 0..60 {
+        let mid = 0.5 * (lo + hi);
+        if k_a * area(mid) < load {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    0.5 * (lo + hi)
+}
+
+/// A 50 g rod resting on a stiff finger of the production thickness and foam, at rest after
+/// 0.6 s: (indentation, sum of the normal forces, energy stored in the contact). `along`: the finger lies flat and the rod
+/// along it (a line contact); else the finger stands upright and the rod lies across its tip
+/// (held level: its inertia is huge).
+fn rod_pressed_on_finger(segments: usize, along: bool) -> (f64, f64, f64) {
+    let p = HandParams::default();
+    let rf = p.finger_radius();
+    let (base, angle) = if along {
+        ([-0.1, 0.0], 0.0)
+    } else {
+        ([0.0, -0.1], std::f64::consts::FRAC_PI_2)
+    };
+    let finger = Chain::new(ChainSpec {
+        base,
+        base_angle: angle,
+        length: if along { 0.2 } else { 0.1 },
+        segments,
+        ei: 50.0,
+        rest_curvature: 0.0,
+        ..side_finger()
+    });
+    let mut rod = far_rod();
+    rod.mass = 0.05;
+    rod.pos = Vector2::new(0.0, rf + rod.radius);
+    if !along {
+        rod.inertia = 1e3;
+    }
+    let mut w = World::new(
+        vec![finger],
+        vec![rf],
+        vec![None],
+        rod,
+        Vector2::new(0.0, -9.81),
+        None,
+        p.contact(),
+        p.time_step,
+        p.solver_sweeps,
+    );
+    for _ in 0..300 {
+        w.step();
+    }
+    let load: f64 = w.contact_points().iter().map(|c| c.force).sum();
+    (-w.finger_rod_gap(0), load, w.contact_energy())
+}
+
+#[test]
+fn contact_force_of_a_pressed_finger_does_not_depend_on_its_links() {
+    // The foam's force is k_A times the overlap area, so the rod sinks as deep whatever N: along
+    // the finger by δ with k_A (2a δ + disc segment of its round ends) = m g; across the tip by
+    // the depth at which the tip's round cap overlaps it: k_A · segment(r_f, δ) = m g.
+    let p = HandParams::default();
+    let (k_a, rf, weight) = (p.rod_contact_stiffness(), p.finger_radius(), 0.05 * 9.81);
+    let rod = far_rod();
+    let along = winkler_depth(weight, k_a, |d| {
+        2.0 * rod.half_length * d + disc_segment(rod.radius, d)
+    });
+    let across = winkler_depth(weight, k_a, |d| disc_segment(rf, d));
+    // The stored energy k_A ∫₀^δ A(u) du, by the midpoint rule.
+    let stored = |depth: f64, area: &dyn Fn(f64) -> f64| {
+        let du = depth / 1000.0;
+        (0..1000)
+            .map(|k| k_a * area((k as f64 + 0.5) * du) * du)
+            .sum::<f64>()
+    };
+    let area_along = |d: f64| 2.0 * rod.half_length * d + disc_segment(rod.radius, d);
+    let area_across = |d: f64| disc_segment(rf, d);
+    for (is_along, expected) in [(true, along), (false, across)] {
+        let area: &dyn Fn(f64) -> f64 = if is_along { &area_along } else { &area_across };
+        for n in [4, 8, 16, 24] {
+            let (depth, load, energy) = rod_pressed_on_finger(n, is_along);
+            assert_abs_diff_eq!(load, weight, epsilon = 1e-3 * weight);
+            assert!(
+                (depth - expected).abs() < 0.03 * expected,
+                "along {is_along}, N = {n}: the rod sank {depth} m, the foam's law says {expected} m"
+            );
+            let exact = stored(depth, area);
+            assert!(
+                (energy - exact).abs() < 0.02 * exact,
+                "along {is_along}, N = {n}: {energy} J in the contact, k_A ∫A dδ = {exact} J"
+            );
+        }
+    }
+}
+
 /// A rod resting on a stiff horizontal finger (a table), gravity tilted by φ about z.
 fn incline(phi: f64, mu: f64) -> World {
     let table = Chain::new(ChainSpec {
@@ -388,16 +493,17 @@ fn friction_sticks_below_and_slides_above_the_friction_angle() {
             for _ in 0..500 {
                 w.step();
             }
-            // A sliding rod would move 27 mm at tan φ = 1.05 μ; the one-point capsule contact
-            // creeps by at most tens of µm.
+            // A sliding rod would move 27 mm at tan φ = 1.05 μ; the foam's contact over the
+            // rod's length holds it to round-off (a contact at one point let it creep by µm).
             assert!(
-                (w.rod.pos.x - x0).abs() < 1e-4,
+                (w.rod.pos.x - x0).abs() < 1e-8,
                 "μ = {mu}, tan φ = {ratio} μ: the rod should stick, it slid {} m in 0.5 s",
                 x0 - w.rod.pos.x
             );
         }
-        // Steeper than about 45° the capsule's one-point contact lets the rod tip over its end,
-        // so the far-above case is checked at the lower μ only.
+        // At 61° (1.5 μ for μ = 1.2) the rod rocks on the table's 5 cm links: the foam's resistance
+        // to tilting within one link acts a step late (each row is linearised in depth only), so
+        // the far-above case is checked at the lower μ only.
         let slide: &[f64] = if mu < 1.0 { &[1.05, 1.5] } else { &[1.05] };
         for &ratio in slide {
             let phi = (ratio * mu).atan();
@@ -543,17 +649,28 @@ fn energy_never_rises_without_drive_or_damping() {
 
 #[test]
 fn hand_without_drives_loses_energy() {
+    // The settled grasp with its drives switched off: the fingers spring back and the rod falls
+    // or rattles, the foam's contacts storing and returning energy. The total (with the contacts'
+    // k_A ∫A dδ) never exceeds the start, up to round-off, and damping takes some of it.
     let hand = default_hand();
     let mut w = hand.initial_world().clone();
     w.drives = vec![None, None, None];
     let e0 = w.energy();
+    let stored = w.contact_energy();
+    assert!(
+        stored > 1e-6,
+        "the grasp should compress the foam: {stored} J"
+    );
     let mut emax = e0;
     for _ in 0..300 {
         w.step();
         emax = emax.max(w.energy());
     }
-    // Contact springs store a little energy the mechanical sum does not count: allow 1 µJ.
-    assert!(emax <= e0 + 1e-6, "energy rose from {e0} to {emax}");
+    assert!(
+        emax <= e0 + 1e-9,
+        "energy rose from {e0} to {emax} J ({stored} J in the contacts at the start)"
+    );
+    assert!(w.energy() < e0 - 1e-6, "damping should take energy");
 }
 
 fn random_thetas(n: usize, seed: u64) -> Vec<Vec<f64>> {

@@ -94,10 +94,13 @@ pub struct HandParams {
     /// Finger–rod and finger–palm Coulomb friction μ. Default 1.2 (a rubber-coated textile skin
     /// on acrylic; it keeps a pinched rod from slipping, which made outcomes path-dependent).
     pub friction: f64,
-    /// Normal contact stiffness of the foam surface (N/m). Default 2000.
-    pub contact_stiffness: f64,
-    /// Normal contact damping (N·s/m). Default 1.0.
-    pub contact_damping: f64,
+    /// Kelvin–Voigt retardation time of the foam's contacts (s): each contact's damping is this
+    /// times its stiffness, so it is independent of the links as the stiffness is. Default
+    /// 0.002. The foam's loss tangent is taken as about 1 at every frequency, what
+    /// `foam_damping_time` (20 ms) gives at the fingers' 8.6 Hz mode; the contacts ring at
+    /// ≈ 320 rad/s (the rod on a fingertip) to ≈ 1650 rad/s (the rod along a finger), where 2 ms
+    /// gives ωτ = 0.6–3.3 (20 ms would give 6–33).
+    pub contact_damping_time: f64,
     /// Gap below which contact rows are created (m). Default 0.001.
     pub contact_margin: f64,
     /// Gap up to which a finger counts as touching the rod at the end (m). Default 0.001.
@@ -147,8 +150,7 @@ impl Default for HandParams {
             rod_radius: 0.004,
             rod_mass: 0.0045,
             friction: 1.2,
-            contact_stiffness: 2000.0,
-            contact_damping: 1.0,
+            contact_damping_time: 0.002,
             contact_margin: 0.001,
             touch_tolerance: 0.001,
             drive_stiffness: 150.0,
@@ -181,7 +183,6 @@ impl HandParams {
             ("rod_length", self.rod_length),
             ("rod_radius", self.rod_radius),
             ("rod_mass", self.rod_mass),
-            ("contact_stiffness", self.contact_stiffness),
             ("drive_stiffness", self.drive_stiffness),
             ("drive_max_force", self.drive_max_force),
             ("time_step", self.time_step),
@@ -200,8 +201,8 @@ impl HandParams {
         let non_negative = [
             ("foam_damping_time", self.foam_damping_time),
             ("friction", self.friction),
-            ("contact_damping", self.contact_damping),
             ("drive_damping", self.drive_damping),
+            ("contact_damping_time", self.contact_damping_time),
             ("pinch_depth", self.pinch_depth),
             ("side_finger_curl", self.side_finger_curl),
             ("gravity", self.gravity),
@@ -320,6 +321,39 @@ impl HandParams {
     /// Finger capsule radius (m).
     pub fn finger_radius(&self) -> f64 {
         0.5 * self.finger_thickness
+    }
+
+    /// Foundation stiffness of a finger's foam against the rod, per unit of in-plane overlap
+    /// area (N/m²): k_A = E · w / t. A Winkler foundation: the foam under the skin is a bed of
+    /// independent springs, pressure E·δ/t at indentation δ, t = half the finger's thickness
+    /// (the foam between the surface and the finger's mid-plane; the other half bears on the
+    /// other side). Out of the plane the rod's section is taken square, 2 r_rod wide (the paper's
+    /// object is a slender cuboid), so it presses a strip w = 2 r_rod wide (narrower than the
+    /// finger's depth; a round section would press a strip 2√(2 r_rod δ), softer at small δ).
+    /// The force is then k_A · A with A the overlap area in the plane, whatever the number of
+    /// links.
+    pub fn rod_contact_stiffness(&self) -> f64 {
+        let w = (2.0 * self.rod_radius).min(self.finger_depth);
+        self.foam_modulus * w / self.finger_radius()
+    }
+
+    /// Foundation stiffness of a finger against the flat palm, per unit overlap area (N/m²):
+    /// E · depth / t, the palm bearing on the finger's whole depth (see
+    /// [`HandParams::rod_contact_stiffness`]).
+    pub fn palm_contact_stiffness(&self) -> f64 {
+        self.foam_modulus * self.finger_depth / self.finger_radius()
+    }
+
+    /// The contact material of the scene: both foundation stiffnesses, the contacts' damping
+    /// time, μ and the margin.
+    pub fn contact(&self) -> Contact {
+        Contact {
+            rod_stiffness: self.rod_contact_stiffness(),
+            palm_stiffness: self.palm_contact_stiffness(),
+            damping_time: self.contact_damping_time,
+            friction: self.friction,
+            margin: self.contact_margin,
+        }
     }
 
     fn chain_spec(&self, x: f64, length: f64, curl: f64) -> ChainSpec {
@@ -524,12 +558,7 @@ fn unsettled_world(params: &HandParams) -> World {
         damping: params.drive_damping,
         max_force: params.drive_max_force,
     };
-    let contact = Contact {
-        stiffness: params.contact_stiffness,
-        damping: params.contact_damping,
-        friction: params.friction,
-        margin: params.contact_margin,
-    };
+    let contact = params.contact();
     World::new(
         fingers,
         vec![r; 3],
@@ -913,13 +942,6 @@ mod tests {
                 },
             ),
             (
-                "contact_stiffness",
-                HandParams {
-                    contact_stiffness: 0.0,
-                    ..base.clone()
-                },
-            ),
-            (
                 "drive_stiffness",
                 HandParams {
                     drive_stiffness: f64::INFINITY,
@@ -976,9 +998,9 @@ mod tests {
                 },
             ),
             (
-                "contact_damping",
+                "contact_damping_time",
                 HandParams {
-                    contact_damping: f64::NAN,
+                    contact_damping_time: -0.001,
                     ..base.clone()
                 },
             ),

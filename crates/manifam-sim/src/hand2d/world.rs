@@ -9,8 +9,10 @@
 //! Ċ⁺ + (β/h) C + γ λ = 0,  γ = 1 / (h (c + h k)),  β = h k / (c + h k),
 //!
 //! so a row is exactly an implicitly stepped spring–damper acting on the constraint error C.
-//! - contact normal (finger capsule vs rod capsule, finger vs palm): C = gap, λ ≥ 0, soft foam
-//!   contact; while the gap is still open the row is speculative (Ċ⁺ ≥ −C/h, no force);
+//! - contact normal (a finger's link piece vs the rod capsule or the palm), λ ≥ 0: the foam as a
+//!   Winkler foundation, force k_A·A(δ) with A the overlap area at depth δ ([`Contact`]),
+//!   linearised about the step's depth into a spring of stiffness k_A·A′ with C = −A/A′; while
+//!   the gap is still open the row is speculative (Ċ⁺ ≥ −C/h, no force);
 //! - friction: tangent velocity → 0, |λ_t| ≤ μ λ_n (Coulomb cone, which is a box in 2-D);
 //! - drive: the tip point tracks its target u(t) per axis, |λ| ≤ F_max h (a saturating servo).
 //!
@@ -20,11 +22,11 @@
 //! impulses, so a rollout is bitwise reproducible.
 
 use super::chain::{cross, Chain};
-use super::geom::closest_segment_segment;
+use super::geom::{capsule_slice_range, closest_segment_segment, slice_overlaps, Capsule};
 use nalgebra::{Vector2, Vector3};
 
 /// Largest number of joints per finger the solver's fixed-size rows hold.
-pub const MAX_SEGMENTS: usize = 24;
+pub const MAX_SEGMENTS: usize = 32;
 const NONE: usize = usize::MAX;
 
 /// A rigid capsule: centre, angle, velocities, mass properties and shape.
@@ -75,18 +77,34 @@ pub struct Drive {
     pub max_force: f64,
 }
 
-/// Contact material and solver settings of a world.
+/// Contact material of a world: foam contacts as a Winkler foundation.
+///
+/// The normal force of a contact is the foam's pressure integrated over the overlap of the two
+/// bodies: F = k_A · A, with A the area (m²) in the plane over which the rigid body (rod or
+/// palm) overlaps a finger piece, and k_A (N/m²) the foundation's stiffness per unit overlap
+/// area. It is a property of the materials, so a finger touches the rod as stiffly whatever its
+/// number of links: each link's row carries the part of the overlap that lies on it.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Contact {
-    /// Normal contact stiffness (N/m).
-    pub stiffness: f64,
-    /// Normal contact damping (N·s/m).
-    pub damping: f64,
+    /// Foundation stiffness of a finger against the rod, per unit overlap area (N/m²).
+    pub rod_stiffness: f64,
+    /// Foundation stiffness of a finger against the palm, per unit overlap area (N/m²).
+    pub palm_stiffness: f64,
+    /// Kelvin–Voigt retardation time of the contact (s): each row's damping is this times its
+    /// stiffness.
+    pub damping_time: f64,
     /// Coulomb friction coefficient μ between fingers and rod (and palm).
     pub friction: f64,
     /// Gap below which a contact row is created (m).
     pub margin: f64,
 }
+
+/// Depth (m) a speculative row lets a closing pair reach within one step: far below the foam's
+/// indentations (µm to mm), far above round-off.
+const SLOP: f64 = 1e-7;
+
+/// Smallest depth step (m) of the difference that gives a contact's tangent stiffness.
+const DEPTH_STEP: f64 = 1e-8;
 
 #[derive(Clone)]
 struct Row {
@@ -105,6 +123,8 @@ struct Row {
     lambda: f64,
     normal_row: usize,
     slot: usize,
+    /// Where a contact normal row's force acts (m), for drawing.
+    point: Vector2<f64>,
 }
 
 impl Row {
@@ -125,6 +145,7 @@ impl Row {
             lambda: 0.0,
             normal_row: NONE,
             slot: 0,
+            point: Vector2::zeros(),
         }
     }
 }
@@ -134,7 +155,8 @@ impl Row {
 pub struct ContactPoint {
     /// Finger index.
     pub finger: usize,
-    /// Point on the finger surface (m).
+    /// Where the contact force acts (m): the centroid of the overlap, or the finger surface's
+    /// closest point while the contact is still open.
     pub point: Vector2<f64>,
     /// Normal impulse of the last step divided by h: the mean normal force (N).
     pub force: f64,
@@ -229,6 +251,26 @@ impl World {
         (1.0 / (h * d), h * k / d)
     }
 
+    /// The soft row of a foam contact of stiffness `k_a` (N/m²) at depth δ with overlap `area`,
+    /// and `deeper` at δ + ε: the force k_A·A linearised about δ, F(δ + Δ) ≈ k_A (A + A′Δ), as a
+    /// spring of stiffness k_t = k_A·A′ on the offset error −A/A′ (the depth at which the
+    /// linearised force vanishes, relative to now), damped by the contact's τ·k_t.
+    /// Returns the row's (γ, β) and that offset error.
+    fn foam_row(
+        &self,
+        k_a: f64,
+        area: f64,
+        deeper: f64,
+        eps: f64,
+        depth: f64,
+    ) -> ((f64, f64), f64) {
+        let slope = (deeper - area) / eps;
+        // A′ ≥ A/δ for every overlap that grows at least linearly; the secant guards round-off.
+        let slope = slope.max(area / depth.max(1e-12));
+        let k = k_a * slope;
+        (self.soft(k, self.contact.damping_time * k), -area / slope)
+    }
+
     fn push_row(&mut self) -> usize {
         let i = self.n_rows;
         self.n_rows += 1;
@@ -293,7 +335,10 @@ impl World {
         let h = self.h;
         let row = &mut self.rows[ri];
         if gap > 0.0 {
-            row.bias = gap / h;
+            // Closing the gap is free; the step may end up to SLOP inside, where the foam's soft
+            // row takes over. Without it round-off can leave the pair at a gap of +1e-19 m, held
+            // there rigidly by this row step after step.
+            row.bias = (gap + SLOP) / h;
         } else {
             row.bias = beta_c * gap / h;
             row.gamma = gamma_c;
@@ -332,10 +377,18 @@ impl World {
         }
     }
 
+    /// The slice turns (α₀, α₁) of piece i of finger f at its two ends: half the bend of the
+    /// joint there (none at the base and at the tip), see [`slice_overlap`].
+    fn piece_bend(&self, f: usize, i: usize) -> (f64, f64) {
+        let c = &self.fingers[f];
+        let n = c.segments();
+        let a0 = if i == 0 { 0.0 } else { -0.5 * c.q[i - 1] };
+        let a1 = if i < n { 0.5 * c.q[i] } else { 0.0 };
+        (a0, a1)
+    }
+
     fn build_rows(&mut self) {
         self.n_rows = 0;
-        let (kc, cc) = (self.contact.stiffness, self.contact.damping);
-        let (gamma_c, beta_c) = self.soft(kc, cc);
         let h = self.h;
         let (ra, rb) = self.rod.segment();
         let rr = self.rod.radius;
@@ -388,42 +441,186 @@ impl World {
                             -e
                         }
                     };
-                    let pf = c1 + nrm * rf;
-                    let pr = c2 - nrm * rr;
                     let tan = Vector2::new(-nrm.y, nrm.x);
-                    let ni = self.push_row();
-                    self.set_finger_part(ni, f, link, pf, nrm, -1.0);
-                    self.set_rod_part(ni, pr, nrm);
-                    self.set_contact_normal(ni, gap, (gamma_c, beta_c), sb + 4 * i);
-                    self.finish_row(ni);
-                    let ti = self.push_row();
-                    self.set_finger_part(ti, f, link, pf, tan, -1.0);
-                    self.set_rod_part(ti, pr, tan);
-                    self.set_friction(ti, ni, sb + 4 * i + 1);
-                    self.finish_row(ti);
+                    let slot = sb + 4 * i;
+                    let normal = if gap > 0.0 {
+                        // Speculative: the closest points may meet within the step, no force.
+                        let at = c1 + nrm * rf;
+                        Some((at, gap, (0.0, 0.0)))
+                    } else {
+                        // Overlapping: the foam's force F = k_A·A(δ) acts at the overlap's
+                        // centroid, linearised about this step's depth δ = −gap (Newton: F + k_t Δδ,
+                        // with k_t = k_A dA/dδ by a difference over the rod moved by ε into the
+                        // finger). Only the joints' round ends overlapping (no area) is no force.
+                        let eps = DEPTH_STEP.max(-gap * 1e-3);
+                        let [(area, at), (deeper, _)] =
+                            self.rod_overlaps(f, i, [Vector2::zeros(), -nrm * eps]);
+                        (area > 0.0).then(|| {
+                            let (soft, offset) =
+                                self.foam_row(self.contact.rod_stiffness, area, deeper, eps, -gap);
+                            (at, offset, soft)
+                        })
+                    };
+                    if let Some((at, offset, soft)) = normal {
+                        let ni = self.push_row();
+                        self.set_finger_part(ni, f, link, at, nrm, -1.0);
+                        self.set_rod_part(ni, at, nrm);
+                        self.set_contact_normal(ni, offset, soft, slot);
+                        self.rows[ni].point = at;
+                        self.finish_row(ni);
+                        let ti = self.push_row();
+                        self.set_finger_part(ti, f, link, at, tan, -1.0);
+                        self.set_rod_part(ti, at, tan);
+                        self.set_friction(ti, ni, slot + 1);
+                        self.finish_row(ti);
+                    }
                 }
             }
             if let Some(py) = self.palm {
-                // Joints from the second on (the first joints sit at the palm by construction).
-                for j in 2..=n {
-                    let p = self.fingers[f].o[j];
-                    let gap = p.y - rf - py;
+                // Every moving piece (link 0 on; the stub is fixed) against the half plane y < py.
+                for i in 1..=n {
+                    let (p, q, link) = self.piece(f, i);
+                    // The piece's band lies above its capsule's lowest point.
+                    let low = if p.y <= q.y { p } else { q };
+                    let gap = low.y - rf - py;
                     if gap > self.contact.margin {
                         continue;
                     }
-                    let pf = p - Vector2::new(0.0, rf);
-                    let ni = self.push_row();
-                    // Relative velocity palm − finger along +y.
-                    self.set_finger_part(ni, f, j - 1, pf, Vector2::y(), 1.0);
-                    self.set_contact_normal(ni, gap, (gamma_c, beta_c), sb + 4 * j + 2);
-                    self.finish_row(ni);
-                    let ti = self.push_row();
-                    self.set_finger_part(ti, f, j - 1, pf, Vector2::x(), 1.0);
-                    self.set_friction(ti, ni, sb + 4 * j + 3);
-                    self.finish_row(ti);
+                    let slot = sb + 4 * i + 2;
+                    let normal = if gap > 0.0 {
+                        Some((low - Vector2::new(0.0, rf), gap, (0.0, 0.0)))
+                    } else {
+                        let eps = DEPTH_STEP.max(-gap * 1e-3);
+                        let [(area, at), (deeper, _)] = self.palm_overlaps(f, i, [py, py + eps]);
+                        (area > 0.0).then(|| {
+                            let (soft, offset) =
+                                self.foam_row(self.contact.palm_stiffness, area, deeper, eps, -gap);
+                            (at, offset, soft)
+                        })
+                    };
+                    if let Some((at, offset, soft)) = normal {
+                        // Relative velocity palm − finger along +y.
+                        let ni = self.push_row();
+                        self.set_finger_part(ni, f, link, at, Vector2::y(), 1.0);
+                        self.set_contact_normal(ni, offset, soft, slot);
+                        self.rows[ni].point = at;
+                        self.finish_row(ni);
+                        let ti = self.push_row();
+                        self.set_finger_part(ti, f, link, at, Vector2::x(), 1.0);
+                        self.set_friction(ti, ni, slot + 1);
+                        self.finish_row(ti);
+                    }
                 }
             }
         }
+    }
+
+    /// Overlaps (area, centroid) of piece i of finger f with the rod moved by each of `shifts`
+    /// (m², m), on one set of slices.
+    fn rod_overlaps<const K: usize>(
+        &self,
+        f: usize,
+        i: usize,
+        shifts: [Vector2<f64>; K],
+    ) -> [(f64, Vector2<f64>); K] {
+        let (p, q, _) = self.piece(f, i);
+        let (ra, rb) = self.rod.segment();
+        let (rf, rr) = (self.radii[f], self.rod.radius);
+        let bend = self.piece_bend(f, i);
+        // Turned slices reach w·|α| further along the piece than square ones.
+        let pad = rf * bend.0.abs().max(bend.1.abs());
+        let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+        for d in &shifts {
+            if let Some((l, h)) = capsule_slice_range(p, q, rf, ra + d, rb + d, rr) {
+                (lo, hi) = (lo.min(l), hi.max(h));
+            }
+        }
+        if lo > hi {
+            return [(0.0, Vector2::zeros()); K];
+        }
+        let rods = shifts.map(|d| Capsule::new(ra + d, rb + d, rr));
+        slice_overlaps(
+            p,
+            q,
+            rf,
+            i == self.fingers[f].segments(),
+            bend,
+            (lo - pad, hi + pad),
+            |c, nn, _| rods.map(|rod| rod.line_interval(c, nn)),
+        )
+    }
+
+    /// Overlaps (area, centroid) of piece i of finger f (with the fingertip's cap on the last
+    /// piece) with the palm as the half plane y < py, for each py of `pys` (m², m).
+    fn palm_overlaps<const K: usize>(
+        &self,
+        f: usize,
+        i: usize,
+        pys: [f64; K],
+    ) -> [(f64, Vector2<f64>); K] {
+        let (p, q, _) = self.piece(f, i);
+        // u with c.y + u·n.y ≤ py on the slice c + u·n, within [−w, w].
+        let below = |c: Vector2<f64>, n: Vector2<f64>, w: f64, py: f64| -> Option<(f64, f64)> {
+            if n.y.abs() < 1e-15 {
+                return (c.y <= py).then_some((-w, w));
+            }
+            let u = (py - c.y) / n.y;
+            if n.y > 0.0 {
+                Some((-w, u))
+            } else {
+                Some((u, w))
+            }
+        };
+        let rf = self.radii[f];
+        slice_overlaps(
+            p,
+            q,
+            rf,
+            i == self.fingers[f].segments(),
+            self.piece_bend(f, i),
+            (0.0, (q - p).norm() + rf),
+            |c, n, w| pys.map(|py| below(c, n, w, py)),
+        )
+    }
+
+    /// Energy stored in the foam of the contacts (J): for each overlap, k_A ∫ A dδ over the
+    /// depth, withdrawing the rod along the contact normal or lifting the finger off the palm
+    /// (the work the contact force F = k_A·A does as the overlap opens).
+    pub fn contact_energy(&self) -> f64 {
+        // Midpoint rule in depth, all depths on one set of slices; A(δ) is continuous, so 64
+        // nodes leave ~1e-4 of the energy.
+        const NODES: usize = 64;
+        let mid = |k: usize| (k as f64 + 0.5) / NODES as f64;
+        let (ra, rb) = self.rod.segment();
+        let mut e = 0.0;
+        for f in 0..self.fingers.len() {
+            let rf = self.radii[f];
+            for i in 0..=self.fingers[f].segments() {
+                let (p, q, _) = self.piece(f, i);
+                let (_, _, c1, c2) = closest_segment_segment(p, q, ra, rb);
+                let d = c2 - c1;
+                let depth = rf + self.rod.radius - d.norm();
+                if depth > 0.0 && d.norm() > 1e-12 {
+                    let nrm = d / d.norm();
+                    let bend = self.piece_bend(f, i);
+                    let reach = depth + rf * bend.0.abs().max(bend.1.abs());
+                    let shifts = std::array::from_fn::<_, NODES, _>(|k| nrm * (mid(k) * reach));
+                    let areas = self.rod_overlaps(f, i, shifts);
+                    let sum: f64 = areas.iter().map(|a| a.0).sum();
+                    e += self.contact.rod_stiffness * sum * reach / NODES as f64;
+                }
+                if let (Some(py), true) = (self.palm, i > 0) {
+                    let depth = py - (p.y.min(q.y) - rf);
+                    if depth > 0.0 {
+                        let pys = std::array::from_fn::<_, NODES, _>(|k| py - mid(k) * depth);
+                        let areas = self.palm_overlaps(f, i, pys);
+                        let sum: f64 = areas.iter().map(|a| a.0).sum();
+                        e += self.contact.palm_stiffness * sum * depth / NODES as f64;
+                    }
+                }
+            }
+        }
+        e
     }
 
     #[inline]
@@ -537,20 +734,9 @@ impl World {
         for ri in 0..self.n_rows {
             let r = &self.rows[ri];
             if r.normal_row == NONE && r.lo == 0.0 && r.hi == f64::INFINITY && r.lambda > 0.0 {
-                // Recover the point from the slot layout: cheap enough for drawing.
                 let f = r.finger;
-                let local = r.slot - self.slot_base[f];
-                let piece = local / 4;
-                let with_rod = local.is_multiple_of(4);
-                let point = if with_rod {
-                    let (p, q, _) = self.piece(f, piece);
-                    let (ra, rb) = self.rod.segment();
-                    let (_, _, c1, c2) = closest_segment_segment(p, q, ra, rb);
-                    let d = c2 - c1;
-                    c1 + d * (self.radii[f] / d.norm().max(1e-12))
-                } else {
-                    self.fingers[f].o[piece] - Vector2::new(0.0, self.radii[f])
-                };
+                let with_rod = (r.slot - self.slot_base[f]).is_multiple_of(4);
+                let point = r.point;
                 out.push(ContactPoint {
                     finger: f,
                     point,
@@ -619,10 +805,12 @@ impl World {
         }
     }
 
-    /// Total mechanical energy (J): kinetic, elastic and gravitational, fingers and rod.
-    /// Drive and contact springs are not included.
+    /// Total mechanical energy (J): kinetic, elastic and gravitational, fingers and rod, and the
+    /// foam's energy in the contacts ([`World::contact_energy`]). The drives' springs are not
+    /// included: a drive is an external actuator.
     pub fn energy(&self) -> f64 {
-        let mut e = self.rod.kinetic_energy() - self.rod.mass * self.gravity.dot(&self.rod.pos);
+        let mut e = self.rod.kinetic_energy() - self.rod.mass * self.gravity.dot(&self.rod.pos)
+            + self.contact_energy();
         for c in &self.fingers {
             e += c.kinetic_energy() + c.elastic_energy() + c.potential_energy(self.gravity);
         }
