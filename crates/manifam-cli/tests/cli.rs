@@ -1341,6 +1341,67 @@ fn requests_carry_a_stable_batch_key_and_seeds_that_do_not_depend_on_the_workers
 }
 
 #[test]
+fn repeats_send_each_theta_r_times_with_its_own_seeds_and_store_every_evaluation() {
+    let tmp = tempfile::tempdir().unwrap();
+    let faults = fixture("faults.py");
+    let log = tmp.path().join("requests.jsonl");
+    let cfg = command_config(
+        tmp.path(),
+        "repeats",
+        &["python3", &faults, "keys", log.to_str().unwrap()],
+        "workers = 2\nrepeats = 3",
+    );
+    let dir = tmp.path().join("run");
+    let out = manifam()
+        .arg("run")
+        .arg(&cfg)
+        .args(["--quick", "--quiet", "--out"])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(dir.join("model.json").exists(), "{}", text(&out.stderr));
+    // Per batch key, every θ arrives 3 times, with 3 distinct seeds.
+    let mut per_theta: std::collections::HashMap<(String, String), Vec<u64>> = Default::default();
+    for (key, theta, seed) in logged_seeds(&log) {
+        per_theta
+            .entry((key, format!("{theta:?}")))
+            .or_default()
+            .push(seed);
+    }
+    assert!(!per_theta.is_empty());
+    for ((key, theta), mut seeds) in per_theta {
+        assert_eq!(seeds.len(), 3, "{key} {theta}: {seeds:?}");
+        seeds.sort_unstable();
+        seeds.dedup();
+        assert_eq!(seeds.len(), 3, "{key} {theta}: repeats share a seed");
+    }
+    // samples.csv: one row per evaluation, a θ's repeats in consecutive rows.
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    let csv = std::fs::read_to_string(dir.join("samples.csv")).unwrap();
+    let rows: Vec<Vec<&str>> = csv
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').collect())
+        .collect();
+    assert_eq!(rows.len() as u64, summary["evaluations"].as_u64().unwrap());
+    for group in rows.chunks(3) {
+        assert_eq!(
+            group[0][9..],
+            group[2][9..],
+            "a θ's repeats are consecutive"
+        );
+    }
+    assert_eq!(summary["config"]["pipeline"]["repeats"], 3);
+    let iv = &summary["best"]["success_interval"];
+    let rate = summary["best"]["success_rate"].as_f64().unwrap();
+    assert!(
+        iv["low"].as_f64().unwrap() <= rate && rate <= iv["high"].as_f64().unwrap(),
+        "{iv}"
+    );
+}
+
+#[test]
 fn a_sigkilled_driver_leaves_no_worker_and_resume_gives_the_same_model() {
     let tmp = tempfile::tempdir().unwrap();
     let faults = fixture("faults.py");

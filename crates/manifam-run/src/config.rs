@@ -48,6 +48,8 @@ pub const DEFAULT_RETRIES: u32 = 2;
 pub const MAX_TIMEOUT_S: f64 = 365.0 * 86_400.0;
 /// Largest `max_reply_bytes` accepted (1 GiB).
 pub const MAX_REPLY_BYTES_LIMIT: usize = 1 << 30;
+/// Largest `[evaluator] repeats` accepted.
+pub const MAX_REPEATS: usize = 1_000;
 /// The columns `samples.csv` has before the parameters; no parameter may take these names.
 pub const SAMPLES_COLUMNS: [&str; 9] = [
     "stage",
@@ -163,6 +165,7 @@ struct RawEvaluator {
     retries: Option<i64>,
     max_reply_bytes: Option<i64>,
     on_error: Option<String>,
+    repeats: Option<i64>,
 }
 
 /// The pipeline parameters for a run: [`PipelineParams::quick`] or the default, with `overrides`
@@ -410,7 +413,19 @@ pub fn parse(text: &str, default_task: &str, quick: bool) -> Result<Resolved> {
         (None, Some(b)) => b.name().to_string(),
         (None, None) => default_task.to_string(),
     };
-    let pipeline = pipeline_params(raw.pipeline.as_ref(), quick, space.dim())?;
+    if raw
+        .pipeline
+        .as_ref()
+        .is_some_and(|t| t.contains_key("repeats"))
+    {
+        return Err(bad_input("config key pipeline.repeats: set it in [evaluator] as `repeats = R` (each θ evaluated R times)"));
+    }
+    let mut pipeline = pipeline_params(raw.pipeline.as_ref(), quick, space.dim())?;
+    pipeline.repeats = match ev.repeats {
+        None => 1,
+        Some(r) if (1..=MAX_REPEATS as i64).contains(&r) => r as usize,
+        Some(r) => return Err(bad_input(format!("config key evaluator.repeats = {r}: allowed are whole numbers from 1 (each θ once, the default) to {MAX_REPEATS}"))),
+    };
     Ok(Resolved {
         config: RunConfig {
             task,
@@ -504,6 +519,32 @@ mod tests {
         assert!(e.contains("colour"), "{e}");
         let e = err(&format!("{EXTERNAL}[pipeline]\nno_such_param = 1\n"));
         assert!(e.contains("no_such_param"), "{e}");
+    }
+
+    #[test]
+    fn repeats_sets_the_evaluations_per_theta_for_every_evaluator() {
+        let r = parse(&format!("{EXTERNAL}repeats = 4\n"), "t", true).unwrap();
+        assert_eq!(r.config.pipeline.repeats, 4);
+        let r = parse("[evaluator]\nbuiltin = \"ring6\"\nrepeats = 2\n", "t", true).unwrap();
+        assert_eq!(r.config.pipeline.repeats, 2);
+        assert!(serde_json::to_string(&r.config)
+            .unwrap()
+            .contains("\"repeats\":2"));
+        let r = parse(EXTERNAL, "t", true).unwrap();
+        assert_eq!(r.config.pipeline.repeats, 1);
+        assert!(!serde_json::to_string(&r.config)
+            .unwrap()
+            .contains("repeats"));
+        let e = err(&format!("{EXTERNAL}repeats = 0\n"));
+        assert!(
+            e.contains("evaluator.repeats = 0") && e.contains("from 1"),
+            "{e}"
+        );
+        let e = err(&format!("{EXTERNAL}[pipeline]\nrepeats = 3\n"));
+        assert!(
+            e.contains("pipeline.repeats") && e.contains("[evaluator]"),
+            "{e}"
+        );
     }
 
     #[test]

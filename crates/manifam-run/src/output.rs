@@ -80,6 +80,7 @@ pub fn summary_json(result: &RunResult, info: &RunInfo<'_>) -> String {
         r: c.r,
         squared_distance: c.squared_distance,
         success_rate: Some(c.success_rate),
+        success_interval: Some(c.success_interval),
     });
     let summary = Summary {
         task: info.config.task.clone(),
@@ -95,6 +96,7 @@ pub fn summary_json(result: &RunResult, info: &RunInfo<'_>) -> String {
                 r: Some(c.r),
                 squared_distance: c.squared_distance,
                 success_rate: Some(c.success_rate),
+                success_interval: Some(c.success_interval),
                 discarded: match &c.discarded {
                     None => Discarded::Kept,
                     Some(reason) => Discarded::Reason(reason.clone()),

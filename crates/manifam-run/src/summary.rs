@@ -4,6 +4,7 @@
 
 use crate::store::EvaluatorErrors;
 use anyhow::{Context, Result};
+use manifam::stats::RateInterval;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -79,6 +80,9 @@ pub struct BestSummary {
     /// Success rate at r.
     #[serde(default)]
     pub success_rate: Option<f64>,
+    /// Its 95 % Wilson interval (`manifam::stats::binomial`), absent in files of older runs.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub success_interval: Option<RateInterval>,
 }
 
 /// Why a candidate was discarded: `false`/`null` (kept), `true`, or the reason.
@@ -124,6 +128,9 @@ pub struct CandidateSummary {
     /// Success rate on fresh samples at r.
     #[serde(default)]
     pub success_rate: Option<f64>,
+    /// Its 95 % Wilson interval (`manifam::stats::binomial`), absent in files of older runs.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub success_interval: Option<RateInterval>,
     /// Whether (and why) it was discarded.
     #[serde(default)]
     pub discarded: Discarded,

@@ -18,7 +18,8 @@
 //! volume with its 95 % interval and the evaluations spent on it ([`crate::pipeline::volume`]).
 //! `strategies` (present when measured) counts the run's validation samples at r by the strategy
 //! [`Family::strategy_of`] assigns them to, so a planner can try strategies in the order of
-//! [`Family::fallback_order`] and knows which one rarely works.
+//! [`Family::fallback_order`] and knows which one rarely works; with `repeats` = R each
+//! sample counts as its R evaluations and `successes` counts the successful ones.
 //! Extra fields may be added (at any level); readers ignore the ones they do not know, so a
 //! tool can annotate a file (the command line adds `"discarded"` to candidate files) and it still
 //! loads. `covariances` are the fitted ones before the common scale r; in the default variant
@@ -105,7 +106,7 @@ pub struct Family {
 /// [`Family::strategy_of`] assigns to it, and the successes among them.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub struct StrategyTrials {
-    /// Samples assigned to the strategy.
+    /// Samples assigned to the strategy (evaluations of them, with `repeats`).
     pub samples: usize,
     /// Successes among them.
     pub successes: usize,

@@ -422,6 +422,17 @@ impl Context_<'_> {
                 facts.push((label, format!("m = {}, k = {}", b.m, b.k)));
                 facts.push(("Variance scale r", format!("{:.3}", b.r)));
                 facts.push(("Success rate at r", fmt_rate(b.success_rate)));
+                if let Some(iv) = &b.success_interval {
+                    facts.push((
+                        "Its 95 % Wilson interval",
+                        format!(
+                            "{} to {} ({:.0} effective trials)",
+                            fmt_rate(Some(iv.low)),
+                            fmt_rate(Some(iv.high)),
+                            iv.trials
+                        ),
+                    ));
+                }
             }
             None => facts.push(("Winner", "none".into())),
         }

@@ -260,7 +260,9 @@ impl<'a> Executor<'a> {
 
     /// Draws and runs `n` θ for (stage, m, k, iteration) in batches of `batch_size`; batch b's θ
     /// come from `gen(rng, first, size)` with `rng = stream(seed, (stage, m, k, iteration, b))`
-    /// and `first` the index of its first θ within the iteration. Returns θ and outcomes in order.
+    /// and `first` the index of its first θ within the iteration. Returns θ and outcomes in order:
+    /// with `repeats` R > 1 one outcome per θ, a success when at least half its repeats succeed
+    /// ([`Executor::run_repeated`] gives the counts).
     pub(crate) fn run(
         &mut self,
         stage: Stage,
@@ -270,9 +272,28 @@ impl<'a> Executor<'a> {
         n: usize,
         gen: &mut BatchGen<'_>,
     ) -> Result<(Vec<Vec<f64>>, Vec<Outcome>)> {
+        let (thetas, outcomes, _) = self.run_repeated(stage, m, k, iteration, n, gen)?;
+        Ok((thetas, outcomes))
+    }
+
+    /// [`Executor::run`], with the number of successful repeats of each θ (0 or 1 when
+    /// `repeats` = 1). Each batch of `size` θ is evaluated as one batch of `size · R` rows, each θ
+    /// R times in a row, each repeat with its own seed, repeat 0 with the seed the θ has
+    /// without repeats ([`crate::batch`]).
+    pub(crate) fn run_repeated(
+        &mut self,
+        stage: Stage,
+        m: usize,
+        k: usize,
+        iteration: usize,
+        n: usize,
+        gen: &mut BatchGen<'_>,
+    ) -> Result<(Vec<Vec<f64>>, Vec<Outcome>, Vec<usize>)> {
         let bs = self.params.batch_size;
+        let repeats = self.params.repeats.max(1);
         let mut thetas = Vec::with_capacity(n);
         let mut outcomes = Vec::with_capacity(n);
+        let mut hits = Vec::with_capacity(n);
         let mut first = 0;
         let mut b = 0u64;
         while first < n {
@@ -285,17 +306,37 @@ impl<'a> Executor<'a> {
                 size,
                 "a batch generator returned the wrong number of θ"
             );
-            let out = self.batch(stage, key, &batch)?;
+            let (out, h) = if repeats == 1 {
+                let out = self.batch(stage, key, &batch, 1)?;
+                let h: Vec<usize> = out.iter().map(|o| usize::from(o.success)).collect();
+                (out, h)
+            } else {
+                let rows: Vec<Vec<f64>> = batch
+                    .iter()
+                    .flat_map(|t| std::iter::repeat_n(t, repeats).cloned())
+                    .collect();
+                let all = self.batch(stage, key, &rows, repeats)?;
+                all.chunks(repeats).map(collapse).unzip()
+            };
             thetas.extend(batch);
             outcomes.extend(out);
+            hits.extend(h);
             first += size;
             b += 1;
         }
-        Ok((thetas, outcomes))
+        Ok((thetas, outcomes, hits))
     }
 
-    /// One batch through replay → evaluate → record.
-    fn batch(&mut self, stage: Stage, key: StreamKey, thetas: &[Vec<f64>]) -> Result<Vec<Outcome>> {
+    /// One batch through replay → evaluate → record; `thetas` holds each θ `repeats` times in a
+    /// row. Counters count evaluations (rows); Θ_all gets each θ that succeeds in at least half
+    /// its repeats, once.
+    fn batch(
+        &mut self,
+        stage: Stage,
+        key: StreamKey,
+        thetas: &[Vec<f64>],
+        repeats: usize,
+    ) -> Result<Vec<Outcome>> {
         let start = Instant::now();
         let (outcomes, replayed) = match self.hooks.replay(&key, thetas)? {
             Some(stored) => {
@@ -314,15 +355,15 @@ impl<'a> Executor<'a> {
                 (stored, true)
             }
             None => {
-                let out = self.evaluate(key, thetas)?;
+                let out = self.evaluate(key, thetas, repeats)?;
                 self.hooks.record(&key, thetas, &out)?;
                 (out, false)
             }
         };
         let batch_successes = outcomes.iter().filter(|o| o.success).count();
-        for (t, o) in thetas.iter().zip(&outcomes) {
-            if o.success {
-                self.all_successes.push(t.clone());
+        for (t, o) in thetas.chunks(repeats).zip(outcomes.chunks(repeats)) {
+            if collapse(o).0.success {
+                self.all_successes.push(t[0].clone());
             }
         }
         self.evaluations += thetas.len() as u64;
@@ -343,13 +384,32 @@ impl<'a> Executor<'a> {
         Ok(outcomes)
     }
 
-    /// Evaluates the θ inside Ω as batch `key` of this run; the others are `out_of_bounds`
-    /// failures.
-    fn evaluate(&self, key: StreamKey, thetas: &[Vec<f64>]) -> Result<Vec<Outcome>> {
+    /// Evaluates the θ inside Ω as batch `key` of this run, each θ `repeats` times in a row;
+    /// the others are `out_of_bounds` failures.
+    fn evaluate(
+        &self,
+        key: StreamKey,
+        thetas: &[Vec<f64>],
+        repeats: usize,
+    ) -> Result<Vec<Outcome>> {
         let id = BatchId {
             run_seed: self.seed,
             key,
+            repeats,
         };
         evaluate_batch_within(self.evaluator, self.space, thetas, &id)
     }
+}
+
+/// The repeats of one θ as one outcome and its count of successes: a success when at least half
+/// the repeats succeed, the outcome (label, score) of its first repeat that agrees.
+fn collapse(repeats: &[Outcome]) -> (Outcome, usize) {
+    let hits = repeats.iter().filter(|o| o.success).count();
+    let success = 2 * hits >= repeats.len();
+    let o = repeats
+        .iter()
+        .find(|o| o.success == success)
+        .expect("a θ has at least one repeat that agrees with the majority")
+        .clone();
+    (o, hits)
 }

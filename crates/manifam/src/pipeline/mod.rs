@@ -236,8 +236,11 @@ pub struct Candidate {
     /// successes (log-likelihood selection) or of Θ_test (SS selection); `None` for
     /// discarded models, −∞ when m < d.
     pub log_likelihood: Option<f64>,
-    /// Success rate of fresh samples at r.
+    /// Success rate of fresh samples at r (the mean over every evaluation, repeats included).
     pub success_rate: f64,
+    /// The 95 % Wilson interval of `success_rate` ([`crate::stats::binomial`]); the candidate
+    /// was accepted when its lower end reaches c_succ_rate − ε_succ.
+    pub success_interval: crate::stats::RateInterval,
     /// Why the model was discarded, `None` if kept.
     pub discarded: Option<String>,
     /// Evaluations spent building this candidate.

@@ -209,6 +209,17 @@ pub struct PipelineParams {
     pub reg_covar: f64,
     /// The success-volume estimate after selection (`[pipeline.volume]`, stage `volume`).
     pub volume: VolumeParams,
+    /// R: evaluations of each θ, for evaluators whose outcome is random (≥ 1; default 1).
+    /// Each batch hands the evaluator every θ R times in a row, each repeat with its own seed
+    /// ([`crate::batch`]); the store records every evaluation. Success rates are the mean over
+    /// all evaluations; a θ counts as a success (for fitting and Θ_all) when at least half its
+    /// repeats succeed. Written only when it is not 1, so configs without it read as before.
+    #[serde(skip_serializing_if = "is_one")]
+    pub repeats: usize,
+}
+
+fn is_one(v: &usize) -> bool {
+    *v == 1
 }
 
 /// Tuning of the segment test that groups step 1's successes (`manifam` variant; the steps
@@ -402,6 +413,7 @@ impl Default for PipelineParams {
             gmm_n_init: 1,
             reg_covar: 1e-6,
             volume: VolumeParams::default(),
+            repeats: 1,
         }
     }
 }
@@ -722,6 +734,7 @@ impl PipelineParams {
         at_least("max_probes", self.max_probes as u64, 2)?;
         at_least("n_validate", self.n_validate as u64, 1)?;
         at_least("max_validations", self.max_validations as u64, 1)?;
+        at_least("repeats", self.repeats as u64, 1)?;
         Ok(())
     }
 

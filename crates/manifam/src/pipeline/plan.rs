@@ -57,7 +57,7 @@ pub fn build_candidate(
     };
     let (model, scaled) = scale(ctx, &fit, refined.model, m, k)?;
     let mut family = family_of(ctx, &model, m, &scaled)?;
-    family.strategies = strategy_trials(&family, &scaled.validation);
+    family.strategies = strategy_trials(&family, &scaled.validation, ctx.params.repeats);
     Ok(Some(Candidate {
         m,
         k,
@@ -67,6 +67,7 @@ pub fn build_candidate(
         squared_distance_variance: None,
         log_likelihood: None,
         success_rate: scaled.success_rate,
+        success_interval: scaled.interval,
         discarded: scaled.discarded,
         evaluations: ctx.evaluations - before,
         refine_iterations: refined.iterations,
@@ -134,8 +135,13 @@ fn family_of(ctx: &Executor, model: &Model, m: usize, scaled: &Scaled) -> Result
 }
 
 /// The validation samples per strategy of `family`, by the rule planners use
-/// ([`Family::strategy_of`]); empty without samples.
-fn strategy_trials(family: &Family, validation: &[(Vec<f64>, bool)]) -> Vec<StrategyTrials> {
+/// ([`Family::strategy_of`]), each θ counted as its `repeats` evaluations so that a strategy's
+/// rate is the mean over them; empty without samples.
+fn strategy_trials(
+    family: &Family,
+    validation: &[(Vec<f64>, usize)],
+    repeats: usize,
+) -> Vec<StrategyTrials> {
     if validation.is_empty() {
         return Vec::new();
     }
@@ -146,10 +152,10 @@ fn strategy_trials(family: &Family, validation: &[(Vec<f64>, bool)]) -> Vec<Stra
         };
         family.k()
     ];
-    for (theta, ok) in validation {
+    for (theta, hits) in validation {
         let t = &mut trials[family.strategy_of(theta)];
-        t.samples += 1;
-        t.successes += usize::from(*ok);
+        t.samples += repeats.max(1);
+        t.successes += hits;
     }
     trials
 }

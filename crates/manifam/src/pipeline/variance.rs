@@ -7,27 +7,37 @@
 //! paper discards models that need r < 0.2), then bisection on [r_min, r_max] until a probe lands
 //! within ε or `max_probes` probes are spent, keeping the largest r seen to reach c − ε.
 //! A validation batch of `n_validate` fresh samples (stage `validate`) then measures the success
-//! rate reported for the candidate. If it falls below c − ε the search continues below r (up to
-//! `max_validations` validations).
+//! rate reported for the candidate, with its 95 % Wilson interval ([`crate::stats::binomial`]).
+//! With `repeats` = 1 the candidate is accepted when the rate reaches c − ε, as in the paper;
+//! with `repeats` > 1 (an evaluator whose outcome is random) when the interval's lower end does,
+//! i.e. when the rate reaches the target within ε with 97.5 % confidence. Otherwise the search
+//! continues below r (up to `max_validations` validations) and a candidate never accepted is
+//! discarded. Rates are means over every evaluation, repeats included.
 
 use super::exec::Ctx;
 use super::refine::Model;
 use super::Stage;
 use crate::error::Result;
 use crate::rng::Rng;
+use crate::stats::binomial::repeated_rate;
+use crate::stats::RateInterval;
 
 /// What the search found.
 pub(crate) struct Scaled {
     pub r: f64,
     pub success_rate: f64,
+    /// The 95 % interval of `success_rate`.
+    pub interval: RateInterval,
     pub discarded: Option<String>,
-    /// The last validation batch, θ and success (empty when discarded before validating).
-    pub validation: Vec<(Vec<f64>, bool)>,
+    /// The last validation batch: each θ and how many of its repeats succeeded (empty when
+    /// discarded before validating).
+    pub validation: Vec<(Vec<f64>, usize)>,
 }
 
-/// Evaluates `n` fresh samples at r; their θ and successes. The batches are keyed by the
-/// candidate's k, `model`'s own unless given (a pruned mixture has fewer Gaussians than the
-/// candidate it belongs to, and its batches must not land on another candidate's keys).
+/// Evaluates `n` fresh samples at r: their θ with the successful repeats of each, the mean rate
+/// and its interval. The batches are keyed by the candidate's k, `model`'s own unless given (a
+/// pruned mixture has fewer Gaussians than the candidate it belongs to, and its batches must
+/// not land on another candidate's keys).
 fn trial_as(
     ctx: &mut Ctx,
     model: &Model,
@@ -36,16 +46,58 @@ fn trial_as(
     iteration: usize,
     n: usize,
     r: f64,
-) -> Result<Vec<(Vec<f64>, bool)>> {
+) -> Result<Trial> {
     let gmm = &model.gmm;
     let mut gen = |rng: &mut Rng, _first: usize, size: usize| model.draw(gmm, size, r, rng);
     let k = k.unwrap_or(model.gmm.k());
-    let (thetas, outcomes) = ctx.run(stage, model.m, k, iteration, n, &mut gen)?;
-    Ok(thetas
-        .into_iter()
-        .zip(outcomes)
-        .map(|(t, o)| (t, o.success))
-        .collect())
+    let (thetas, _, hits) = ctx.run_repeated(stage, model.m, k, iteration, n, &mut gen)?;
+    let (rate, interval) = repeated_rate(&hits, ctx.params.repeats);
+    let batch = thetas.into_iter().zip(hits).collect();
+    Ok(Trial {
+        batch,
+        rate,
+        interval,
+    })
+}
+
+/// A batch of samples at one r: θ and successful repeats, the mean rate over every evaluation,
+/// its interval.
+struct Trial {
+    batch: Vec<(Vec<f64>, usize)>,
+    rate: f64,
+    interval: RateInterval,
+}
+
+impl Trial {
+    /// What validation compares with c − ε: with one evaluation per θ the rate itself (the
+    /// paper's rule, which keeps deterministic runs as they were), with repeats its interval's
+    /// lower end (the rate reaches the target within ε with confidence).
+    fn accepted_value(&self, repeats: usize) -> f64 {
+        if repeats > 1 {
+            self.interval.low
+        } else {
+            self.rate
+        }
+    }
+}
+
+/// Why a validated candidate is discarded: its rate (with repeats, the lower end of its
+/// interval) misses c − ε.
+fn missed(t: &Trial, repeats: usize, r: f64, c: f64, eps: f64) -> String {
+    let v = t.rate;
+    if repeats > 1 {
+        format!(
+            "validated success rate {v:.3} (95 % interval {:.3}–{:.3}) at r = {r:.4}: the interval's lower end is below c_succ_rate − eps_succ = {:.3}",
+            t.interval.low,
+            t.interval.high,
+            c - eps
+        )
+    } else {
+        format!(
+            "validated success rate {v:.3} at r = {r:.4} is below c_succ_rate − eps_succ = {:.3}",
+            c - eps
+        )
+    }
 }
 
 fn trial(
@@ -55,43 +107,30 @@ fn trial(
     iteration: usize,
     n: usize,
     r: f64,
-) -> Result<Vec<(Vec<f64>, bool)>> {
+) -> Result<Trial> {
     trial_as(ctx, model, None, stage, iteration, n, r)
-}
-
-fn success_rate(batch: &[(Vec<f64>, bool)]) -> f64 {
-    batch.iter().filter(|(_, ok)| *ok).count() as f64 / batch.len() as f64
-}
-
-fn rate(
-    ctx: &mut Ctx,
-    model: &Model,
-    stage: Stage,
-    iteration: usize,
-    n: usize,
-    r: f64,
-) -> Result<f64> {
-    Ok(success_rate(&trial(ctx, model, stage, iteration, n, r)?))
 }
 
 pub(crate) fn search(ctx: &mut Ctx, model: &Model) -> Result<Scaled> {
     let p = ctx.params;
     let (c, eps) = (p.c_succ_rate, p.eps_succ);
     let mut probe = 0usize;
-    let next = |ctx: &mut Ctx, probe: &mut usize, r: f64| -> Result<f64> {
-        let v = rate(ctx, model, Stage::VarianceSearch, *probe, p.n_probe, r);
+    let next = |ctx: &mut Ctx, probe: &mut usize, r: f64| -> Result<Trial> {
+        let v = trial(ctx, model, Stage::VarianceSearch, *probe, p.n_probe, r);
         *probe += 1;
         v
     };
     // (lo, hi): the largest r known to reach c − ε, and the smallest known to miss it.
-    let at_max = next(ctx, &mut probe, p.r_max)?;
+    let at_max = next(ctx, &mut probe, p.r_max)?.rate;
     let (mut lo, mut hi, mut r) = (p.r_max, p.r_max, p.r_max);
     if at_max < c - eps {
-        let at_min = next(ctx, &mut probe, p.r_min)?;
+        let min_trial = next(ctx, &mut probe, p.r_min)?;
+        let at_min = min_trial.rate;
         if at_min < c - eps {
             return Ok(Scaled {
                 r: p.r_min,
                 success_rate: at_min,
+                interval: min_trial.interval,
                 validation: Vec::new(),
                 discarded: Some(format!(
                     "success rate {at_min:.3} at r = r_min = {} is below c_succ_rate − eps_succ = {:.3}",
@@ -105,7 +144,7 @@ pub(crate) fn search(ctx: &mut Ctx, model: &Model) -> Result<Scaled> {
         let mut within = (at_min - c).abs() < eps;
         while !within && probe < p.max_probes {
             let mid = 0.5 * (lo + hi);
-            let v = next(ctx, &mut probe, mid)?;
+            let v = next(ctx, &mut probe, mid)?.rate;
             if v >= c - eps {
                 lo = mid;
                 r = mid;
@@ -117,18 +156,16 @@ pub(crate) fn search(ctx: &mut Ctx, model: &Model) -> Result<Scaled> {
     }
     let mut validations = 0usize;
     loop {
-        let batch = trial(ctx, model, Stage::Validate, validations, p.n_validate, r)?;
-        let v = success_rate(&batch);
+        let t = trial(ctx, model, Stage::Validate, validations, p.n_validate, r)?;
         validations += 1;
-        if v >= c - eps || validations >= p.max_validations || r <= p.r_min {
-            let discarded = (v < c - eps).then(|| {
-                format!("validated success rate {v:.3} at r = {r:.4} is below c_succ_rate − eps_succ = {:.3}", c - eps)
-            });
+        let ok = t.accepted_value(p.repeats) >= c - eps;
+        if ok || validations >= p.max_validations || r <= p.r_min {
             return Ok(Scaled {
                 r,
-                success_rate: v,
-                discarded,
-                validation: batch,
+                success_rate: t.rate,
+                interval: t.interval,
+                discarded: (!ok).then(|| missed(&t, p.repeats, r, c, eps)),
+                validation: t.batch,
             });
         }
         // The probe was lucky: search below r.
@@ -166,9 +203,10 @@ const MIN_PER_STRATEGY: usize = 40;
 ///    is the share of the success volume it explains rather than the even weights the inverse
 ///    model drives refinement to. Every strategy keeps a weight of at least 10⁻³.
 /// 4. The mixture is rebuilt with covariances (rᵢ / r)·Σᵢ and r = maxᵢ rᵢ, so a reader that
-///    samples N(μᵢ, r·Σᵢ') gets each strategy at its own scale. Validation as in [`search`]: when
-///    the validated rate is below c − ε/2, r shrinks by a factor 0.85 (at most three
-///    validations); the candidate is discarded when the last one misses c − ε.
+///    samples N(μᵢ, r·Σᵢ') gets each strategy at its own scale. Validation: r shrinks by a
+///    factor 0.85 (at most three validations) while the validated rate is below c − ε/2 (with
+///    `repeats` > 1: while its interval's lower end is below c − ε); the candidate is
+///    discarded when the last one misses c − ε (with repeats: when its lower end does).
 pub(crate) fn search_per_strategy(
     ctx: &mut Ctx,
     model: &Model,
@@ -215,15 +253,16 @@ pub(crate) fn search_per_strategy(
         // Every strategy misses the target even near its centre: measure the whole mixture there
         // once (its own validation key, never a probe's), so the candidate still has a rate and
         // can be handed out as the closest one.
-        let batch = trial(ctx, model, Stage::Validate, 0, p.n_validate, floor)?;
-        let v = success_rate(&batch);
+        let t = trial(ctx, model, Stage::Validate, 0, p.n_validate, floor)?;
+        let v = t.rate;
         let scaled = Scaled {
             r: floor,
             success_rate: v,
+            interval: t.interval,
             discarded: Some(format!(
                 "every strategy misses c_succ_rate = {c} at its own r = {floor} (r_min · {PRUNE_FRACTION}); the whole mixture succeeds at {v:.3} there"
             )),
-            validation: batch,
+            validation: t.batch,
         };
         return Ok((model.clone(), scaled));
     }
@@ -243,7 +282,7 @@ pub(crate) fn search_per_strategy(
     let mut rr = r_top;
     let mut validations = 0usize;
     loop {
-        let batch = trial_as(
+        let t = trial_as(
             ctx,
             &scaled_model,
             Some(k),
@@ -252,21 +291,26 @@ pub(crate) fn search_per_strategy(
             p.n_validate,
             rr,
         )?;
-        let v = success_rate(&batch);
         validations += 1;
         // Aim at the middle of the band: probes that passed by luck leave the mixture a little
-        // below c, so a rate under c − ε/2 shrinks r once more.
-        if v >= c - 0.5 * eps || validations >= 3 {
-            let discarded = (v < c - eps).then(|| {
-                format!("validated success rate {v:.3} at r = {rr:.4} is below c_succ_rate − eps_succ = {:.3}", c - eps)
-            });
+        // below c, so a rate under c − ε/2 shrinks r once more. With repeats the interval's lower
+        // end must reach c − ε, which already keeps the rate off the band's edge.
+        let value = t.accepted_value(p.repeats);
+        let aim = if p.repeats > 1 {
+            c - eps
+        } else {
+            c - 0.5 * eps
+        };
+        if value >= aim || validations >= 3 {
+            let ok = value >= c - eps;
             return Ok((
                 scaled_model,
                 Scaled {
                     r: rr,
-                    success_rate: v,
-                    discarded,
-                    validation: batch,
+                    success_rate: t.rate,
+                    interval: t.interval,
+                    discarded: (!ok).then(|| missed(&t, p.repeats, rr, c, eps)),
+                    validation: t.batch,
                 },
             ));
         }
@@ -316,7 +360,7 @@ fn probe_strategies(
             }
             out
         };
-        let (_, outcomes) = ctx.run(
+        let (_, _, hits) = ctx.run_repeated(
             Stage::VarianceSearch,
             model.m,
             key_k,
@@ -325,11 +369,8 @@ fn probe_strategies(
             &mut gen,
         )?;
         for (slot, &s) in live.iter().enumerate() {
-            let ok = outcomes[slot * per..(slot + 1) * per]
-                .iter()
-                .filter(|o| o.success)
-                .count();
-            let rate = ok as f64 / per as f64;
+            let ok: usize = hits[slot * per..(slot + 1) * per].iter().sum();
+            let rate = ok as f64 / (per * p.repeats.max(1)) as f64;
             history[s].push((r[s], rate));
             if rate >= c {
                 pass[s] = Some(r[s]);

@@ -3,12 +3,14 @@
 //!
 //! Data sets are `DMatrix<f64>` with **one sample per row** (n × d), as in NumPy and scikit-learn.
 
+pub mod binomial;
 pub mod cluster;
 pub mod downsample;
 pub mod gmm;
 pub mod mvn;
 pub mod pca;
 
+pub use binomial::RateInterval;
 pub use downsample::Downsampler;
 pub use gmm::{Gmm, GmmInit, GmmParams};
 pub use mvn::Gaussian;

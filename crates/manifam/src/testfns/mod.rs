@@ -13,6 +13,9 @@
 //! | `ring6` | 6 | 6 equal sectors of one ring | ≈ 0.62 % | annulus × a band that bends with the angle × boxes |
 //! | `noisy-ring6` | 6 | as `ring6` | as `ring6` | `ring6`, but at most 90 % of its region succeeds |
 //!
+//! [`flaky_ring6`] (not in the lists, for tests of `repeats`) is `ring6` whose every evaluation
+//! inside the ring succeeds with probability 0.95, the coin drawn from the evaluation's seed.
+//!
 //! ```
 //! use manifam::testfns::{ring6, KnownAnswer};
 //! use manifam::Evaluator;
@@ -30,7 +33,7 @@ mod rotated;
 
 pub use coverage::{coverage, coverage_at, nearest_distances, oracle, outcomes, Oracle};
 pub use ellipsoids::{ellipsoids16, regions12, EllipsoidMode, EllipsoidUnion};
-pub use noisy::{noisy_ring6, Noisy};
+pub use noisy::{flaky_ring6, noisy_ring6, Flaky, Noisy};
 pub use ring::{ring6, Ring};
 pub use rotated::{
     annulus10, balls8, basins8, noisy_balls8, random_rotation, Piece, RotatedUnion, Shape,
