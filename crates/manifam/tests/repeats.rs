@@ -92,10 +92,13 @@ fn the_chosen_model_meets_the_target_and_its_interval_holds_the_true_rate() {
     }
 }
 
-/// Every request the evaluator gets: key, θ and seeds.
+/// One request as the evaluator got it: key, θ and seeds.
+type Request = (String, Vec<Vec<f64>>, Vec<u64>);
+
+/// Every request the evaluator gets.
 struct Spy<'a> {
     inner: &'a (dyn Evaluator + Sync),
-    seen: Mutex<Vec<(String, Vec<Vec<f64>>, Vec<u64>)>>,
+    seen: Mutex<Vec<Request>>,
 }
 
 impl Evaluator for Spy<'_> {

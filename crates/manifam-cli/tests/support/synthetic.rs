@@ -245,6 +245,7 @@ pub fn write_run(dir: &Path, seed: u64) -> Result<()> {
                 Some(if k == 2 { 12.5 } else { 17.25 })
             },
             success_rate: Some(s3 as f64 / e3 as f64),
+            success_interval: None,
             discarded: discarded
                 .map(|d| Discarded::Reason(d.into()))
                 .unwrap_or(Discarded::Flag(false)),
@@ -262,6 +263,7 @@ pub fn write_run(dir: &Path, seed: u64) -> Result<()> {
             r: R,
             squared_distance: winner.squared_distance,
             success_rate: winner.success_rate,
+            success_interval: None,
         }),
         target_met: true,
         evaluations: w.stages.iter().map(|s| s.evaluations).sum(),

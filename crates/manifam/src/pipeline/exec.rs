@@ -288,7 +288,7 @@ impl<'a> Executor<'a> {
         iteration: usize,
         n: usize,
         gen: &mut BatchGen<'_>,
-    ) -> Result<(Vec<Vec<f64>>, Vec<Outcome>, Vec<usize>)> {
+    ) -> Result<Repeated> {
         let bs = self.params.batch_size;
         let repeats = self.params.repeats.max(1);
         let mut thetas = Vec::with_capacity(n);
@@ -400,6 +400,9 @@ impl<'a> Executor<'a> {
         evaluate_batch_within(self.evaluator, self.space, thetas, &id)
     }
 }
+
+/// θ, one outcome per θ and the successful repeats of each ([`Executor::run_repeated`]).
+pub(crate) type Repeated = (Vec<Vec<f64>>, Vec<Outcome>, Vec<usize>);
 
 /// The repeats of one θ as one outcome and its count of successes: a success when at least half
 /// the repeats succeed, the outcome (label, score) of its first repeat that agrees.
