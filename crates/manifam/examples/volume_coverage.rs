@@ -2,12 +2,16 @@
 //! docs/method.md:
 //! `cargo run -p manifam --release --example volume_coverage -- [SEEDS] [EVALUATIONS] [quick]`
 //! (default 20 seeds, 20 000 extra evaluations, the default pipeline; `quick` builds each model
-//! with `PipelineParams::quick()`). `VOLUME_SCALES=2,4,8` and `VOLUME_UNIFORM=0.1` set the other
+//! with `PipelineParams::quick()`). `VOLUME_SCALES=2,4,8`, `VOLUME_UNIFORM=0.1` and
+//! `VOLUME_FITTED=0` set the other
 //! volume parameters (defaults: `VolumeParams::default()`); `TASKS=ring6,balls8` picks tasks.
 //!
 //! For each task and seed the pipeline runs, then the volume step estimates the success volume
 //! around the model handed out; the table counts the seeds whose 95 % interval holds the true
-//! fraction and gives the half-width relative to the truth.
+//! fraction and gives the half-width relative to the truth, the relative variance per draw
+//! n·SE²/V̂² the interval implies and the effective sample size n / (1 + n·SE²/V̂²) (Kish's
+//! (Σw)²/Σw² over all n draws, up to the stratification). A half-width of 3 % at 95 % needs
+//! n·SE²/V̂² ≤ n·(0.03/1.96)², 4.7 at n = 20 000, i.e. an effective sample size of at least 3 500.
 
 use manifam::pipeline::{run, NoHooks, PipelineParams, VolumeParams};
 use manifam::testfns::{annulus10, balls8, basins8, regions12, ring6, KnownAnswer};
@@ -45,6 +49,9 @@ fn main() {
     if let Ok(s) = std::env::var("VOLUME_UNIFORM") {
         volume.uniform_share = s.parse().expect("VOLUME_UNIFORM");
     }
+    if let Ok(s) = std::env::var("VOLUME_FITTED") {
+        volume.fitted_share = s.parse().expect("VOLUME_FITTED");
+    }
     let params = PipelineParams { volume, ..base };
     let only = std::env::var("TASKS").ok();
     let tasks: Vec<Box<dyn KnownAnswer>> = tasks
@@ -55,15 +62,17 @@ fn main() {
         })
         .collect();
     println!(
-        "| task | d | true fraction | covered | median half-width | largest half-width | median |error| | extra evaluations |"
+        "| task | d | true fraction | covered | median half-width | largest half-width | median |error| | median variance per draw / V² | median ESS | extra evaluations |"
     );
-    println!("| --- | --- | --- | --- | --- | --- | --- | --- |");
+    println!("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |");
     for task in &tasks {
         let truth = task.success_volume_fraction();
         let t = Instant::now();
         let mut covered = 0;
         let mut widths = Vec::new();
         let mut errors = Vec::new();
+        let mut per_draw = Vec::new();
+        let mut ess = Vec::new();
         let mut spent = 0;
         for seed in 1..=seeds {
             let res = run(
@@ -89,6 +98,11 @@ fn main() {
             }
             widths.push(0.5 * (v.high - v.low) / truth);
             errors.push((v.fraction - truth).abs() / truth);
+            // The interval is V̂ ± 1.96·SE (upper end unclipped).
+            let se = (v.high - v.fraction) / 1.959_963_984_540_054;
+            let relative = v.evaluations as f64 * (se / v.fraction).powi(2);
+            per_draw.push(relative);
+            ess.push(v.evaluations as f64 / (1.0 + relative));
             spent = v.evaluations;
         }
         let median = |v: &mut Vec<f64>| {
@@ -97,13 +111,15 @@ fn main() {
         };
         let largest = widths.iter().copied().fold(0.0, f64::max);
         println!(
-            "| `{}` | {} | {:.3} % | {covered} / {seeds} | {:.1} % | {:.1} % | {:.1} % | {spent} |",
+            "| `{}` | {} | {:.3} % | {covered} / {seeds} | {:.1} % | {:.1} % | {:.1} % | {:.1} | {:.0} | {spent} |",
             task.name(),
             task.space().dim(),
             truth * 100.0,
             median(&mut widths) * 100.0,
             largest * 100.0,
             median(&mut errors) * 100.0,
+            median(&mut per_draw),
+            median(&mut ess),
         );
         eprintln!("{}: {:.0} s", task.name(), t.elapsed().as_secs_f64());
     }

@@ -69,7 +69,7 @@
 //! }
 //!
 //! // After selection: the task's success volume around the model handed out.
-//! let volume = pipeline::volume::estimate_selected(&mut exec, &mut selected)?;
+//! let volume = pipeline::volume::estimate_selected(&mut exec, &initial, &mut selected)?;
 //! let mut result = exec.finish(&initial, selected);
 //! result.volume = volume;
 //! assert_eq!(result.initial_successes, initial.len());

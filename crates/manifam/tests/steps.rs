@@ -82,7 +82,7 @@ fn steps_by_hand_give_what_run_gives() {
     }
     let mut selected = pipeline::select(&mut exec, &initial, candidates);
     pipeline::showcase(&mut exec, &selected).unwrap();
-    let volume = pipeline::volume::estimate_selected(&mut exec, &mut selected).unwrap();
+    let volume = pipeline::volume::estimate_selected(&mut exec, &initial, &mut selected).unwrap();
     let mut by_hand = exec.finish(&initial, selected);
     by_hand.volume = volume;
     assert_same(&by_run, &by_hand);

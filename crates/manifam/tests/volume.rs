@@ -3,7 +3,7 @@
 //! recorded and replayed like every batch, and its parameters are checked.
 
 use manifam::family::Family;
-use manifam::pipeline::volume::{estimate_volume, proposal};
+use manifam::pipeline::volume::{estimate_volume, proposal, Part};
 use manifam::pipeline::{run, NoHooks, PipelineParams, RunHooks, Stage, StreamKey, VolumeParams};
 use manifam::rng::from_seed;
 use manifam::stats::GmmParams;
@@ -44,26 +44,47 @@ fn family_of(task: &dyn KnownAnswer, k: usize, only_mode: Option<usize>, seed: u
     }
 }
 
+/// The default parameters with the fitted parts on (`fitted_share = 0.4`) and `evaluations`.
 fn params(evaluations: usize) -> VolumeParams {
     VolumeParams {
         evaluations,
+        fitted_share: 0.4,
         ..VolumeParams::default()
     }
 }
 
-/// On three tasks and five seeds each, the 95 % interval holds the exact volume at least four
-/// times in five, and it is narrow enough to tell designs apart (half-width under 25 %).
+/// Stand-ins for step 1's successes: exact uniform samples of the region.
+fn region_samples(task: &dyn KnownAnswer, n: usize, seed: u64) -> Vec<Vec<f64>> {
+    let m = task.sample_region(n, &mut from_seed(seed));
+    (0..m.nrows())
+        .map(|i| m.row(i).iter().copied().collect())
+        .collect()
+}
+
+/// On three tasks and ten seeds each, the 95 % interval holds the exact volume at least eight
+/// times in ten, it is narrow enough to tell designs apart (half-width under 25 %), and the
+/// errors in units of the reported standard error, z = (V̂ − V) / SE, have a mean square near 1
+/// over the 30 estimates: an interval narrowed (or widened) by hand fails.
 #[test]
 fn the_interval_covers_the_exact_volume() {
     let tasks: Vec<Box<dyn KnownAnswer>> =
         vec![Box::new(ring6()), Box::new(balls8()), Box::new(basins8())];
+    let mut z_squares = Vec::new();
     for task in &tasks {
         let family = family_of(task.as_ref(), 5, None, 3);
+        let successes = region_samples(task.as_ref(), 1_000, 7);
         let truth = task.success_volume_fraction();
         let mut covered = 0;
-        for seed in 1..=5 {
-            let v = estimate_volume(task.space(), task.as_ref(), &family, &params(10_000), seed)
-                .unwrap();
+        for seed in 1..=10 {
+            let v = estimate_volume(
+                task.space(),
+                task.as_ref(),
+                &family,
+                &successes,
+                &params(10_000),
+                seed,
+            )
+            .unwrap();
             assert_eq!(v.evaluations, 10_000);
             assert!(v.low <= v.fraction && v.fraction <= v.high, "{v:?}");
             assert!(
@@ -75,13 +96,55 @@ fn the_interval_covers_the_exact_volume() {
             if v.low <= truth && truth <= v.high {
                 covered += 1;
             }
+            let se = (v.high - v.fraction) / 1.959_963_984_540_054;
+            z_squares.push(((v.fraction - truth) / se).powi(2));
         }
         assert!(
-            covered >= 4,
-            "{}: the interval held the truth {truth} in {covered} of 5 seeds",
+            covered >= 8,
+            "{}: the interval held the truth {truth} in {covered} of 10 seeds",
             task.name()
         );
     }
+    let mean = z_squares.iter().sum::<f64>() / z_squares.len() as f64;
+    assert!(
+        (0.3..2.0).contains(&mean),
+        "mean squared standardised error {mean:.2} over {} estimates, 1 expected",
+        z_squares.len()
+    );
+}
+
+/// With the parts fitted to the region's samples the interval is narrower than with the widened
+/// model alone (`fitted_share = 0`), on the same model and budget.
+#[test]
+fn fitting_to_the_successes_narrows_the_interval() {
+    let task = balls8();
+    let family = family_of(&task, 5, None, 3);
+    let successes = region_samples(&task, 1_000, 7);
+    let (mut with, mut without) = (0.0, 0.0);
+    for seed in 1..=4 {
+        let v = estimate_volume(
+            task.space(),
+            &task,
+            &family,
+            &successes,
+            &params(10_000),
+            seed,
+        )
+        .unwrap();
+        with += v.relative_half_width();
+        let off = VolumeParams {
+            fitted_share: 0.0,
+            ..params(10_000)
+        };
+        let v = estimate_volume(task.space(), &task, &family, &successes, &off, seed).unwrap();
+        without += v.relative_half_width();
+    }
+    assert!(
+        with < 0.9 * without,
+        "mean half-width {:.3} with the fitted parts, {:.3} without",
+        with / 4.0,
+        without / 4.0
+    );
 }
 
 /// A model of one of `balls8`'s three balls: the uniform share still finds the other two, so
@@ -100,7 +163,7 @@ fn a_missed_mode_is_still_counted() {
     let mut sum = 0.0;
     let seeds = 8;
     for seed in 1..=seeds {
-        let v = estimate_volume(task.space(), &task, &family, &params(20_000), seed).unwrap();
+        let v = estimate_volume(task.space(), &task, &family, &[], &params(20_000), seed).unwrap();
         sum += v.fraction;
         assert!(
             v.high > one_ball,
@@ -114,17 +177,33 @@ fn a_missed_mode_is_still_counted() {
     );
 }
 
-/// The proposal allocates the uniform share exactly and its density integrates the uniform part
-/// to α: q(θ) ≥ α / |Ω| at every θ of Ω.
+/// The proposal allocates the uniform share exactly, gives the fitted parts theirs, and its
+/// density integrates the uniform part to α: q(θ) ≥ α / |Ω| at every θ of Ω.
 #[test]
 fn the_proposal_is_defensive() {
     let task = ring6();
     let family = family_of(&task, 3, None, 1);
     let p = params(1_000);
-    let q = proposal(task.space(), &family, &p).unwrap();
+    let successes = region_samples(&task, 1_000, 7);
+    let q = proposal(task.space(), &family, &successes, &p).unwrap();
     assert_eq!(q.n(), 1_000);
+    assert!(matches!(q.parts()[0], Part::Uniform));
     assert_eq!(q.counts()[0], 300);
-    assert_eq!(q.gaussians().len(), 3 * p.scales.len());
+    assert_eq!(q.uniform_draws(), 300);
+    let widened = q
+        .parts()
+        .iter()
+        .filter(|p| matches!(p, Part::Gaussian(_)))
+        .count();
+    assert!(widened >= 3 * p.scales.len(), "{widened} Gaussians");
+    // The widened model's parts come first, then those fitted to the successes (largest
+    // remainders move at most one draw per part).
+    let fitted: usize = q.counts()[1 + 3 * p.scales.len()..].iter().sum();
+    let slack = q.parts().len();
+    assert!(
+        fitted.abs_diff(400) <= slack,
+        "{fitted} fitted draws, 400 expected"
+    );
     let floor = (p.uniform_share / task.space().volume()).ln();
     let mut rng = from_seed(2);
     for j in 0..q.n() {
@@ -212,6 +291,13 @@ fn bad_volume_parameters_are_refused_by_name() {
                 ..VolumeParams::default()
             },
             "uniform_share",
+        ),
+        (
+            VolumeParams {
+                fitted_share: 0.7,
+                ..VolumeParams::default()
+            },
+            "fitted_share",
         ),
         (
             VolumeParams {

@@ -37,7 +37,7 @@ use rand::Rng as _;
 use std::time::Instant;
 
 /// Upper χ²_d quantile at 0.999 by the Wilson–Hilferty approximation.
-fn chi2_999(d: usize) -> f64 {
+pub(crate) fn chi2_999(d: usize) -> f64 {
     let d = d as f64;
     let z = 3.090_232_306;
     let a = 2.0 / (9.0 * d);

@@ -102,7 +102,7 @@ pub enum Stage {
     /// the other neighbour segments.
     SegmentTest = 6,
     /// After selection: draws from the final model and uniformly over Ω that estimate the
-    /// success volume ([`volume`]). Iteration 0 is the pilot, 1 the main round.
+    /// success volume ([`volume`]), all in iteration 0.
     Volume = 7,
 }
 
@@ -386,7 +386,7 @@ pub fn run(
     let candidates = build_candidates(&mut ctx, &initial, groups.as_ref())?;
     let mut selected = select(&mut ctx, &initial, candidates);
     showcase(&mut ctx, &selected)?;
-    let volume = volume::estimate_selected(&mut ctx, &mut selected)?;
+    let volume = volume::estimate_selected(&mut ctx, &initial, &mut selected)?;
     let mut result = ctx.finish(&initial, selected);
     result.volume = volume;
     Ok(result)

@@ -182,9 +182,12 @@ pub struct PipelineParams {
     pub batch_size: usize,
     /// Samples from the winner at r = 1, for figures (stage `showcase`); 0 skips. Default 1 000.
     pub n_showcase: usize,
-    /// Budget on all evaluations; no new candidate starts once it is spent. 0 (default): none.
-    /// A candidate is built when the evaluations of step 1 and of the candidates before it in
-    /// plan order are below the budget, whatever `concurrent_candidates` (see there).
+    /// Budget on the search's evaluations; no new candidate starts once it is spent. 0
+    /// (default): none. A candidate is built when the evaluations of step 1 and of the
+    /// candidates before it in plan order are below the budget, whatever `concurrent_candidates`
+    /// (see there). The volume estimate is not under this budget: it spends its own
+    /// `volume.evaluations` after the search, also when the budget cut the search short, so a
+    /// run's total is at most about `max_evaluations + volume.evaluations`.
     pub max_evaluations: u64,
     /// Candidates of one round built at the same time, each on its own thread of the pool with
     /// its own streams; ≥ 1. Default 6: the largest round of the default plans (the `paper`
@@ -304,6 +307,12 @@ pub struct VolumeParams {
     /// model's mixture per factor, sharing the non-uniform draws equally; each > 0. Defaults to
     /// 2, 4, 8 and 16 (measured in docs/method.md, "The success volume").
     pub scales: Vec<f64>,
+    /// Share of the draws taken from the parts fitted to step 1's successes (a Gaussian or a
+    /// product of histograms per group of successes), in [0, 1) with `uniform_share +
+    /// fitted_share < 1`; the rest go to the model's Gaussians widened by `scales`. Default 0:
+    /// the widened model alone. 0.4 narrows the interval on four of the five test tasks but
+    /// held the truth in only 17 of 20 seeds on one (docs/method.md, "The success volume").
+    pub fitted_share: f64,
 }
 
 impl Default for VolumeParams {
@@ -312,6 +321,7 @@ impl Default for VolumeParams {
             evaluations: 20_000,
             uniform_share: 0.3,
             scales: vec![2.0, 4.0, 8.0, 16.0],
+            fitted_share: 0.0,
         }
     }
 }
@@ -325,6 +335,15 @@ impl VolumeParams {
                 format!(
                     "volume.uniform_share = {}: must lie strictly between 0 and 1",
                     self.uniform_share
+                ),
+            ));
+        }
+        if !(self.fitted_share >= 0.0 && self.uniform_share + self.fitted_share < 1.0) {
+            return Err(invalid(
+                "volume.fitted_share",
+                format!(
+                    "volume.fitted_share = {} with uniform_share = {}: must be ≥ 0 and leave a share to the widened model (uniform_share + fitted_share < 1)",
+                    self.fitted_share, self.uniform_share
                 ),
             ));
         }

@@ -6,11 +6,14 @@
 pub mod cluster;
 pub mod downsample;
 pub mod gmm;
+pub mod histogram;
+pub mod ica;
 pub mod mvn;
 pub mod pca;
 
 pub use downsample::Downsampler;
 pub use gmm::{Gmm, GmmInit, GmmParams};
+pub use histogram::ProductHistogram;
 pub use mvn::Gaussian;
 pub use pca::Pca;
 

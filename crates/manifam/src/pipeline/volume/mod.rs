@@ -6,19 +6,27 @@
 //! positive wherever 1_S is, V = E_q(w) with w(θ) = 1_S(θ) / (|Ω| q(θ)), so the mean of w over
 //! draws from q estimates V without bias.
 //!
-//! The proposal is a *defensive mixture* (Hesterberg 1995): q = α U_Ω + (1 − α) Σᵢ πᵢ N(θ; μᵢ, Cᵢ),
-//! with U_Ω the uniform density on Ω and α = `uniform_share`. Since q ≥ α / |Ω| on all of Ω,
-//! every w ≤ 1/α: a part of S the model misses is still sampled (at rate α per draw and unit
-//! of volume fraction) and the estimate stays unbiased; what the model misses only costs
-//! variance. The draws are allocated to the mixture's parts in fixed proportions (stratified:
-//! nₛ = n·share of part s) and weighted by the whole mixture's density, which keeps the estimate
-//! unbiased (the deterministic mixture of Owen and Zhou 2000) and lowers its variance.
+//! The proposal is a *defensive mixture* (Hesterberg 1995): q = α U_Ω + Σₚ πₚ qₚ, with U_Ω the
+//! uniform density on Ω and α = `uniform_share`. Since q ≥ α / |Ω| on all of Ω, every w ≤ 1/α: a
+//! part of S the model misses is still sampled (at rate α per draw and unit of volume fraction)
+//! and the estimate stays unbiased; what the model misses only costs variance. The draws are
+//! allocated to the mixture's parts in fixed proportions (stratified: nₚ = n·πₚ) and weighted by
+//! the whole mixture's density, which keeps the estimate unbiased (the deterministic mixture of
+//! Owen and Zhou 2000) and lowers its variance. The other parts:
 //!
-//! The Gaussians are the model's strategies lifted to Ω as fitted, before the variance scale r
-//! (the family's `covariances`; for m < d the dropped directions get the smallest kept PCA
-//! variance), each widened by every factor of `scales`: the model's mixture once per factor, the
-//! copies sharing the non-uniform draws equally (a mixture over scales, robust to how much of
-//! the region the fitted model leaves out; docs/method.md has the measurement).
+//! - **the widened model** (share 1 − α − `fitted_share`): the model's strategies lifted to Ω as
+//!   fitted, before the variance scale r (the family's `covariances`; for m < d the dropped
+//!   directions get the smallest kept PCA variance), each widened by every factor of `scales`,
+//!   the copies sharing their draws equally (robust to how much of the region the fitted model
+//!   leaves out);
+//! - **the fitted parts** (share `fitted_share`, split in proportion to the successes of their
+//!   groups): one part per group of step 1's successes, a Gaussian or a flat-topped product of
+//!   per-axis histograms, whichever would weigh held-out successes most evenly ([`fitted`]). A
+//!   Gaussian fits a flat-topped region badly at its edges, where its density falls off while the
+//!   region's does not; a histogram product in the right frame is flat there.
+//!
+//! Everything the proposal is built from (the model, step 1's successes) is fixed before the
+//! stage draws, so the weights are exact and the estimate unbiased whatever was fitted.
 //!
 //! The 95 % interval is V̂ ± 1.96·SE with the stratified standard error
 //! SE² = Σₛ (nₛ/n)² s²ₛ / nₛ (sₛ² the sample variance of w in part s), clipped at 0. With no
@@ -29,15 +37,22 @@
 //!
 //! Batch b draws from the stream (stage `volume`, m, k, 0, b), with (m, k) the candidate's of the
 //! search plan; a run store records and replays it like any other batch.
+//!
+//! The stage spends `evaluations` on top of the search, outside `max_evaluations`, also after
+//! that budget cut the search short: the interval's precision is then set by its own budget
+//! alone, not by what the search happened to leave (docs/method.md, "The success volume").
+
+mod fitted;
 
 use super::exec::Executor;
+use super::initial::Initial;
 use super::select::Selected;
 use super::{Event, Stage};
 use crate::error::{Error, Result};
 use crate::family::Family;
 use crate::rng::Rng;
 use crate::space::ParamSpace;
-use crate::stats::{log_sum_exp, Gaussian};
+use crate::stats::{log_sum_exp, Gaussian, ProductHistogram};
 use nalgebra::DMatrix;
 use rand::Rng as _;
 use serde::{Deserialize, Serialize};
@@ -56,7 +71,7 @@ pub struct Volume {
     pub low: f64,
     /// Upper end of the 95 % interval.
     pub high: f64,
-    /// Evaluations spent (pilot and main round).
+    /// Evaluations spent.
     pub evaluations: u64,
 }
 
@@ -67,44 +82,51 @@ impl Volume {
     }
 }
 
-/// A defensive mixture over Ω: a uniform part and Gaussians, with draws allocated to the parts in
-/// fixed counts (see the module docs).
+/// One part of the proposal mixture.
+#[derive(Debug, Clone)]
+pub enum Part {
+    /// Uniform over Ω.
+    Uniform,
+    /// A Gaussian in Ω's coordinates.
+    Gaussian(Gaussian),
+    /// A product of per-axis histograms in Ω's coordinates.
+    Histogram(ProductHistogram),
+}
+
+impl Part {
+    fn log_pdf(&self, theta: &[f64], space: &ParamSpace, log_volume: f64) -> f64 {
+        match self {
+            Part::Uniform if space.contains(theta) => -log_volume,
+            Part::Uniform => f64::NEG_INFINITY,
+            Part::Gaussian(g) => g.log_pdf(theta),
+            Part::Histogram(h) => h.log_pdf(theta),
+        }
+    }
+}
+
+/// A defensive mixture over Ω, with draws allocated to the parts in fixed counts (see the module
+/// docs).
 #[derive(Debug, Clone)]
 pub struct Proposal {
     space: ParamSpace,
     log_volume: f64,
-    gaussians: Vec<Gaussian>,
-    /// Draws per part: `counts[0]` uniform, `counts[1 + i]` from Gaussian i.
+    parts: Vec<Part>,
+    /// Draws per part, in the order of `parts`.
     counts: Vec<usize>,
-    /// ln(nₛ / n) per part.
+    /// ln(nₚ / n) per part.
     log_shares: Vec<f64>,
 }
 
 impl Proposal {
-    /// `n` draws, `uniform_share` of them uniform over Ω and the rest split over `gaussians`
-    /// (in Ω's coordinates) in proportion to `weights` (largest remainders; ties to the first).
-    pub fn new(
-        space: &ParamSpace,
-        gaussians: Vec<Gaussian>,
-        weights: &[f64],
-        uniform_share: f64,
-        n: usize,
-    ) -> Proposal {
-        assert_eq!(gaussians.len(), weights.len(), "one weight per Gaussian");
-        assert!(
-            gaussians.iter().all(|g| g.dim() == space.dim()),
-            "Gaussians must live in Ω"
-        );
-        let n_uniform = if gaussians.is_empty() {
-            n
-        } else {
-            (n as f64 * uniform_share).round() as usize
-        };
-        let rest = n - n_uniform.min(n);
+    /// `n` draws over `parts` (in Ω's coordinates), part p receiving a share ∝ `weights[p]`
+    /// (largest remainders; ties to the first). Parts that receive no draw are dropped.
+    pub fn new(space: &ParamSpace, parts: Vec<Part>, weights: &[f64], n: usize) -> Proposal {
+        assert_eq!(parts.len(), weights.len(), "one weight per part");
         let total: f64 = weights.iter().sum();
-        let exact: Vec<f64> = weights.iter().map(|w| w / total * rest as f64).collect();
+        assert!(total > 0.0 && n > 0, "a proposal needs draws and weight");
+        let exact: Vec<f64> = weights.iter().map(|w| w / total * n as f64).collect();
         let mut counts: Vec<usize> = exact.iter().map(|e| e.floor() as usize).collect();
-        let mut left = rest - counts.iter().sum::<usize>();
+        let mut left = n - counts.iter().sum::<usize>();
         let mut order: Vec<usize> = (0..counts.len()).collect();
         order.sort_by(|&a, &b| {
             let fa = exact[a] - exact[a].floor();
@@ -119,19 +141,17 @@ impl Proposal {
             left -= 1;
         }
         // Parts without draws carry no density: drop them.
-        let (gaussians, counts): (Vec<Gaussian>, Vec<usize>) = gaussians
+        let (parts, counts): (Vec<Part>, Vec<usize>) = parts
             .into_iter()
             .zip(counts)
             .filter(|(_, c)| *c > 0)
             .unzip();
-        let mut all = vec![n_uniform];
-        all.extend(counts);
-        let log_shares = all.iter().map(|&c| (c as f64 / n as f64).ln()).collect();
+        let log_shares = counts.iter().map(|&c| (c as f64 / n as f64).ln()).collect();
         Proposal {
             space: space.clone(),
             log_volume: space.volume().ln(),
-            gaussians,
-            counts: all,
+            parts,
+            counts,
             log_shares,
         }
     }
@@ -141,17 +161,27 @@ impl Proposal {
         self.counts.iter().sum()
     }
 
-    /// Draws per part: the uniform part first, then each Gaussian.
+    /// Draws per part, in the order of [`Proposal::parts`].
     pub fn counts(&self) -> &[usize] {
         &self.counts
     }
 
-    /// The Gaussians (in Ω).
-    pub fn gaussians(&self) -> &[Gaussian] {
-        &self.gaussians
+    /// The parts that receive draws.
+    pub fn parts(&self) -> &[Part] {
+        &self.parts
     }
 
-    /// The part draw `j` comes from (0 uniform, 1 + i Gaussian i).
+    /// Draws from the uniform part.
+    pub fn uniform_draws(&self) -> usize {
+        self.parts
+            .iter()
+            .zip(&self.counts)
+            .filter(|(p, _)| matches!(p, Part::Uniform))
+            .map(|(_, c)| c)
+            .sum()
+    }
+
+    /// The index of the part draw `j` comes from.
     pub fn part_of(&self, j: usize) -> usize {
         let mut end = 0;
         for (s, c) in self.counts.iter().enumerate() {
@@ -165,28 +195,25 @@ impl Proposal {
 
     /// Draw `j` (its part by [`Proposal::part_of`]), from `rng`.
     pub fn draw(&self, j: usize, rng: &mut Rng) -> Vec<f64> {
-        match self.part_of(j) {
-            0 => {
+        match &self.parts[self.part_of(j)] {
+            Part::Uniform => {
                 let u: Vec<f64> = (0..self.space.dim()).map(|_| rng.random::<f64>()).collect();
                 self.space.from_unit(&u)
             }
-            s => self.gaussians[s - 1]
-                .sample(1.0, rng)
-                .iter()
-                .copied()
-                .collect(),
+            Part::Gaussian(g) => g.sample(1.0, rng).iter().copied().collect(),
+            Part::Histogram(h) => h.sample(rng),
         }
     }
 
     /// ln q(θ) of the whole mixture (a density on ℝᵈ).
     pub fn log_density(&self, theta: &[f64]) -> f64 {
-        let mut terms = Vec::with_capacity(self.counts.len());
-        if self.counts[0] > 0 && self.space.contains(theta) {
-            terms.push(self.log_shares[0] - self.log_volume);
-        }
-        for (g, ls) in self.gaussians.iter().zip(&self.log_shares[1..]) {
-            terms.push(ls + g.log_pdf(theta));
-        }
+        let terms: Vec<f64> = self
+            .parts
+            .iter()
+            .zip(&self.log_shares)
+            .map(|(p, ls)| ls + p.log_pdf(theta, &self.space, self.log_volume))
+            .filter(|t| *t > f64::NEG_INFINITY)
+            .collect();
         if terms.is_empty() {
             return f64::NEG_INFINITY;
         }
@@ -238,7 +265,7 @@ impl Proposal {
             return Volume {
                 fraction: 0.0,
                 low: 0.0,
-                high: (3.0 / self.counts[0].max(1) as f64).min(1.0),
+                high: (3.0 / self.uniform_draws().max(1) as f64).min(1.0),
                 evaluations,
             };
         }
@@ -279,12 +306,16 @@ fn symmetric(a: DMatrix<f64>) -> DMatrix<f64> {
 }
 
 /// The step after selection: estimates the success volume around the model a run hands out (the
-/// winner, or the candidate whose success rate came closest to the target, first on ties) and
-/// writes it into that candidate's family; `None` without candidates or with
-/// `volume.evaluations = 0`.
+/// winner, or the candidate whose success rate came closest to the target, first on ties), with
+/// parts fitted to step 1's successes (`initial`), and writes it into that candidate's family;
+/// `None` without candidates or with `volume.evaluations = 0`.
 ///
 /// Errors: a failing evaluator or hook.
-pub fn estimate_selected(ctx: &mut Executor, selected: &mut Selected) -> Result<Option<Volume>> {
+pub fn estimate_selected(
+    ctx: &mut Executor,
+    initial: &Initial,
+    selected: &mut Selected,
+) -> Result<Option<Volume>> {
     let model = selected.best.or_else(|| {
         let mut best: Option<usize> = None;
         for (i, c) in selected.candidates.iter().enumerate() {
@@ -298,27 +329,29 @@ pub fn estimate_selected(ctx: &mut Executor, selected: &mut Selected) -> Result<
         return Ok(None);
     };
     let c = &selected.candidates[i];
-    let volume = estimate(ctx, &c.family, (c.m, c.k))?;
+    let volume = estimate(ctx, &c.family, (c.m, c.k), &initial.successes)?;
     selected.candidates[i].family.volume = volume;
     Ok(volume)
 }
 
 /// Estimates the success volume around `family` with the run's `volume` parameters; `None` when
-/// they set no evaluations. `(m, k)` key the batches: the candidate's plan values (its mixture
-/// may hold fewer Gaussians after pruning).
+/// they set no evaluations, with parts fitted to `successes` (step 1's in a run; empty: the
+/// widened model alone). `(m, k)` key the batches: the candidate's plan values (its mixture may
+/// hold fewer Gaussians after pruning).
 ///
 /// Errors: a failing evaluator or hook; a model whose Gaussians cannot be lifted to Ω.
 pub fn estimate(
     ctx: &mut Executor,
     family: &Family,
     (m, k): (usize, usize),
+    successes: &[Vec<f64>],
 ) -> Result<Option<Volume>> {
     let p = &ctx.params.volume;
     if p.evaluations == 0 {
         return Ok(None);
     }
     let n = p.evaluations;
-    let proposal = proposal(ctx.space, family, p)?;
+    let proposal = proposal(ctx.space, family, successes, p)?;
     ctx.event(Event::StageStarted {
         stage: Stage::Volume,
         m,
@@ -340,32 +373,54 @@ pub fn estimate(
     Ok(Some(volume))
 }
 
-/// The defensive mixture of the module docs for `family`, with `params.evaluations` draws.
-pub fn proposal(space: &ParamSpace, family: &Family, params: &VolumeParams) -> Result<Proposal> {
+/// The defensive mixture of the module docs for `family`, with `params.evaluations` draws and
+/// parts fitted to `successes` (step 1's; without a group large enough, the widened model takes
+/// their share).
+pub fn proposal(
+    space: &ParamSpace,
+    family: &Family,
+    successes: &[Vec<f64>],
+    params: &VolumeParams,
+) -> Result<Proposal> {
     let (fitted, weights) = model_gaussians(family)?;
-    let mut gaussians = Vec::with_capacity(fitted.len() * params.scales.len());
-    let mut shares = Vec::with_capacity(gaussians.capacity());
+    let own = if params.fitted_share > 0.0 {
+        fitted::fit_parts(&fitted, &weights, successes)
+    } else {
+        Vec::new()
+    };
+    let fitted_share = if own.is_empty() {
+        0.0
+    } else {
+        params.fitted_share
+    };
+    let widened_share = 1.0 - params.uniform_share - fitted_share;
+    let mut parts = vec![Part::Uniform];
+    let mut shares = vec![params.uniform_share];
+    let total: f64 = weights.iter().sum::<f64>() * params.scales.len() as f64;
     for &s in &params.scales {
         for (g, w) in fitted.iter().zip(&weights) {
-            gaussians.push(g.scaled(s));
-            shares.push(*w);
+            parts.push(Part::Gaussian(g.scaled(s)));
+            shares.push(widened_share * w / total);
         }
     }
-    Ok(Proposal::new(
-        space,
-        gaussians,
-        &shares,
-        params.uniform_share,
-        params.evaluations,
-    ))
+    // The fitted parts share in proportion to their groups' successes: about their parts'
+    // shares of the success volume.
+    let points: usize = own.iter().map(|(_, n)| n).sum();
+    for (part, n) in own {
+        parts.push(part);
+        shares.push(fitted_share * n as f64 / points as f64);
+    }
+    Ok(Proposal::new(space, parts, &shares, params.evaluations))
 }
 
-/// Estimates the success volume of `evaluator` around `family` outside a run, with the streams a
+/// Estimates the success volume of `evaluator` around `family` and `successes` (any points of S
+/// spread over it, e.g. a run's step-1 successes; may be empty) outside a run, with the streams a
 /// run of `seed` would use (no store): for measurements and tests.
 pub fn estimate_volume(
     space: &ParamSpace,
     evaluator: &dyn crate::evaluator::Evaluator,
     family: &Family,
+    successes: &[Vec<f64>],
     params: &VolumeParams,
     seed: u64,
 ) -> Result<Volume> {
@@ -383,7 +438,7 @@ pub fn estimate_volume(
         &family.task,
         &mut hooks,
     )?;
-    estimate(&mut ctx, family, (family.m(), family.k()))?.ok_or_else(|| {
+    estimate(&mut ctx, family, (family.m(), family.k()), successes)?.ok_or_else(|| {
         Error::invalid(
             "volume.evaluations",
             "volume.evaluations = 0: set a budget of at least 1000 evaluations",
