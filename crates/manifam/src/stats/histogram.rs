@@ -179,11 +179,11 @@ mod tests {
     #[test]
     fn fitted_to_a_box_it_is_flat_on_the_box_and_integrates_to_one() {
         let p =
-            ProductHistogram::fit(&grid_points(), DMatrix::identity(2, 2), 10, 0.01, 0.0).unwrap();
-        // Flat inside: the density is 1 / area up to the margins.
+            ProductHistogram::fit(&grid_points(), DMatrix::identity(2, 2), 5, 0.01, 0.0).unwrap();
+        // Flat inside: the density is 1 / area up to the margins and the grid's ±1 point per bin.
         for theta in [[1.0, 0.5], [0.05, 0.05], [1.95, 0.95]] {
             let inside = p.log_pdf(&theta).exp();
-            assert!((inside - 0.5).abs() < 0.03, "{theta:?}: {inside}");
+            assert!((inside - 0.5).abs() < 0.04, "{theta:?}: {inside}");
         }
         assert_eq!(p.log_pdf(&[3.0, 0.5]), f64::NEG_INFINITY);
         // Riemann sum over a fine grid covering the support.

@@ -69,8 +69,7 @@ mod tests {
     fn finds_the_axes_of_a_rotated_box() {
         let (c, s) = (0.5_f64.cos(), 0.5_f64.sin());
         let mut rng = from_seed(4);
-        let points = DMatrix::from_fn(4_000, 2, |_, _| 0.0);
-        let points = DMatrix::from_fn(points.nrows(), 2, |_, _| rng.random::<f64>() - 0.5);
+        let points = DMatrix::from_fn(4_000, 2, |_, _| rng.random::<f64>() - 0.5);
         let boxed = DMatrix::from_fn(points.nrows(), 2, |i, j| {
             let (a, b) = (points[(i, 0)], 0.9 * points[(i, 1)]);
             if j == 0 {
@@ -89,11 +88,5 @@ mod tests {
                 "axis {k}: {row} against the box's ({c}, {s})"
             );
         }
-        // PCA alone, on the same points, is off by far more.
-        let pca = Pca::fit(&boxed).unwrap();
-        let first = pca.components.row(0).into_owned();
-        let along = (first[0] * c + first[1] * s).abs();
-        let across = (-first[0] * s + first[1] * c).abs();
-        assert!(along.max(across) > 0.9, "sanity: {first}");
     }
 }

@@ -21,7 +21,7 @@
 //!   leaves out);
 //! - **the fitted parts** (share `fitted_share`, split in proportion to the successes of their
 //!   groups): one part per group of step 1's successes, a Gaussian or a flat-topped product of
-//!   per-axis histograms, whichever would weigh held-out successes most evenly ([`fitted`]). A
+//!   per-axis histograms, whichever would weigh held-out successes most evenly (`volume/fitted.rs`). A
 //!   Gaussian fits a flat-topped region badly at its edges, where its density falls off while the
 //!   region's does not; a histogram product in the right frame is flat there.
 //!
