@@ -7,12 +7,15 @@ pub mod binomial;
 pub mod cluster;
 pub mod downsample;
 pub mod gmm;
+pub mod histogram;
+pub mod ica;
 pub mod mvn;
 pub mod pca;
 
 pub use binomial::RateInterval;
 pub use downsample::Downsampler;
 pub use gmm::{Gmm, GmmInit, GmmParams};
+pub use histogram::ProductHistogram;
 pub use mvn::Gaussian;
 pub use pca::Pca;
 
