@@ -14,7 +14,7 @@
 //! continues below r (up to `max_validations` validations) and a candidate never accepted is
 //! discarded. Rates are means over every evaluation, repeats included. This is the `paper`
 //! variant's search; the default's scale per strategy, widened past r_max where its strategies
-//! allow, is [`search_per_strategy`].
+//! allow, is `search_per_strategy`.
 
 use super::exec::Ctx;
 use super::refine::Model;
