@@ -305,11 +305,14 @@ const CENTRE_VALIDATIONS: usize = 3;
 /// widens r (strategies whose probes fell below c by chance, or an evaluator that fails at
 /// random, leave it above), by [`next_validation_scale`], at most [`CENTRE_VALIDATIONS`]
 /// validations. The validation handed out is the one in the middle of the band, else the one
-/// closest to c of those reaching c − ε/2 (c itself for a widened r; with `repeats` > 1 its
-/// interval's lower end must also reach c − ε), else the last: (r, trial).
+/// closest to c of those reaching c − ε/2 (c itself for a widened r), else the last: (r, trial).
+/// With `repeats` > 1 it is [`shrink_to_bound`] instead.
 fn centre_in_band(ctx: &mut Ctx, model: &Model, k: usize, r: f64) -> Result<(f64, Trial)> {
     let p = ctx.params;
     let (c, eps) = (p.c_succ_rate, p.eps_succ);
+    if p.repeats > 1 {
+        return shrink_to_bound(ctx, model, k, r);
+    }
     let mut rr = r;
     let mut seen: Vec<(f64, Trial)> = Vec::new();
     for validation in 0..CENTRE_VALIDATIONS {
@@ -349,6 +352,33 @@ fn centre_in_band(ctx: &mut Ctx, model: &Model, k: usize, r: f64) -> Result<(f64
         .min_by(|a, b| (a.1 .1.rate - c).abs().total_cmp(&(b.1 .1.rate - c).abs()))
         .map_or(seen.len() - 1, |(i, _)| i);
     Ok(seen.swap_remove(best))
+}
+
+/// Validation with `repeats` > 1: the interval's lower end must reach c − ε, which already keeps
+/// the rate off the band's lower edge, while a rate centred at c would leave the lower end of a
+/// few hundred repeated trials below it. r shrinks by [`CENTRE_STEP`] until the lower end
+/// reaches c − ε, at most [`CENTRE_VALIDATIONS`] validations; the last is handed out.
+fn shrink_to_bound(ctx: &mut Ctx, model: &Model, k: usize, r: f64) -> Result<(f64, Trial)> {
+    let p = ctx.params;
+    let bound = p.c_succ_rate - p.eps_succ;
+    let mut rr = r;
+    let mut validation = 0;
+    loop {
+        let t = trial_as(
+            ctx,
+            model,
+            Some(k),
+            Stage::Validate,
+            validation,
+            p.n_validate,
+            rr,
+        )?;
+        validation += 1;
+        if t.interval.low >= bound || validation >= CENTRE_VALIDATIONS {
+            return Ok((rr, t));
+        }
+        rr *= CENTRE_STEP;
+    }
 }
 
 /// Fixed factor of a validation's scale step: down when the rate is below c, up (1 / it) above.
