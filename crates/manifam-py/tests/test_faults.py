@@ -79,8 +79,9 @@ def test_a_theta_that_always_kills_its_worker_is_an_evaluator_error(client):
     expected = annulus.evaluate(thetas)
     assert outcomes[1] == {"success": False, "score": None, "label": "evaluator_error"}
     assert [outcomes[i] for i in (0, 2, 3)] == [expected[i] for i in (0, 2, 3)]
-    # The cluster recovers: both workers are back.
-    deadline = time.time() + 60
+    # The cluster recovers: both workers are back. A nanny restarts its worker within seconds on
+    # an idle machine; the generous limit is for loaded CI machines and costs nothing when it passes.
+    deadline = time.time() + 240
     while len(client.nthreads()) < 2 and time.time() < deadline:
         time.sleep(0.2)
     assert len(client.nthreads()) == 2

@@ -13,6 +13,48 @@ use crate::task::Task;
 use nalgebra::DMatrix;
 use rayon::prelude::*;
 
+/// The [`Task`] and [`KnownAnswer`] of a wrapper around a known task: everything is the inner
+/// task's except the success ceiling, which the wrapper's success probability lowers.
+macro_rules! wraps_known_task {
+    ($wrapper:ident, $probability:ident) => {
+        impl<T: KnownAnswer> Task for $wrapper<T> {
+            fn name(&self) -> &str {
+                &self.name
+            }
+            fn description(&self) -> &str {
+                &self.description
+            }
+            fn space(&self) -> &ParamSpace {
+                self.inner.space()
+            }
+            fn slice_dims(&self) -> (usize, usize) {
+                self.inner.slice_dims()
+            }
+        }
+
+        impl<T: KnownAnswer> KnownAnswer for $wrapper<T> {
+            fn true_mode(&self, theta: &[f64]) -> Option<usize> {
+                self.inner.true_mode(theta)
+            }
+            fn n_modes(&self) -> usize {
+                self.inner.n_modes()
+            }
+            fn success_volume_fraction(&self) -> f64 {
+                self.inner.success_volume_fraction()
+            }
+            fn mode_shares(&self) -> Vec<f64> {
+                self.inner.mode_shares()
+            }
+            fn sample_region(&self, n: usize, rng: &mut crate::rng::Rng) -> DMatrix<f64> {
+                self.inner.sample_region(n, rng)
+            }
+            fn success_ceiling(&self) -> f64 {
+                self.$probability * self.inner.success_ceiling()
+            }
+        }
+    };
+}
+
 /// Wraps a known task: a θ in the inner region succeeds only when a hash of θ, read as a number in
 /// [0, 1), falls below `p_max`.
 #[derive(Debug, Clone)]
@@ -70,41 +112,7 @@ impl<T: KnownAnswer> Evaluator for Noisy<T> {
     }
 }
 
-impl<T: KnownAnswer> Task for Noisy<T> {
-    fn name(&self) -> &str {
-        &self.name
-    }
-    fn description(&self) -> &str {
-        &self.description
-    }
-    fn space(&self) -> &ParamSpace {
-        self.inner.space()
-    }
-    fn slice_dims(&self) -> (usize, usize) {
-        self.inner.slice_dims()
-    }
-}
-
-impl<T: KnownAnswer> KnownAnswer for Noisy<T> {
-    fn true_mode(&self, theta: &[f64]) -> Option<usize> {
-        self.inner.true_mode(theta)
-    }
-    fn n_modes(&self) -> usize {
-        self.inner.n_modes()
-    }
-    fn success_volume_fraction(&self) -> f64 {
-        self.inner.success_volume_fraction()
-    }
-    fn mode_shares(&self) -> Vec<f64> {
-        self.inner.mode_shares()
-    }
-    fn sample_region(&self, n: usize, rng: &mut crate::rng::Rng) -> DMatrix<f64> {
-        self.inner.sample_region(n, rng)
-    }
-    fn success_ceiling(&self) -> f64 {
-        self.p_max * self.inner.success_ceiling()
-    }
-}
+wraps_known_task!(Noisy, p_max);
 
 /// Wraps a known task: a θ in the inner region succeeds with probability `p_in` at each
 /// evaluation, the coin drawn from the evaluation's seed ([`crate::batch`]), so the same θ
@@ -184,41 +192,7 @@ impl<T: KnownAnswer> Evaluator for Flaky<T> {
     }
 }
 
-impl<T: KnownAnswer> Task for Flaky<T> {
-    fn name(&self) -> &str {
-        &self.name
-    }
-    fn description(&self) -> &str {
-        &self.description
-    }
-    fn space(&self) -> &ParamSpace {
-        self.inner.space()
-    }
-    fn slice_dims(&self) -> (usize, usize) {
-        self.inner.slice_dims()
-    }
-}
-
-impl<T: KnownAnswer> KnownAnswer for Flaky<T> {
-    fn true_mode(&self, theta: &[f64]) -> Option<usize> {
-        self.inner.true_mode(theta)
-    }
-    fn n_modes(&self) -> usize {
-        self.inner.n_modes()
-    }
-    fn success_volume_fraction(&self) -> f64 {
-        self.inner.success_volume_fraction()
-    }
-    fn mode_shares(&self) -> Vec<f64> {
-        self.inner.mode_shares()
-    }
-    fn sample_region(&self, n: usize, rng: &mut crate::rng::Rng) -> DMatrix<f64> {
-        self.inner.sample_region(n, rng)
-    }
-    fn success_ceiling(&self) -> f64 {
-        self.p_in * self.inner.success_ceiling()
-    }
-}
+wraps_known_task!(Flaky, p_in);
 
 #[cfg(test)]
 mod tests {
