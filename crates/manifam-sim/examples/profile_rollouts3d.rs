@@ -7,6 +7,9 @@
 //! `spacing` = the platform grid's cell in m); keys prefixed with
 //! `ref.` set a reference scene (defaults: the scene's own) whose outcomes are compared:
 //! label flips and the median and largest |Δangle|. Example: `40 1 ref.tol=0 ref.stop=0`.
+//! `save=FILE` writes each θ's label, angle (degrees) and axis to FILE; `against=FILE` compares
+//! the outcomes with such a file written by another build (the same N and SEED), so a change of
+//! the code can be checked the way `ref.` checks a change of the settings.
 use manifam_sim::hand3d::scene::{Hand3d, SceneParams};
 use manifam_sim::tasks3d::Rotate3d;
 use rand::Rng as _;
@@ -34,9 +37,14 @@ fn main() {
     let mut p = SceneParams::default();
     let mut r = SceneParams::default();
     let mut compare = false;
+    let (mut save, mut against) = (None, None);
     for kv in args.iter().skip(3) {
         let (k, v) = kv.split_once('=').expect("KEY=VALUE");
-        if let Some(k) = k.strip_prefix("ref.") {
+        if k == "save" {
+            save = Some(v.to_string());
+        } else if k == "against" {
+            against = Some(v.to_string());
+        } else if let Some(k) = k.strip_prefix("ref.") {
             set(&mut r, k, v);
             compare = true;
         } else {
@@ -61,7 +69,7 @@ fn main() {
         successes += usize::from(o.success);
         steps += r.steps;
         sweeps += r.sweeps;
-        out.push((o.label, r.angle_deg));
+        out.push((o.label, r.angle_deg, r.axis));
     }
     let dt = t0.elapsed().as_secs_f64();
     println!(
@@ -71,13 +79,50 @@ fn main() {
         sweeps as f64 / steps as f64,
         dt * 1e6 / steps as f64
     );
+    if let Some(path) = save {
+        let text: String = out
+            .iter()
+            .map(|(l, a, x)| format!("{l:?} {a:.17e} {:.17e} {:.17e} {:.17e}\n", x.x, x.y, x.z))
+            .collect();
+        std::fs::write(&path, text).expect("writable save file");
+    }
+    if let Some(path) = against {
+        let text = std::fs::read_to_string(&path).expect("readable file of outcomes");
+        let theirs: Vec<(String, f64)> = text
+            .lines()
+            .map(|l| {
+                let mut it = l.split_whitespace();
+                let label = it.next().expect("a label").to_string();
+                (
+                    label,
+                    it.next().expect("an angle").parse().expect("an angle"),
+                )
+            })
+            .collect();
+        assert_eq!(theirs.len(), n, "{path} holds another number of θ");
+        let mut flips = 0;
+        let mut d = Vec::new();
+        let mut same = 0;
+        for ((label, angle, _), (l2, a2)) in out.iter().zip(&theirs) {
+            flips += usize::from(format!("{label:?}") != *l2);
+            same += usize::from(angle.to_bits() == a2.to_bits());
+            d.push((angle - a2).abs());
+        }
+        d.sort_by(f64::total_cmp);
+        println!(
+            "against {path}: {flips} label changes of {n}; {same} angles bit-identical; |Δangle| median {:.6}°, 90 % {:.6}°, max {:.6}°",
+            d[n / 2],
+            d[(9 * n) / 10],
+            d[n - 1]
+        );
+    }
     if compare {
         let rt =
             Rotate3d::new("rotate3d", Arc::new(Hand3d::new(r).unwrap()), (18.0, 36.0)).unwrap();
         let mut flips = 0;
         let mut d = Vec::new();
         let mut rs = 0;
-        for (t, (label, angle)) in thetas.iter().zip(&out) {
+        for (t, (label, angle, _)) in thetas.iter().zip(&out) {
             let (o, r) = rt.record(t, None);
             rs += usize::from(o.success);
             flips += usize::from(o.label != *label);

@@ -35,8 +35,12 @@
 //! side is an O(N) product too. Every buffer is allocated in [`Finger::new`], so stepping
 //! allocates nothing.
 
-use super::linalg::{left_jacobian_inv, skew, spd_inverse4};
-use nalgebra::{Matrix3, Matrix4, Matrix6, Matrix6x4, UnitQuaternion, Vector3, Vector4, Vector6};
+use super::linalg::{
+    articulated_joint, left_jacobian_inv, mul_6x4, mul_6x4_t, skew, Cols6x4, Cols6x6,
+};
+use nalgebra::{Matrix3, Matrix6x4, UnitQuaternion, Vector3};
+#[cfg(test)]
+use nalgebra::{Matrix6, Vector4, Vector6};
 
 /// Unknowns per joint: three rotation rates and one slide rate.
 pub const DOF_PER_JOINT: usize = 4;
@@ -134,11 +138,11 @@ pub struct Finger {
     /// Motion subspace of each joint (6 × 4, world frame about the base point).
     motion: Vec<Matrix6x4<f64>>,
     /// Spatial inertia of each link about the base point.
-    spatial: Vec<Matrix6<f64>>,
-    /// Articulated-body factor: Uᵢ = I^Aᵢ Sᵢ and Dᵢ⁻¹ = (Sᵢᵀ Uᵢ + armature)⁻¹.
-    aba_u: Vec<Matrix6x4<f64>>,
-    aba_dinv: Vec<Matrix4<f64>>,
-    vel6: Vec<Vector6<f64>>,
+    spatial: Vec<Cols6x6>,
+    /// Articulated-body factor: Uᵢ Dᵢ⁻¹ and Dᵢ⁻¹, with Uᵢ = I^Aᵢ Sᵢ and Dᵢ = Sᵢᵀ Uᵢ + armature
+    /// (by columns).
+    aba_ud: Vec<Cols6x4>,
+    aba_dinv: Vec<[[f64; 4]; 4]>,
 }
 
 impl Finger {
@@ -198,10 +202,9 @@ impl Finger {
             acom: vec![Vector3::zeros(); n],
             rhs: vec![0.0; d],
             motion: vec![Matrix6x4::zeros(); n],
-            spatial: vec![Matrix6::zeros(); n],
-            aba_u: vec![Matrix6x4::zeros(); n],
-            aba_dinv: vec![Matrix4::zeros(); n],
-            vel6: vec![Vector6::zeros(); n],
+            spatial: vec![[[0.0; 6]; 6]; n],
+            aba_ud: vec![[[0.0; 6]; 4]; n],
+            aba_dinv: vec![[[0.0; 4]; 4]; n],
         };
         f.kinematics();
         f
@@ -292,8 +295,8 @@ impl Finger {
             self.frame[i] = r;
             self.phi[i] = self.rel[i].scaled_axis();
             self.jlt[i] = left_jacobian_inv(self.phi[i]).transpose();
-            let d_prev = prev * z;
-            let d = r * z;
+            let d_prev = prev.column(2).into_owned();
+            let d = r.column(2).into_owned();
             let half = 0.5 * self.slide[i];
             self.pivot[i] = self.o[i] + d_prev * half;
             self.sdir[i] = (d_prev + d) * 0.5;
@@ -363,34 +366,60 @@ impl Finger {
         m
     }
 
-    /// Spatial inertia of link i about the base point, acting on (ω; v).
-    fn spatial_inertia(&self, i: usize) -> Matrix6<f64> {
+    /// Spatial inertia of link i about the base point, acting on (ω; v), by columns:
+    /// [[I_c − m [c]×², m [c]×], [−m [c]×, m 1]] with I_c = R diag(I) Rᵀ and c the centre of
+    /// mass from the base point. Written entry by entry (the generic 3 × 3 products cost
+    /// several times the arithmetic), with −[c]×² = |c|² 1 − c cᵀ.
+    fn spatial_inertia(&self, i: usize) -> Cols6x6 {
         let m = self.mass[i];
         let c = self.com[i] - self.spec.base;
-        let r = self.frame[i];
-        let ic = r * Matrix3::from_diagonal(&self.inertia[i]) * r.transpose();
-        let sc = skew(c);
-        let mut out = Matrix6::zeros();
-        out.fixed_view_mut::<3, 3>(0, 0)
-            .copy_from(&(ic - sc * sc * m));
-        out.fixed_view_mut::<3, 3>(0, 3).copy_from(&(sc * m));
-        out.fixed_view_mut::<3, 3>(3, 0).copy_from(&(-sc * m));
-        out.fixed_view_mut::<3, 3>(3, 3)
-            .copy_from(&(Matrix3::identity() * m));
+        let r = &self.frame[i];
+        let d = &self.inertia[i];
+        let c2 = c.norm_squared();
+        let mut out = [[0.0; 6]; 6];
+        for a in 0..3 {
+            for b in 0..=a {
+                let ic = r[(a, 0)] * d.x * r[(b, 0)]
+                    + r[(a, 1)] * d.y * r[(b, 1)]
+                    + r[(a, 2)] * d.z * r[(b, 2)];
+                let sq = if a == b {
+                    c2 - c[a] * c[a]
+                } else {
+                    -c[a] * c[b]
+                };
+                let v = ic + m * sq;
+                out[b][a] = v;
+                out[a][b] = v;
+            }
+        }
+        // m [c]× in the upper right block (rows 0–2, columns 3–5), its transpose −m [c]× in
+        // the lower left, m 1 in the lower right.
+        let sc = skew(c) * m;
+        for a in 0..3 {
+            for b in 0..3 {
+                out[3 + b][a] = sc[(a, b)];
+                out[b][3 + a] = -sc[(a, b)];
+            }
+            out[3 + a][3 + a] = m;
+        }
         out
     }
 
     /// out = M(q) x in O(N): link velocities from x, then momenta summed from the tip.
-    /// Valid after [`Finger::prepare`] has built the motion subspaces and inertias.
-    pub(crate) fn mass_times(&mut self, x: &[f64], out: &mut [f64]) {
+    /// Valid after [`Finger::prepare`] has built the motion subspaces and inertias. The step
+    /// does not need it (see [`Finger::prepare`]); the test of the factorisation assembles M
+    /// with it.
+    #[cfg(test)]
+    pub(crate) fn mass_times(&self, x: &[f64], out: &mut [f64]) {
         let mut v = Vector6::zeros();
+        let mut vel6 = vec![Vector6::zeros(); self.n];
         for i in 0..self.n {
             v += self.motion[i] * Vector4::from_column_slice(&x[4 * i..4 * i + 4]);
-            self.vel6[i] = v;
+            vel6[i] = v;
         }
         let mut f = Vector6::zeros();
         for i in (0..self.n).rev() {
-            f += self.spatial[i] * self.vel6[i];
+            f += Matrix6::from_column_slice(self.spatial[i].as_flattened()) * vel6[i];
             let t = self.motion[i].transpose() * f;
             out[4 * i..4 * i + 4].copy_from_slice(t.as_slice());
         }
@@ -398,22 +427,24 @@ impl Finger {
 
     /// Builds A = M + hD + h²K (as the articulated-body factor), and replaces u by the free
     /// velocity A⁻¹ (M u + h (Q_e + Q_ext − c(q, u))). Call after [`Finger::kinematics`].
+    ///
+    /// Since M = A − B with the diagonal armature B = hD + h²K, the free velocity is
+    /// u + A⁻¹ (h (Q_e + Q_ext − c) − B u): one solve and no product with M.
     pub(crate) fn prepare(&mut self, h: f64, g: Vector3<f64>) {
         let n = self.n;
         for i in 0..n {
             self.motion[i] = self.motion_subspace(i);
             self.spatial[i] = self.spatial_inertia(i);
         }
-        let mut rhs = std::mem::take(&mut self.rhs);
-        let u = std::mem::take(&mut self.u);
-        self.mass_times(&u, &mut rhs);
-        self.u = u;
-        self.rhs = rhs;
+        let c = h * self.spec.damping_time + h * h;
+        let armature = self.k.map(|k| k * c);
+        for (k, (r, u)) in self.rhs.iter_mut().zip(&self.u).enumerate() {
+            *r = -armature[k % 4] * u;
+        }
         // Recursive Newton–Euler with zero joint accelerations and base acceleration −g gives
         // the Coriolis, centrifugal and gravity load c(q, u).
         // Aᵢ = A_{i−1} + α_{i−1} × r + Ω_{i−1} × (Ω_{i−1} × r + ½(ṡᵢ + ṡ_{i−1}) d_{i−1}) + ṡᵢ ṁᵢ
         // for the pivot point of link i (r = Pᵢ − P_{i−1}), ṁᵢ = ½(Ω_{i−1} × d_{i−1} + Ωᵢ × dᵢ).
-        let z = Vector3::z();
         let mut om_prev = Vector3::zeros();
         let mut al_prev = Vector3::zeros();
         let mut a_p = -g;
@@ -426,8 +457,8 @@ impl Finger {
             let om = self.omega[i];
             let al = al_prev + om_prev.cross(&w);
             self.alpha[i] = al;
-            let d_prev = self.parent[i] * z;
-            let d = self.frame[i] * z;
+            let d_prev = self.parent[i].column(2).into_owned();
+            let d = self.frame[i].column(2).into_owned();
             let r = self.pivot[i] - p_prev;
             let mdot = (om_prev.cross(&d_prev) + om.cross(&d)) * 0.5;
             a_p += al_prev.cross(&r)
@@ -474,43 +505,71 @@ impl Finger {
                 * (dvec.dot(&self.tip_force) - dvec.dot(&f_sub) - self.k[3] * self.slide[i]
                     + self.load[4 * i + 3]);
         }
-        let c = h * self.spec.damping_time + h * h;
-        let armature = Matrix4::from_diagonal(&Vector4::from_column_slice(&self.k)) * c;
-        let mut carry = Matrix6::zeros();
+        // I^A of the subtree below the current joint, the carry from its child.
+        let mut ia: Cols6x6 = [[0.0; 6]; 6];
         for i in (0..n).rev() {
-            let ia = self.spatial[i] + carry;
-            let s_i = self.motion[i];
-            let u_i = ia * s_i;
-            let d_i = s_i.transpose() * u_i + armature;
+            let sp = &self.spatial[i];
+            for (col, add) in ia.iter_mut().zip(sp) {
+                for (x, y) in col.iter_mut().zip(add) {
+                    *x += y;
+                }
+            }
             // D is symmetric positive definite (a principal block of an SPD matrix plus a
             // positive diagonal).
-            let dinv = spd_inverse4(&d_i);
-            carry = ia - u_i * dinv * u_i.transpose();
-            self.aba_u[i] = u_i;
+            let (ud, dinv) = articulated_joint(&mut ia, &self.motion[i].data.0, &armature);
+            self.aba_ud[i] = ud;
             self.aba_dinv[i] = dinv;
         }
-        let mut u = std::mem::take(&mut self.u);
-        u.copy_from_slice(&self.rhs);
-        self.solve(&mut u);
-        self.u = u;
+        let mut du = std::mem::take(&mut self.rhs);
+        self.solve(&mut du);
+        for (u, d) in self.u.iter_mut().zip(&du) {
+            *u += d;
+        }
+        self.rhs = du;
     }
 
     /// Solves A x = b in place with the factor from the last [`Finger::prepare`]: the
     /// articulated-body recursion's bias pass from the tip, then its acceleration pass.
     pub(crate) fn solve(&self, x: &mut [f64]) {
-        let mut p = Vector6::zeros();
-        for i in (0..self.n).rev() {
-            let b = Vector4::from_column_slice(&x[4 * i..4 * i + 4]);
-            let u = b - self.motion[i].transpose() * p;
-            x[4 * i..4 * i + 4].copy_from_slice(u.as_slice());
-            p += self.aba_u[i] * (self.aba_dinv[i] * u);
+        self.solve_sparse(x, self.n);
+    }
+
+    /// [`Finger::solve`] for a right-hand side that is zero past the first `joints` joints (a
+    /// force on link k − 1 moves joints 0 … k − 1 only): the bias pass starts at the last
+    /// non-zero joint, as the skipped joints would add exact zeros.
+    pub(crate) fn solve_sparse(&self, x: &mut [f64], joints: usize) {
+        // Bias pass: uᵢ = bᵢ − Sᵢᵀ p, p += Uᵢ Dᵢ⁻¹ uᵢ.
+        let mut p = [0.0; 6];
+        for i in (0..joints.min(self.n)).rev() {
+            let xi: &mut [f64; 4] = (&mut x[4 * i..4 * i + 4]).try_into().expect("4 rates");
+            let sp = mul_6x4_t(&self.motion[i].data.0, &p);
+            for (b, t) in xi.iter_mut().zip(&sp) {
+                *b -= t;
+            }
+            let q = mul_6x4(&self.aba_ud[i], xi);
+            for (pk, qk) in p.iter_mut().zip(&q) {
+                *pk += qk;
+            }
         }
-        let mut a = Vector6::zeros();
+        // Acceleration pass: xᵢ = Dᵢ⁻¹ uᵢ − (Uᵢ Dᵢ⁻¹)ᵀ a (D⁻¹ is symmetric), a += Sᵢ xᵢ.
+        let mut a = [0.0; 6];
         for i in 0..self.n {
-            let u = Vector4::from_column_slice(&x[4 * i..4 * i + 4]);
-            let xi = self.aba_dinv[i] * (u - self.aba_u[i].transpose() * a);
-            x[4 * i..4 * i + 4].copy_from_slice(xi.as_slice());
-            a += self.motion[i] * xi;
+            let xi: &mut [f64; 4] = (&mut x[4 * i..4 * i + 4]).try_into().expect("4 rates");
+            let ua = mul_6x4_t(&self.aba_ud[i], &a);
+            let dinv = &self.aba_dinv[i];
+            let mut out = [0.0; 4];
+            for r in 0..4 {
+                let mut t = -ua[r];
+                for c in 0..4 {
+                    t += dinv[c][r] * xi[c];
+                }
+                out[r] = t;
+            }
+            *xi = out;
+            let v = mul_6x4(&self.motion[i].data.0, xi);
+            for (ak, vk) in a.iter_mut().zip(&v) {
+                *ak += vk;
+            }
         }
     }
 
@@ -620,6 +679,20 @@ mod tests {
         let scale = x_dense.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
         for (a, b) in x_aba.iter().zip(&x_dense) {
             assert!((a - b).abs() <= 1e-9 * scale, "{a} vs {b}");
+        }
+        // A right-hand side that is zero past joint k: the shortened bias pass gives the
+        // same bits as the full solve.
+        for k in [1, 3, f.n] {
+            let mut rhs = b.clone();
+            rhs[4 * k..].fill(0.0);
+            let (mut full, mut sparse) = (rhs.clone(), rhs);
+            f.solve(&mut full);
+            f.solve_sparse(&mut sparse, k);
+            assert_eq!(full, sparse, "joints = {k}");
+            assert!(
+                k == f.n || full.iter().skip(4 * k).any(|v| *v != 0.0),
+                "the response reaches past k"
+            );
         }
     }
 }

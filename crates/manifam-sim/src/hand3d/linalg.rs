@@ -69,6 +69,93 @@ pub fn spd_inverse4(a: &Matrix4<f64>) -> Matrix4<f64> {
     out
 }
 
+/// A 6 × 4 block stored by columns (nalgebra's layout): `m[c][r]` is row r of column c.
+pub type Cols6x4 = [[f64; 6]; 4];
+/// A 6 × 6 block stored by columns: `m[c][r]`.
+pub type Cols6x6 = [[f64; 6]; 6];
+
+/// y = S x for a 6 × 4 block S.
+#[inline]
+pub fn mul_6x4(s: &Cols6x4, x: &[f64; 4]) -> [f64; 6] {
+    let mut y = [0.0; 6];
+    for c in 0..4 {
+        for r in 0..6 {
+            y[r] += s[c][r] * x[c];
+        }
+    }
+    y
+}
+
+/// y = Sᵀ v for a 6 × 4 block S.
+#[inline]
+pub fn mul_6x4_t(s: &Cols6x4, v: &[f64; 6]) -> [f64; 4] {
+    let mut y = [0.0; 4];
+    for c in 0..4 {
+        let mut t = 0.0;
+        for r in 0..6 {
+            t += s[c][r] * v[r];
+        }
+        y[c] = t;
+    }
+    y
+}
+
+/// One joint of the articulated-body factorisation. From the articulated inertia I^A
+/// (symmetric) and the joint's motion subspace S: U = I^A S, D = Sᵀ U + diag(armature);
+/// returns (U D⁻¹, D⁻¹) and overwrites I^A with I^A − U D⁻¹ Uᵀ, what the joint passes on to its
+/// parent. Plain loops over fixed arrays, which the compiler unrolls (the generic matrix
+/// products cost about three times as many instructions); the carry is formed on its lower
+/// triangle and mirrored, since it is symmetric.
+#[inline]
+pub fn articulated_joint(
+    ia: &mut Cols6x6,
+    s: &Cols6x4,
+    armature: &[f64; 4],
+) -> (Cols6x4, [[f64; 4]; 4]) {
+    let mut u = [[0.0; 6]; 4];
+    for c in 0..4 {
+        for k in 0..6 {
+            let sk = s[c][k];
+            for r in 0..6 {
+                u[c][r] += ia[k][r] * sk;
+            }
+        }
+    }
+    let mut d = Matrix4::zeros();
+    for a in 0..4 {
+        for b in 0..=a {
+            let mut t = 0.0;
+            for r in 0..6 {
+                t += s[a][r] * u[b][r];
+            }
+            d[(a, b)] = t;
+        }
+        d[(a, a)] += armature[a];
+    }
+    let dinv = spd_inverse4(&d).data.0;
+    let mut ud = [[0.0; 6]; 4];
+    for c in 0..4 {
+        for b in 0..4 {
+            let w = dinv[c][b];
+            for r in 0..6 {
+                ud[c][r] += u[b][r] * w;
+            }
+        }
+    }
+    for k in 0..6 {
+        for r in k..6 {
+            let mut t = 0.0;
+            for c in 0..4 {
+                t += ud[c][r] * u[c][k];
+            }
+            let v = ia[k][r] - t;
+            ia[k][r] = v;
+            ia[r][k] = v;
+        }
+    }
+    (ud, dinv)
+}
+
 /// In-place Cholesky factor L (lower triangle, row-major) of a symmetric positive definite n × n
 /// matrix; the reciprocals of L's diagonal go to `inv_diag`. Row-oriented (Banachiewicz), so
 /// every inner product runs over contiguous row prefixes.

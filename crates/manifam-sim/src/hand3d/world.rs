@@ -216,10 +216,14 @@ struct Row {
     finger: usize,
     jf: Vec<f64>,
     wf: Vec<f64>,
+    /// Length of the prefix of `jf` that may be non-zero: a point on link k moves with the
+    /// joints 0 … k only, so the row's velocity needs only their 4(k + 1) rates.
+    jlen: usize,
     /// A second finger part, for finger–finger contacts.
     finger2: usize,
     jf2: Vec<f64>,
     wf2: Vec<f64>,
+    jlen2: usize,
     body: bool,
     jb: [f64; 6],
     wb: [f64; 6],
@@ -286,6 +290,8 @@ pub struct World {
     inv_inertia: Matrix3<f64>,
     /// Per finger: a box (min, max corner) around its capsules, grown by radius and margin.
     bounds: Vec<(Vector3<f64>, Vector3<f64>)>,
+    /// The cuboid's (v; ω) while the rows are solved, written back after the sweeps.
+    vb: [f64; 6],
 }
 
 /// Cells of the face grid along a half extent h: ⌈2h/spacing⌉, at least 1.
@@ -327,6 +333,7 @@ impl World {
             time: 0.0,
             inv_inertia: Matrix3::zeros(),
             bounds: Vec::new(),
+            vb: [0.0; 6],
             rows: Vec::new(),
             n_rows: 0,
             cache: Vec::new(),
@@ -390,9 +397,11 @@ impl World {
             finger: NONE,
             jf: vec![0.0; max_dof],
             wf: vec![0.0; max_dof],
+            jlen: 0,
             finger2: NONE,
             jf2: vec![0.0; max_dof],
             wf2: vec![0.0; max_dof],
+            jlen2: 0,
             body: false,
             jb: [0.0; 6],
             wb: [0.0; 6],
@@ -423,6 +432,8 @@ impl World {
         let r = &mut self.rows[i];
         r.finger = NONE;
         r.finger2 = NONE;
+        r.jlen = 0;
+        r.jlen2 = 0;
         r.body = false;
         r.bias = 0.0;
         r.gamma = 0.0;
@@ -444,15 +455,16 @@ impl World {
         let fin = &self.fingers[f].finger;
         let d = fin.dof();
         let row = &mut self.rows[ri];
-        let (slot, jf, wf) = if row.finger == NONE {
-            (&mut row.finger, &mut row.jf, &mut row.wf)
+        let (slot, jf, wf, jlen) = if row.finger == NONE {
+            (&mut row.finger, &mut row.jf, &mut row.wf, &mut row.jlen)
         } else {
-            (&mut row.finger2, &mut row.jf2, &mut row.wf2)
+            (&mut row.finger2, &mut row.jf2, &mut row.wf2, &mut row.jlen2)
         };
         *slot = f;
+        *jlen = 4 * (link + 1);
         fin.point_jacobian(link, p, n, &mut jf[..d]);
         wf[..d].copy_from_slice(&jf[..d]);
-        fin.solve(&mut wf[..d]);
+        fin.solve_sparse(&mut wf[..d], link + 1);
     }
 
     /// Body part for a force +λ n on the cuboid at p (row velocity n·v_body(p) · sign).
@@ -476,19 +488,15 @@ impl World {
     }
 
     fn finish_row(&mut self, ri: usize) {
-        let d = if self.rows[ri].finger == NONE {
-            0
-        } else {
-            self.fingers[self.rows[ri].finger].finger.dof()
-        };
         let row = &mut self.rows[ri];
+        let d = if row.finger == NONE { 0 } else { row.jlen };
         let mut jw: f64 = row.jf[..d]
             .iter()
             .zip(&row.wf[..d])
             .map(|(a, b)| a * b)
             .sum();
         if row.finger2 != NONE {
-            let d2 = self.fingers[row.finger2].finger.dof();
+            let d2 = row.jlen2;
             jw += row.jf2[..d2]
                 .iter()
                 .zip(&row.wf2[..d2])
@@ -593,6 +601,7 @@ impl World {
                 let (kt, ct) = (t.stiffness(), t.spec.line_damping);
                 let row = &mut self.rows[ri];
                 row.finger = f;
+                row.jlen = d;
                 t.jacobian(&unit.finger, &mut row.jf[..d]);
                 row.jf[..d].iter_mut().for_each(|x| *x = -*x);
                 row.wf[..d].copy_from_slice(&row.jf[..d]);
@@ -770,12 +779,31 @@ impl World {
         }
     }
 
+    /// Ċ of row `ri` at the current velocities. Most rows are the platform's, on the cuboid
+    /// alone (no finger part means no second one either), and take a short path inlined into
+    /// the sweeps.
+    #[inline(always)]
     fn row_velocity(&self, ri: usize) -> f64 {
+        let row = &self.rows[ri];
+        if row.finger == NONE {
+            let (j, v) = (&row.jb, &self.vb);
+            return j[0] * v[0]
+                + j[1] * v[1]
+                + j[2] * v[2]
+                + j[3] * v[3]
+                + j[4] * v[4]
+                + j[5] * v[5];
+        }
+        self.finger_row_velocity(ri)
+    }
+
+    #[inline(never)]
+    fn finger_row_velocity(&self, ri: usize) -> f64 {
         let row = &self.rows[ri];
         let mut s = 0.0;
         if row.finger != NONE {
             let u = &self.fingers[row.finger].finger.u;
-            s += row.jf[..u.len()]
+            s += row.jf[..row.jlen]
                 .iter()
                 .zip(u)
                 .map(|(a, b)| a * b)
@@ -783,21 +811,33 @@ impl World {
         }
         if row.finger2 != NONE {
             let u = &self.fingers[row.finger2].finger.u;
-            s += row.jf2[..u.len()]
+            s += row.jf2[..row.jlen2]
                 .iter()
                 .zip(u)
                 .map(|(a, b)| a * b)
                 .sum::<f64>();
         }
         if row.body {
-            let c = &self.cuboid;
-            let v = [c.vel.x, c.vel.y, c.vel.z, c.omega.x, c.omega.y, c.omega.z];
-            s += row.jb.iter().zip(&v).map(|(a, b)| a * b).sum::<f64>();
+            s += row.jb.iter().zip(&self.vb).map(|(a, b)| a * b).sum::<f64>();
         }
         s
     }
 
+    /// Adds the response to a change `dl` of row `ri`'s impulse; the cuboid-only rows inline.
+    #[inline(always)]
     fn apply(&mut self, ri: usize, dl: f64) {
+        let row = &self.rows[ri];
+        if row.finger == NONE {
+            for (v, w) in self.vb.iter_mut().zip(&row.wb) {
+                *v += w * dl;
+            }
+            return;
+        }
+        self.apply_finger_row(ri, dl);
+    }
+
+    #[inline(never)]
+    fn apply_finger_row(&mut self, ri: usize, dl: f64) {
         let row = &self.rows[ri];
         if row.finger != NONE {
             let u = &mut self.fingers[row.finger].finger.u;
@@ -814,10 +854,9 @@ impl World {
             }
         }
         if row.body {
-            let w = row.wb;
-            let c = &mut self.cuboid;
-            c.vel += Vector3::new(w[0], w[1], w[2]) * dl;
-            c.omega += Vector3::new(w[3], w[4], w[5]) * dl;
+            for (v, w) in self.vb.iter_mut().zip(&row.wb) {
+                *v += w * dl;
+            }
         }
     }
 
@@ -838,6 +877,10 @@ impl World {
             c.omega -= inv * c.omega.cross(&(iw * c.omega)) * h;
         }
         self.build_rows();
+        {
+            let c = &self.cuboid;
+            self.vb = [c.vel.x, c.vel.y, c.vel.z, c.omega.x, c.omega.y, c.omega.z];
+        }
         // Warm start from the last step's impulses (zero for new contacts); a friction pair is
         // kept inside the disc of its warm-started normal impulse.
         for ri in 0..self.n_rows {
@@ -921,6 +964,9 @@ impl World {
                 break;
             }
         }
+        let vb = self.vb;
+        self.cuboid.vel = Vector3::new(vb[0], vb[1], vb[2]);
+        self.cuboid.omega = Vector3::new(vb[3], vb[4], vb[5]);
         for ri in 0..self.n_rows {
             let r = &self.rows[ri];
             self.cache[r.slot] = r.lambda;
