@@ -290,8 +290,6 @@ pub struct World {
     inv_inertia: Matrix3<f64>,
     /// Per finger: a box (min, max corner) around its capsules, grown by radius and margin.
     bounds: Vec<(Vector3<f64>, Vector3<f64>)>,
-    /// The cuboid's (v; ω) while the rows are solved, written back after the sweeps.
-    vb: [f64; 6],
 }
 
 /// Cells of the face grid along a half extent h: ⌈2h/spacing⌉, at least 1.
@@ -333,7 +331,6 @@ impl World {
             time: 0.0,
             inv_inertia: Matrix3::zeros(),
             bounds: Vec::new(),
-            vb: [0.0; 6],
             rows: Vec::new(),
             n_rows: 0,
             cache: Vec::new(),
@@ -783,10 +780,10 @@ impl World {
     /// alone (no finger part means no second one either), and take a short path inlined into
     /// the sweeps.
     #[inline(always)]
-    fn row_velocity(&self, ri: usize) -> f64 {
+    fn row_velocity(&self, ri: usize, vb: &[f64; 6]) -> f64 {
         let row = &self.rows[ri];
         if row.finger == NONE {
-            let (j, v) = (&row.jb, &self.vb);
+            let (j, v) = (&row.jb, vb);
             return j[0] * v[0]
                 + j[1] * v[1]
                 + j[2] * v[2]
@@ -794,11 +791,11 @@ impl World {
                 + j[4] * v[4]
                 + j[5] * v[5];
         }
-        self.finger_row_velocity(ri)
+        self.finger_row_velocity(ri, vb)
     }
 
     #[inline(never)]
-    fn finger_row_velocity(&self, ri: usize) -> f64 {
+    fn finger_row_velocity(&self, ri: usize, vb: &[f64; 6]) -> f64 {
         let row = &self.rows[ri];
         let mut s = 0.0;
         if row.finger != NONE {
@@ -818,26 +815,26 @@ impl World {
                 .sum::<f64>();
         }
         if row.body {
-            s += row.jb.iter().zip(&self.vb).map(|(a, b)| a * b).sum::<f64>();
+            s += row.jb.iter().zip(vb).map(|(a, b)| a * b).sum::<f64>();
         }
         s
     }
 
     /// Adds the response to a change `dl` of row `ri`'s impulse; the cuboid-only rows inline.
     #[inline(always)]
-    fn apply(&mut self, ri: usize, dl: f64) {
+    fn apply(&mut self, ri: usize, dl: f64, vb: &mut [f64; 6]) {
         let row = &self.rows[ri];
         if row.finger == NONE {
-            for (v, w) in self.vb.iter_mut().zip(&row.wb) {
+            for (v, w) in vb.iter_mut().zip(&row.wb) {
                 *v += w * dl;
             }
             return;
         }
-        self.apply_finger_row(ri, dl);
+        self.apply_finger_row(ri, dl, vb);
     }
 
     #[inline(never)]
-    fn apply_finger_row(&mut self, ri: usize, dl: f64) {
+    fn apply_finger_row(&mut self, ri: usize, dl: f64, vb: &mut [f64; 6]) {
         let row = &self.rows[ri];
         if row.finger != NONE {
             let u = &mut self.fingers[row.finger].finger.u;
@@ -854,7 +851,7 @@ impl World {
             }
         }
         if row.body {
-            for (v, w) in self.vb.iter_mut().zip(&row.wb) {
+            for (v, w) in vb.iter_mut().zip(&row.wb) {
                 *v += w * dl;
             }
         }
@@ -877,10 +874,12 @@ impl World {
             c.omega -= inv * c.omega.cross(&(iw * c.omega)) * h;
         }
         self.build_rows();
-        {
+        // The cuboid's (v; ω) while the rows are solved, a local so that it can stay in
+        // registers through the sweeps; written back after them.
+        let mut vb = {
             let c = &self.cuboid;
-            self.vb = [c.vel.x, c.vel.y, c.vel.z, c.omega.x, c.omega.y, c.omega.z];
-        }
+            [c.vel.x, c.vel.y, c.vel.z, c.omega.x, c.omega.y, c.omega.z]
+        };
         // Warm start from the last step's impulses (zero for new contacts); a friction pair is
         // kept inside the disc of its warm-started normal impulse.
         for ri in 0..self.n_rows {
@@ -894,7 +893,7 @@ impl World {
                 self.cache[slot] = 0.0;
                 self.rows[ri].lambda = l;
                 if l != 0.0 {
-                    self.apply(ri, l);
+                    self.apply(ri, l, &mut vb);
                 }
             } else {
                 let (l1, l2) = (self.cache[slot], self.cache[slot + 1]);
@@ -906,8 +905,8 @@ impl World {
                 self.rows[ri].lambda = l1 * s;
                 self.rows[ri + 1].lambda = l2 * s;
                 if norm > 0.0 {
-                    self.apply(ri, l1 * s);
-                    self.apply(ri + 1, l2 * s);
+                    self.apply(ri, l1 * s, &mut vb);
+                    self.apply(ri + 1, l2 * s, &mut vb);
                 }
             }
         }
@@ -921,14 +920,14 @@ impl World {
                 }
                 let nr = self.rows[ri].normal_row;
                 if nr == NONE {
-                    let vel = self.row_velocity(ri);
+                    let vel = self.row_velocity(ri, &vb);
                     let row = &self.rows[ri];
                     let old = row.lambda;
                     let new = (old - (vel + row.bias + row.gamma * old) * row.inv_m).max(0.0);
                     worst = worst.max((new - old).abs() * row.diag);
                     self.rows[ri].lambda = new;
                     if new != old {
-                        self.apply(ri, new - old);
+                        self.apply(ri, new - old, &mut vb);
                     }
                 } else {
                     let lim = self.rows[ri].mu * self.rows[nr].lambda;
@@ -936,8 +935,8 @@ impl World {
                     if lim == 0.0 && o1 == 0.0 && o2 == 0.0 {
                         continue;
                     }
-                    let v1 = self.row_velocity(ri);
-                    let v2 = self.row_velocity(ri + 1);
+                    let v1 = self.row_velocity(ri, &vb);
+                    let v2 = self.row_velocity(ri + 1, &vb);
                     // One step size for both rows, so that a sliding contact's friction ends
                     // opposite to its slip (maximal dissipation); separate sizes would skew it
                     // towards the lighter direction (measured: 5 % less braking torque on a
@@ -955,16 +954,15 @@ impl World {
                         .max((n1 - o1).abs() * self.rows[ri].diag)
                         .max((n2 - o2).abs() * self.rows[ri + 1].diag);
                     self.rows[ri].lambda = n1;
-                    self.apply(ri, n1 - o1);
+                    self.apply(ri, n1 - o1, &mut vb);
                     self.rows[ri + 1].lambda = n2;
-                    self.apply(ri + 1, n2 - o2);
+                    self.apply(ri + 1, n2 - o2, &mut vb);
                 }
             }
             if worst < self.tolerance {
                 break;
             }
         }
-        let vb = self.vb;
         self.cuboid.vel = Vector3::new(vb[0], vb[1], vb[2]);
         self.cuboid.omega = Vector3::new(vb[3], vb[4], vb[5]);
         for ri in 0..self.n_rows {
