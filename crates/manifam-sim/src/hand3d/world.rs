@@ -143,6 +143,20 @@ impl Cuboid {
         (sd, n, p - n * sd)
     }
 
+    /// The signed distance alone (m), the same value as [`Cuboid::signed_distance`]'s first:
+    /// the closest-point search and the far-capsule test need no normal.
+    pub fn distance(&self, p: Vector3<f64>) -> f64 {
+        let q = self.rot.inverse_transform_vector(&(p - self.pos));
+        let d = q.abs() - self.half;
+        let out = d.map(|x| x.max(0.0));
+        if out.norm_squared() > 0.0 {
+            out.norm()
+        } else {
+            // Inside: the nearest face, the largest component.
+            d.x.max(d.y).max(d.z)
+        }
+    }
+
     /// Kinetic energy (J).
     pub fn kinetic_energy(&self) -> f64 {
         let wl = self.rot.inverse_transform_vector(&self.omega);
@@ -155,7 +169,7 @@ impl Cuboid {
 /// (the signed distance to a convex set is convex along a line, so the search is exact to its
 /// bracket, 1e-9 of the segment after 44 fixed iterations). Returns (t, signed distance).
 pub fn segment_box_closest(c: &Cuboid, a: Vector3<f64>, b: Vector3<f64>) -> (f64, f64) {
-    let f = |t: f64| c.signed_distance(a + (b - a) * t).0;
+    let f = |t: f64| c.distance(a + (b - a) * t);
     let g = 0.5 * (5f64.sqrt() - 1.0);
     let (mut lo, mut hi) = (0.0, 1.0);
     let mut x1 = hi - g * (hi - lo);
@@ -619,7 +633,7 @@ impl World {
                 // Reject far capsules with one distance: the signed distance is 1-Lipschitz,
                 // so along the segment it is at least its value at the middle less half the
                 // length (exact, the search below would find no contact either).
-                let bound = self.cuboid.signed_distance(0.5 * (a + b)).0 - 0.5 * (b - a).norm();
+                let bound = self.cuboid.distance(0.5 * (a + b)) - 0.5 * (b - a).norm();
                 // The stub (i = 0) is fixed to the palm; the cuboid never reaches it.
                 if i == 0 || bound - self.fingers[f].radius > cp.margin {
                     continue;
@@ -1016,5 +1030,45 @@ impl World {
                 r.finger != NONE && r.body && r.normal_row == NONE && !r.second
             })
             .count()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `distance` is the first output of `signed_distance`, bit for bit, outside the cuboid,
+    /// inside it and on both sides of its faces, edges and corners.
+    #[test]
+    fn distance_is_the_signed_distance() {
+        let c = Cuboid {
+            pos: Vector3::new(0.01, -0.02, 0.008),
+            rot: UnitQuaternion::from_scaled_axis(Vector3::new(0.3, -0.2, 0.9)),
+            vel: Vector3::zeros(),
+            omega: Vector3::zeros(),
+            mass: 0.03,
+            half: Vector3::new(0.06, 0.012, 0.008),
+        };
+        let (mut inside, mut outside) = (0, 0);
+        for i in 0..2000 {
+            let x = i as f64;
+            let local = Vector3::new(
+                0.08 * (0.37 * x).sin(),
+                0.02 * (0.61 * x).cos(),
+                0.015 * (1.13 * x).sin(),
+            );
+            let p = c.pos + c.rot.transform_vector(&local);
+            let (sd, _, _) = c.signed_distance(p);
+            assert_eq!(c.distance(p).to_bits(), sd.to_bits(), "at {local:?}");
+            if sd < 0.0 {
+                inside += 1;
+            } else {
+                outside += 1;
+            }
+        }
+        assert!(
+            inside > 100 && outside > 100,
+            "{inside} inside, {outside} outside"
+        );
     }
 }
