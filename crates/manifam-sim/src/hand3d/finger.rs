@@ -31,8 +31,9 @@
 //! A = M + hD + h²K is factored once per step and reused for every constraint row. Since D and
 //! K are diagonal in joint space they enter as joint "armature", so the factorisation and each
 //! solve are Featherstone's articulated-body recursion in O(N), with spatial quantities in the
-//! world frame about the base point (no frame changes between links); M u for the right-hand
-//! side is an O(N) product too. Every buffer is allocated in [`Finger::new`], so stepping
+//! world frame about the base point (no frame changes between links). The right-hand side needs
+//! no product with M: since M = A − (hD + h²K), the free velocity is
+//! u + A⁻¹ (h (Q_e + Q_ext − c) − (hD + h²K) u). Every buffer is allocated in [`Finger::new`], so stepping
 //! allocates nothing.
 
 use super::linalg::{
