@@ -143,6 +143,20 @@ impl Cuboid {
         (sd, n, p - n * sd)
     }
 
+    /// The signed distance alone (m), the same value as [`Cuboid::signed_distance`]'s first:
+    /// the closest-point search and the far-capsule test need no normal.
+    pub fn distance(&self, p: Vector3<f64>) -> f64 {
+        let q = self.rot.inverse_transform_vector(&(p - self.pos));
+        let d = q.abs() - self.half;
+        let out = d.map(|x| x.max(0.0));
+        if out.norm_squared() > 0.0 {
+            out.norm()
+        } else {
+            // Inside: the nearest face, the largest component.
+            d.x.max(d.y).max(d.z)
+        }
+    }
+
     /// Kinetic energy (J).
     pub fn kinetic_energy(&self) -> f64 {
         let wl = self.rot.inverse_transform_vector(&self.omega);
@@ -155,7 +169,7 @@ impl Cuboid {
 /// (the signed distance to a convex set is convex along a line, so the search is exact to its
 /// bracket, 1e-9 of the segment after 44 fixed iterations). Returns (t, signed distance).
 pub fn segment_box_closest(c: &Cuboid, a: Vector3<f64>, b: Vector3<f64>) -> (f64, f64) {
-    let f = |t: f64| c.signed_distance(a + (b - a) * t).0;
+    let f = |t: f64| c.distance(a + (b - a) * t);
     let g = 0.5 * (5f64.sqrt() - 1.0);
     let (mut lo, mut hi) = (0.0, 1.0);
     let mut x1 = hi - g * (hi - lo);
@@ -216,10 +230,14 @@ struct Row {
     finger: usize,
     jf: Vec<f64>,
     wf: Vec<f64>,
+    /// Length of the prefix of `jf` that may be non-zero: a point on link k moves with the
+    /// joints 0 … k only, so the row's velocity needs only their 4(k + 1) rates.
+    jlen: usize,
     /// A second finger part, for finger–finger contacts.
     finger2: usize,
     jf2: Vec<f64>,
     wf2: Vec<f64>,
+    jlen2: usize,
     body: bool,
     jb: [f64; 6],
     wb: [f64; 6],
@@ -390,9 +408,11 @@ impl World {
             finger: NONE,
             jf: vec![0.0; max_dof],
             wf: vec![0.0; max_dof],
+            jlen: 0,
             finger2: NONE,
             jf2: vec![0.0; max_dof],
             wf2: vec![0.0; max_dof],
+            jlen2: 0,
             body: false,
             jb: [0.0; 6],
             wb: [0.0; 6],
@@ -423,6 +443,8 @@ impl World {
         let r = &mut self.rows[i];
         r.finger = NONE;
         r.finger2 = NONE;
+        r.jlen = 0;
+        r.jlen2 = 0;
         r.body = false;
         r.bias = 0.0;
         r.gamma = 0.0;
@@ -444,15 +466,16 @@ impl World {
         let fin = &self.fingers[f].finger;
         let d = fin.dof();
         let row = &mut self.rows[ri];
-        let (slot, jf, wf) = if row.finger == NONE {
-            (&mut row.finger, &mut row.jf, &mut row.wf)
+        let (slot, jf, wf, jlen) = if row.finger == NONE {
+            (&mut row.finger, &mut row.jf, &mut row.wf, &mut row.jlen)
         } else {
-            (&mut row.finger2, &mut row.jf2, &mut row.wf2)
+            (&mut row.finger2, &mut row.jf2, &mut row.wf2, &mut row.jlen2)
         };
         *slot = f;
+        *jlen = 4 * (link + 1);
         fin.point_jacobian(link, p, n, &mut jf[..d]);
         wf[..d].copy_from_slice(&jf[..d]);
-        fin.solve(&mut wf[..d]);
+        fin.solve_sparse(&mut wf[..d], link + 1);
     }
 
     /// Body part for a force +λ n on the cuboid at p (row velocity n·v_body(p) · sign).
@@ -476,19 +499,15 @@ impl World {
     }
 
     fn finish_row(&mut self, ri: usize) {
-        let d = if self.rows[ri].finger == NONE {
-            0
-        } else {
-            self.fingers[self.rows[ri].finger].finger.dof()
-        };
         let row = &mut self.rows[ri];
+        let d = if row.finger == NONE { 0 } else { row.jlen };
         let mut jw: f64 = row.jf[..d]
             .iter()
             .zip(&row.wf[..d])
             .map(|(a, b)| a * b)
             .sum();
         if row.finger2 != NONE {
-            let d2 = self.fingers[row.finger2].finger.dof();
+            let d2 = row.jlen2;
             jw += row.jf2[..d2]
                 .iter()
                 .zip(&row.wf2[..d2])
@@ -593,6 +612,7 @@ impl World {
                 let (kt, ct) = (t.stiffness(), t.spec.line_damping);
                 let row = &mut self.rows[ri];
                 row.finger = f;
+                row.jlen = d;
                 t.jacobian(&unit.finger, &mut row.jf[..d]);
                 row.jf[..d].iter_mut().for_each(|x| *x = -*x);
                 row.wf[..d].copy_from_slice(&row.jf[..d]);
@@ -613,7 +633,7 @@ impl World {
                 // Reject far capsules with one distance: the signed distance is 1-Lipschitz,
                 // so along the segment it is at least its value at the middle less half the
                 // length (exact, the search below would find no contact either).
-                let bound = self.cuboid.signed_distance(0.5 * (a + b)).0 - 0.5 * (b - a).norm();
+                let bound = self.cuboid.distance(0.5 * (a + b)) - 0.5 * (b - a).norm();
                 // The stub (i = 0) is fixed to the palm; the cuboid never reaches it.
                 if i == 0 || bound - self.fingers[f].radius > cp.margin {
                     continue;
@@ -770,12 +790,31 @@ impl World {
         }
     }
 
-    fn row_velocity(&self, ri: usize) -> f64 {
+    /// Ċ of row `ri` at the current velocities. Most rows are the platform's, on the cuboid
+    /// alone (no finger part means no second one either), and take a short path inlined into
+    /// the sweeps.
+    #[inline(always)]
+    fn row_velocity(&self, ri: usize, vb: &[f64; 6]) -> f64 {
+        let row = &self.rows[ri];
+        if row.finger == NONE {
+            let (j, v) = (&row.jb, vb);
+            return j[0] * v[0]
+                + j[1] * v[1]
+                + j[2] * v[2]
+                + j[3] * v[3]
+                + j[4] * v[4]
+                + j[5] * v[5];
+        }
+        self.finger_row_velocity(ri, vb)
+    }
+
+    #[inline(never)]
+    fn finger_row_velocity(&self, ri: usize, vb: &[f64; 6]) -> f64 {
         let row = &self.rows[ri];
         let mut s = 0.0;
         if row.finger != NONE {
             let u = &self.fingers[row.finger].finger.u;
-            s += row.jf[..u.len()]
+            s += row.jf[..row.jlen]
                 .iter()
                 .zip(u)
                 .map(|(a, b)| a * b)
@@ -783,21 +822,33 @@ impl World {
         }
         if row.finger2 != NONE {
             let u = &self.fingers[row.finger2].finger.u;
-            s += row.jf2[..u.len()]
+            s += row.jf2[..row.jlen2]
                 .iter()
                 .zip(u)
                 .map(|(a, b)| a * b)
                 .sum::<f64>();
         }
         if row.body {
-            let c = &self.cuboid;
-            let v = [c.vel.x, c.vel.y, c.vel.z, c.omega.x, c.omega.y, c.omega.z];
-            s += row.jb.iter().zip(&v).map(|(a, b)| a * b).sum::<f64>();
+            s += row.jb.iter().zip(vb).map(|(a, b)| a * b).sum::<f64>();
         }
         s
     }
 
-    fn apply(&mut self, ri: usize, dl: f64) {
+    /// Adds the response to a change `dl` of row `ri`'s impulse; the cuboid-only rows inline.
+    #[inline(always)]
+    fn apply(&mut self, ri: usize, dl: f64, vb: &mut [f64; 6]) {
+        let row = &self.rows[ri];
+        if row.finger == NONE {
+            for (v, w) in vb.iter_mut().zip(&row.wb) {
+                *v += w * dl;
+            }
+            return;
+        }
+        self.apply_finger_row(ri, dl, vb);
+    }
+
+    #[inline(never)]
+    fn apply_finger_row(&mut self, ri: usize, dl: f64, vb: &mut [f64; 6]) {
         let row = &self.rows[ri];
         if row.finger != NONE {
             let u = &mut self.fingers[row.finger].finger.u;
@@ -814,10 +865,9 @@ impl World {
             }
         }
         if row.body {
-            let w = row.wb;
-            let c = &mut self.cuboid;
-            c.vel += Vector3::new(w[0], w[1], w[2]) * dl;
-            c.omega += Vector3::new(w[3], w[4], w[5]) * dl;
+            for (v, w) in vb.iter_mut().zip(&row.wb) {
+                *v += w * dl;
+            }
         }
     }
 
@@ -838,6 +888,12 @@ impl World {
             c.omega -= inv * c.omega.cross(&(iw * c.omega)) * h;
         }
         self.build_rows();
+        // The cuboid's (v; ω) while the rows are solved, a local so that it can stay in
+        // registers through the sweeps; written back after them.
+        let mut vb = {
+            let c = &self.cuboid;
+            [c.vel.x, c.vel.y, c.vel.z, c.omega.x, c.omega.y, c.omega.z]
+        };
         // Warm start from the last step's impulses (zero for new contacts); a friction pair is
         // kept inside the disc of its warm-started normal impulse.
         for ri in 0..self.n_rows {
@@ -851,7 +907,7 @@ impl World {
                 self.cache[slot] = 0.0;
                 self.rows[ri].lambda = l;
                 if l != 0.0 {
-                    self.apply(ri, l);
+                    self.apply(ri, l, &mut vb);
                 }
             } else {
                 let (l1, l2) = (self.cache[slot], self.cache[slot + 1]);
@@ -863,8 +919,8 @@ impl World {
                 self.rows[ri].lambda = l1 * s;
                 self.rows[ri + 1].lambda = l2 * s;
                 if norm > 0.0 {
-                    self.apply(ri, l1 * s);
-                    self.apply(ri + 1, l2 * s);
+                    self.apply(ri, l1 * s, &mut vb);
+                    self.apply(ri + 1, l2 * s, &mut vb);
                 }
             }
         }
@@ -878,14 +934,14 @@ impl World {
                 }
                 let nr = self.rows[ri].normal_row;
                 if nr == NONE {
-                    let vel = self.row_velocity(ri);
+                    let vel = self.row_velocity(ri, &vb);
                     let row = &self.rows[ri];
                     let old = row.lambda;
                     let new = (old - (vel + row.bias + row.gamma * old) * row.inv_m).max(0.0);
                     worst = worst.max((new - old).abs() * row.diag);
                     self.rows[ri].lambda = new;
                     if new != old {
-                        self.apply(ri, new - old);
+                        self.apply(ri, new - old, &mut vb);
                     }
                 } else {
                     let lim = self.rows[ri].mu * self.rows[nr].lambda;
@@ -893,8 +949,8 @@ impl World {
                     if lim == 0.0 && o1 == 0.0 && o2 == 0.0 {
                         continue;
                     }
-                    let v1 = self.row_velocity(ri);
-                    let v2 = self.row_velocity(ri + 1);
+                    let v1 = self.row_velocity(ri, &vb);
+                    let v2 = self.row_velocity(ri + 1, &vb);
                     // One step size for both rows, so that a sliding contact's friction ends
                     // opposite to its slip (maximal dissipation); separate sizes would skew it
                     // towards the lighter direction (measured: 5 % less braking torque on a
@@ -912,15 +968,17 @@ impl World {
                         .max((n1 - o1).abs() * self.rows[ri].diag)
                         .max((n2 - o2).abs() * self.rows[ri + 1].diag);
                     self.rows[ri].lambda = n1;
-                    self.apply(ri, n1 - o1);
+                    self.apply(ri, n1 - o1, &mut vb);
                     self.rows[ri + 1].lambda = n2;
-                    self.apply(ri + 1, n2 - o2);
+                    self.apply(ri + 1, n2 - o2, &mut vb);
                 }
             }
             if worst < self.tolerance {
                 break;
             }
         }
+        self.cuboid.vel = Vector3::new(vb[0], vb[1], vb[2]);
+        self.cuboid.omega = Vector3::new(vb[3], vb[4], vb[5]);
         for ri in 0..self.n_rows {
             let r = &self.rows[ri];
             self.cache[r.slot] = r.lambda;
@@ -972,5 +1030,45 @@ impl World {
                 r.finger != NONE && r.body && r.normal_row == NONE && !r.second
             })
             .count()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `distance` is the first output of `signed_distance`, bit for bit, outside the cuboid,
+    /// inside it and on both sides of its faces, edges and corners.
+    #[test]
+    fn distance_is_the_signed_distance() {
+        let c = Cuboid {
+            pos: Vector3::new(0.01, -0.02, 0.008),
+            rot: UnitQuaternion::from_scaled_axis(Vector3::new(0.3, -0.2, 0.9)),
+            vel: Vector3::zeros(),
+            omega: Vector3::zeros(),
+            mass: 0.03,
+            half: Vector3::new(0.06, 0.012, 0.008),
+        };
+        let (mut inside, mut outside) = (0, 0);
+        for i in 0..2000 {
+            let x = i as f64;
+            let local = Vector3::new(
+                0.08 * (0.37 * x).sin(),
+                0.02 * (0.61 * x).cos(),
+                0.015 * (1.13 * x).sin(),
+            );
+            let p = c.pos + c.rot.transform_vector(&local);
+            let (sd, _, _) = c.signed_distance(p);
+            assert_eq!(c.distance(p).to_bits(), sd.to_bits(), "at {local:?}");
+            if sd < 0.0 {
+                inside += 1;
+            } else {
+                outside += 1;
+            }
+        }
+        assert!(
+            inside > 100 && outside > 100,
+            "{inside} inside, {outside} outside"
+        );
     }
 }
