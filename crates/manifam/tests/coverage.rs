@@ -2,10 +2,10 @@
 //! its model's fresh samples succeed within ±0.02 of the target (for a noisy task: the success
 //! ceiling times the share of samples in the true region), give every mode ≥ 1 % of the samples,
 //! reach at least 0.8 of the oracle's share of exact points within the wide δ (twice the median
-//! nearest-neighbour distance, the first definition) and at least 0.65 of the oracle's
-//! coverage (δ = the median: the calibrated metric). 0.65 is the honest floor, not the issue's
-//! 0.8: over seeds 1–3 the default reaches 0.68–0.99 of the oracle and 0.8 on 14 of 24 runs
-//! (docs/method.md; `annulus10` stays at 0.68–0.76). Within 150,000 evaluations.
+//! nearest-neighbour distance, the first definition) and at least 0.7 of the oracle's
+//! coverage (δ = the median: the calibrated metric). 0.7 is the honest floor, not the issue's
+//! 0.8: over seeds 1–3 the default reaches 0.74–1.10 of the oracle and 0.8 on 20 of 24 runs
+//! (docs/method.md; `ellipsoids16` stays at 0.74–0.83). Within 150,000 evaluations.
 //!
 //! The full table (seeds 1–3, default settings) is in docs/method.md, made by
 //! `cargo run -p manifam --release --example coverage -- --seeds 1,2,3`.
@@ -19,7 +19,7 @@ use manifam::testfns::{
 const N: usize = 4_000;
 
 /// Coverage / oracle's coverage that every task must reach (module docs).
-const MIN_COVERAGE_RATIO: f64 = 0.65;
+const MIN_COVERAGE_RATIO: f64 = 0.7;
 
 fn target(task: &dyn KnownAnswer) -> f64 {
     if task.success_ceiling() < 1.0 {
@@ -77,7 +77,7 @@ fn check(task: &dyn KnownAnswer, seed: u64) -> Result<String, String> {
         problems.push("wide-δ coverage below 0.8 × the oracle's");
     }
     if cov < MIN_COVERAGE_RATIO * oracle {
-        problems.push("coverage below 0.65 × the oracle's");
+        problems.push("coverage below 0.7 × the oracle's");
     }
     if res.evaluations > 150_000 {
         problems.push("more than 150,000 evaluations");

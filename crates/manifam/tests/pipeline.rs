@@ -124,10 +124,10 @@ fn box_shares(params: &PipelineParams, seed: u64) -> ([usize; 3], usize, usize) 
 }
 
 /// At full dimension every box gets at least 1 % of the samples (the coverage criterion). The
-/// 3 % box gets 1.3 % (66 of 5 000; 2.7 % with the paper's 1 000 step-1 successes): the chains'
+/// 3 % box gets 1.7 % (86 of 5 000; 2.7 % with the paper's 1 000 step-1 successes): the chains'
 /// steps are sized on the pooled cells, so fewer of them succeed in the narrow box, and the
-/// longer step 1 of 2 500 successes leaves the stratified successes a smaller part of the fit
-/// (docs/method.md, "Covering the region").
+/// longer step 1 of 2 000 successes (every second chain state) leaves the stratified successes
+/// a smaller part of the fit (docs/method.md, "Covering the region").
 #[test]
 fn a_full_dimension_model_gives_a_small_separate_box_its_share() {
     let params = PipelineParams {

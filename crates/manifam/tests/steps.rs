@@ -3,10 +3,10 @@
 //! parameters checked for another space.
 
 use manifam::pipeline::{
-    self, Executor, NoHooks, PipelineParams, RunHooks, RunResult, SearchPlan, StreamKey,
+    self, Executor, NoHooks, PipelineParams, RunHooks, RunResult, SearchPlan, Stage, StreamKey,
 };
 use manifam::testfns::ring6;
-use manifam::{Error, Outcome, Task};
+use manifam::{Error, Evaluator, Outcome, Task};
 
 /// Records the key of every batch evaluated.
 #[derive(Default)]
@@ -128,4 +128,44 @@ fn parameters_checked_for_another_dimension_are_refused() {
         ..PipelineParams::quick()
     };
     assert!(matches!(bad.check(6), Err(Error::Invalid { .. })));
+}
+
+/// Step 1 keeps every `chain_thinning`-th state each relaxed chain moves to: with 1 every
+/// success of the relaxed stage, with 2 half of them (less at most one per chain, whose last
+/// odd move is not kept), so the stage walks twice as many moves for the successes it keeps.
+#[test]
+fn step_one_keeps_every_kth_chain_state() {
+    let task = ring6();
+    let step_one = |thinning: usize| {
+        let params = PipelineParams {
+            chain_thinning: thinning,
+            ..PipelineParams::quick()
+        }
+        .check(task.space().dim())
+        .unwrap();
+        let mut hooks = NoHooks;
+        let mut exec =
+            Executor::new(task.space(), &task, &params, 4, task.name(), &mut hooks).unwrap();
+        let initial = pipeline::collect(&mut exec).unwrap();
+        let successes = |stage: Stage| {
+            exec.stages()
+                .iter()
+                .find(|s| s.stage == stage)
+                .map_or(0, |s| s.successes as usize)
+        };
+        let moves = successes(Stage::Relaxed);
+        let kept = initial.len() - successes(Stage::Stratified);
+        for theta in &initial.successes {
+            assert!(task.evaluate(theta).success, "a kept θ fails");
+        }
+        (moves, kept, params.n_sample / 4)
+    };
+    let (moves, kept, _) = step_one(1);
+    assert!(moves > 0, "the quick settings need relaxed chains on ring6");
+    assert_eq!(kept, moves, "thinning 1 keeps every move");
+    let (moves, kept, chains) = step_one(2);
+    assert!(
+        2 * kept <= moves && 2 * kept + chains >= moves,
+        "thinning 2 keeps {kept} of {moves} moves ({chains} chains)"
+    );
 }

@@ -16,13 +16,18 @@
 //!   iteration moves every chain once, θ' = θ + N(0, λΣ₀), and keeps θ' iff it succeeds. Σ₀ is
 //!   the diagonal of the pooled within-cell variances of the successes, cells being the Voronoi
 //!   cells of clamp(n/4, 1, `relaxed_centres`) farthest-point centres (Ω-scaled coordinates); λ
-//!   starts at s·2.38²/d and is adapted (×0.6 below 15 % acceptance, ×1.6 above 40 %). Because
-//!   the stratified successes are close to uniform on the success set and the chains leave that
-//!   distribution invariant, each region keeps about its volume share of the successes. One
-//!   Gaussian refitted to all successes instead drifts onto the largest region (its successes
-//!   dominate each refit; measured in docs/method.md). A single Gaussian over all successes drifts onto the largest region
-//!   (its successes dominate each refit); centres spread by farthest-point selection keep
-//!   proposing in every region found, whatever its share of the successes.
+//!   starts at s·2.38²/d and is adapted (×0.6 below 15 % acceptance, ×1.6 above 40 %). Every
+//!   `chain_thinning`-th state a chain moves to (default: every second) joins the successes;
+//!   the others are evaluated and counted but not kept, so that the chains walk farther from
+//!   their starts per success kept (measured in docs/method.md: 2 000 successes of every
+//!   second move cover more than 2 500 of every move, within 150 000 evaluations on the test
+//!   tasks; hit-and-run, differential-evolution and coordinate slice moves covered less per
+//!   evaluation than this random walk). Because the stratified successes are close to uniform on the success set
+//!   and the chains leave that distribution invariant, each region keeps about its volume share
+//!   of the successes. One Gaussian refitted to all successes instead drifts onto the largest
+//!   region (its successes dominate each refit; measured in docs/method.md); centres spread by
+//!   farthest-point selection keep proposing in every region found, whatever its share of the
+//!   successes.
 
 use super::exec::{matrix_of, Ctx, Executor};
 use super::params::{Design, Selection, Variant};
@@ -153,8 +158,9 @@ fn regularised(mean: DVector<f64>, cov: DMatrix<f64>, reg: f64) -> Result<Gaussi
     ))
 }
 
-/// Step 1's result: Θ_initial, every success of step 1 in the order found (rows of d). The
-/// later steps only read it.
+/// Step 1's result: Θ_initial, the successes step 1 keeps (every stratified success and, for
+/// `manifam`, every `chain_thinning`-th state of each chain) in the order found (rows of d).
+/// The later steps only read it.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Initial {
     /// Θ_initial, one θ per row.
@@ -328,13 +334,16 @@ fn successes_of(thetas: Vec<Vec<f64>>, outcomes: Vec<crate::Outcome>) -> Vec<Vec
 struct Chains {
     /// Current states; empty until the first iteration starts them.
     states: Vec<Vec<f64>>,
+    /// Moves each chain has made so far.
+    moves: Vec<usize>,
     /// λ, the step scale (adapted to the acceptance rate).
     lambda: f64,
 }
 
 impl Chains {
     /// One Metropolis step of (up to `n` of) the chains, θ' = θ + N(0, λΣ₀), kept iff it
-    /// succeeds; the θ tried and their outcomes.
+    /// succeeds; the states that every `chain_thinning`-th move of a chain reaches, in chain
+    /// order.
     fn step(
         &mut self,
         ctx: &mut Ctx,
@@ -342,7 +351,7 @@ impl Chains {
         iteration: usize,
         n: usize,
         reg: f64,
-    ) -> Result<(Vec<Vec<f64>>, Vec<crate::Outcome>)> {
+    ) -> Result<Vec<Vec<f64>>> {
         let d = ctx.d();
         let proposal = Proposal::build(&matrix_of(initial, d), ctx, reg)?;
         let step = regularised(DVector::zeros(d), proposal.prior.clone() * self.lambda, reg)?;
@@ -351,6 +360,7 @@ impl Chains {
             self.states = (0..n_chains)
                 .map(|j| initial[j % initial.len()].clone())
                 .collect();
+            self.moves = vec![0; n_chains];
         }
         let states = self.states.clone();
         let n = n.min(states.len());
@@ -368,9 +378,15 @@ impl Chains {
         };
         let (thetas, outcomes) = ctx.run(Stage::Relaxed, 0, 0, iteration, n, &mut gen)?;
         let accepted = outcomes.iter().filter(|o| o.success).count() as f64 / n as f64;
-        for (j, (t, o)) in thetas.iter().zip(&outcomes).enumerate() {
+        let thinning = ctx.params.chain_thinning;
+        let mut kept = Vec::new();
+        for (j, (t, o)) in thetas.into_iter().zip(&outcomes).enumerate() {
             if o.success {
-                self.states[j] = t.clone();
+                self.moves[j] += 1;
+                if self.moves[j].is_multiple_of(thinning) {
+                    kept.push(t.clone());
+                }
+                self.states[j] = t;
             }
         }
         // Keep the acceptance rate near the random-walk optimum of about 1/4.
@@ -381,7 +397,7 @@ impl Chains {
         } else {
             1.0
         };
-        Ok((thetas, outcomes))
+        Ok(kept)
     }
 }
 
@@ -393,6 +409,7 @@ fn relaxed(ctx: &mut Ctx, initial: &mut Vec<Vec<f64>>, reg: f64) -> Result<()> {
     let mut iteration = 0usize;
     let mut chains = Chains {
         states: Vec::new(),
+        moves: Vec::new(),
         lambda: p.s * 2.38 * 2.38 / d as f64,
     };
     while initial.len() < p.n_initial() {
@@ -415,7 +432,7 @@ fn relaxed(ctx: &mut Ctx, initial: &mut Vec<Vec<f64>>, reg: f64) -> Result<()> {
             k: 0,
             planned: Some(n as u64),
         });
-        let (thetas, outcomes) = match p.variant {
+        let new = match p.variant {
             Variant::Paper => {
                 let data = matrix_of(initial, d);
                 let g = regularised(data.row_mean().transpose(), covariance(&data, reg), reg)?;
@@ -423,11 +440,12 @@ fn relaxed(ctx: &mut Ctx, initial: &mut Vec<Vec<f64>>, reg: f64) -> Result<()> {
                 let mut gen = |rng: &mut Rng, _first: usize, size: usize| {
                     super::exec::rows_of(&g.sample_n(size, s, rng))
                 };
-                ctx.run(Stage::Relaxed, 0, 0, iteration, n, &mut gen)?
+                let (thetas, outcomes) = ctx.run(Stage::Relaxed, 0, 0, iteration, n, &mut gen)?;
+                successes_of(thetas, outcomes)
             }
             Variant::Manifam => chains.step(ctx, initial, iteration, n, reg)?,
         };
-        initial.extend(successes_of(thetas, outcomes));
+        initial.extend(new);
         iteration += 1;
     }
     Ok(())

@@ -109,9 +109,10 @@ pub struct PipelineParams {
     /// e⁻⁴·⁸ at 40 000 θ). 0 turns the rule off. Default 100.
     pub min_stratified_successes: usize,
     /// n_initial: successes to collect in step 1 before building models; default by variant:
-    /// 1 000 for `paper` (the paper's value), 2 500 for `manifam`, whose chains start from the
-    /// few stratified successes and need the longer walk to spread over the region
-    /// (docs/method.md, "Covering the region"). Read it through [`PipelineParams::n_initial`].
+    /// 1 000 for `paper` (the paper's value), 2 000 for `manifam`, whose chains start from the
+    /// few stratified successes and need the longer walk (with `chain_thinning`) to spread over
+    /// the region (docs/method.md, "Covering the region"). Read it through
+    /// [`PipelineParams::n_initial`].
     pub n_initial: Option<usize>,
     /// n_sample: samples per relaxed-Gaussian iteration. Default 1 000.
     pub n_sample: usize,
@@ -122,6 +123,12 @@ pub struct PipelineParams {
     pub max_initial_evaluations: u64,
     /// `manifam` only: cap on the relaxed proposal's centres per iteration. Default 64.
     pub relaxed_centres: usize,
+    /// `manifam` only: each relaxed chain keeps every `chain_thinning`-th state it moves to as a
+    /// step-1 success; the states between are evaluated (and counted) but not kept, so the
+    /// chains walk that many times farther per success kept and spread farther from the
+    /// stratified successes they start from (docs/method.md, "Covering the region"). 1 keeps
+    /// every state. Default 2.
+    pub chain_thinning: usize,
     /// `manifam` only: centres of the segment test that groups the step-1 successes (each
     /// joined to its `segment_test.neighbours` nearest centres, `segment_test.segment_points`
     /// evaluations per edge); the directions separating the groups lead every model's basis.
@@ -405,6 +412,7 @@ impl Default for PipelineParams {
             s: 2.0,
             max_initial_evaluations: 300_000,
             relaxed_centres: 64,
+            chain_thinning: 2,
             group_centres: 100,
             segment_test: SegmentTestParams::default(),
             m_set: Vec::new(),
@@ -517,7 +525,7 @@ impl PipelineParams {
     /// n_initial in use (see the field).
     pub fn n_initial(&self) -> usize {
         self.n_initial.unwrap_or(match self.variant {
-            Variant::Manifam => 2_500,
+            Variant::Manifam => 2_000,
             Variant::Paper => 1_000,
         })
     }
@@ -659,6 +667,7 @@ impl PipelineParams {
             ));
         }
         at_least("relaxed_centres", self.relaxed_centres as u64, 1)?;
+        at_least("chain_thinning", self.chain_thinning as u64, 1)?;
         if self.group_centres == 1 {
             return Err(invalid(
                 "group_centres",
@@ -919,7 +928,7 @@ mod tests {
         assert_eq!(p.variant, Variant::Paper);
         assert_eq!(p.downsampler(), Downsampler::FarthestPoint);
         assert_eq!(p.n_initial(), 1_000);
-        assert_eq!(PipelineParams::default().n_initial(), 2_500);
+        assert_eq!(PipelineParams::default().n_initial(), 2_000);
         assert_eq!(p.max_refine_iterations(), 4);
         assert_eq!(PipelineParams::default().max_refine_iterations(), 2);
         assert!(serde_json::from_str::<PipelineParams>(r#"{"n_intial": 5}"#).is_err());
@@ -999,6 +1008,11 @@ mod tests {
     #[test]
     fn rejects_relaxed_centres() {
         rejects("relaxed_centres", |p| p.relaxed_centres = 0);
+    }
+
+    #[test]
+    fn rejects_chain_thinning() {
+        rejects("chain_thinning", |p| p.chain_thinning = 0);
     }
     #[test]
     fn rejects_group_centres() {
