@@ -1,8 +1,12 @@
 //! Runs rollouts of uniform θ on one thread, for profiling.
 //!
-//! `cargo run --release -p manifam-sim --example profile_rollouts -- [N]`
-use manifam_sim::tasks::{builtin_tasks, default_hand};
+//! `cargo run --release -p manifam-sim --example profile_rollouts -- [N]`; `HAND='{"segments":
+//! 16}'` changes fields of the default `HandParams`.
+use manifam_sim::hand2d::Hand2d;
+use manifam_sim::tasks::builtin_tasks;
 use rand::Rng as _;
+
+mod common;
 
 fn main() {
     let n: usize = std::env::args()
@@ -11,7 +15,7 @@ fn main() {
         .unwrap_or(200);
     let tasks = builtin_tasks();
     let space = tasks[0].space().clone();
-    let hand = default_hand();
+    let hand = Hand2d::new(common::hand_params_from_env()).expect("hand settles");
     let mut rng = manifam::rng::from_seed(3);
     let thetas: Vec<Vec<f64>> = (0..n)
         .map(|_| space.from_unit(&(0..16).map(|_| rng.random::<f64>()).collect::<Vec<_>>()))

@@ -14,9 +14,17 @@
 //! (M + hD + h²K) q̇⁺ = M q̇ + h (−K (q − q₀) − c(q, q̇)) + Jᵀλ,   q⁺ = q + h q̇⁺,
 //!
 //! the linearly implicit Euler step (Baraff–Witkin 1998): the stiff springs are implicit, so the
-//! step h is limited by accuracy, never by the ~kHz link modes. M(q) is built in O(N²) from
-//! suffix sums of link masses and moments; c(q, q̇) by recursive Newton–Euler in O(N).
-//! `A = M + hD + h²K` is factored (Cholesky) once per step and reused for every constraint row.
+//! step h is limited by accuracy, never by the ~kHz link modes; c(q, q̇) comes from recursive
+//! Newton–Euler in O(N).
+//!
+//! # O(N) factor
+//! M(q) of a planar chain is semiseparable: with suffix sums S0_m, S1_m, S2_m of the link masses,
+//! mass moments and inertias (links k ≥ m, positions from the base), M_ij = u_m · g_k for
+//! m = max(i, j), k = min(i, j), where u_m = (S2_m − o_m·S1_m, S0_m o_m − S1_m) and
+//! g_k = (1, o_k) ∈ ℝ³. A = M + hD + h²K adds a diagonal, and its Cholesky factor keeps the
+//! structure, L_ik = u_i · w_k for i > k (w_k = (g_k − P_k u_k)/L_kk, P_k = Σ_{j<k} w_j w_jᵀ),
+//! so factoring A, multiplying by M and each solve with A cost O(N) instead of O(N³) and O(N²).
+//! A is factored once per step and reused for every constraint row.
 
 use nalgebra::Vector2;
 
@@ -80,7 +88,10 @@ pub struct Chain {
     pub(crate) com: Vec<Vector2<f64>>,
     pub(crate) phi: Vec<f64>,
     pub(crate) omega: Vec<f64>,
-    a: Vec<f64>,
+    /// Semiseparable generators of M (see the module doc): u_m, g_k, and the factor's w_k.
+    u: Vec<[f64; 3]>,
+    g: Vec<[f64; 3]>,
+    w: Vec<[f64; 3]>,
     inv_diag: Vec<f64>,
     rhs: Vec<f64>,
     s0: Vec<f64>,
@@ -121,7 +132,9 @@ impl Chain {
             com: vec![Vector2::zeros(); n],
             phi: vec![0.0; n],
             omega: vec![0.0; n],
-            a: vec![0.0; n * n],
+            u: vec![[0.0; 3]; n],
+            g: vec![[0.0; 3]; n],
+            w: vec![[0.0; 3]; n],
             inv_diag: vec![0.0; n],
             rhs: vec![0.0; n],
             s0: vec![0.0; n + 1],
@@ -230,20 +243,23 @@ impl Chain {
             self.s1[k] = self.s1[k + 1] + c * m;
             self.s2[k] = self.s2[k + 1] + m * c.norm_squared() + self.inertia[k];
         }
-        // M_ij = S2_m − (o_i + o_j)·S1_m + (o_i·o_j) S0_m with m = max(i, j).
+        // M_ij = u_m · g_k, m = max(i, j), k = min(i, j).
         for i in 0..n {
             let oi = self.o[i] - self.base;
-            for j in 0..=i {
-                let oj = self.o[j] - self.base;
-                let mij = self.s2[i] - (oi + oj).dot(&self.s1[i]) + oi.dot(&oj) * self.s0[i];
-                self.a[i * n + j] = mij;
-                self.a[j * n + i] = mij;
-            }
+            let (s0, s1) = (self.s0[i], self.s1[i]);
+            self.u[i] = [self.s2[i] - oi.dot(&s1), s0 * oi.x - s1.x, s0 * oi.y - s1.y];
+            self.g[i] = [1.0, oi.x, oi.y];
         }
-        // rhs = M q̇ (before adding hD + h²K to the diagonal).
+        // rhs = M q̇ = u_i · Σ_{j≤i} g_j q̇_j + g_i · Σ_{j>i} u_j q̇_j.
+        let mut acc = [0.0; 3];
         for i in 0..n {
-            let row = &self.a[i * n..(i + 1) * n];
-            self.rhs[i] = row.iter().zip(&self.v).map(|(a, v)| a * v).sum();
+            axpy(&mut acc, self.v[i], &self.g[i]);
+            self.rhs[i] = dot3(&self.u[i], &acc);
+        }
+        let mut acc = [0.0; 3];
+        for i in (0..n).rev() {
+            self.rhs[i] += dot3(&self.g[i], &acc);
+            axpy(&mut acc, self.v[i], &self.u[i]);
         }
         // Recursive Newton–Euler with q̈ = 0 and base acceleration −g: c(q, q̇) + gravity load.
         self.acc[0] = -g;
@@ -265,12 +281,26 @@ impl Chain {
             self.rhs[i] += h * (load - tau - self.k * (self.q[i] - self.q0[i]));
         }
         let dk = h * self.spec.damping_time * self.k + h * h * self.k;
-        for i in 0..n {
-            self.a[i * n + i] += dk;
-        }
-        cholesky_in_place(&mut self.a, n);
-        for i in 0..n {
-            self.inv_diag[i] = 1.0 / self.a[i * n + i];
+        // Cholesky of A = M + dk·I on the generators: L_jj² = A_jj − u_jᵀ P_j u_j.
+        let mut pm = [[0.0; 3]; 3];
+        for j in 0..n {
+            let uj = self.u[j];
+            let pu = [dot3(&pm[0], &uj), dot3(&pm[1], &uj), dot3(&pm[2], &uj)];
+            let ajj = dot3(&uj, &self.g[j]) + dk;
+            // A is positive definite; the floor only guards against round-off.
+            let d = (ajj - dot3(&uj, &pu)).max(1e-300).sqrt();
+            let inv = 1.0 / d;
+            self.inv_diag[j] = inv;
+            let gj = self.g[j];
+            let wj = [
+                (gj[0] - pu[0]) * inv,
+                (gj[1] - pu[1]) * inv,
+                (gj[2] - pu[2]) * inv,
+            ];
+            self.w[j] = wj;
+            for (r, row) in pm.iter_mut().enumerate() {
+                axpy(row, wj[r], &wj);
+            }
         }
         let mut v = std::mem::take(&mut self.v);
         v.copy_from_slice(&self.rhs);
@@ -282,21 +312,19 @@ impl Chain {
     pub(crate) fn solve(&self, x: &mut [f64]) {
         let n = self.n;
         let x = &mut x[..n];
-        // Forward: L y = b, row-wise dot products over contiguous rows of L.
-        for i in 0..n {
-            let row = &self.a[i * n..i * n + i + 1];
-            let (done, rest) = x.split_at_mut(i);
-            let s: f64 = row[..i].iter().zip(done.iter()).map(|(l, y)| l * y).sum();
-            rest[0] = (rest[0] - s) * self.inv_diag[i];
+        // Forward, L y = b: y_i = (b_i − u_i · Σ_{k<i} w_k y_k) / L_ii.
+        let mut z = [0.0; 3];
+        for (i, xi) in x.iter_mut().enumerate() {
+            let y = (*xi - dot3(&self.u[i], &z)) * self.inv_diag[i];
+            *xi = y;
+            axpy(&mut z, y, &self.w[i]);
         }
-        // Backward: Lᵀ x = y, column-oriented so each update reads one contiguous row of L.
+        // Backward, Lᵀ x = y: x_i = (y_i − w_i · Σ_{k>i} u_k x_k) / L_ii.
+        let mut z = [0.0; 3];
         for i in (0..n).rev() {
-            x[i] *= self.inv_diag[i];
-            let xi = x[i];
-            let row = &self.a[i * n..i * n + i];
-            for (xj, l) in x[..i].iter_mut().zip(row) {
-                *xj -= l * xi;
-            }
+            let xi = (x[i] - dot3(&self.w[i], &z)) * self.inv_diag[i];
+            x[i] = xi;
+            axpy(&mut z, xi, &self.u[i]);
         }
     }
 
@@ -331,22 +359,15 @@ impl Chain {
     }
 }
 
-/// In-place Cholesky factor (lower triangle) of a symmetric positive definite n × n matrix.
-fn cholesky_in_place(a: &mut [f64], n: usize) {
-    for j in 0..n {
-        let mut d = a[j * n + j];
-        for k in 0..j {
-            d -= a[j * n + k] * a[j * n + k];
-        }
-        // A = M + hD + h²K is positive definite; the floor only guards against round-off.
-        let d = d.max(1e-300).sqrt();
-        a[j * n + j] = d;
-        for i in j + 1..n {
-            let mut s = a[i * n + j];
-            for k in 0..j {
-                s -= a[i * n + k] * a[j * n + k];
-            }
-            a[i * n + j] = s / d;
-        }
-    }
+#[inline]
+fn dot3(a: &[f64; 3], b: &[f64; 3]) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+/// y += a·x.
+#[inline]
+fn axpy(y: &mut [f64; 3], a: f64, x: &[f64; 3]) {
+    y[0] += a * x[0];
+    y[1] += a * x[1];
+    y[2] += a * x[2];
 }

@@ -82,7 +82,8 @@ pub struct HandParams {
     pub foam_density: f64,
     /// Kelvin–Voigt retardation time of the foam (s): joint damping = τ_v k. Default 0.02.
     pub foam_damping_time: f64,
-    /// Joints per finger N. Default 8.
+    /// Joints per finger N. Default 16: at N = 8 doubling N flipped a third of the successes;
+    /// from 16 it moves the median final angle by under 0.5° (`docs/hand2d.md`, "Convergence").
     pub segments: usize,
     /// Rod length end to end, caps included (m). Default 0.0715: 1 mm clear of each curled side
     /// finger at the rod's height, so the pinch closes the gaps ([`HandParams::with_fitted_rod`]).
@@ -115,7 +116,8 @@ pub struct HandParams {
     pub pinch_depth: f64,
     /// Gravitational acceleration (m/s²), acting along −y. Default 9.81.
     pub gravity: f64,
-    /// Time step h (s). Default 0.002.
+    /// Time step h (s). Default 0.001: halving 2 ms flipped 16% of the successes at N = 16
+    /// (`docs/hand2d.md`, "Convergence").
     pub time_step: f64,
     /// Gauss–Seidel sweeps per step. Default 8.
     pub solver_sweeps: usize,
@@ -129,7 +131,7 @@ pub struct HandParams {
     pub action_time: f64,
     /// Hold at the final targets after the action T_hold (s). Default 0.5.
     pub hold_time: f64,
-    /// Steps between recorded drawing frames. Default 10 (20 ms).
+    /// Steps between recorded drawing frames. Default 20 (20 ms).
     pub frame_interval: usize,
 }
 
@@ -145,7 +147,7 @@ impl Default for HandParams {
             foam_modulus: 1.5e5,
             foam_density: 60.0,
             foam_damping_time: 0.02,
-            segments: 8,
+            segments: 16,
             rod_length: 0.0715,
             rod_radius: 0.004,
             rod_mass: 0.0045,
@@ -158,13 +160,13 @@ impl Default for HandParams {
             drive_max_force: 0.8,
             pinch_depth: 0.004,
             gravity: 9.81,
-            time_step: 0.002,
+            time_step: 0.001,
             solver_sweeps: 8,
             settle_time: 0.4,
             approach_time: 0.3,
             action_time: 1.0,
             hold_time: 0.5,
-            frame_interval: 10,
+            frame_interval: 20,
         }
     }
 }

@@ -26,7 +26,7 @@ use super::geom::{capsule_slice_range, closest_segment_segment, slice_overlaps, 
 use nalgebra::{Vector2, Vector3};
 
 /// Largest number of joints per finger the solver's fixed-size rows hold.
-pub const MAX_SEGMENTS: usize = 32;
+pub const MAX_SEGMENTS: usize = 48;
 const NONE: usize = usize::MAX;
 
 /// A rigid capsule: centre, angle, velocities, mass properties and shape.
@@ -781,10 +781,25 @@ impl World {
             return false;
         }
         let r2 = reach * reach;
+        // Narrow phase only for pairs of pieces whose boxes, grown by the reach, meet: fingers
+        // meet near a few pieces, and the pairs are (N + 1)².
+        let near = |p: Vector2<f64>, q: Vector2<f64>, lo: Vector2<f64>, hi: Vector2<f64>| {
+            p.x.min(q.x) <= hi.x + reach
+                && lo.x <= p.x.max(q.x) + reach
+                && p.y.min(q.y) <= hi.y + reach
+                && lo.y <= p.y.max(q.y) + reach
+        };
         for i in 0..=fa.segments() {
             let (p, q, _) = self.piece(a, i);
+            if !near(p, q, lb, hb) {
+                continue;
+            }
+            let (plo, phi) = (p.inf(&q), p.sup(&q));
             for j in 0..=fb.segments() {
                 let (s, t, _) = self.piece(b, j);
+                if !near(s, t, plo, phi) {
+                    continue;
+                }
                 let (_, _, c1, c2) = closest_segment_segment(p, q, s, t);
                 if (c2 - c1).norm_squared() < r2 {
                     return true;
