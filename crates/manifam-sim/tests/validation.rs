@@ -126,11 +126,11 @@ fn large_deflection_cantilever_matches_the_elastica_on_the_real_fingers() {
             let (tip, angle) = relaxed_cantilever(spec, Vector2::zeros(), |c| {
                 c.tip_force = Vector2::new(0.0, -p)
             });
-            // At the production N = 8 the chain is within 0.0075 L and 0.75° (its error at
-            // α = 10 is 0.006 L; N = 12 brings every entry within 0.005 L and 0.5°).
-            assert_abs_diff_eq!(-tip.y / l, dy, epsilon = 0.0075);
-            assert_abs_diff_eq!(1.0 - tip.x / l, dx, epsilon = 0.0075);
-            assert_abs_diff_eq!(-angle.to_degrees(), deg, epsilon = 0.75);
+            // N = 8 was within 0.0075 L and 0.75° (0.006 L at α = 10); from N = 12 every entry
+            // is within 0.005 L and 0.5°.
+            assert_abs_diff_eq!(-tip.y / l, dy, epsilon = 0.005);
+            assert_abs_diff_eq!(1.0 - tip.x / l, dx, epsilon = 0.005);
+            assert_abs_diff_eq!(-angle.to_degrees(), deg, epsilon = 0.5);
         }
     }
 }
