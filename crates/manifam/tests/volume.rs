@@ -4,7 +4,9 @@
 
 use manifam::family::Family;
 use manifam::pipeline::volume::{estimate_volume, proposal, Part};
-use manifam::pipeline::{run, NoHooks, PipelineParams, RunHooks, Stage, StreamKey, VolumeParams};
+use manifam::pipeline::{
+    run, NoHooks, PipelineParams, RunHooks, Stage, StreamKey, VolumeMethod, VolumeParams,
+};
 use manifam::rng::from_seed;
 use manifam::stats::GmmParams;
 use manifam::testfns::{balls8, basins8, mode_histogram, ring6, KnownAnswer};
@@ -53,6 +55,16 @@ fn params(evaluations: usize) -> VolumeParams {
     }
 }
 
+/// The covering method (widened model, uniform share and a part uniform on a covering of the
+/// successes; no fitted parts) with `evaluations`.
+fn covering_params(evaluations: usize) -> VolumeParams {
+    VolumeParams {
+        evaluations,
+        method: VolumeMethod::Covering,
+        ..VolumeParams::default()
+    }
+}
+
 /// Stand-ins for step 1's successes: exact uniform samples of the region.
 fn region_samples(task: &dyn KnownAnswer, n: usize, seed: u64) -> Vec<Vec<f64>> {
     let m = task.sample_region(n, &mut from_seed(seed));
@@ -64,9 +76,19 @@ fn region_samples(task: &dyn KnownAnswer, n: usize, seed: u64) -> Vec<Vec<f64>> 
 /// On three tasks and ten seeds each, the 95 % interval holds the exact volume at least eight
 /// times in ten, it is narrow enough to tell designs apart (half-width under 25 %), and the
 /// errors in units of the reported standard error, z = (V̂ − V) / SE, have a mean square near 1
-/// over the 30 estimates: an interval narrowed (or widened) by hand fails.
+/// over the 30 estimates: an interval narrowed (or widened) by hand fails. Checked for the
+/// mixture with fitted parts and for the covering method.
 #[test]
 fn the_interval_covers_the_exact_volume() {
+    for (name, p) in [
+        ("mixture", params(10_000)),
+        ("covering", covering_params(10_000)),
+    ] {
+        interval_covers_the_exact_volume(name, &p);
+    }
+}
+
+fn interval_covers_the_exact_volume(name: &str, p: &VolumeParams) {
     let tasks: Vec<Box<dyn KnownAnswer>> =
         vec![Box::new(ring6()), Box::new(balls8()), Box::new(basins8())];
     let mut z_squares = Vec::new();
@@ -76,20 +98,13 @@ fn the_interval_covers_the_exact_volume() {
         let truth = task.success_volume_fraction();
         let mut covered = 0;
         for seed in 1..=10 {
-            let v = estimate_volume(
-                task.space(),
-                task.as_ref(),
-                &family,
-                &successes,
-                &params(10_000),
-                seed,
-            )
-            .unwrap();
+            let v =
+                estimate_volume(task.space(), task.as_ref(), &family, &successes, p, seed).unwrap();
             assert_eq!(v.evaluations, 10_000);
             assert!(v.low <= v.fraction && v.fraction <= v.high, "{v:?}");
             assert!(
                 v.relative_half_width() < 0.25,
-                "{} seed {seed}: half-width {:.3} of the estimate",
+                "{name}, {} seed {seed}: half-width {:.3} of the estimate",
                 task.name(),
                 v.relative_half_width()
             );
@@ -101,16 +116,82 @@ fn the_interval_covers_the_exact_volume() {
         }
         assert!(
             covered >= 8,
-            "{}: the interval held the truth {truth} in {covered} of 10 seeds",
+            "{name}, {}: the interval held the truth {truth} in {covered} of 10 seeds",
             task.name()
         );
     }
     let mean = z_squares.iter().sum::<f64>() / z_squares.len() as f64;
     assert!(
         (0.3..2.0).contains(&mean),
-        "mean squared standardised error {mean:.2} over {} estimates, 1 expected",
+        "{name}: mean squared standardised error {mean:.2} over {} estimates, 1 expected",
         z_squares.len()
     );
+}
+
+/// On a flat-topped region (`ring6`: an annulus times a slab and a box) the part uniform on a
+/// covering of the successes narrows the interval against the widened model alone, on the same
+/// model, successes and budget.
+#[test]
+fn the_covering_narrows_the_interval_on_a_flat_region() {
+    let task = ring6();
+    let family = family_of(&task, 5, None, 3);
+    let successes = region_samples(&task, 1_000, 7);
+    let mixture = VolumeParams {
+        evaluations: 10_000,
+        ..VolumeParams::default()
+    };
+    let (mut with, mut without) = (0.0, 0.0);
+    for seed in 1..=4 {
+        let sp = task.space();
+        with += estimate_volume(
+            sp,
+            &task,
+            &family,
+            &successes,
+            &covering_params(10_000),
+            seed,
+        )
+        .unwrap()
+        .relative_half_width();
+        without += estimate_volume(sp, &task, &family, &successes, &mixture, seed)
+            .unwrap()
+            .relative_half_width();
+    }
+    assert!(
+        with < 0.8 * without,
+        "mean half-width {:.3} with the covering, {:.3} without",
+        with / 4.0,
+        without / 4.0
+    );
+}
+
+/// The covering method gives the same estimate bit for bit on one thread or four (its
+/// geometric measurement runs in chunks with their own streams).
+#[test]
+fn the_covering_estimate_is_the_same_on_any_thread_count() {
+    let task = balls8();
+    let family = family_of(&task, 3, None, 2);
+    let successes = region_samples(&task, 600, 9);
+    let on = |threads: usize| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(|| {
+                estimate_volume(
+                    task.space(),
+                    &task,
+                    &family,
+                    &successes,
+                    &covering_params(2_000),
+                    5,
+                )
+                .unwrap()
+            })
+    };
+    let one = on(1);
+    assert_eq!(one, on(4));
+    assert!(one.fraction > 0.0);
 }
 
 /// With the parts fitted to the region's samples the interval is narrower than with the widened
@@ -244,8 +325,16 @@ impl RunHooks for Store {
 /// budget in stage `volume`, and a second run over the same store replays it without evaluating.
 #[test]
 fn a_run_records_and_replays_its_volume() {
+    for method in [VolumeMethod::Mixture, VolumeMethod::Covering] {
+        let mut params = PipelineParams::quick();
+        params.volume.method = method;
+        records_and_replays(&params);
+    }
+}
+
+fn records_and_replays(params: &PipelineParams) {
     let task = ring6();
-    let params = PipelineParams::quick();
+    let params = params.clone();
     let mut store = Store::default();
     let first = run(task.space(), &task, &params, 4, task.name(), &mut store).unwrap();
     let v = first
@@ -301,6 +390,21 @@ fn bad_volume_parameters_are_refused_by_name() {
         ),
         (
             VolumeParams {
+                covering_share: 0.0,
+                ..VolumeParams::default()
+            },
+            "covering_share",
+        ),
+        (
+            VolumeParams {
+                covering_share: 0.7,
+                method: VolumeMethod::Covering,
+                ..VolumeParams::default()
+            },
+            "covering_share",
+        ),
+        (
+            VolumeParams {
                 scales: vec![],
                 ..VolumeParams::default()
             },
@@ -333,4 +437,11 @@ fn bad_volume_parameters_are_refused_by_name() {
     let toml_like: Result<PipelineParams, _> =
         serde_json::from_str(r#"{"volume": {"evaluations": 5000, "budget": 3}}"#);
     assert!(toml_like.unwrap_err().to_string().contains("budget"));
+    let method: Result<PipelineParams, _> =
+        serde_json::from_str(r#"{"volume": {"method": "balls"}}"#);
+    let message = method.unwrap_err().to_string();
+    assert!(
+        message.contains("mixture") && message.contains("covering"),
+        "{message}"
+    );
 }

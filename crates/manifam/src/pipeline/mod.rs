@@ -72,7 +72,7 @@ pub use params::{
 pub use plan::{build_candidate, build_candidates, build_round, plan_m_values, showcase};
 pub use refine::Model;
 pub use select::{log_likelihood, select, squared_distance, squared_distance_terms, Selected};
-pub use volume::{Volume, VolumeParams};
+pub use volume::{Volume, VolumeMethod, VolumeParams};
 
 use crate::error::{Error, Result};
 use crate::evaluator::{Evaluator, Outcome};

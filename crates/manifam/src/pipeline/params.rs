@@ -330,6 +330,26 @@ pub struct VolumeParams {
     /// the widened model alone. 0.4 narrows the interval on four of the five test tasks but
     /// held the truth in only 17 of 20 seeds on one (docs/method.md, "The success volume").
     pub fitted_share: f64,
+    /// The estimator: `mixture` (importance sampling from the defensive mixture alone) or
+    /// `covering` (the mixture with one more part, uniform on a covering of step 1's successes
+    /// whose volume is measured without evaluations). Default `mixture` (both measured in
+    /// docs/method.md, "The success volume").
+    pub method: VolumeMethod,
+    /// With `method = "covering"`: share of the draws taken uniformly on the covering, > 0 and
+    /// with `uniform_share + fitted_share + covering_share < 1` (the widened model keeps the
+    /// rest). Default 0.5.
+    pub covering_share: f64,
+}
+
+/// The volume estimator (`[pipeline.volume] method`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum VolumeMethod {
+    /// Defensive importance sampling from the widened model (and fitted parts).
+    #[default]
+    Mixture,
+    /// The mixture with a part uniform on a covering of step 1's successes.
+    Covering,
 }
 
 impl Default for VolumeParams {
@@ -339,6 +359,8 @@ impl Default for VolumeParams {
             uniform_share: 0.3,
             scales: vec![2.0, 4.0, 8.0, 16.0],
             fitted_share: 0.0,
+            method: VolumeMethod::Mixture,
+            covering_share: 0.5,
         }
     }
 }
@@ -361,6 +383,18 @@ impl VolumeParams {
                 format!(
                     "volume.fitted_share = {} with uniform_share = {}: must be ≥ 0 and leave a share to the widened model (uniform_share + fitted_share < 1)",
                     self.fitted_share, self.uniform_share
+                ),
+            ));
+        }
+        let widened = 1.0 - self.uniform_share - self.fitted_share - self.covering_share;
+        let covering = self.method == VolumeMethod::Covering;
+        if !(self.covering_share > 0.0 && self.covering_share < 1.0 && (!covering || widened > 0.0))
+        {
+            return Err(invalid(
+                "volume.covering_share",
+                format!(
+                    "volume.covering_share = {} with uniform_share = {} and fitted_share = {}: must lie in (0, 1) and, with method = \"covering\", leave a share to the widened model (the three sum to less than 1)",
+                    self.covering_share, self.uniform_share, self.fitted_share
                 ),
             ));
         }

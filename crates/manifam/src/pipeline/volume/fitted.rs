@@ -147,7 +147,7 @@ pub fn fit_parts(
 }
 
 /// Indices of the successes per group: one per model Gaussian, the last for the unexplained.
-fn groups(fitted: &[Gaussian], weights: &[f64], successes: &[Vec<f64>]) -> Vec<Vec<usize>> {
+pub fn groups(fitted: &[Gaussian], weights: &[f64], successes: &[Vec<f64>]) -> Vec<Vec<usize>> {
     let mut claimed: Vec<Vec<usize>> = vec![Vec::new(); fitted.len() + 1];
     let Some(d) = fitted.first().map(Gaussian::dim) else {
         return claimed;

@@ -42,7 +42,8 @@
 //! that budget cut the search short: the interval's precision is then set by its own budget
 //! alone, not by what the search happened to leave (docs/method.md, "The success volume").
 
-mod fitted;
+pub mod covering;
+pub(crate) mod fitted;
 
 use super::exec::Executor;
 use super::initial::Initial;
@@ -53,11 +54,14 @@ use crate::family::Family;
 use crate::rng::Rng;
 use crate::space::ParamSpace;
 use crate::stats::{log_sum_exp, Gaussian, ProductHistogram};
+use covering::{CoveredFraction, Covering};
 use nalgebra::DMatrix;
 use rand::Rng as _;
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
+use std::sync::Arc;
 
-pub use super::params::VolumeParams;
+pub use super::params::{VolumeMethod, VolumeParams};
 
 /// z of the two-sided 95 % normal interval.
 const Z95: f64 = 1.959_963_984_540_054;
@@ -91,15 +95,23 @@ pub enum Part {
     Gaussian(Gaussian),
     /// A product of per-axis histograms in Ω's coordinates.
     Histogram(ProductHistogram),
+    /// Uniform on a covering B of step 1's successes, with B ∩ Ω's measured volume as a
+    /// fraction of Ω's.
+    Covering(Arc<Covering>, CoveredFraction),
 }
 
 impl Part {
-    fn log_pdf(&self, theta: &[f64], space: &ParamSpace, log_volume: f64) -> f64 {
+    /// ln of the part's density at θ, the covering's measured volume multiplied by `b_scale`.
+    fn log_pdf(&self, theta: &[f64], space: &ParamSpace, log_volume: f64, b_scale: f64) -> f64 {
         match self {
             Part::Uniform if space.contains(theta) => -log_volume,
             Part::Uniform => f64::NEG_INFINITY,
             Part::Gaussian(g) => g.log_pdf(theta),
             Part::Histogram(h) => h.log_pdf(theta),
+            Part::Covering(c, b) if space.contains(theta) && c.contains(theta) => {
+                -log_volume - (b.fraction * b_scale).ln()
+            }
+            Part::Covering(..) => f64::NEG_INFINITY,
         }
     }
 }
@@ -202,16 +214,22 @@ impl Proposal {
             }
             Part::Gaussian(g) => g.sample(1.0, rng).iter().copied().collect(),
             Part::Histogram(h) => h.sample(rng),
+            Part::Covering(c, _) => c.draw(rng),
         }
     }
 
     /// ln q(θ) of the whole mixture (a density on ℝᵈ).
     pub fn log_density(&self, theta: &[f64]) -> f64 {
+        self.log_density_scaled(theta, 1.0)
+    }
+
+    /// ln q(θ) with the covering part's measured volume multiplied by `b_scale`.
+    fn log_density_scaled(&self, theta: &[f64], b_scale: f64) -> f64 {
         let terms: Vec<f64> = self
             .parts
             .iter()
             .zip(&self.log_shares)
-            .map(|(p, ls)| ls + p.log_pdf(theta, &self.space, self.log_volume))
+            .map(|(p, ls)| ls + p.log_pdf(theta, &self.space, self.log_volume, b_scale))
             .filter(|t| *t > f64::NEG_INFINITY)
             .collect();
         if terms.is_empty() {
@@ -222,8 +240,12 @@ impl Proposal {
 
     /// The weight w = 1_S / (|Ω| q) of a draw.
     pub fn weight(&self, theta: &[f64], success: bool) -> f64 {
+        self.weight_scaled(theta, success, 1.0)
+    }
+
+    fn weight_scaled(&self, theta: &[f64], success: bool, b_scale: f64) -> f64 {
         if success {
-            (-self.log_volume - self.log_density(theta)).exp()
+            (-self.log_volume - self.log_density_scaled(theta, b_scale)).exp()
         } else {
             0.0
         }
@@ -232,6 +254,30 @@ impl Proposal {
     /// V̂, its stratified standard error and the successes, from the n draws in order (θ of
     /// draw j at index j) and their success flags.
     pub fn estimate(&self, thetas: &[Vec<f64>], successes: &[bool]) -> (f64, f64, usize) {
+        self.estimate_scaled(thetas, successes, 1.0)
+    }
+
+    /// The change of V̂ when the covering part's measured volume moves by one standard error:
+    /// the measurement's contribution to the estimate's standard error (0 without a covering).
+    fn covering_error(&self, thetas: &[Vec<f64>], successes: &[bool], fraction: f64) -> f64 {
+        let Some(b) = self.parts.iter().find_map(|p| match p {
+            Part::Covering(_, b) => Some(*b),
+            _ => None,
+        }) else {
+            return 0.0;
+        };
+        let moved = self
+            .estimate_scaled(thetas, successes, 1.0 + b.se / b.fraction)
+            .0;
+        (moved - fraction).abs()
+    }
+
+    fn estimate_scaled(
+        &self,
+        thetas: &[Vec<f64>],
+        successes: &[bool],
+        b_scale: f64,
+    ) -> (f64, f64, usize) {
         assert_eq!(thetas.len(), self.n(), "one θ per draw");
         assert_eq!(successes.len(), self.n(), "one outcome per draw");
         let n = self.n() as f64;
@@ -242,7 +288,7 @@ impl Proposal {
                 continue;
             }
             let w: Vec<f64> = (first..first + c)
-                .map(|j| self.weight(&thetas[j], successes[j]))
+                .map(|j| self.weight_scaled(&thetas[j], successes[j], b_scale))
                 .collect();
             let m = w.iter().sum::<f64>() / c as f64;
             let s2 = if c > 1 {
@@ -261,6 +307,7 @@ impl Proposal {
     /// The interval of a round's estimate (module docs).
     pub fn volume(&self, thetas: &[Vec<f64>], successes: &[bool], evaluations: u64) -> Volume {
         let (fraction, se, hits) = self.estimate(thetas, successes);
+        let se = se.hypot(self.covering_error(thetas, successes, fraction));
         if hits == 0 {
             return Volume {
                 fraction: 0.0,
@@ -351,7 +398,14 @@ pub fn estimate(
         return Ok(None);
     }
     let n = p.evaluations;
-    let proposal = proposal(ctx.space, family, successes, p)?;
+    let proposal = match p.method {
+        VolumeMethod::Mixture => None,
+        VolumeMethod::Covering => covering_part(ctx, family, successes, (m, k))?,
+    }
+    .map_or_else(
+        || proposal(ctx.space, family, successes, p),
+        |part| proposal_with(ctx.space, family, successes, p, Some(part)),
+    )?;
     ctx.event(Event::StageStarted {
         stage: Stage::Volume,
         m,
@@ -373,6 +427,47 @@ pub fn estimate(
     Ok(Some(volume))
 }
 
+/// Geometric draws that measure the covering's volume per evaluation of the budget, so that the
+/// measurement's share of the standard error stays the same whatever the budget: 400 000 at
+/// 20 000 evaluations put its relative standard error at 0.3–0.8 % on the test tasks
+/// (docs/method.md, "The success volume"). They run in `GEOMETRIC_CHUNKS` chunks with their
+/// own streams.
+const GEOMETRIC_PER_EVALUATION: usize = 20;
+const GEOMETRIC_CHUNKS: usize = 16;
+
+/// Share of each principal range by which a group's hull is widened (`covering::Hull`).
+pub const HULL_MARGIN: f64 = 0.1;
+
+/// The covering part for `family` and step 1's `successes`, its volume measured by geometric
+/// draws from the streams (stage `volume`, m, k, 1, chunk), apart from the batches' iteration
+/// 0; `None` when the successes are too few for a covering (the mixture alone is used then).
+fn covering_part(
+    ctx: &Executor,
+    family: &Family,
+    successes: &[Vec<f64>],
+    (m, k): (usize, usize),
+) -> Result<Option<Part>> {
+    let Some(covering) = covering_of(ctx.space, family, successes, Some(HULL_MARGIN))? else {
+        return Ok(None);
+    };
+    let seed = ctx.seed();
+    let chunk = (GEOMETRIC_PER_EVALUATION * ctx.params.volume.evaluations)
+        .div_ceil(GEOMETRIC_CHUNKS)
+        .max(1_000);
+    let parts: Vec<CoveredFraction> = (0..GEOMETRIC_CHUNKS)
+        .into_par_iter()
+        .map(|c| {
+            let key = super::exec::key(Stage::Volume, m, k, 1, c as u64);
+            covering.measure(chunk, &mut crate::rng::stream(seed, key))
+        })
+        .collect();
+    let covered = CoveredFraction::pool(&parts);
+    if !(covered.fraction > 0.0) {
+        return Ok(None);
+    }
+    Ok(Some(Part::Covering(Arc::new(covering), covered)))
+}
+
 /// The defensive mixture of the module docs for `family`, with `params.evaluations` draws and
 /// parts fitted to `successes` (step 1's; without a group large enough, the widened model takes
 /// their share).
@@ -381,6 +476,18 @@ pub fn proposal(
     family: &Family,
     successes: &[Vec<f64>],
     params: &VolumeParams,
+) -> Result<Proposal> {
+    proposal_with(space, family, successes, params, None)
+}
+
+/// [`proposal`] with `covering` (a [`Part::Covering`]) taking the share `covering_share` from
+/// the widened model.
+fn proposal_with(
+    space: &ParamSpace,
+    family: &Family,
+    successes: &[Vec<f64>],
+    params: &VolumeParams,
+    covering: Option<Part>,
 ) -> Result<Proposal> {
     let (fitted, weights) = model_gaussians(family)?;
     let own = if params.fitted_share > 0.0 {
@@ -393,9 +500,18 @@ pub fn proposal(
     } else {
         params.fitted_share
     };
-    let widened_share = 1.0 - params.uniform_share - fitted_share;
+    let covering_share = if covering.is_some() {
+        params.covering_share
+    } else {
+        0.0
+    };
+    let widened_share = 1.0 - params.uniform_share - fitted_share - covering_share;
     let mut parts = vec![Part::Uniform];
     let mut shares = vec![params.uniform_share];
+    if let Some(part) = covering {
+        parts.push(part);
+        shares.push(covering_share);
+    }
     let total: f64 = weights.iter().sum::<f64>() * params.scales.len() as f64;
     for &s in &params.scales {
         for (g, w) in fitted.iter().zip(&weights) {
@@ -444,4 +560,23 @@ pub fn estimate_volume(
             "volume.evaluations = 0: set a budget of at least 1000 evaluations",
         )
     })
+}
+
+/// The covering B of `successes` (step 1's) for `family`, each ball cut to the hull of its
+/// group (the successes the model's Gaussians claim, `volume/fitted.rs`) widened by
+/// `hull_margin` (`None`: whole balls); `None` with too few successes.
+pub fn covering_of(
+    space: &ParamSpace,
+    family: &Family,
+    successes: &[Vec<f64>],
+    hull_margin: Option<f64>,
+) -> Result<Option<covering::Covering>> {
+    let (fitted, weights) = model_gaussians(family)?;
+    let groups = fitted::groups(&fitted, &weights, successes);
+    Ok(covering::Covering::fit(
+        space,
+        successes,
+        &groups,
+        hull_margin,
+    ))
 }
