@@ -1,16 +1,22 @@
 //! A covering B of step 1's successes whose volume needs no task evaluations: the union of
-//! equal balls, in Ω's unit-cube coordinates, around every success (docs/method.md, "The success
-//! volume", `method = "covering"`).
+//! equal balls, in Ω's unit-cube coordinates, around every success, each cut to the hull of its
+//! group (docs/method.md, "The success volume", `method = "covering"`).
 //!
 //! The radius is chosen on held-out successes: with the successes split into even and odd
 //! positions, it is the smallest radius whose balls around each half hold the share
 //! [`HOLD_OUT_COVERAGE`] of the other half. The balls around all successes, twice as dense, then
 //! hold more than that share of the region the successes are spread over.
 //!
+//! In 6–12 dimensions balls of the successes' spacing stick far out of a flat-topped region (a
+//! margin of relative width ε multiplies the volume by about (1 + ε)ᵈ): each ball is therefore cut
+//! to its group's [`Hull`], the box of the group's successes in their principal frame intersected
+//! with the ellipsoid of their largest Mahalanobis distance, widened by a margin. Groups of fewer
+//! than [`MIN_SUCCESSES`] keep whole balls.
+//!
 //! |B ∩ Ω| comes from geometric Monte Carlo, the Karp–Luby union estimator: draw a ball
-//! uniformly and a point x uniformly in it; then |B ∩ Ω| = N·|ball|·E(1_Ω(x) / m(x)), m(x) the
-//! number of balls holding x. Accepting x with probability 1_Ω(x) / m(x) gives a draw uniform on
-//! B ∩ Ω. Neither evaluates the task.
+//! uniformly and a point x uniformly in it; then |B ∩ Ω| = N·|ball|·E(1_{Ω ∩ Aᵢ}(x) / m(x)),
+//! Aᵢ the drawn ball cut to its hull and m(x) the number of cut balls holding x. Accepting x with
+//! probability 1_{Ω ∩ Aᵢ}(x) / m(x) gives a draw uniform on B ∩ Ω. Neither evaluates the task.
 
 use crate::rng::Rng;
 use crate::space::ParamSpace;
@@ -65,7 +71,7 @@ impl Hull {
         let d = points.ncols();
         let mean: Vec<f64> = pca.mean.iter().copied().collect();
         let variance: Vec<f64> = pca.explained_variance.iter().copied().collect();
-        if variance.iter().any(|v| !(*v > 0.0)) {
+        if variance.iter().any(|v| v.is_nan() || *v <= 0.0) {
             return None;
         }
         let (mut low, mut high) = (vec![f64::INFINITY; d], vec![f64::NEG_INFINITY; d]);
@@ -370,12 +376,12 @@ fn held_out_radius(centres: &[&Vec<f64>], points: &[&Vec<f64>]) -> f64 {
 /// Volume of the d-ball of radius r: π^(d/2) r^d / Γ(d/2 + 1).
 pub fn ball_volume(d: usize, r: f64) -> f64 {
     // Γ(d/2 + 1) by its recurrence from Γ(1) = 1 or Γ(1/2) = √π.
-    let mut gamma = if d % 2 == 0 {
+    let mut gamma = if d.is_multiple_of(2) {
         1.0
     } else {
         std::f64::consts::PI.sqrt()
     };
-    let mut x = if d % 2 == 0 { 1.0 } else { 0.5 };
+    let mut x = if d.is_multiple_of(2) { 1.0 } else { 0.5 };
     while x < d as f64 / 2.0 + 1.0 - 1e-9 {
         gamma *= x;
         x += 1.0;

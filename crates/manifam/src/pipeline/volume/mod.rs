@@ -23,7 +23,16 @@
 //!   groups): one part per group of step 1's successes, a Gaussian or a flat-topped product of
 //!   per-axis histograms, whichever would weigh held-out successes most evenly (`volume/fitted.rs`). A
 //!   Gaussian fits a flat-topped region badly at its edges, where its density falls off while the
-//!   region's does not; a histogram product in the right frame is flat there.
+//!   region's does not; a histogram product in the right frame is flat there;
+//! - **the covering** (share `covering_share`, only with `method = "covering"`): uniform on a
+//!   covering B of step 1's successes, balls around every success cut to the hulls of their
+//!   groups (`volume/covering.rs`). Its density 1_B / |B| needs |B ∩ Ω|, which geometric draws
+//!   measure without evaluating the task (`GEOMETRIC_PER_EVALUATION` per evaluation of the
+//!   budget). Inside B every weight is at most |B| / (`covering_share` · |Ω|), so the part of S
+//!   inside B is estimated about as well as a binomial proportion of the draws there; outside B
+//!   the other parts carry the estimate as in the `mixture` method. The measured |B| enters
+//!   the weights: the change of V̂ when it moves by its standard error is added to the
+//!   interval's standard error (in quadrature).
 //!
 //! Everything the proposal is built from (the model, step 1's successes) is fixed before the
 //! stage draws, so the weights are exact and the estimate unbiased whatever was fitted.
@@ -36,7 +45,9 @@
 //! success volume").
 //!
 //! Batch b draws from the stream (stage `volume`, m, k, 0, b), with (m, k) the candidate's of the
-//! search plan; a run store records and replays it like any other batch.
+//! search plan; a run store records and replays it like any other batch. The covering's
+//! geometric draws come from the streams (stage `volume`, m, k, 1, c) of their chunks c, so a
+//! replay rebuilds the same covering, measurement and draws, on any thread count.
 //!
 //! The stage spends `evaluations` on top of the search, outside `max_evaluations`, also after
 //! that budget cut the search short: the interval's precision is then set by its own budget
@@ -462,7 +473,7 @@ fn covering_part(
         })
         .collect();
     let covered = CoveredFraction::pool(&parts);
-    if !(covered.fraction > 0.0) {
+    if covered.fraction.is_nan() || covered.fraction <= 0.0 {
         return Ok(None);
     }
     Ok(Some(Part::Covering(Arc::new(covering), covered)))
