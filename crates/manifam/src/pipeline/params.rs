@@ -332,8 +332,8 @@ pub struct VolumeParams {
     pub fitted_share: f64,
     /// The estimator: `mixture` (importance sampling from the defensive mixture alone) or
     /// `covering` (the mixture with one more part, uniform on a covering of step 1's successes
-    /// whose volume is measured without evaluations). Default `mixture` (both measured in
-    /// docs/method.md, "The success volume").
+    /// whose volume is measured without evaluations). The default is `mixture` (both measured
+    /// in docs/method.md, "The success volume").
     pub method: VolumeMethod,
     /// With `method = "covering"`: share of the draws taken uniformly on the covering, > 0 and
     /// with `uniform_share + fitted_share + covering_share < 1` (the widened model keeps the
