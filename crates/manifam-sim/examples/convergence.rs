@@ -88,30 +88,7 @@ fn main() {
         base.solver_sweeps,
         t0.elapsed().as_secs_f64()
     );
-    let mut variants = vec![
-        (
-            "h/2",
-            HandParams {
-                time_step: base.time_step / 2.0,
-                frame_interval: 2 * base.frame_interval,
-                ..base.clone()
-            },
-        ),
-        (
-            "2N",
-            HandParams {
-                segments: 2 * base.segments,
-                ..base.clone()
-            },
-        ),
-        (
-            "2 sweeps",
-            HandParams {
-                solver_sweeps: 2 * base.solver_sweeps,
-                ..base.clone()
-            },
-        ),
-    ];
+    let mut variants = base.refinements().to_vec();
     if let Ok(only) = std::env::var("REFINE") {
         let only: Vec<&str> = only.split(',').map(str::trim).collect();
         for name in &only {

@@ -63,30 +63,7 @@ fn success_labels_and_angles_converge_at_production_settings() {
         .map(|t| t.range_deg())
         .collect();
     let reference = rollouts(&base, &thetas);
-    let refinements = [
-        (
-            "h/2",
-            HandParams {
-                time_step: base.time_step / 2.0,
-                frame_interval: 2 * base.frame_interval,
-                ..base.clone()
-            },
-        ),
-        (
-            "2N",
-            HandParams {
-                segments: 2 * base.segments,
-                ..base.clone()
-            },
-        ),
-        (
-            "2 sweeps",
-            HandParams {
-                solver_sweeps: 2 * base.solver_sweeps,
-                ..base.clone()
-            },
-        ),
-    ];
+    let refinements = base.refinements();
     let mut failures = Vec::new();
     for (name, p) in &refinements {
         let other = rollouts(p, &thetas);

@@ -172,6 +172,36 @@ impl Default for HandParams {
 }
 
 impl HandParams {
+    /// The three refinements a convergence check compares these settings against, by name:
+    /// half the time step ("h/2", frames kept at the same times), twice the links ("2N") and
+    /// twice the solver sweeps ("2 sweeps").
+    pub fn refinements(&self) -> [(&'static str, HandParams); 3] {
+        [
+            (
+                "h/2",
+                HandParams {
+                    time_step: self.time_step / 2.0,
+                    frame_interval: 2 * self.frame_interval,
+                    ..self.clone()
+                },
+            ),
+            (
+                "2N",
+                HandParams {
+                    segments: 2 * self.segments,
+                    ..self.clone()
+                },
+            ),
+            (
+                "2 sweeps",
+                HandParams {
+                    solver_sweeps: 2 * self.solver_sweeps,
+                    ..self.clone()
+                },
+            ),
+        ]
+    }
+
     /// Checks every field; the one place parameters are validated.
     pub fn validate(&self) -> Result<()> {
         let positive = [

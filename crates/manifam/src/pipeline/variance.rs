@@ -300,6 +300,12 @@ pub(crate) fn search_per_strategy(
 /// 150 000-evaluation budget (docs/method.md).
 const CENTRE_VALIDATIONS: usize = 3;
 
+/// The `validation`-th validation of `model` with k Gaussians at scale `r`.
+fn validate(ctx: &mut Ctx, model: &Model, k: usize, validation: usize, r: f64) -> Result<Trial> {
+    let n = ctx.params.n_validate;
+    trial_as(ctx, model, Some(k), Stage::Validate, validation, n, r)
+}
+
 /// Validates `model` from scale `r` on, aiming at the middle of the band c ± ε/2: a rate under
 /// it shrinks r (probes that passed by luck leave the mixture a little below c), a rate over it
 /// widens r (strategies whose probes fell below c by chance, or an evaluator that fails at
@@ -316,15 +322,7 @@ fn centre_in_band(ctx: &mut Ctx, model: &Model, k: usize, r: f64) -> Result<(f64
     let mut rr = r;
     let mut seen: Vec<(f64, Trial)> = Vec::new();
     for validation in 0..CENTRE_VALIDATIONS {
-        let t = trial_as(
-            ctx,
-            model,
-            Some(k),
-            Stage::Validate,
-            validation,
-            p.n_validate,
-            rr,
-        )?;
+        let t = validate(ctx, model, k, validation, rr)?;
         let v = t.rate;
         seen.push((rr, t));
         if (v - c).abs() <= 0.5 * eps {
@@ -345,10 +343,7 @@ fn centre_in_band(ctx: &mut Ctx, model: &Model, k: usize, r: f64) -> Result<(f64
     let best = seen
         .iter()
         .enumerate()
-        .filter(|(_, (s, t))| {
-            t.rate >= if *s > r { c } else { c - 0.5 * eps }
-                && t.accepted_value(p.repeats) >= c - eps
-        })
+        .filter(|(_, (s, t))| t.rate >= if *s > r { c } else { c - 0.5 * eps })
         .min_by(|a, b| (a.1 .1.rate - c).abs().total_cmp(&(b.1 .1.rate - c).abs()))
         .map_or(seen.len() - 1, |(i, _)| i);
     Ok(seen.swap_remove(best))
@@ -364,15 +359,7 @@ fn shrink_to_bound(ctx: &mut Ctx, model: &Model, k: usize, r: f64) -> Result<(f6
     let mut rr = r;
     let mut validation = 0;
     loop {
-        let t = trial_as(
-            ctx,
-            model,
-            Some(k),
-            Stage::Validate,
-            validation,
-            p.n_validate,
-            rr,
-        )?;
+        let t = validate(ctx, model, k, validation, rr)?;
         validation += 1;
         if t.interval.low >= bound || validation >= CENTRE_VALIDATIONS {
             return Ok((rr, t));
