@@ -599,6 +599,15 @@ pub struct Salvaged {
 
 type Row = (i64, [i64; 6], Vec<u8>, bool, Option<f64>, Option<String>);
 
+/// The six key columns (stage, m, k, iteration, batch, idx) of a row, from column `first` on.
+fn batch_key(r: &rusqlite::Row<'_>, first: usize) -> rusqlite::Result<[i64; 6]> {
+    let mut key = [0; 6];
+    for (i, v) in key.iter_mut().enumerate() {
+        *v = r.get(first + i)?;
+    }
+    Ok(key)
+}
+
 /// Copies the run description and every whole, readable batch of the damaged store at `path`
 /// into a fresh store, in the order recorded, moves the damaged file to `run.sqlite.damaged`, and
 /// puts the fresh store in its place (marked unfinished). `manifam resume` then evaluates only
@@ -638,14 +647,7 @@ pub fn salvage(path: &Path) -> Result<Salvaged> {
         let rows = stmt.query_map([lo, hi], |r| {
             Ok((
                 r.get(0)?,
-                [
-                    r.get(1)?,
-                    r.get(2)?,
-                    r.get(3)?,
-                    r.get(4)?,
-                    r.get(5)?,
-                    r.get(6)?,
-                ],
+                batch_key(r, 1)?,
                 r.get(7)?,
                 r.get(8)?,
                 r.get(9)?,
@@ -696,20 +698,8 @@ pub fn salvage(path: &Path) -> Result<Salvaged> {
     let reasons: Vec<([i64; 6], String)> = src
         .prepare("SELECT stage, m, k, iteration, batch, idx, reason FROM evaluator_errors")
         .and_then(|mut st| {
-            st.query_map([], |r| {
-                Ok((
-                    [
-                        r.get(0)?,
-                        r.get(1)?,
-                        r.get(2)?,
-                        r.get(3)?,
-                        r.get(4)?,
-                        r.get(5)?,
-                    ],
-                    r.get(6)?,
-                ))
-            })?
-            .collect()
+            st.query_map([], |r| Ok((batch_key(r, 0)?, r.get(6)?)))?
+                .collect()
         })
         .unwrap_or_default();
     drop(src);

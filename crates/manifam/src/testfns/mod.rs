@@ -65,16 +65,10 @@ pub trait KnownAnswer: Task {
 
 /// Every built-in test task as a [`Task`], for the command line to list and run by name.
 pub fn builtin_tasks() -> Vec<Box<dyn Task>> {
-    vec![
-        Box::new(ellipsoids16()),
-        Box::new(regions12()),
-        Box::new(ring6()),
-        Box::new(noisy_ring6()),
-        Box::new(balls8()),
-        Box::new(basins8()),
-        Box::new(annulus10()),
-        Box::new(noisy_balls8()),
-    ]
+    builtin_known()
+        .into_iter()
+        .map(|t| t as Box<dyn Task>)
+        .collect()
 }
 
 /// Every built-in test task with its known answer.
