@@ -3,8 +3,8 @@
 //!
 //! `cargo run --release -p manifam-sim --example profile_rollouts3d -- [N] [SEED] [KEY=VALUE ...]`
 //!
-//! Keys set the scene (`dt`, `segments`, `sweeps`, `tol`, `stop` = 0/1, `hold`, `ramp`,
-//! `spacing` = the platform grid's cell in m); keys prefixed with
+//! Keys set the scene (`dt`, `segments`, `sweeps`, `tol`, `stop` = 0/1, `hold`, `ramp`);
+//! keys prefixed with
 //! `ref.` set a reference scene (defaults: the scene's own) whose outcomes are compared:
 //! label flips and the median and largest |Δangle|. Example: `40 1 ref.tol=0 ref.stop=0`.
 //! `save=FILE` writes each θ's label, angle (degrees) and axis to FILE; `against=FILE` compares
@@ -25,7 +25,6 @@ fn set(p: &mut SceneParams, key: &str, value: &str) {
         "stop" => p.stop_at_rest = v != 0.0,
         "hold" => p.hold_time = v,
         "ramp" => p.ramp_time = v,
-        "spacing" => p.platform_spacing = v,
         _ => panic!("unknown key {key}"),
     }
 }

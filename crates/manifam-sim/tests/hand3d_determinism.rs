@@ -37,7 +37,6 @@ fn rollout(theta: [f64; 3]) -> Vec<u64> {
         finger_stiffness: 2000.0,
         finger_damping: 2.0,
         finger_friction: 0.8,
-        platform_spacing: 0.01,
         platform_stiffness: 2.0e4,
         platform_damping: 5.0,
         platform_friction: 0.4,

@@ -27,7 +27,6 @@ fn contact(mu_platform: f64, mu_finger: f64) -> ContactParams {
         finger_stiffness: 2000.0,
         finger_damping: 2.0,
         finger_friction: mu_finger,
-        platform_spacing: 0.01,
         platform_stiffness: 2.0e4,
         platform_damping: 5.0,
         platform_friction: mu_platform,
@@ -222,7 +221,50 @@ fn a_spinning_cuboid_is_braked_by_pivot_friction() {
         "α = {alpha:.3} rad/s², μ g ⟨r⟩ / (I_z/m) = {expected:.3} rad/s² (⟨r⟩ = {:.5} m)",
         mean_radius(a, b)
     );
-    // The 12 × 2 contact cells of the bottom face put ⟨r⟩ 0.7 % below the continuum's.
+    // The platform patch's torsion radius is the continuum's ⟨r⟩ (its own unit test checks it
+    // against a numerical integral); what this checks is the solve: the torsion row, its
+    // bound μN from the vertices' normal rows, and the group's common step size.
     assert_abs_diff_eq!(alpha, expected, epsilon = 0.01 * expected);
     assert!(w.cuboid.vel.norm() < 1e-3, "a pure spin stays a spin");
+}
+
+#[test]
+fn a_cuboid_tips_over_its_edge_iff_the_incline_exceeds_its_support() {
+    // The scene's 120 × 24 × 16 mm stick on a platform tilted by φ about its long axis, friction
+    // high enough that it cannot slide (μ = 2 > tan φ): it stays flat while its weight's line
+    // passes inside the support, tan φ < b/h = 12 mm / 8 mm, and tips over the lower long edge
+    // beyond it. The support is the face's whole width only if the contact reaches its edges.
+    let half = Vector3::new(0.06, 0.012, 0.008);
+    let critical = half.y / half.z;
+    for ratio in [0.95_f64, 1.05] {
+        let phi = (ratio * critical).atan();
+        let g = G * Vector3::new(0.0, phi.sin(), -phi.cos());
+        let mut w = World::new(
+            vec![],
+            cuboid(Vector3::new(0.0, 0.0, half.z), half),
+            Some(0.0),
+            g,
+            contact(2.0, 0.8),
+            1e-3,
+            20,
+        );
+        for _ in 0..500 {
+            w.step();
+        }
+        // Tilt of the cuboid's z axis from the platform's normal.
+        let tilt = w.cuboid.rot.transform_vector(&Vector3::z()).z.acos();
+        println!(
+            "tan φ = {:.3} ({ratio} × b/h): tilt after 0.5 s {tilt:.2e} rad",
+            phi.tan()
+        );
+        if ratio < 1.0 {
+            assert!(
+                tilt < 1e-3,
+                "tan φ = {}: should stay flat, tilt {tilt}",
+                phi.tan()
+            );
+        } else {
+            assert!(tilt > 0.1, "tan φ = {}: should tip, tilt {tilt}", phi.tan());
+        }
+    }
 }

@@ -7,6 +7,8 @@
 //!   pull-only, displacement-controlled.
 //! - [`rig`]: a finger with its tendons stepped together (soft pull-only rows, projected
 //!   Gauss–Seidel).
+//! - [`platform`]: the cuboid's contact with the platform as one patch (its vertices and an
+//!   ellipsoidal friction limit with a torsion radius).
 //! - [`world`]: fingers, a rigid cuboid and a platform with Coulomb contact, one PGS solve.
 //! - [`scene`]: the paper's scene: three fingers on a roof-shaped palm, nine tendons, the cuboid
 //!   on its platform, and the ramped rollout of θ.
@@ -14,6 +16,7 @@
 
 pub mod finger;
 pub mod linalg;
+pub mod platform;
 pub mod rig;
 pub mod scene;
 pub mod tendon;

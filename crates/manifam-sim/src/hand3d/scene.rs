@@ -110,13 +110,11 @@ pub struct SceneParams {
     pub self_friction: f64,
     /// Friction of the cuboid on the platform. Default 0.4 (wood on wood, 0.25–0.5).
     pub platform_friction: f64,
-    /// Largest cell of the platform contact grid on the cuboid's faces (m). Default 0.010: a
-    /// 12 × 2 grid on the bottom face, its friction torque within 1 % of the continuum's.
-    pub platform_spacing: f64,
-    /// Normal stiffness of one platform contact point (N/m). Default 2e4: rigid-on-rigid, stiff
-    /// enough that the cuboid sinks 0.6 µm under its weight.
+    /// Normal stiffness of the platform under one vertex of the cuboid (N/m). Default 2e4:
+    /// rigid-on-rigid, stiff enough that the cuboid resting on its four bottom vertices sinks
+    /// 3.7 µm under its weight. The contact is one patch (`hand3d::platform`).
     pub platform_stiffness: f64,
-    /// Normal damping of one platform contact point (N·s/m). Default 5.
+    /// Normal damping of the platform under one vertex of the cuboid (N·s/m). Default 5.
     pub platform_damping: f64,
     /// Gap below which a contact row is made (m). Default 1 mm.
     pub contact_margin: f64,
@@ -170,7 +168,6 @@ impl Default for SceneParams {
             finger_friction: 0.8,
             self_friction: 1.0,
             platform_friction: 0.4,
-            platform_spacing: 0.010,
             platform_stiffness: 2.0e4,
             platform_damping: 5.0,
             contact_margin: 0.001,
@@ -253,7 +250,6 @@ impl Hand3d {
             ("cuboid_mass", p.cuboid_mass),
             ("finger_contact_stiffness", p.finger_contact_stiffness),
             ("platform_stiffness", p.platform_stiffness),
-            ("platform_spacing", p.platform_spacing),
             ("ramp_time", p.ramp_time),
             ("dt", p.dt),
         ] {
@@ -487,7 +483,6 @@ fn build_world(p: &SceneParams) -> World {
         finger_stiffness: p.finger_contact_stiffness,
         finger_damping: p.finger_contact_damping,
         finger_friction: p.finger_friction,
-        platform_spacing: p.platform_spacing,
         platform_stiffness: p.platform_stiffness,
         platform_damping: p.platform_damping,
         platform_friction: p.platform_friction,

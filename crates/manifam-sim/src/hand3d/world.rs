@@ -7,32 +7,33 @@
 //! [`super::rig`]): Ċ⁺ + (β/h) C + γ λ = 0, γ = 1/(h(c + hk)), β = hk/(c + hk).
 //! - tendon: C = slack of the line, λ ≥ 0 (see [`super::rig`]);
 //! - contact normal, λ ≥ 0: a finger capsule against the cuboid (exact segment–box signed
-//!   distance, minimised along the capsule's centre segment), or a point of the cuboid against
-//!   the platform (the centres of a grid of cells no wider than `platform_spacing` on each of
-//!   the cuboid's faces, so a face resting on the platform carries a uniform pressure and the
-//!   friction torque against twisting it, μ ∫ p |r| dA, comes out right), a
+//!   distance, minimised along the capsule's centre segment), or a vertex of the cuboid against
+//!   the platform (the exact support polygon of a rigid box, see [`super::platform`]), a
 //!   finger capsule against another finger's (exact segment–segment distance), or a finger
 //!   capsule against a palm plane (only links clear of the palm at rest: the root is glued); a pair
 //!   still apart may close its gap within the step (speculative), no more;
 //! - friction: two tangent rows per contact, the pair projected onto the Coulomb disc
-//!   |λ_t| ≤ μ λ_n after each update (isotropic 3-D friction, no pyramid bias).
+//!   |λ_t| ≤ μ λ_n after each update (isotropic 3-D friction, no pyramid bias); the platform's
+//!   patch has a third, torsional row, the triple projected onto the ball ‖λ‖ ≤ μ Σλ_n of its
+//!   vertices' normal impulses (the ellipsoidal limit surface of [`super::platform`]).
 //!
 //! Fixed sweep count, fixed row order, warm start from the last step's impulses by contact slot:
 //! a rollout is bitwise reproducible.
 
 use super::finger::Finger;
+use super::platform::{torsion_radius, vertex, VERTICES};
 use super::tendon::Tendon;
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 
 const NONE: usize = usize::MAX;
 
-/// What a contact row acts on; finger parts are (finger, link), `None` for a fixed stub.
+/// What a finger contact row acts on: a finger part, (finger, link), against the cuboid, a palm
+/// plane, or another finger part (`None` for a fixed stub).
 #[derive(Debug, Clone, Copy)]
 enum Parts {
-    FingerCuboid(usize, usize),
-    CuboidPlatform,
-    FingerPalm(usize, usize),
-    FingerFinger(Option<(usize, usize)>, Option<(usize, usize)>),
+    Cuboid(usize, usize),
+    Palm(usize, usize),
+    Pair(Option<(usize, usize)>, Option<(usize, usize)>),
 }
 
 /// A plane through `point` with unit normal `normal` pointing out of the solid (m).
@@ -209,12 +210,9 @@ pub struct ContactParams {
     pub finger_damping: f64,
     /// Coulomb friction between foam fingers and the cuboid.
     pub finger_friction: f64,
-    /// Largest cell size of the platform contact grid on the cuboid's faces (m): each face is cut
-    /// into cells no wider than this and one contact point sits at each cell centre.
-    pub platform_spacing: f64,
-    /// Normal stiffness of one platform contact point (N/m).
+    /// Normal stiffness of the platform at one vertex of the cuboid (N/m).
     pub platform_stiffness: f64,
-    /// Normal damping of one platform contact point (N·s/m).
+    /// Normal damping of the platform at one vertex of the cuboid (N·s/m).
     pub platform_damping: f64,
     /// Coulomb friction between the cuboid and the platform.
     pub platform_friction: f64,
@@ -248,10 +246,17 @@ struct Row {
     /// Δλ · diag (m/s), the unit of the sweeps' stopping test.
     diag: f64,
     lambda: f64,
-    /// For the first tangent row of a pair: the normal row and μ; NONE for other rows.
+    /// For the first tangent row of a friction group: the first of its normal rows and μ;
+    /// NONE for other rows.
     normal_row: usize,
+    /// For the first tangent row of a friction group: how many consecutive normal rows from
+    /// `normal_row` bound it (1 for a point contact, the touching vertices for the platform).
+    normals: usize,
+    /// For the first tangent row of a friction group: its rows (2, a pair of tangents, or 3
+    /// with the platform patch's torsion row).
+    group: usize,
     mu: f64,
-    /// Second tangent row of a pair (skipped in the sweep, solved with the first).
+    /// Later row of a friction group (skipped in the sweep, solved with the first).
     second: bool,
     slot: usize,
 }
@@ -306,16 +311,15 @@ pub struct World {
     bounds: Vec<(Vector3<f64>, Vector3<f64>)>,
 }
 
-/// Cells of the face grid along a half extent h: ⌈2h/spacing⌉, at least 1.
-fn cells(h: f64, spacing: f64) -> usize {
-    ((2.0 * h / spacing).ceil() as usize).max(1)
-}
-
-/// Number of platform contact points on a cuboid's faces.
-fn platform_points(half: Vector3<f64>, spacing: f64) -> usize {
-    (0..3)
-        .map(|a| 2 * cells(half[(a + 1) % 3], spacing) * cells(half[(a + 2) % 3], spacing))
-        .sum()
+/// Tangent basis of a contact normal, deterministic.
+fn tangents(n: Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
+    let a = if n.x.abs() < 0.6 {
+        Vector3::x()
+    } else {
+        Vector3::y()
+    };
+    let t1 = n.cross(&a).normalize();
+    (t1, n.cross(&t1))
 }
 
 impl World {
@@ -381,7 +385,8 @@ impl World {
     }
 
     /// Warm-start slots: per finger, one per tendon, 3 per capsule against the cuboid and 3 per
-    /// capsule and palm plane; 3 per capsule pair of every finger pair; 3 per platform point.
+    /// capsule and palm plane; 3 per capsule pair of every finger pair; one per vertex of the
+    /// cuboid against the platform and 3 for the platform patch's friction.
     fn layout(&mut self) {
         let np = self.palm.len();
         let mut total = 0;
@@ -403,7 +408,7 @@ impl World {
             }
         }
         self.slot_base.push(total);
-        total += 3 * platform_points(self.cuboid.half, self.contact.platform_spacing);
+        total += VERTICES + 3;
         let row = Row {
             finger: NONE,
             jf: vec![0.0; max_dof],
@@ -422,6 +427,8 @@ impl World {
             diag: 0.0,
             lambda: 0.0,
             normal_row: NONE,
+            normals: 1,
+            group: 2,
             mu: 0.0,
             second: false,
             slot: 0,
@@ -449,6 +456,8 @@ impl World {
         r.bias = 0.0;
         r.gamma = 0.0;
         r.normal_row = NONE;
+        r.normals = 1;
+        r.group = 2;
         r.second = false;
         r.mu = 0.0;
         r.slot = slot;
@@ -532,9 +541,8 @@ impl World {
         }
     }
 
-    /// A contact with normal `n` at `p`: a normal row and two tangent rows. `finger` is
-    /// (finger, link) for a finger contact (the cuboid is pushed along −n) or None for the
-    /// platform (the cuboid is pushed along +n).
+    /// A contact with normal `n` at `p`: a normal row and two tangent rows. On the cuboid
+    /// (`Parts::Cuboid`) the force pushes it along −n.
     fn add_contact(
         &mut self,
         parts: Parts,
@@ -544,25 +552,17 @@ impl World {
         (soft, mu): ((f64, f64), f64),
         slot: usize,
     ) {
-        // Tangent basis from the normal, deterministic.
-        let a = if n.x.abs() < 0.6 {
-            Vector3::x()
-        } else {
-            Vector3::y()
-        };
-        let t1 = n.cross(&a).normalize();
-        let t2 = n.cross(&t1);
+        let (t1, t2) = tangents(n);
         let mut first = NONE;
         for (k, dir) in [n, t1, t2].into_iter().enumerate() {
             let ri = self.push_row(slot + k);
             match parts {
-                Parts::FingerCuboid(f, link) => {
+                Parts::Cuboid(f, link) => {
                     self.set_finger_part(ri, f, link, p, dir);
                     self.set_body_part(ri, p, dir, -1.0);
                 }
-                Parts::CuboidPlatform => self.set_body_part(ri, p, dir, 1.0),
-                Parts::FingerPalm(f, link) => self.set_finger_part(ri, f, link, p, dir),
-                Parts::FingerFinger(a, b) => {
+                Parts::Palm(f, link) => self.set_finger_part(ri, f, link, p, dir),
+                Parts::Pair(a, b) => {
                     // Normal from b to a: a is pushed along +n, b along −n.
                     if let Some((f, link)) = a {
                         self.set_finger_part(ri, f, link, p, dir);
@@ -647,7 +647,7 @@ impl World {
                 let (_, n, _) = self.cuboid.signed_distance(c);
                 let p = c - n * self.fingers[f].radius;
                 self.add_contact(
-                    Parts::FingerCuboid(f, i - 1),
+                    Parts::Cuboid(f, i - 1),
                     p,
                     n,
                     gap,
@@ -679,7 +679,7 @@ impl World {
                     let gap = d - r;
                     if gap < cp.margin {
                         self.add_contact(
-                            Parts::FingerPalm(f, i - 1),
+                            Parts::Palm(f, i - 1),
                             c - pl.normal * r,
                             pl.normal,
                             gap,
@@ -734,7 +734,7 @@ impl World {
                         let part_a = (i > 0).then(|| (fa, i - 1));
                         let part_b = (j > 0).then(|| (fb, j - 1));
                         self.add_contact(
-                            Parts::FingerFinger(part_a, part_b),
+                            Parts::Pair(part_a, part_b),
                             p,
                             n,
                             gap,
@@ -746,47 +746,89 @@ impl World {
             }
         }
         if let Some(z0) = self.platform_height {
-            let soft = self.soft(cp.platform_stiffness, cp.platform_damping);
-            let base = self.slot_base[self.fingers.len()];
-            let mut k = 0;
-            let half = self.cuboid.half;
-            let spacing = cp.platform_spacing;
-            for a in 0..3 {
-                let (ua, va) = ((a + 1) % 3, (a + 2) % 3);
-                let (nu, nv) = (cells(half[ua], spacing), cells(half[va], spacing));
-                let r = self.cuboid.rot.to_rotation_matrix().into_inner();
-                for sign in [-1.0, 1.0] {
-                    // The face's lowest point: its centre less the reach of its half extents
-                    // along −z. A face wholly above the margin carries no contact (exact).
-                    let centre_z = self.cuboid.pos.z + sign * half[a] * r[(2, a)];
-                    let low = centre_z - half[ua] * r[(2, ua)].abs() - half[va] * r[(2, va)].abs();
-                    if low - z0 >= cp.margin {
-                        k += nu * nv;
-                        continue;
-                    }
-                    for i in 0..nu {
-                        for j in 0..nv {
-                            let mut local = Vector3::zeros();
-                            local[a] = sign * half[a];
-                            local[ua] = half[ua] * ((2 * i + 1) as f64 / nu as f64 - 1.0);
-                            local[va] = half[va] * ((2 * j + 1) as f64 / nv as f64 - 1.0);
-                            let p = self.cuboid.pos + self.cuboid.rot.transform_vector(&local);
-                            let gap = p.z - z0;
-                            if gap < cp.margin {
-                                self.add_contact(
-                                    Parts::CuboidPlatform,
-                                    p,
-                                    Vector3::z(),
-                                    gap,
-                                    (soft, cp.platform_friction),
-                                    base + 3 * k,
-                                );
-                            }
-                            k += 1;
-                        }
-                    }
-                }
+            self.build_platform_rows(z0);
+        }
+    }
+
+    /// The platform patch (`super::platform`): a normal row at each vertex of the cuboid within
+    /// the margin of the plane z = `z0`, then the patch's friction group (two tangent rows at
+    /// its centre of pressure, a torsion row if it has a torsion radius), bounded by the sum of
+    /// the vertices' normal impulses.
+    fn build_platform_rows(&mut self, z0: f64) {
+        let cp = self.contact;
+        let soft = self.soft(cp.platform_stiffness, cp.platform_damping);
+        let base = self.slot_base[self.fingers.len()];
+        let c = self.cuboid;
+        let first = self.n_rows;
+        let (mut active, mut touching) = ([0usize; VERTICES], [0usize; VERTICES]);
+        let (mut na, mut nt) = (0, 0);
+        let (mut weight, mut weighted, mut centroid) = (0.0, Vector3::zeros(), Vector3::zeros());
+        for v in 0..VERTICES {
+            let p = c.pos + c.rot.transform_vector(&vertex(c.half, v));
+            let gap = p.z - z0;
+            if gap >= cp.margin {
+                continue;
             }
+            let ri = self.push_row(base + v);
+            self.set_body_part(ri, p, Vector3::z(), 1.0);
+            self.set_normal(ri, gap, soft);
+            self.finish_row(ri);
+            active[na] = v;
+            na += 1;
+            if gap <= 0.0 {
+                touching[nt] = v;
+                nt += 1;
+            }
+            // The last step's normal impulse weighs the vertex in the centre of pressure.
+            let w = self.cache[base + v].max(0.0);
+            weight += w;
+            weighted += p * w;
+            centroid += p;
+        }
+        if na == 0 {
+            return;
+        }
+        let mut centre = if weight > 0.0 {
+            weighted / weight
+        } else {
+            centroid / na as f64
+        };
+        centre.z = z0;
+        // The patch is what touches; vertices only within the margin stand for it otherwise.
+        let e = if nt > 0 {
+            torsion_radius(c.half, &touching[..nt])
+        } else {
+            torsion_radius(c.half, &active[..na])
+        };
+        let n = Vector3::z();
+        let (t1, t2) = tangents(n);
+        let slot = base + VERTICES;
+        let ri = self.push_row(slot);
+        self.set_body_part(ri, centre, t1, 1.0);
+        {
+            let row = &mut self.rows[ri];
+            row.normal_row = first;
+            row.normals = na;
+            row.group = if e > 0.0 { 3 } else { 2 };
+            row.mu = cp.platform_friction;
+        }
+        self.finish_row(ri);
+        let ri = self.push_row(slot + 1);
+        self.set_body_part(ri, centre, t2, 1.0);
+        self.rows[ri].second = true;
+        self.finish_row(ri);
+        if e > 0.0 {
+            // Its impulse λ is a torque impulse e·λ about the normal, so the ball ‖λ‖ ≤ μN
+            // of the group bounds τ/e together with the tangential force.
+            let ri = self.push_row(slot + 2);
+            let ang = n * e;
+            let wa = self.inv_inertia * ang;
+            let row = &mut self.rows[ri];
+            row.body = true;
+            row.jb = [0.0, 0.0, 0.0, ang.x, ang.y, ang.z];
+            row.wb = [0.0, 0.0, 0.0, wa.x, wa.y, wa.z];
+            row.second = true;
+            self.finish_row(ri);
         }
     }
 
@@ -910,17 +952,22 @@ impl World {
                     self.apply(ri, l, &mut vb);
                 }
             } else {
-                let (l1, l2) = (self.cache[slot], self.cache[slot + 1]);
-                self.cache[slot] = 0.0;
-                self.cache[slot + 1] = 0.0;
-                let lim = self.rows[ri].mu * self.rows[nr].lambda;
-                let norm = (l1 * l1 + l2 * l2).sqrt();
+                let g = self.rows[ri].group;
+                let mut l = [0.0; 3];
+                for k in 0..g {
+                    l[k] = self.cache[slot + k];
+                    self.cache[slot + k] = 0.0;
+                }
+                let lim = self.rows[ri].mu * self.normal_impulse(ri);
+                let norm = l[..g].iter().map(|x| x * x).sum::<f64>().sqrt();
                 let s = if norm > lim { lim / norm } else { 1.0 };
-                self.rows[ri].lambda = l1 * s;
-                self.rows[ri + 1].lambda = l2 * s;
+                for k in 0..g {
+                    self.rows[ri + k].lambda = l[k] * s;
+                }
                 if norm > 0.0 {
-                    self.apply(ri, l1 * s, &mut vb);
-                    self.apply(ri + 1, l2 * s, &mut vb);
+                    for k in 0..g {
+                        self.apply(ri + k, l[k] * s, &mut vb);
+                    }
                 }
             }
         }
@@ -944,33 +991,39 @@ impl World {
                         self.apply(ri, new - old, &mut vb);
                     }
                 } else {
-                    let lim = self.rows[ri].mu * self.rows[nr].lambda;
-                    let (o1, o2) = (self.rows[ri].lambda, self.rows[ri + 1].lambda);
-                    if lim == 0.0 && o1 == 0.0 && o2 == 0.0 {
+                    let g = self.rows[ri].group;
+                    let lim = self.rows[ri].mu * self.normal_impulse(ri);
+                    let mut old = [0.0; 3];
+                    for k in 0..g {
+                        old[k] = self.rows[ri + k].lambda;
+                    }
+                    if lim == 0.0 && old.iter().all(|&x| x == 0.0) {
                         continue;
                     }
-                    let v1 = self.row_velocity(ri, &vb);
-                    let v2 = self.row_velocity(ri + 1, &vb);
-                    // One step size for both rows, so that a sliding contact's friction ends
-                    // opposite to its slip (maximal dissipation); separate sizes would skew it
-                    // towards the lighter direction (measured: 5 % less braking torque on a
-                    // spinning cuboid). The smaller one keeps the pair's update stable.
-                    let step = self.rows[ri].inv_m.min(self.rows[ri + 1].inv_m);
-                    let mut n1 = o1 - v1 * step;
-                    let mut n2 = o2 - v2 * step;
-                    let norm = (n1 * n1 + n2 * n2).sqrt();
+                    // One step size for the group's rows, so that a sliding contact's friction
+                    // ends opposite to its slip (maximal dissipation); separate sizes would
+                    // skew it towards the lighter direction (measured: 5 % less braking torque
+                    // on a spinning cuboid). The smallest one keeps the update stable.
+                    let mut vel = [0.0; 3];
+                    let mut step = f64::INFINITY;
+                    for k in 0..g {
+                        vel[k] = self.row_velocity(ri + k, &vb);
+                        step = step.min(self.rows[ri + k].inv_m);
+                    }
+                    let mut new = [0.0; 3];
+                    for k in 0..g {
+                        new[k] = old[k] - vel[k] * step;
+                    }
+                    let norm = new[..g].iter().map(|x| x * x).sum::<f64>().sqrt();
                     if norm > lim {
                         let s = lim / norm;
-                        n1 *= s;
-                        n2 *= s;
+                        new[..g].iter_mut().for_each(|x| *x *= s);
                     }
-                    worst = worst
-                        .max((n1 - o1).abs() * self.rows[ri].diag)
-                        .max((n2 - o2).abs() * self.rows[ri + 1].diag);
-                    self.rows[ri].lambda = n1;
-                    self.apply(ri, n1 - o1, &mut vb);
-                    self.rows[ri + 1].lambda = n2;
-                    self.apply(ri + 1, n2 - o2, &mut vb);
+                    for k in 0..g {
+                        worst = worst.max((new[k] - old[k]).abs() * self.rows[ri + k].diag);
+                        self.rows[ri + k].lambda = new[k];
+                        self.apply(ri + k, new[k] - old[k], &mut vb);
+                    }
                 }
             }
             if worst < self.tolerance {
@@ -996,6 +1049,20 @@ impl World {
         c.rot = UnitQuaternion::from_scaled_axis(c.omega * h) * c.rot;
         c.rot.renormalize();
         self.time += h;
+    }
+
+    /// The normal impulse bounding the friction group that starts at row `ri`: the sum over
+    /// its normal rows.
+    #[inline(always)]
+    fn normal_impulse(&self, ri: usize) -> f64 {
+        let r = &self.rows[ri];
+        if r.normals == 1 {
+            return self.rows[r.normal_row].lambda;
+        }
+        self.rows[r.normal_row..r.normal_row + r.normals]
+            .iter()
+            .map(|n| n.lambda)
+            .sum()
     }
 
     /// Sum of the normal forces of the last step's platform contacts (N).
