@@ -27,6 +27,49 @@ pub const MAX_SHORTENING: f64 = 0.020;
 /// Largest accepted ‖â − ẑ‖ of the unit rotation axis.
 pub const AXIS_TOLERANCE: f64 = 0.2;
 
+/// Successes of `rotate3d` among 2000 uniform θ in Ω (seed 1, `examples/omega3d.rs`), in mm
+/// and rounded to 0.1 mm: θ near the successful region, from which the convergence checks
+/// (`tests/hand3d_task_convergence.rs`, `examples/convergence3d.rs`) build sets that hold
+/// successes (a uniform sample succeeds about 0.5 % of the time).
+pub const SAMPLE_SUCCESSES_MM: [[f64; 9]; 11] = [
+    [15.1, 7.5, 10.2, 5.5, 19.1, 11.2, 20.0, 5.6, 8.3],
+    [7.4, 0.1, 3.2, 6.9, 18.0, 17.6, 14.8, 9.8, 1.3],
+    [8.6, 0.8, 3.2, 19.9, 9.4, 17.4, 13.0, 8.7, 7.1],
+    [16.6, 6.8, 10.1, 2.6, 15.9, 4.1, 18.9, 1.1, 9.3],
+    [19.7, 16.3, 8.6, 1.7, 17.9, 5.0, 16.0, 1.5, 1.0],
+    [3.6, 2.1, 2.9, 18.4, 12.6, 0.6, 14.4, 6.5, 1.7],
+    [13.1, 4.7, 13.2, 0.0, 13.6, 13.1, 16.7, 2.8, 1.4],
+    [15.6, 0.4, 12.6, 5.5, 18.0, 13.7, 14.6, 8.2, 0.4],
+    [12.7, 3.1, 0.4, 2.6, 4.4, 19.4, 14.7, 0.2, 9.1],
+    [16.3, 2.4, 2.3, 9.2, 19.2, 4.1, 14.0, 2.8, 2.6],
+    [16.4, 5.8, 6.5, 4.3, 13.3, 1.9, 19.8, 10.4, 6.0],
+];
+
+/// The θ set of the task's convergence check (m): the sample successes
+/// ([`SAMPLE_SUCCESSES_MM`]) in turn, the first pass as they are and every later one nudged
+/// uniformly by up to ±1 mm per tendon (a generator seeded with `seed`), clamped to Ω; `n` θ
+/// in all. It holds successes to flip and θ near the region's edge.
+pub fn convergence_thetas(n: usize, seed: u64) -> Vec<Vec<f64>> {
+    use rand::Rng as _;
+    let mut rng = manifam::rng::from_seed(seed);
+    let centres = SAMPLE_SUCCESSES_MM.len();
+    (0..n)
+        .map(|i| {
+            SAMPLE_SUCCESSES_MM[i % centres]
+                .iter()
+                .map(|x| {
+                    let nudge = if i < centres {
+                        0.0
+                    } else {
+                        rng.random_range(-1.0..1.0)
+                    };
+                    ((x + nudge) * 1e-3).clamp(0.0, MAX_SHORTENING)
+                })
+                .collect()
+        })
+        .collect()
+}
+
 /// Outcome labels of the 3-D tasks.
 pub mod labels {
     /// Angle in range about a near-vertical axis.

@@ -297,14 +297,25 @@ fn first_bending_frequency_matches_the_clamped_beam() {
 #[test]
 fn energy_never_rises() {
     for n in [N, 2 * N] {
-        for (h, tv) in [(1e-3, 0.0), (1e-3, reference::DAMPING_TIME), (2e-4, 0.0)] {
+        // The scene's step (2 ms), 1 ms and a fine one.
+        for (h, tv) in [
+            (2e-3, 0.0),
+            (2e-3, reference::DAMPING_TIME),
+            (1e-3, 0.0),
+            (1e-3, reference::DAMPING_TIME),
+            (2e-4, 0.0),
+        ] {
             let (_, e) = ring_down(n, h, tv, 500);
+            // Round-off floor: with τ_v = 2 ms at h = 2 ms the energy decays by about twenty
+            // orders of magnitude in 500 steps, where its last digits are noise.
+            let floor = 1e-15 * e[0];
             for w in e.windows(2) {
                 assert!(
-                    w[1] <= w[0] * (1.0 + 1e-12),
-                    "energy rose: {} → {}",
+                    w[1] <= w[0] * (1.0 + 1e-12) + floor,
+                    "h = {h}, τ_v = {tv}: energy rose: {} → {} (start {})",
                     w[0],
-                    w[1]
+                    w[1],
+                    e[0]
                 );
             }
             assert!(e[e.len() - 1] < e[0]);

@@ -125,7 +125,9 @@ pub struct SceneParams {
     /// vibration decays in τ ≈ 2/(τ_v ω₁²) ≈ 50 ms and a sliding cuboid stops within
     /// v/(μg) < 0.1 s.
     pub hold_time: f64,
-    /// Time step h (s). Default 1 ms.
+    /// Time step h (s). Default 2 ms: the largest step the task's convergence check passes
+    /// with a margin (over its 300 θ, halving h flips 5.0 % of the successes at 2 ms, 6.3 % at
+    /// 2.5 ms and 9.5 % at 3 ms against a limit of 10 %; `docs/hand3d.md`, "Cost").
     pub dt: f64,
     /// Largest number of Gauss–Seidel sweeps per step. Default 12.
     pub sweeps: usize,
@@ -173,7 +175,7 @@ impl Default for SceneParams {
             contact_margin: 0.001,
             ramp_time: 0.6,
             hold_time: 0.3,
-            dt: 1e-3,
+            dt: 2e-3,
             sweeps: 12,
             solver_tolerance: 1e-6,
             stop_at_rest: true,
