@@ -329,11 +329,13 @@ mod tests {
     #[test]
     fn a_filmstrip_has_one_column_of_two_views_per_frame() {
         let hand = default_hand3d();
+        // A frame every 0.3 s: at 0, 0.3 and 0.6 s (the ramp's end) and the end at rest.
+        let every = (0.3 / hand.params().dt).round() as usize;
         let r = hand.rollout(
             &[0.004, 0.0, 0.0, 0.0, 0.0, 0.0, 0.004, 0.0, 0.0],
-            Some(300),
+            Some(every),
         );
-        assert_eq!(r.frames.len(), 4, "frames at steps 0, 300, 600 and the end");
+        assert_eq!(r.frames.len(), 4, "frames at 0, 0.3, 0.6 s and the end");
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("strip.png");
         filmstrip_png(&hand, &r.frames, "test", &path, 3).unwrap();

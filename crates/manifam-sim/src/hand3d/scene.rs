@@ -25,7 +25,14 @@ use super::tendon::{Tendon, TendonSpec};
 use super::world::{ContactParams, Cuboid, FingerUnit, Plane, World};
 use crate::{Result, SimError};
 use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
+use std::cell::RefCell;
 use std::f64::consts::PI;
+
+thread_local! {
+    /// The last rollout's world on this thread: the next one reuses its row buffers (about
+    /// 6.6 MB in the scene, which a clone would allocate and copy), see [`World::reset_from`].
+    static SCRATCH: RefCell<Option<World>> = const { RefCell::new(None) };
+}
 
 /// Tendons per finger.
 pub const TENDONS_PER_FINGER: usize = 3;
@@ -326,7 +333,13 @@ impl Hand3d {
     pub fn rollout(&self, theta: &[f64], record: Option<usize>) -> Rollout3d {
         assert_eq!(theta.len(), THETA_DIM, "θ has one shortening per tendon");
         let p = &self.params;
-        let mut w = self.settled.clone();
+        let mut w = match SCRATCH.with(|s| s.borrow_mut().take()) {
+            Some(mut w) => {
+                w.reset_from(&self.settled);
+                w
+            }
+            None => self.settled.clone(),
+        };
         let q0 = w.cuboid.rot;
         let sweeps0 = w.sweeps_run;
         let ramp = (p.ramp_time / p.dt).round().max(1.0);
@@ -373,7 +386,7 @@ impl Hand3d {
         let v = rel.scaled_axis();
         let angle = v.norm();
         let axis = if angle > 0.0 { v / angle } else { Vector3::z() };
-        Rollout3d {
+        let out = Rollout3d {
             angle_deg: angle.to_degrees(),
             axis,
             finite: finite && angle.is_finite(),
@@ -381,7 +394,9 @@ impl Hand3d {
             sweeps: w.sweeps_run - sweeps0,
             cuboid: w.cuboid,
             frames,
-        }
+        };
+        SCRATCH.with(|s| *s.borrow_mut() = Some(w));
+        out
     }
 }
 
@@ -536,6 +551,28 @@ mod tests {
         let r = hand.rollout(&[0.0; THETA_DIM], None);
         assert!(r.finite);
         assert!(r.angle_deg < 0.01, "{}", r.angle_deg);
+    }
+
+    /// A rollout on a thread that ran another one before (reusing its world's buffers) gives
+    /// the bits of one on a fresh thread (a clone of the settled world).
+    #[test]
+    fn a_reused_world_gives_the_bits_of_a_fresh_clone() {
+        let hand = std::sync::Arc::new(Hand3d::new(SceneParams::default()).unwrap());
+        let theta = [
+            0.012, 0.002, 0.001, 0.004, 0.010, 0.012, 0.015, 0.003, 0.011,
+        ];
+        let fresh = {
+            let hand = hand.clone();
+            std::thread::spawn(move || hand.rollout(&theta, None))
+                .join()
+                .unwrap()
+        };
+        hand.rollout(&[0.02, 0.0, 0.0, 0.0, 0.02, 0.0, 0.02, 0.0, 0.0], None);
+        let reused = hand.rollout(&theta, None);
+        assert_eq!(fresh.angle_deg.to_bits(), reused.angle_deg.to_bits());
+        assert_eq!(fresh.steps, reused.steps);
+        assert_eq!(fresh.sweeps, reused.sweeps);
+        assert_eq!(fresh.cuboid, reused.cuboid);
     }
 
     #[test]

@@ -359,6 +359,37 @@ impl World {
         w
     }
 
+    /// Makes this world a copy of `other`'s state, keeping its own row buffers when the two
+    /// have the same layout (a clone otherwise). Every step rebuilds the rows before reading
+    /// them, so only the state matters: the bodies, the palm, the settings and the warm-start
+    /// impulses. Stepping the result gives the same bits as stepping a clone of `other`; until
+    /// its first step it holds no rows.
+    pub fn reset_from(&mut self, other: &World) {
+        let width = |w: &World| w.rows.first().map(|r| r.jf.len());
+        if self.rows.len() != other.rows.len() || width(self) != width(other) {
+            *self = other.clone();
+            return;
+        }
+        self.fingers.clone_from(&other.fingers);
+        self.cuboid = other.cuboid;
+        self.platform_height = other.platform_height;
+        self.gravity = other.gravity;
+        self.contact = other.contact;
+        self.h = other.h;
+        self.sweeps = other.sweeps;
+        self.tolerance = other.tolerance;
+        self.sweeps_run = other.sweeps_run;
+        self.time = other.time;
+        self.palm.clone_from(&other.palm);
+        self.palm_ok.clone_from(&other.palm_ok);
+        self.n_rows = 0;
+        self.cache.copy_from_slice(&other.cache);
+        self.slot_base.clone_from(&other.slot_base);
+        self.pair_base.clone_from(&other.pair_base);
+        self.inv_inertia = other.inv_inertia;
+        self.bounds.clone_from(&other.bounds);
+    }
+
     /// Sets the palm's planes. A link touches a plane only if its capsule is clear of it in the
     /// current (rest) shape: the finger's root is glued into the palm.
     pub fn set_palm(&mut self, planes: Vec<Plane>) {
