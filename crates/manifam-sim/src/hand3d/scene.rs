@@ -25,7 +25,14 @@ use super::tendon::{Tendon, TendonSpec};
 use super::world::{ContactParams, Cuboid, FingerUnit, Plane, World};
 use crate::{Result, SimError};
 use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
+use std::cell::RefCell;
 use std::f64::consts::PI;
+
+thread_local! {
+    /// The last rollout's world on this thread: the next one reuses its row buffers (about
+    /// 6.6 MB in the scene, which a clone would allocate and copy), see [`World::reset_from`].
+    static SCRATCH: RefCell<Option<World>> = const { RefCell::new(None) };
+}
 
 /// Tendons per finger.
 pub const TENDONS_PER_FINGER: usize = 3;
@@ -110,13 +117,11 @@ pub struct SceneParams {
     pub self_friction: f64,
     /// Friction of the cuboid on the platform. Default 0.4 (wood on wood, 0.25–0.5).
     pub platform_friction: f64,
-    /// Largest cell of the platform contact grid on the cuboid's faces (m). Default 0.010: a
-    /// 12 × 2 grid on the bottom face, its friction torque within 1 % of the continuum's.
-    pub platform_spacing: f64,
-    /// Normal stiffness of one platform contact point (N/m). Default 2e4: rigid-on-rigid, stiff
-    /// enough that the cuboid sinks 0.6 µm under its weight.
+    /// Normal stiffness of the platform under one vertex of the cuboid (N/m). Default 2e4:
+    /// rigid-on-rigid, stiff enough that the cuboid resting on its four bottom vertices sinks
+    /// 3.7 µm under its weight. The contact is one patch (`hand3d::platform`).
     pub platform_stiffness: f64,
-    /// Normal damping of one platform contact point (N·s/m). Default 5.
+    /// Normal damping of the platform under one vertex of the cuboid (N·s/m). Default 5.
     pub platform_damping: f64,
     /// Gap below which a contact row is made (m). Default 1 mm.
     pub contact_margin: f64,
@@ -127,7 +132,9 @@ pub struct SceneParams {
     /// vibration decays in τ ≈ 2/(τ_v ω₁²) ≈ 50 ms and a sliding cuboid stops within
     /// v/(μg) < 0.1 s.
     pub hold_time: f64,
-    /// Time step h (s). Default 1 ms.
+    /// Time step h (s). Default 2 ms: the largest step the task's convergence check passes
+    /// with a margin (over its 300 θ, halving h flips 5.0 % of the successes at 2 ms, 6.3 % at
+    /// 2.5 ms and 9.5 % at 3 ms against a limit of 10 %; `docs/hand3d.md`, "Cost").
     pub dt: f64,
     /// Largest number of Gauss–Seidel sweeps per step. Default 12.
     pub sweeps: usize,
@@ -170,13 +177,12 @@ impl Default for SceneParams {
             finger_friction: 0.8,
             self_friction: 1.0,
             platform_friction: 0.4,
-            platform_spacing: 0.010,
             platform_stiffness: 2.0e4,
             platform_damping: 5.0,
             contact_margin: 0.001,
             ramp_time: 0.6,
             hold_time: 0.3,
-            dt: 1e-3,
+            dt: 2e-3,
             sweeps: 12,
             solver_tolerance: 1e-6,
             stop_at_rest: true,
@@ -253,7 +259,6 @@ impl Hand3d {
             ("cuboid_mass", p.cuboid_mass),
             ("finger_contact_stiffness", p.finger_contact_stiffness),
             ("platform_stiffness", p.platform_stiffness),
-            ("platform_spacing", p.platform_spacing),
             ("ramp_time", p.ramp_time),
             ("dt", p.dt),
         ] {
@@ -328,7 +333,13 @@ impl Hand3d {
     pub fn rollout(&self, theta: &[f64], record: Option<usize>) -> Rollout3d {
         assert_eq!(theta.len(), THETA_DIM, "θ has one shortening per tendon");
         let p = &self.params;
-        let mut w = self.settled.clone();
+        let mut w = match SCRATCH.with(|s| s.borrow_mut().take()) {
+            Some(mut w) => {
+                w.reset_from(&self.settled);
+                w
+            }
+            None => self.settled.clone(),
+        };
         let q0 = w.cuboid.rot;
         let sweeps0 = w.sweeps_run;
         let ramp = (p.ramp_time / p.dt).round().max(1.0);
@@ -375,7 +386,7 @@ impl Hand3d {
         let v = rel.scaled_axis();
         let angle = v.norm();
         let axis = if angle > 0.0 { v / angle } else { Vector3::z() };
-        Rollout3d {
+        let out = Rollout3d {
             angle_deg: angle.to_degrees(),
             axis,
             finite: finite && angle.is_finite(),
@@ -383,7 +394,9 @@ impl Hand3d {
             sweeps: w.sweeps_run - sweeps0,
             cuboid: w.cuboid,
             frames,
-        }
+        };
+        SCRATCH.with(|s| *s.borrow_mut() = Some(w));
+        out
     }
 }
 
@@ -487,7 +500,6 @@ fn build_world(p: &SceneParams) -> World {
         finger_stiffness: p.finger_contact_stiffness,
         finger_damping: p.finger_contact_damping,
         finger_friction: p.finger_friction,
-        platform_spacing: p.platform_spacing,
         platform_stiffness: p.platform_stiffness,
         platform_damping: p.platform_damping,
         platform_friction: p.platform_friction,
@@ -539,6 +551,28 @@ mod tests {
         let r = hand.rollout(&[0.0; THETA_DIM], None);
         assert!(r.finite);
         assert!(r.angle_deg < 0.01, "{}", r.angle_deg);
+    }
+
+    /// A rollout on a thread that ran another one before (reusing its world's buffers) gives
+    /// the bits of one on a fresh thread (a clone of the settled world).
+    #[test]
+    fn a_reused_world_gives_the_bits_of_a_fresh_clone() {
+        let hand = std::sync::Arc::new(Hand3d::new(SceneParams::default()).unwrap());
+        let theta = [
+            0.012, 0.002, 0.001, 0.004, 0.010, 0.012, 0.015, 0.003, 0.011,
+        ];
+        let fresh = {
+            let hand = hand.clone();
+            std::thread::spawn(move || hand.rollout(&theta, None))
+                .join()
+                .unwrap()
+        };
+        hand.rollout(&[0.02, 0.0, 0.0, 0.0, 0.02, 0.0, 0.02, 0.0, 0.0], None);
+        let reused = hand.rollout(&theta, None);
+        assert_eq!(fresh.angle_deg.to_bits(), reused.angle_deg.to_bits());
+        assert_eq!(fresh.steps, reused.steps);
+        assert_eq!(fresh.sweeps, reused.sweeps);
+        assert_eq!(fresh.cuboid, reused.cuboid);
     }
 
     #[test]
