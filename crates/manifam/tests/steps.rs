@@ -169,3 +169,82 @@ fn step_one_keeps_every_kth_chain_state() {
         "thinning 2 keeps {kept} of {moves} moves ({chains} chains)"
     );
 }
+
+/// The exploration rules of the stratified stage stop at `max_explore_stratified`: with a
+/// success count that ring6's quick rounds never reach, the stage spends exactly the cap (or
+/// `max_stratified`, when that is lower).
+#[test]
+fn stratified_exploration_stops_at_its_cap() {
+    let task = ring6();
+    let stratified = |explore: usize| {
+        let params = PipelineParams {
+            min_stratified_successes: 1_000_000,
+            max_explore_stratified: explore,
+            ..PipelineParams::quick()
+        }
+        .check(task.space().dim())
+        .unwrap();
+        let mut hooks = NoHooks;
+        let mut exec =
+            Executor::new(task.space(), &task, &params, 4, task.name(), &mut hooks).unwrap();
+        pipeline::collect(&mut exec).unwrap();
+        let spent = exec
+            .stages()
+            .iter()
+            .find(|s| s.stage == Stage::Stratified)
+            .map_or(0, |s| s.evaluations);
+        (
+            spent,
+            params.n_stratified as u64,
+            params.max_stratified as u64,
+        )
+    };
+    let (spent, round, max) = stratified(4_000);
+    assert_eq!(spent, 4_000, "the cap stops the rounds ({round} θ each)");
+    assert!(max > 4_000, "the quick settings must allow more rounds");
+    let (spent, _, max) = stratified(1_000_000);
+    assert_eq!(
+        spent, max,
+        "without the cap the count rule runs to max_stratified"
+    );
+}
+
+/// Refinement's last model is handed out without its own draws for `manifam` (no later fit
+/// would see them), and with them for `paper`, as Algorithm 1 loops: the refine stage spends
+/// n_refine per iteration but the last for `manifam`, per iteration for `paper`.
+#[test]
+fn manifam_refinement_does_not_evaluate_its_last_draws() {
+    let task = ring6();
+    for base in [PipelineParams::quick(), {
+        let mut p = PipelineParams::quick();
+        p.variant = pipeline::Variant::Paper;
+        p
+    }] {
+        let paper = base.variant == pipeline::Variant::Paper;
+        let params = PipelineParams {
+            c_succ_rate: 0.9,
+            ..base
+        };
+        let res =
+            pipeline::run(task.space(), &task, &params, 3, task.name(), &mut NoHooks).unwrap();
+        let spent = res
+            .stages
+            .iter()
+            .find(|s| s.stage == Stage::Refine)
+            .map_or(0, |s| s.evaluations);
+        let draws: usize = res
+            .candidates
+            .iter()
+            .map(|c| c.refine_iterations - usize::from(!paper))
+            .sum();
+        assert!(
+            res.candidates.iter().any(|c| c.refine_iterations > 1),
+            "the check needs a candidate with two refinement fits"
+        );
+        assert_eq!(
+            spent,
+            (draws * params.n_refine) as u64,
+            "paper = {paper}: refine evaluations"
+        );
+    }
+}

@@ -276,6 +276,7 @@ fn stratified(ctx: &mut Ctx, reg: f64) -> Result<(Vec<Vec<f64>>, usize)> {
             true
         } else {
             p.variant == Variant::Manifam
+                && done < p.max_explore_stratified
                 && (round == 1
                     || done < p.min_stratified
                     || initial.len() < p.min_stratified_successes

@@ -95,12 +95,23 @@ pub struct PipelineParams {
     pub n_stratified: usize,
     /// Cap on stratified samples over all rounds (more rounds run while fewer than 2 successes
     /// are known, and, for `manifam`, while a round finds a new region or fewer than
-    /// `min_stratified_successes` successes are known). Default 80 000.
+    /// `min_stratified_successes` successes are known, up to `max_explore_stratified`).
+    /// Default 80 000.
     pub max_stratified: usize,
     /// `manifam` only: stratified θ always spent before exploration may stop. A mode holding
     /// 10⁻⁴ of Ω (the small ball of `balls8`) is missed by 20 000 uniform θ with probability
-    /// e⁻² ≈ 0.14 and by 40 000 with e⁻⁴ ≈ 0.02. Capped by `max_stratified`. Default 40 000.
+    /// e⁻² ≈ 0.14 and by 40 000 with e⁻⁴ ≈ 0.02. Capped by `max_explore_stratified` and
+    /// `max_stratified`. Default 40 000.
     pub min_stratified: usize,
+    /// `manifam` only: cap on the stratified θ that the exploration rules (a second round,
+    /// `min_stratified`, `min_stratified_successes`, rounds that find a new region) may spend;
+    /// past it rounds run only while fewer than 2 successes are known (up to
+    /// `max_stratified`). Where under 0.2 % of Ω succeeds the success count rule would spend
+    /// all of `max_stratified`; the θ past 60 000 buy the relaxed chains a third more moves
+    /// per success kept (`chain_thinning` 3 instead of 2), which covers more of the region
+    /// within the same budget (docs/method.md, "Covering the region"). At least
+    /// `n_stratified`. Default 60 000.
+    pub max_explore_stratified: usize,
     /// `manifam` only: stratified rounds continue, up to `max_stratified`, until this many
     /// stratified successes are known. The successes of uniform θ fall in each mode in
     /// proportion to its share q of the success volume, so a mode is missed with probability
@@ -109,7 +120,7 @@ pub struct PipelineParams {
     /// e⁻⁴·⁸ at 40 000 θ). 0 turns the rule off. Default 100.
     pub min_stratified_successes: usize,
     /// n_initial: successes to collect in step 1 before building models; default by variant:
-    /// 1 000 for `paper` (the paper's value), 2 000 for `manifam`, whose chains start from the
+    /// 1 000 for `paper` (the paper's value), 2 500 for `manifam`, whose chains start from the
     /// few stratified successes and need the longer walk (with `chain_thinning`) to spread over
     /// the region (docs/method.md, "Covering the region"). Read it through
     /// [`PipelineParams::n_initial`].
@@ -127,7 +138,7 @@ pub struct PipelineParams {
     /// step-1 success; the states between are evaluated (and counted) but not kept, so the
     /// chains walk that many times farther per success kept and spread farther from the
     /// stratified successes they start from (docs/method.md, "Covering the region"). 1 keeps
-    /// every state. Default 2.
+    /// every state. Default 3.
     pub chain_thinning: usize,
     /// `manifam` only: centres of the segment test that groups the step-1 successes (each
     /// joined to its `segment_test.neighbours` nearest centres, `segment_test.segment_points`
@@ -153,8 +164,10 @@ pub struct PipelineParams {
     /// Samples drawn from each inverse model (one refinement iteration). Default 1 000.
     pub n_refine: usize,
     /// Cap on refinement iterations (calls of BuildModelOnPCA) per candidate; default by
-    /// variant: 4 for `paper`, 2 for `manifam` (its weights come from the success volume, not
-    /// from refinement; the evaluations go to step 1 instead). Read it through
+    /// variant: 4 for `paper`, 1 for `manifam`: the model is fitted to the step-1 successes
+    /// alone and no inverse-model draws are evaluated (its weights come from the success
+    /// volume, not from refinement; a second fit covered no more, so the evaluations go to
+    /// step 1 instead; docs/method.md, "Covering the region"). Read it through
     /// [`PipelineParams::max_refine_iterations`].
     pub max_refine_iterations: Option<usize>,
     /// ε_w_std: refinement stops when max |wᵢ − 1/k| < ε_w_std. Default 0.02.
@@ -440,13 +453,14 @@ impl Default for PipelineParams {
             n_stratified: 10_000,
             max_stratified: 80_000,
             min_stratified: 40_000,
+            max_explore_stratified: 60_000,
             min_stratified_successes: 100,
             n_initial: None,
             n_sample: 1_000,
             s: 2.0,
             max_initial_evaluations: 300_000,
             relaxed_centres: 64,
-            chain_thinning: 2,
+            chain_thinning: 3,
             group_centres: 100,
             segment_test: SegmentTestParams::default(),
             m_set: Vec::new(),
@@ -534,6 +548,9 @@ impl PipelineParams {
             min_stratified: 4_000,
             min_stratified_successes: 0,
             n_initial: Some(300),
+            // The quick step 1 keeps every 2nd chain state: its 300 successes are a smoke
+            // test's, not the measured default's 2 500 of every 3rd.
+            chain_thinning: 2,
             n_sample: 400,
             max_initial_evaluations: 20_000,
             k_set: vec![5],
@@ -559,7 +576,7 @@ impl PipelineParams {
     /// n_initial in use (see the field).
     pub fn n_initial(&self) -> usize {
         self.n_initial.unwrap_or(match self.variant {
-            Variant::Manifam => 2_000,
+            Variant::Manifam => 2_500,
             Variant::Paper => 1_000,
         })
     }
@@ -567,7 +584,7 @@ impl PipelineParams {
     /// The cap on refinement iterations in use (see the field).
     pub fn max_refine_iterations(&self) -> usize {
         self.max_refine_iterations.unwrap_or(match self.variant {
-            Variant::Manifam => 2,
+            Variant::Manifam => 1,
             Variant::Paper => 4,
         })
     }
@@ -678,6 +695,12 @@ impl PipelineParams {
                     self.max_stratified,
                     u32::MAX
                 ),
+            ));
+        }
+        if self.max_explore_stratified < self.n_stratified {
+            return Err(invalid(
+                "max_explore_stratified",
+                format!("max_explore_stratified = {} is below n_stratified = {}: raise it to at least n_stratified (the first round always runs)", self.max_explore_stratified, self.n_stratified),
             ));
         }
         at_least("n_initial", self.n_initial() as u64, 2)?;
@@ -962,9 +985,9 @@ mod tests {
         assert_eq!(p.variant, Variant::Paper);
         assert_eq!(p.downsampler(), Downsampler::FarthestPoint);
         assert_eq!(p.n_initial(), 1_000);
-        assert_eq!(PipelineParams::default().n_initial(), 2_000);
+        assert_eq!(PipelineParams::default().n_initial(), 2_500);
         assert_eq!(p.max_refine_iterations(), 4);
-        assert_eq!(PipelineParams::default().max_refine_iterations(), 2);
+        assert_eq!(PipelineParams::default().max_refine_iterations(), 1);
         assert!(serde_json::from_str::<PipelineParams>(r#"{"n_intial": 5}"#).is_err());
         let back: PipelineParams =
             serde_json::from_str(&serde_json::to_string(&PipelineParams::quick()).unwrap())
@@ -1047,6 +1070,17 @@ mod tests {
     #[test]
     fn rejects_chain_thinning() {
         rejects("chain_thinning", |p| p.chain_thinning = 0);
+    }
+    #[test]
+    fn rejects_max_explore_stratified_below_the_first_round() {
+        rejects("max_explore_stratified", |p| {
+            p.max_explore_stratified = p.n_stratified - 1
+        });
+        let p = PipelineParams {
+            max_explore_stratified: 10_000,
+            ..PipelineParams::default()
+        };
+        assert!(p.validate(16).is_ok(), "one round is allowed");
     }
     #[test]
     fn rejects_group_centres() {

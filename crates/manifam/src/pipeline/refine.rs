@@ -9,7 +9,10 @@
 //! `max_refine_iterations` calls. Stall rule: the paper's sum(w_old − w_new) is 0 for any two
 //! normalised weight vectors, and components are unordered between fits, so we compare the
 //! sorted weights: the loop stops when Σᵢ |sort(w_old)ᵢ − sort(w_new)ᵢ| ≤ ε_w_diff.
-//! The model returned is the last one fitted (its own samples are evaluated and join Θ_all).
+//! The model returned is the last one fitted. For `paper` its own n_refine draws are still
+//! evaluated and join Θ_all (Algorithm 1's loop draws before it tests the stop); `manifam`
+//! skips them: no fit sees them, and its selection scores held-out step-1 successes (Θ_test,
+//! which they would join, only gives the reported SS).
 //!
 //! With groups from the segment test (`manifam` variant, [`super::groups`]) the basis is
 //! [`Pca::fit_leading`] with the groups' separating directions first, and EM starts with
@@ -171,27 +174,7 @@ pub(crate) fn refine(
         };
         let model = Model { pca, m, gmm };
         ctx.add_seconds(Stage::Refine, t0.elapsed().as_secs_f64());
-        ctx.event(Event::StageStarted {
-            stage: Stage::Refine,
-            m,
-            k,
-            planned: Some(p.n_refine as u64),
-        });
-
-        let inverse = model.gmm.inverse();
-        let mut gen =
-            |rng: &mut Rng, _first: usize, size: usize| model.draw(&inverse, size, 1.0, rng);
-        let (thetas, outcomes) = ctx.run(Stage::Refine, m, k, iteration, p.n_refine, &mut gen)?;
-        let succ: Vec<Vec<f64>> = thetas
-            .into_iter()
-            .zip(outcomes)
-            .filter(|(_, o)| o.success)
-            .map(|(t, _)| t)
-            .collect();
-        new = matrix_of(&succ, d);
-        old = theta;
         iteration += 1;
-
         let w_new: Vec<f64> = model.gmm.weights().iter().copied().collect();
         let even = w_new
             .iter()
@@ -206,7 +189,36 @@ pub(crate) fn refine(
                 .sum::<f64>()
                 <= p.eps_w_diff
         });
-        if even || stalled || iteration >= p.max_refine_iterations() || new.nrows() == 0 {
+        let last = even || stalled || iteration >= p.max_refine_iterations();
+        // No later fit would see the last model's own draws: `manifam` does not spend them
+        // (`paper` does, as Algorithm 1 writes it; its draws join Θ_all and so Θ_test).
+        if last && p.variant == Variant::Manifam {
+            return Ok(Refined {
+                model,
+                iterations: iteration,
+            });
+        }
+        ctx.event(Event::StageStarted {
+            stage: Stage::Refine,
+            m,
+            k,
+            planned: Some(p.n_refine as u64),
+        });
+
+        let inverse = model.gmm.inverse();
+        let mut gen =
+            |rng: &mut Rng, _first: usize, size: usize| model.draw(&inverse, size, 1.0, rng);
+        let (thetas, outcomes) =
+            ctx.run(Stage::Refine, m, k, iteration - 1, p.n_refine, &mut gen)?;
+        let succ: Vec<Vec<f64>> = thetas
+            .into_iter()
+            .zip(outcomes)
+            .filter(|(_, o)| o.success)
+            .map(|(t, _)| t)
+            .collect();
+        new = matrix_of(&succ, d);
+        old = theta;
+        if last || new.nrows() == 0 {
             return Ok(Refined {
                 model,
                 iterations: iteration,
