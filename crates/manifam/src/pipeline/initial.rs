@@ -5,10 +5,10 @@
 //!   sequence over all rounds). More rounds run, up to `max_stratified`, while fewer than two
 //!   successes are known; for the `manifam` variant a second round always runs, rounds continue
 //!   until `min_stratified` θ are spent and `min_stratified_successes` successes are known, and
-//!   further ones
-//!   while the last round found a success that no relaxed proposal built from the earlier
-//!   successes explains (Mahalanobis² above the χ²_d 0.999 quantile under every proposal
-//!   Gaussian): stratified exploration continues while new regions keep appearing.
+//!   further ones while the last round found a success that no relaxed proposal built from the
+//!   earlier successes explains (Mahalanobis² above the χ²_d 0.999 quantile under every
+//!   proposal Gaussian): stratified exploration continues while new regions keep appearing.
+//!   None of these exploration rounds starts once `max_explore_stratified` θ are spent.
 //! - `paper`: each iteration fits one Gaussian N(μ, Σ) to all successes so far and draws
 //!   n_sample θ from N(μ, sΣ) (Algorithm 1).
 //! - `manifam`: random-walk Metropolis chains whose target is the uniform distribution on the
@@ -17,12 +17,14 @@
 //!   the diagonal of the pooled within-cell variances of the successes, cells being the Voronoi
 //!   cells of clamp(n/4, 1, `relaxed_centres`) farthest-point centres (Ω-scaled coordinates); λ
 //!   starts at s·2.38²/d and is adapted (×0.6 below 15 % acceptance, ×1.6 above 40 %). Every
-//!   `chain_thinning`-th state a chain moves to (default: every second) joins the successes;
+//!   `chain_thinning`-th state a chain moves to (default: every third) joins the successes;
 //!   the others are evaluated and counted but not kept, so that the chains walk farther from
-//!   their starts per success kept (measured in docs/method.md: 2 000 successes of every
-//!   second move cover more than 2 500 of every move, within 150 000 evaluations on the test
-//!   tasks; hit-and-run, differential-evolution and coordinate slice moves covered less per
-//!   evaluation than this random walk). Because the stratified successes are close to uniform on the success set
+//!   their starts per success kept (measured in docs/method.md: 2 500 successes of every third
+//!   move cover more than 2 000 of every second or 2 500 of every move, within 150 000
+//!   evaluations on the test tasks once exploration stops at 60 000 stratified θ; hit-and-run,
+//!   differential-evolution and coordinate slice moves covered less per evaluation than this
+//!   random walk, and keeping a chain's state every K-th iteration whether it moved or not
+//!   covered less than keeping every K-th move). Because the stratified successes are close to uniform on the success set
 //!   and the chains leave that distribution invariant, each region keeps about its volume share
 //!   of the successes. One Gaussian refitted to all successes instead drifts onto the largest
 //!   region (its successes dominate each refit; measured in docs/method.md); centres spread by
