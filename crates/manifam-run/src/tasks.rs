@@ -61,6 +61,9 @@ pub fn rotate3d_pipeline(quick: bool) -> PipelineParams {
         max_stratified: 12_000,
         min_stratified_successes: 30,
         n_initial: Some(300),
+        // Every 2nd chain state, as this plan's evaluation count was set with (the general
+        // default's every 3rd was measured on the test tasks' budget, not the hand's speed).
+        chain_thinning: 2,
         n_sample: 300,
         max_initial_evaluations: 20_000,
         group_centres: 30,
