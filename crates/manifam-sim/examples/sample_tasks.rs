@@ -5,9 +5,12 @@
 //! Environment: `HAND='{"middle_finger_length": 0.03}'` overrides fields of the default
 //! `HandParams` (`ROD=fit` refits the rod to the changed hand); `WS=x_min,x_max,y_min,y_max`
 //! replaces the left tip's box of Ω (the right one is its mirror image).
+//!
+//! Checks that Ω holds the successes (`tasks::edge_shares`): exits with status 1 when, for some
+//! task and dimension, the successes in the outer 2.5% of the range on either side reach 15%.
 use manifam::{Evaluator, Task};
 use manifam_sim::hand2d::{labels, Hand2d};
-use manifam_sim::tasks::Rotate2d;
+use manifam_sim::tasks::{edge_shares, Rotate2d, EDGE_BAND, EDGE_SHARE_LIMIT};
 use rand::Rng as _;
 use rayon::prelude::*;
 use std::collections::BTreeMap;
@@ -57,6 +60,7 @@ fn main() {
         }
     }
     println!("held angle histogram (15° bins from -180): {hist:?}");
+    let mut crowded = 0;
     for task in &tasks {
         let mut counts: BTreeMap<String, usize> = BTreeMap::new();
         let mut succ = Vec::new();
@@ -103,32 +107,27 @@ fn main() {
         // Does Ω hold the successful region? For each dimension, the share of successes in the
         // outer 2.5% of its range on either side (a uniform spread puts 5% there; 15% is the
         // limit docs/hand2d.md sets).
-        let edge: Vec<(usize, f64)> = (0..16)
-            .map(|d| {
-                let w = hi[d] - lo[d];
-                let k = succ
-                    .iter()
-                    .filter(|t| t[d] < lo[d] + 0.025 * w || t[d] > hi[d] - 0.025 * w)
-                    .count();
-                (d, 100.0 * k as f64 / succ.len().max(1) as f64)
-            })
-            .collect();
+        let shares = edge_shares(&space, &succ);
         println!(
             "   % of successes in the outer 2.5% per side, by dimension: {}",
-            edge.iter()
-                .map(|(d, p)| format!("{}={p:.0}", space.names()[*d]))
+            shares
+                .iter()
+                .enumerate()
+                .map(|(d, p)| format!("{}={:.0}", space.names()[d], 100.0 * p))
                 .collect::<Vec<_>>()
                 .join(" ")
         );
-        for (d, p) in &edge {
-            if *p >= 15.0 {
-                let w = hi[*d] - lo[*d];
-                let low = succ.iter().filter(|t| t[*d] < lo[*d] + 0.025 * w).count();
+        for (d, p) in shares.iter().enumerate() {
+            if *p >= EDGE_SHARE_LIMIT {
+                let w = hi[d] - lo[d];
+                let low = succ.iter().filter(|t| t[d] < lo[d] + EDGE_BAND * w).count();
                 println!(
-                    "   {} crowds its bounds: {p:.0}% ({low} at the lower, {} at the upper)",
-                    space.names()[*d],
-                    (p / 100.0 * succ.len() as f64).round() as usize - low
+                    "   {} crowds its bounds: {:.0}% ({low} at the lower, {} at the upper)",
+                    space.names()[d],
+                    100.0 * p,
+                    (p * succ.len() as f64).round() as usize - low
                 );
+                crowded += 1;
             }
         }
         for t in succ.iter().take(3) {
@@ -138,4 +137,9 @@ fn main() {
             );
         }
     }
+    if crowded > 0 {
+        println!("Ω cuts the successes off in {crowded} (task, dimension) pairs (share ≥ {EDGE_SHARE_LIMIT})");
+        std::process::exit(1);
+    }
+    println!("Ω holds the successes: every share below {EDGE_SHARE_LIMIT}");
 }

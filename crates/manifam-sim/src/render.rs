@@ -1,7 +1,7 @@
 //! Pictures of hand rollouts: a filmstrip PNG (frames side by side, like Figure 5 of the paper),
 //! an animated GIF of one rollout, and a GIF of several rollouts overlaid.
 //!
-//! Drawn: the palm, the three fingers as capsule chains, the rod, contact points (red), the tip
+//! Drawn: the palm, the three fingers as capsule chains, the rod (a box), contact points (red), the tip
 //! targets (crosses) and the two Bézier target paths (dotted). Files are written to a temporary
 //! name next to the target and renamed, so a reader never sees half a picture.
 
@@ -122,18 +122,16 @@ fn draw_frame<DB: DrawingBackend>(
             draw_capsule(area, w[0], w[1], traj.finger_radius, style)?;
         }
     }
+    // The rod: a box, its four corners from the pose.
     let [x, y, beta] = frame.rod;
-    let e = [
-        beta.cos() * traj.rod_half_length,
-        beta.sin() * traj.rod_half_length,
-    ];
-    draw_capsule(
-        area,
-        [x - e[0], y - e[1]],
-        [x + e[0], y + e[1]],
-        traj.rod_radius,
+    let (e, n) = ([beta.cos(), beta.sin()], [-beta.sin(), beta.cos()]);
+    let (a, b) = (traj.rod_half_length, traj.rod_half_width);
+    let box_corners = [(-a, -b), (a, -b), (a, b), (-a, b)]
+        .map(|(u, v)| px([x + u * e[0] + v * n[0], y + u * e[1] + v * n[1]]));
+    area.draw(&Polygon::new(
+        box_corners.to_vec(),
         RGBColor(40, 40, 40).mix(0.9 * alpha).filled(),
-    )?;
+    ))?;
     for c in &frame.contacts {
         area.draw(&Circle::new(px(*c), 3, RED.mix(alpha).filled()))?;
     }

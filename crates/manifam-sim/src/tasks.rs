@@ -290,6 +290,31 @@ pub fn builtin_tasks() -> Vec<Box<dyn Task>> {
     tasks
 }
 
+/// Width of the band at each end of a dimension's range that [`edge_shares`] counts, as a share
+/// of the range: successes spread uniformly put 2 × 2.5% = 5% of themselves in it.
+pub const EDGE_BAND: f64 = 0.025;
+
+/// Largest share of the successes Ω may hold in the outer bands of one dimension: three times
+/// the 5% of a uniform spread. More says a bound cuts the successful region off.
+pub const EDGE_SHARE_LIMIT: f64 = 0.15;
+
+/// For each dimension of `space`, the share of `points` that lie in the outer [`EDGE_BAND`] of its
+/// range on either side (0 for no points). Successes crowding a bound show as a share well above
+/// the 5% a uniform spread gives.
+pub fn edge_shares(space: &ParamSpace, points: &[Vec<f64>]) -> Vec<f64> {
+    let (lo, hi) = (space.lower(), space.upper());
+    (0..space.dim())
+        .map(|d| {
+            let band = EDGE_BAND * (hi[d] - lo[d]);
+            let k = points
+                .iter()
+                .filter(|t| t[d] < lo[d] + band || t[d] > hi[d] - band)
+                .count();
+            k as f64 / points.len().max(1) as f64
+        })
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -320,6 +345,21 @@ mod tests {
             &Workspace::for_hand(&HandParams::default()).space()
         );
         assert!(rotate2d("ring6", Some(&table)).unwrap().is_none());
+    }
+
+    #[test]
+    fn edge_shares_count_points_in_the_outer_bands() {
+        let space = ParamSpace::new(vec![0.0, 0.0], vec![1.0, 10.0], None).unwrap();
+        // Dimension 0: 0.01 and 0.99 are in its bands (below 0.025, above 0.975), 0.5 and 0.03
+        // not; dimension 1 (range 10): only 9.8 is in a band.
+        let points = vec![
+            vec![0.01, 5.0],
+            vec![0.99, 9.8],
+            vec![0.5, 0.3],
+            vec![0.03, 5.0],
+        ];
+        assert_eq!(edge_shares(&space, &points), vec![0.5, 0.25]);
+        assert_eq!(edge_shares(&space, &[]), vec![0.0, 0.0]);
     }
 
     #[test]

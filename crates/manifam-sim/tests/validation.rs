@@ -49,7 +49,7 @@ fn far_rod() -> Rod {
         mass: 0.005,
         inertia: 2e-6,
         half_length: 0.03,
-        radius: 0.004,
+        half_width: 0.004,
     }
 }
 
@@ -401,7 +401,7 @@ fn rod_pressed_on_finger(segments: usize, along: bool) -> (f64, f64, f64) {
     });
     let mut rod = far_rod();
     rod.mass = 0.05;
-    rod.pos = Vector2::new(0.0, rf + rod.radius);
+    rod.pos = Vector2::new(0.0, rf + rod.half_width);
     if !along {
         rod.inertia = 1e3;
     }
@@ -425,15 +425,13 @@ fn rod_pressed_on_finger(segments: usize, along: bool) -> (f64, f64, f64) {
 
 #[test]
 fn contact_force_of_a_pressed_finger_does_not_depend_on_its_links() {
-    // The foam's force is k_A times the overlap area, so the rod sinks as deep whatever N: along
-    // the finger by δ with k_A (2a δ + disc segment of its round ends) = m g; across the tip by
-    // the depth at which the tip's round cap overlaps it: k_A · segment(r_f, δ) = m g.
+    // The foam's force is k_A times the overlap area, so the box sinks as deep whatever N: along
+    // the finger by δ with k_A · 2a δ = m g (its flat face, 2a long); across the tip by the depth
+    // at which the tip's round cap overlaps its face: k_A · segment(r_f, δ) = m g.
     let p = HandParams::default();
     let (k_a, rf, weight) = (p.rod_contact_stiffness(), p.finger_radius(), 0.05 * 9.81);
     let rod = far_rod();
-    let along = winkler_depth(weight, k_a, |d| {
-        2.0 * rod.half_length * d + disc_segment(rod.radius, d)
-    });
+    let along = winkler_depth(weight, k_a, |d| 2.0 * rod.half_length * d);
     let across = winkler_depth(weight, k_a, |d| disc_segment(rf, d));
     // The stored energy k_A ∫₀^δ A(u) du, by the midpoint rule.
     let stored = |depth: f64, area: &dyn Fn(f64) -> f64| {
@@ -442,7 +440,7 @@ fn contact_force_of_a_pressed_finger_does_not_depend_on_its_links() {
             .map(|k| k_a * area((k as f64 + 0.5) * du) * du)
             .sum::<f64>()
     };
-    let area_along = |d: f64| 2.0 * rod.half_length * d + disc_segment(rod.radius, d);
+    let area_along = |d: f64| 2.0 * rod.half_length * d;
     let area_across = |d: f64| disc_segment(rf, d);
     for (is_along, expected) in [(true, along), (false, across)] {
         let area: &dyn Fn(f64) -> f64 = if is_along { &area_along } else { &area_across };
@@ -462,13 +460,15 @@ fn contact_force_of_a_pressed_finger_does_not_depend_on_its_links() {
     }
 }
 
-/// A rod resting on a stiff horizontal finger (a table), gravity tilted by φ about z.
+/// The box resting flat on a stiff horizontal finger (a table), gravity tilted by φ about z.
 fn incline(phi: f64, mu: f64) -> World {
     let table = Chain::new(ChainSpec {
-        base: [-0.1, 0.0],
+        // 40 cm long in 5 cm links, 30 cm of it down the slope from the box: at 1.5 μ the box
+        // slides 11 cm in the 0.3 s the test watches it.
+        base: [-0.3, 0.0],
         base_angle: 0.0,
-        length: 0.2,
-        segments: 4,
+        length: 0.4,
+        segments: 8,
         ei: 50.0,
         linear_density: 0.0168,
         thickness: 0.014,
@@ -497,9 +497,9 @@ fn incline(phi: f64, mu: f64) -> World {
 
 #[test]
 fn friction_sticks_below_and_slides_above_the_friction_angle() {
-    // Within ±5% of the friction angle: tan φ = 0.95 μ sticks, tan φ = 1.05 μ slides at
-    // g (sin φ − μ cos φ); far above it too.
-    for mu in [0.5_f64, 1.2] {
+    // The box on the table: it sticks at tan φ = 0.5 μ and 0.95 μ, and slides at tan φ = 1.05 μ
+    // and 1.5 μ with a = g (sin φ − μ cos φ) within 1%; for a slippery skin and the production μ.
+    for mu in [0.5_f64, HandParams::default().friction] {
         for ratio in [0.5_f64, 0.95] {
             let phi = (ratio * mu).atan();
             let mut w = incline(phi, mu);
@@ -511,19 +511,15 @@ fn friction_sticks_below_and_slides_above_the_friction_angle() {
             for _ in 0..500 {
                 w.step();
             }
-            // A sliding rod would move 27 mm at tan φ = 1.05 μ; the foam's contact over the
-            // rod's length holds it to round-off (a contact at one point let it creep by µm).
+            // A sliding box would move 20 mm and more at tan φ = 1.05 μ; the foam's contact
+            // over the box's face holds it to round-off.
             assert!(
                 (w.rod.pos.x - x0).abs() < 1e-8,
-                "μ = {mu}, tan φ = {ratio} μ: the rod should stick, it slid {} m in 0.5 s",
+                "μ = {mu}, tan φ = {ratio} μ: the box should stick, it slid {} m in 0.5 s",
                 x0 - w.rod.pos.x
             );
         }
-        // At 61° (1.5 μ for μ = 1.2) the rod rocks on the table's 5 cm links: the foam's resistance
-        // to tilting within one link acts a step late (each row is linearised in depth only), so
-        // the far-above case is checked at the lower μ only.
-        let slide: &[f64] = if mu < 1.0 { &[1.05, 1.5] } else { &[1.05] };
-        for &ratio in slide {
+        for ratio in [1.05_f64, 1.5] {
             let phi = (ratio * mu).atan();
             let mut w = incline(phi, mu);
             for _ in 0..100 {
@@ -535,9 +531,68 @@ fn friction_sticks_below_and_slides_above_the_friction_angle() {
             }
             let acc = -(w.rod.vel.x - v0) / 0.2;
             let expected = 9.81 * (phi.sin() - mu * phi.cos());
-            assert_abs_diff_eq!(acc, expected, epsilon = 0.03 * expected + 0.002 * 9.81);
+            assert!(
+                (acc - expected).abs() < 0.01 * expected,
+                "μ = {mu}, tan φ = {ratio} μ: the box slides at {acc} m/s², Coulomb says {expected} m/s²"
+            );
+            assert!(
+                w.rod.angle.abs() < 1e-3,
+                "μ = {mu}, tan φ = {ratio} μ: the sliding box tilted by {} rad",
+                w.rod.angle
+            );
         }
     }
+}
+
+#[test]
+fn a_box_corner_sinks_into_the_foam_as_its_wedge_law_says() {
+    // A 50 g box balanced on a corner (turned 45°, its inertia huge so it stays so) on a stiff
+    // flat finger: the corner's overlap is a right-angled wedge of depth δ, area δ², so it
+    // sinks to k_A δ² = m g. A capsule's round end would sink less deep (its overlap grows as
+    // δ^1.5); a face would sink far less.
+    let p = HandParams::default();
+    let rf = p.finger_radius();
+    let finger = Chain::new(ChainSpec {
+        base: [-0.1, 0.0],
+        base_angle: 0.0,
+        length: 0.2,
+        segments: 16,
+        ei: 50.0,
+        rest_curvature: 0.0,
+        ..side_finger()
+    });
+    let mut rod = far_rod();
+    rod.mass = 0.05;
+    rod.inertia = 1e3;
+    rod.angle = std::f64::consts::FRAC_PI_4;
+    // Lowest corner just on the finger's surface.
+    rod.pos = Vector2::new(
+        0.003,
+        rf + (rod.half_length + rod.half_width) * 0.5_f64.sqrt(),
+    );
+    let mut w = World::new(
+        vec![finger],
+        vec![rf],
+        vec![None],
+        rod,
+        Vector2::new(0.0, -9.81),
+        None,
+        p.contact(),
+        p.time_step,
+        p.solver_sweeps,
+    );
+    // 1 s: the corner's contact rings at ≈ 110 rad/s with ζ ≈ 0.1.
+    for _ in 0..1000 {
+        w.step();
+    }
+    let load: f64 = w.contact_points().iter().map(|c| c.force).sum();
+    assert_abs_diff_eq!(load, 0.05 * 9.81, epsilon = 1e-3 * 0.05 * 9.81);
+    let expected = (0.05 * 9.81 / p.rod_contact_stiffness()).sqrt();
+    let depth = -w.finger_rod_gap(0);
+    assert!(
+        (depth - expected).abs() < 0.03 * expected,
+        "the corner sank {depth} m, the wedge law says {expected} m"
+    );
 }
 
 /// Two upright fingers (the production side finger's stiffness and length, thin and nearly
@@ -589,8 +644,8 @@ fn pinch(fn_: f64, mu: f64, mass: f64) -> World {
 
 #[test]
 fn pinch_holds_iff_friction_carries_the_weight() {
-    // Within ±5% of the threshold 2 μ F_n = m g, for a slippery and a grippy skin.
-    for mu in [0.5, 1.2] {
+    // Within ±5% of the threshold 2 μ F_n = m g, for a slippery skin and the production μ.
+    for mu in [0.5, HandParams::default().friction] {
         let m = 0.005;
         let weight = m * 9.81;
         let mut w = pinch(1.05 * weight / (2.0 * mu), mu, m);

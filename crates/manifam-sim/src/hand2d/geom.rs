@@ -53,90 +53,176 @@ pub fn closest_segment_segment(
     (s, t, p1 + d1 * s, p2 + d2 * t)
 }
 
-/// Squared distance from point p to segment [a, b].
-pub fn point_segment_dist2(p: Vector2<f64>, a: Vector2<f64>, b: Vector2<f64>) -> f64 {
-    let ab = b - a;
-    let t = ((p - a).dot(&ab) / ab.dot(&ab).max(1e-300)).clamp(0.0, 1.0);
-    (a + ab * t - p).norm_squared()
-}
-
-/// Interval of u on the line c + u·n (n a unit vector) inside the capsule of centre segment
-/// [a, b] and radius r, or `None` (see [`Capsule::line_interval`]).
-pub fn line_capsule_interval(
-    c: Vector2<f64>,
-    n: Vector2<f64>,
-    a: Vector2<f64>,
-    b: Vector2<f64>,
-    r: f64,
-) -> Option<(f64, f64)> {
-    Capsule::new(a, b, r).line_interval(c, n)
-}
-
-/// A capsule in its own frame: centre, axis e, normal e⊥, half length and radius, so that many
-/// lines can be cut with it cheaply.
+/// A rectangle in the plane (the slender box's section): centre, axis e, normal e⊥, half length
+/// along e and half width along e⊥.
 #[derive(Debug, Clone, Copy)]
-pub struct Capsule {
+pub struct Rect {
     mid: Vector2<f64>,
     e: Vector2<f64>,
     ep: Vector2<f64>,
     half: f64,
-    r: f64,
+    hw: f64,
 }
 
-impl Capsule {
-    /// The capsule of centre segment [a, b] and radius r.
-    pub fn new(a: Vector2<f64>, b: Vector2<f64>, r: f64) -> Self {
-        let half = 0.5 * (b - a).norm();
-        let e = if half > 1e-15 {
-            (b - a) / (2.0 * half)
-        } else {
-            Vector2::x()
-        };
-        Capsule {
-            mid: 0.5 * (a + b),
-            e,
-            ep: Vector2::new(-e.y, e.x),
+impl Rect {
+    /// The rectangle of centre `mid`, long axis at `angle` from +x, half length `half` and half
+    /// width `hw`.
+    pub fn new(mid: Vector2<f64>, angle: f64, half: f64, hw: f64) -> Self {
+        let (s, c) = angle.sin_cos();
+        Rect {
+            mid,
+            e: Vector2::new(c, s),
+            ep: Vector2::new(-s, c),
             half,
-            r,
+            hw,
         }
     }
 
-    /// Interval of u on the line c + u·n (n a unit vector) inside the capsule, or `None`. The
-    /// capsule is convex, so the set is one interval: the union of the line's intervals in the
-    /// capsule's rectangle and its two end discs.
+    /// The same rectangle moved by d.
+    pub fn shifted(&self, d: Vector2<f64>) -> Self {
+        Rect {
+            mid: self.mid + d,
+            ..*self
+        }
+    }
+
+    /// Corners, counter-clockwise from the (−e, −e⊥) one.
+    pub fn corners(&self) -> [Vector2<f64>; 4] {
+        let (a, b) = (self.e * self.half, self.ep * self.hw);
+        [
+            self.mid - a - b,
+            self.mid + a - b,
+            self.mid + a + b,
+            self.mid - a + b,
+        ]
+    }
+
+    /// Whether point p lies inside (or on) the rectangle.
+    pub fn contains(&self, p: Vector2<f64>) -> bool {
+        let d = p - self.mid;
+        self.e.dot(&d).abs() <= self.half && self.ep.dot(&d).abs() <= self.hw
+    }
+
+    /// Interval of u on the line c + u·n (n a unit vector) inside the rectangle, or `None`: the
+    /// intersection of the line's intervals in the two slabs |ξ| ≤ half, |η| ≤ hw.
     pub fn line_interval(&self, c: Vector2<f64>, n: Vector2<f64>) -> Option<(f64, f64)> {
-        let (half, r) = (self.half, self.r);
-        let (xi0, dxi) = (self.e.dot(&(c - self.mid)), self.e.dot(&n));
-        let (eta0, deta) = (self.ep.dot(&(c - self.mid)), self.ep.dot(&n));
-        let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-        // Rectangle |ξ| ≤ half, |η| ≤ r.
-        let slab = |x0: f64, d: f64, bound: f64| -> Option<(f64, f64)> {
-            if d.abs() < 1e-15 {
+        let d = c - self.mid;
+        let slab = |x0: f64, dx: f64, bound: f64| -> Option<(f64, f64)> {
+            if dx.abs() < 1e-15 {
                 (x0.abs() <= bound).then_some((f64::NEG_INFINITY, f64::INFINITY))
             } else {
-                let (u1, u2) = ((-bound - x0) / d, (bound - x0) / d);
+                let (u1, u2) = ((-bound - x0) / dx, (bound - x0) / dx);
                 Some((u1.min(u2), u1.max(u2)))
             }
         };
-        if let (Some((a1, b1)), Some((a2, b2))) = (slab(xi0, dxi, half), slab(eta0, deta, r)) {
-            let (l, h) = (a1.max(a2), b1.min(b2));
-            if l <= h {
-                lo = lo.min(l);
-                hi = hi.max(h);
-            }
-        }
-        // End discs at ξ = ±half: |(ξ ∓ half, η)| ≤ r, a quadratic in u (|n| = 1).
-        for cx in [-half, half] {
-            let x = xi0 - cx;
-            let bq = x * dxi + eta0 * deta;
-            let disc = bq * bq - (x * x + eta0 * eta0 - r * r);
-            if disc >= 0.0 {
-                let s = disc.sqrt();
-                lo = lo.min(-bq - s);
-                hi = hi.max(-bq + s);
-            }
-        }
+        let (a1, b1) = slab(self.e.dot(&d), self.e.dot(&n), self.half)?;
+        let (a2, b2) = slab(self.ep.dot(&d), self.ep.dot(&n), self.hw)?;
+        let (lo, hi) = (a1.max(a2), b1.min(b2));
         (lo <= hi).then_some((lo, hi))
+    }
+
+    /// Signed distance from the segment [p, q] to the rectangle, with the unit normal n pointing
+    /// from the segment towards the rectangle and the segment's point nearest to it. Apart, it is
+    /// the closest-point distance over the rectangle's four edges (so a segment facing a side
+    /// gets that side's normal, one facing a corner the direction to the corner); crossing, it
+    /// is minus the smallest overlap along the separating axes (the rectangle's two and the
+    /// segment's normal), the depth by which the segment must move along n to come free.
+    pub fn segment_distance(
+        &self,
+        p: Vector2<f64>,
+        q: Vector2<f64>,
+    ) -> (f64, Vector2<f64>, Vector2<f64>) {
+        let c = self.corners();
+        let mut best = (f64::INFINITY, Vector2::zeros(), p);
+        for k in 0..4 {
+            let (_, _, c1, c2) = closest_segment_segment(p, q, c[k], c[(k + 1) % 4]);
+            let d2 = (c2 - c1).norm_squared();
+            if d2 < best.0 {
+                best = (d2, c2 - c1, c1);
+            }
+        }
+        let (d2, dvec, at) = best;
+        let crossing = self.contains(p) || self.contains(q) || d2 <= 1e-30;
+        if !crossing {
+            let d = d2.sqrt();
+            return (d, dvec / d, at);
+        }
+        // Separating axes: the overlap of the two projections on each; the least one frees them.
+        let t = q - p;
+        let ns = if t.norm() > 1e-15 {
+            Vector2::new(-t.y, t.x) / t.norm()
+        } else {
+            self.ep
+        };
+        let (mut depth, mut nrm) = (f64::INFINITY, self.ep);
+        for axis in [self.e, self.ep, ns] {
+            let r = self.half * self.e.dot(&axis).abs() + self.hw * self.ep.dot(&axis).abs();
+            let m = self.mid.dot(&axis);
+            let (s0, s1) = (
+                p.dot(&axis).min(q.dot(&axis)),
+                p.dot(&axis).max(q.dot(&axis)),
+            );
+            // Moving the segment along −axis by (s1 − (m − r)) or along +axis by ((m + r) − s0).
+            let (down, up) = (s1 - (m - r), (m + r) - s0);
+            if down < depth {
+                (depth, nrm) = (down, axis);
+            }
+            if up < depth {
+                (depth, nrm) = (up, -axis);
+            }
+        }
+        // The segment's point deepest along n.
+        let at = if p.dot(&nrm) >= q.dot(&nrm) { p } else { q };
+        (-depth, nrm, at)
+    }
+
+    /// The range of arc length s along the piece [p, q] (from p) over which slices across it, of
+    /// half thickness w, can meet the rectangle: the extent along the piece of the rectangle
+    /// clipped to the band |u| ≤ w around the piece's centre line (Sutherland–Hodgman on its
+    /// corners), so that the quadrature of [`slice_overlap`] spends its nodes on the overlap.
+    pub fn slice_range(&self, p: Vector2<f64>, q: Vector2<f64>, w: f64) -> Option<(f64, f64)> {
+        let len = (q - p).norm();
+        let t = if len > 1e-15 {
+            (q - p) / len
+        } else {
+            Vector2::x()
+        };
+        let n = Vector2::new(-t.y, t.x);
+        // The polygon in (s, u) coordinates; clipping by two half planes adds at most 2 corners.
+        let mut poly = [(0.0, 0.0); 8];
+        for (k, c) in self.corners().into_iter().enumerate() {
+            poly[k] = (t.dot(&(c - p)), n.dot(&(c - p)));
+        }
+        let mut len_poly = 4;
+        for sign in [1.0, -1.0] {
+            // Keep sign·u ≤ w.
+            let mut out = [(0.0, 0.0); 8];
+            let mut m = 0;
+            for k in 0..len_poly {
+                let (a, b) = (poly[k], poly[(k + 1) % len_poly]);
+                let (ia, ib) = (sign * a.1 <= w, sign * b.1 <= w);
+                if ia {
+                    out[m] = a;
+                    m += 1;
+                }
+                if ia != ib {
+                    let x = (w - sign * a.1) / (sign * (b.1 - a.1));
+                    out[m] = (a.0 + x * (b.0 - a.0), a.1 + x * (b.1 - a.1));
+                    m += 1;
+                }
+            }
+            poly = out;
+            len_poly = m;
+            if m == 0 {
+                return None;
+            }
+        }
+        let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+        for &(s, _) in &poly[..len_poly] {
+            lo = lo.min(s);
+            hi = hi.max(s);
+        }
+        Some((lo, hi))
     }
 }
 
@@ -262,64 +348,6 @@ pub fn slice_overlaps<const K: usize>(
     out
 }
 
-/// The range of arc length s along the piece [p, q] (from p) over which slices across it, of
-/// half thickness w, can meet the capsule [a, b] of radius r: the capsule's extent along the
-/// piece within the band |u| ≤ w + r around its centre line. A tight bound, so that the
-/// quadrature of [`slice_overlap`] spends its nodes on the overlap.
-pub fn capsule_slice_range(
-    p: Vector2<f64>,
-    q: Vector2<f64>,
-    w: f64,
-    a: Vector2<f64>,
-    b: Vector2<f64>,
-    r: f64,
-) -> Option<(f64, f64)> {
-    let len = (q - p).norm();
-    let t = if len > 1e-15 {
-        (q - p) / len
-    } else {
-        Vector2::x()
-    };
-    let n = Vector2::new(-t.y, t.x);
-    let (sa, ua) = (t.dot(&(a - p)), n.dot(&(a - p)));
-    let (sb, ub) = (t.dot(&(b - p)), n.dot(&(b - p)));
-    // Clip the capsule's centre segment to the band |u| ≤ w + r (Liang–Barsky).
-    let band = w + r;
-    let (mut t0, mut t1) = (0.0_f64, 1.0_f64);
-    let du = ub - ua;
-    if du.abs() < 1e-15 {
-        if ua.abs() > band {
-            return None;
-        }
-    } else {
-        let (x1, x2) = ((-band - ua) / du, (band - ua) / du);
-        t0 = t0.max(x1.min(x2));
-        t1 = t1.min(x1.max(x2));
-        if t0 > t1 {
-            return None;
-        }
-    }
-    // Candidates for the extreme s: the clipped ends and the crossings of |u| = w.
-    let at = |x: f64| (sa + x * (sb - sa), ua + x * du);
-    let mut cands = [at(t0), at(t1), at(t0), at(t0)];
-    if du.abs() >= 1e-15 {
-        for (k, uw) in [-w, w].into_iter().enumerate() {
-            let x = (uw - ua) / du;
-            if x > t0 && x < t1 {
-                cands[2 + k] = at(x);
-            }
-        }
-    }
-    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-    for (s, u) in cands {
-        let out = (u.abs() - w).max(0.0);
-        let hw = (r * r - out * out).max(0.0).sqrt();
-        lo = lo.min(s - hw);
-        hi = hi.max(s + hw);
-    }
-    Some((lo, hi))
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -337,29 +365,66 @@ mod tests {
         let (_, _, c1, c2) =
             closest_segment_segment(v(0.0, 0.0), v(2.0, 0.0), v(1.0, 0.5), v(3.0, 0.5));
         assert_relative_eq!((c1 - c2).norm(), 0.5, epsilon = 1e-12);
-        assert_relative_eq!(
-            point_segment_dist2(v(0.5, 2.0), v(0.0, 0.0), v(1.0, 0.0)),
-            4.0,
-            epsilon = 1e-12
-        );
     }
 
     #[test]
-    fn line_meets_a_capsule_in_its_rectangle_and_its_end_discs() {
+    fn line_meets_a_rectangle_in_both_slabs() {
         let v = Vector2::new;
-        let (a, b) = (v(-1.0, 0.0), v(1.0, 0.0));
-        // A vertical line through the rectangle: |u| ≤ r.
-        let (lo, hi) = line_capsule_interval(v(0.3, 2.0), v(0.0, -1.0), a, b, 0.5).unwrap();
+        let rect = Rect::new(v(0.0, 0.0), 0.0, 1.0, 0.5);
+        // A vertical line through the rectangle: |u| ≤ half width.
+        let (lo, hi) = rect.line_interval(v(0.3, 2.0), v(0.0, -1.0)).unwrap();
         assert_relative_eq!(lo, 1.5, epsilon = 1e-12);
         assert_relative_eq!(hi, 2.5, epsilon = 1e-12);
-        // Through an end disc, 0.3 beyond its centre: half chord √(0.25 − 0.09) = 0.4.
-        let (lo, hi) = line_capsule_interval(v(1.3, 0.0), v(0.0, 1.0), a, b, 0.5).unwrap();
-        assert_relative_eq!(lo, -0.4, epsilon = 1e-12);
-        assert_relative_eq!(hi, 0.4, epsilon = 1e-12);
-        // Along the axis: the whole capsule, caps included.
-        let (lo, hi) = line_capsule_interval(v(0.0, 0.0), v(1.0, 0.0), a, b, 0.5).unwrap();
-        assert_relative_eq!(hi - lo, 3.0, epsilon = 1e-12);
-        assert!(line_capsule_interval(v(1.6, 0.0), v(0.0, 1.0), a, b, 0.5).is_none());
+        // Along the axis: the whole length, no round ends.
+        let (lo, hi) = rect.line_interval(v(0.0, 0.0), v(1.0, 0.0)).unwrap();
+        assert_relative_eq!(hi - lo, 2.0, epsilon = 1e-12);
+        // Past an end face nothing, where a capsule's round end would still be.
+        assert!(rect.line_interval(v(1.2, 0.0), v(0.0, 1.0)).is_none());
+        // A diagonal through the corner region: the slabs' intersection.
+        let n = v(1.0, 1.0).normalize();
+        let (lo, hi) = rect.line_interval(v(0.0, 0.0), n).unwrap();
+        assert_relative_eq!(hi, 0.5 * 2f64.sqrt(), epsilon = 1e-12);
+        assert_relative_eq!(lo, -0.5 * 2f64.sqrt(), epsilon = 1e-12);
+    }
+
+    #[test]
+    fn segment_distance_to_a_rectangle_sees_faces_corners_and_crossings() {
+        let v = Vector2::new;
+        let rect = Rect::new(v(0.0, 0.0), 0.0, 1.0, 0.5);
+        // Parallel to the top face, 0.3 above it: the face's normal, pointing down at the box.
+        let (d, n, _) = rect.segment_distance(v(-0.5, 0.8), v(0.5, 0.8));
+        assert_relative_eq!(d, 0.3, epsilon = 1e-12);
+        assert_relative_eq!(n, v(0.0, -1.0), epsilon = 1e-12);
+        // Beyond a corner: the direction to the corner.
+        let (d, n, at) = rect.segment_distance(v(2.0, 1.5), v(3.0, 1.5));
+        assert_relative_eq!(d, 2f64.sqrt(), epsilon = 1e-12);
+        assert_relative_eq!(n, v(-1.0, -1.0).normalize(), epsilon = 1e-12);
+        assert_relative_eq!(at, v(2.0, 1.5), epsilon = 1e-12);
+        // A segment dipping 0.2 into the top face: minus the depth, along the face's normal.
+        let (d, n, _) = rect.segment_distance(v(-0.5, 0.3), v(0.5, 0.3));
+        assert_relative_eq!(d, -0.2, epsilon = 1e-12);
+        assert_relative_eq!(n, v(0.0, -1.0), epsilon = 1e-12);
+        // Across the end face from outside: frees by moving 0.1 along +x.
+        let (d, n, _) = rect.segment_distance(v(0.9, -2.0), v(0.9, 2.0));
+        assert_relative_eq!(d, -0.1, epsilon = 1e-12);
+        assert_relative_eq!(n, v(-1.0, 0.0), epsilon = 1e-12);
+    }
+
+    #[test]
+    fn slice_range_is_the_rectangle_clipped_to_the_band() {
+        let v = Vector2::new;
+        // A box tilted by 45° whose lower corner dips into the band |u| ≤ 0.1 of a piece along x.
+        let rect = Rect::new(v(0.5, 0.0), std::f64::consts::FRAC_PI_4, 0.1, 0.1);
+        let h = 0.1 * 2f64.sqrt();
+        let rect = rect.shifted(v(0.0, h + 0.05));
+        // The corner at (0.5, 0.05) and the edges leaving it at ±45° cross u = 0.1 at s = 0.5 ± 0.05.
+        let (lo, hi) = rect.slice_range(v(0.0, 0.0), v(1.0, 0.0), 0.1).unwrap();
+        assert_relative_eq!(lo, 0.45, epsilon = 1e-12);
+        assert_relative_eq!(hi, 0.55, epsilon = 1e-12);
+        assert!(rect
+            .shifted(v(0.0, 0.1))
+            .slice_range(v(0.0, 0.0), v(1.0, 0.0), 0.1)
+            .is_none());
     }
 
     /// Area of a disc of radius r cut off by a line at depth d: r² acos(1 − d/r) − (r − d)√(2rd − d²).
@@ -371,27 +436,27 @@ mod tests {
     fn slice_overlap_measures_flat_and_round_contacts() {
         let v = Vector2::new;
         let (w, r) = (0.007, 0.004);
-        // A rod lying along a piece 2 cm long, sunk 0.5 mm into it: area = length × 0.5 mm.
+        // A box lying along a piece 2 cm long, sunk 0.5 mm into it: area = length × 0.5 mm,
+        // exactly (its flat face gives a constant chord over the range its end faces bound).
         let (p, q) = (v(0.0, 0.0), v(0.02, 0.0));
-        let (a, b) = (v(0.005, w + r - 0.0005), v(0.012, w + r - 0.0005));
-        let range = capsule_slice_range(p, q, w, a, b, r).unwrap();
-        let chord = |c, n, _| line_capsule_interval(c, n, a, b, r);
+        let rect = Rect::new(v(0.0085, w + r - 0.0005), 0.0, 0.0035, r);
+        let range = rect.slice_range(p, q, w).unwrap();
+        let chord = |c, n, _| rect.line_interval(c, n);
         let (area, centroid) = slice_overlap(p, q, w, false, (0.0, 0.0), range, chord);
-        // The centre segment (7 mm) plus the two round ends' segments of depth 0.5 mm.
-        // The chord's kinks where the round ends meet the flat part cost the rule 0.3%.
-        let exact = 0.007 * 0.0005 + segment_area(r, 0.0005);
-        assert_relative_eq!(area, exact, max_relative = 5e-3);
-        assert_relative_eq!(centroid.x, 0.0085, epsilon = 1e-5);
-        // A fingertip's cap pressed 0.3 mm into a flat rod side: the disc segment of the cap.
-        let (a, b) = (
-            v(0.02 + w + r - 0.0003, -0.03),
-            v(0.02 + w + r - 0.0003, 0.03),
+        assert_relative_eq!(area, 0.007 * 0.0005, max_relative = 1e-9);
+        assert_relative_eq!(centroid.x, 0.0085, epsilon = 1e-9);
+        // A fingertip's cap pressed 0.3 mm into a flat box side: the disc segment of the cap.
+        let rect = Rect::new(
+            v(0.02 + w + r - 0.0003, 0.0),
+            std::f64::consts::FRAC_PI_2,
+            0.03,
+            r,
         );
-        let range = capsule_slice_range(p, q, w, a, b, r).unwrap();
-        let chord = |c, n, _| line_capsule_interval(c, n, a, b, r);
+        let range = rect.slice_range(p, q, w).unwrap();
+        let chord = |c, n, _| rect.line_interval(c, n);
         let (area, _) = slice_overlap(p, q, w, true, (0.0, 0.0), range, chord);
         assert_relative_eq!(area, segment_area(w, 0.0003), max_relative = 1e-3);
-        // Without the cap the piece ends at q and does not reach the rod.
+        // Without the cap the piece ends at q and does not reach the box.
         let (area, _) = slice_overlap(p, q, w, false, (0.0, 0.0), range, chord);
         assert_eq!(area, 0.0);
     }

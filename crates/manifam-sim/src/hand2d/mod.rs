@@ -3,7 +3,8 @@
 //!
 //! # Scene
 //! A palm along y = 0 carries three foam fingers pointing up: left (driven) at x = −s, middle
-//! (passive, shorter) at x = 0, right (driven) at x = +s. A slender rigid rod (a capsule) lies
+//! (passive, shorter) at x = 0, right (driven) at x = +s. A slender rigid rod (a box, the paper's
+//! slender cuboid) lies
 //! horizontally between the two side fingers, resting on the middle fingertip, its ends pinched by
 //! the side fingers: the stable three-finger grasp the action starts from. Gravity is −y.
 //!
@@ -59,7 +60,7 @@ pub mod labels {
 /// Every physical and numerical parameter of the 2-D hand scene, SI units.
 ///
 /// Defaults describe a hand of polyurethane-foam fingers (E ≈ 0.05–0.2 MPa, ρ ≈ 30–60 kg/m³)
-/// with a textile skin, holding a 7.15 cm acrylic rod; see `docs/hand2d.md` for the reasons.
+/// with a textile skin, holding a 69.9 × 8 × 8 mm acrylic box; see `docs/hand2d.md` for the reasons.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct HandParams {
     /// Distance s from the middle finger's base to each side finger's base (m). Default 0.050.
@@ -85,15 +86,18 @@ pub struct HandParams {
     /// Joints per finger N. Default 16: at N = 8 doubling N flipped a third of the successes;
     /// from 16 it moves the median final angle by under 0.5° (`docs/hand2d.md`, "Convergence").
     pub segments: usize,
-    /// Rod length end to end, caps included (m). Default 0.0715: 1 mm clear of each curled side
-    /// finger at the rod's height, so the pinch closes the gaps ([`HandParams::with_fitted_rod`]).
+    /// Rod (a slender box) length, end face to end face (m). Default 0.0699: the paper gives no
+    /// size, and the box must span the grasp, 1 mm clear of each curled side finger at its height,
+    /// so that the pinch closes the gaps ([`HandParams::with_fitted_rod`]).
     pub rod_length: f64,
-    /// Rod radius (m). Default 0.004.
-    pub rod_radius: f64,
-    /// Rod mass (kg). Default 0.0045.
+    /// Rod width (m), in the plane and out of it (a square section). Default 0.008: a pen's
+    /// thickness, the paper's example of a thin elongated object.
+    pub rod_width: f64,
+    /// Rod mass (kg). Default 0.00532: acrylic (1190 kg/m³) of 69.9 × 8 × 8 mm.
     pub rod_mass: f64,
-    /// Finger–rod and finger–palm Coulomb friction μ. Default 1.2 (a rubber-coated textile skin
-    /// on acrylic; it keeps a pinched rod from slipping, which made outcomes path-dependent).
+    /// Finger–rod and finger–palm Coulomb friction μ (dimensionless). Default 0.75: the middle of
+    /// the 0.5–1.0 range of textile skins on smooth plastics (`docs/hand2d.md`); it was 1.2, above
+    /// that range.
     pub friction: f64,
     /// Kelvin–Voigt retardation time of the foam's contacts (s): each contact's damping is this
     /// times its stiffness, so it is independent of the links as the stiffness is. Default
@@ -148,10 +152,10 @@ impl Default for HandParams {
             foam_density: 60.0,
             foam_damping_time: 0.02,
             segments: 16,
-            rod_length: 0.0715,
-            rod_radius: 0.004,
-            rod_mass: 0.0045,
-            friction: 1.2,
+            rod_length: 0.0699,
+            rod_width: 0.008,
+            rod_mass: 0.00532,
+            friction: 0.75,
             contact_damping_time: 0.002,
             contact_margin: 0.001,
             touch_tolerance: 0.001,
@@ -213,7 +217,7 @@ impl HandParams {
             ("foam_modulus", self.foam_modulus),
             ("foam_density", self.foam_density),
             ("rod_length", self.rod_length),
-            ("rod_radius", self.rod_radius),
+            ("rod_width", self.rod_width),
             ("rod_mass", self.rod_mass),
             ("drive_stiffness", self.drive_stiffness),
             ("drive_max_force", self.drive_max_force),
@@ -272,13 +276,12 @@ impl HandParams {
                 message: "use at least 1 step per frame".into(),
             });
         }
-        if self.rod_length <= 2.0 * self.rod_radius {
+        if self.rod_length <= self.rod_width {
             return Err(SimError::InvalidParam {
                 field: "rod_length",
                 message: format!(
-                    "{} m is not longer than the rod's diameter {} m",
-                    self.rod_length,
-                    2.0 * self.rod_radius
+                    "{} m is not longer than the rod's width {} m",
+                    self.rod_length, self.rod_width
                 ),
             });
         }
@@ -305,7 +308,7 @@ impl HandParams {
         const CLEARANCE: f64 = 0.001;
         // Every field but the length being fitted must be valid.
         HandParams {
-            rod_length: 2.0 * (self.rod_radius + CLEARANCE),
+            rod_length: self.rod_width + 2.0 * CLEARANCE,
             ..self.clone()
         }
         .validate()?;
@@ -316,16 +319,15 @@ impl HandParams {
             });
             [LEFT, RIGHT].iter().any(|&f| world.finger_rod_gap(f) < 0.0)
         };
-        // The longest rod that fits is between its own diameter and the distance between the
+        // The longest rod that fits is between its own width and the distance between the
         // side fingers' bases: bisect on "overlaps a side finger".
-        let (mut fits, mut overlapping) =
-            (2.0 * self.rod_radius + CLEARANCE, 2.0 * self.finger_spacing);
+        let (mut fits, mut overlapping) = (self.rod_width + CLEARANCE, 2.0 * self.finger_spacing);
         if overlaps(fits) || !overlaps(overlapping) {
             return Err(SimError::InvalidParam {
                 field: "rod_length",
                 message: format!(
-                    "no rod of radius {} m fits between the side fingers above the middle finger: widen finger_spacing, reduce side_finger_curl or rod_radius",
-                    self.rod_radius
+                    "no rod of width {} m fits between the side fingers above the middle finger: widen finger_spacing, reduce side_finger_curl or rod_width",
+                    self.rod_width
                 ),
             });
         }
@@ -359,13 +361,12 @@ impl HandParams {
     /// area (N/m²): k_A = E · w / t. A Winkler foundation: the foam under the skin is a bed of
     /// independent springs, pressure E·δ/t at indentation δ, t = half the finger's thickness
     /// (the foam between the surface and the finger's mid-plane; the other half bears on the
-    /// other side). Out of the plane the rod's section is taken square, 2 r_rod wide (the paper's
-    /// object is a slender cuboid), so it presses a strip w = 2 r_rod wide (narrower than the
-    /// finger's depth; a round section would press a strip 2√(2 r_rod δ), softer at small δ).
+    /// other side). Out of the plane the box is `rod_width` deep (a square section), so it presses
+    /// a strip w = `rod_width` wide (narrower than the finger's depth).
     /// The force is then k_A · A with A the overlap area in the plane, whatever the number of
     /// links.
     pub fn rod_contact_stiffness(&self) -> f64 {
-        let w = (2.0 * self.rod_radius).min(self.finger_depth);
+        let w = self.rod_width.min(self.finger_depth);
         self.foam_modulus * w / self.finger_radius()
     }
 
@@ -415,21 +416,20 @@ impl HandParams {
 
     /// The rod's resting pose on the straight middle finger.
     fn initial_rod(&self) -> Rod {
-        let a = 0.5 * self.rod_length - self.rod_radius;
-        let len = self.rod_length;
+        let (len, wid) = (self.rod_length, self.rod_width);
         Rod {
             pos: Vector2::new(
                 0.0,
-                self.middle_finger_length + self.finger_radius() + self.rod_radius,
+                self.middle_finger_length + self.finger_radius() + 0.5 * wid,
             ),
             angle: 0.0,
             vel: Vector2::zeros(),
             omega: 0.0,
             mass: self.rod_mass,
-            // Solid cylinder about a transverse axis.
-            inertia: self.rod_mass * (3.0 * self.rod_radius * self.rod_radius + len * len) / 12.0,
-            half_length: a,
-            radius: self.rod_radius,
+            // A solid box about the axis normal to the plane.
+            inertia: self.rod_mass * (len * len + wid * wid) / 12.0,
+            half_length: 0.5 * len,
+            half_width: 0.5 * wid,
         }
     }
 }
@@ -522,10 +522,10 @@ pub struct Trajectory {
     pub frames: Vec<Frame>,
     /// Finger capsule radius (m).
     pub finger_radius: f64,
-    /// Rod centre-segment half length (m).
+    /// Rod (box) half length, centre to end face (m).
     pub rod_half_length: f64,
-    /// Rod radius (m).
-    pub rod_radius: f64,
+    /// Rod (box) half width, centre to side face (m).
+    pub rod_half_width: f64,
     /// Duration of the Bézier action (s).
     pub action_time: f64,
     /// Why the rollout ended as it did.
@@ -741,7 +741,7 @@ impl Hand2d {
             frames: Vec::with_capacity(n_total / p.frame_interval + 2),
             finger_radius: p.finger_radius(),
             rod_half_length: w.rod.half_length,
-            rod_radius: w.rod.radius,
+            rod_half_width: w.rod.half_width,
             action_time: p.action_time,
             label: String::new(),
         });
@@ -889,7 +889,7 @@ mod tests {
     #[test]
     fn no_rod_fits_when_its_diameter_fills_the_gap() {
         let closed = HandParams {
-            rod_radius: 0.04,
+            rod_width: 0.08,
             ..HandParams::default()
         };
         let err = closed.with_fitted_rod().unwrap_err().to_string();
@@ -960,9 +960,9 @@ mod tests {
                 },
             ),
             (
-                "rod_radius",
+                "rod_width",
                 HandParams {
-                    rod_radius: 0.0,
+                    rod_width: 0.0,
                     ..base.clone()
                 },
             ),

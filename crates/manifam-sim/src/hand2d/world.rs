@@ -9,7 +9,7 @@
 //! Ċ⁺ + (β/h) C + γ λ = 0,  γ = 1 / (h (c + h k)),  β = h k / (c + h k),
 //!
 //! so a row is exactly an implicitly stepped spring–damper acting on the constraint error C.
-//! - contact normal (a finger's link piece vs the rod capsule or the palm), λ ≥ 0: the foam as a
+//! - contact normal (a finger's link piece vs the rod, a box, or the palm), λ ≥ 0: the foam as a
 //!   Winkler foundation, force k_A·A(δ) with A the overlap area at depth δ ([`Contact`]),
 //!   linearised about the step's depth into a spring of stiffness k_A·A′ with C = −A/A′; while
 //!   the gap is still open the row is speculative (Ċ⁺ ≥ −C/h, no force);
@@ -22,14 +22,15 @@
 //! impulses, so a rollout is bitwise reproducible.
 
 use super::chain::{cross, Chain};
-use super::geom::{capsule_slice_range, closest_segment_segment, slice_overlaps, Capsule};
+use super::geom::{closest_segment_segment, slice_overlaps, Rect};
 use nalgebra::{Vector2, Vector3};
 
 /// Largest number of joints per finger the solver's fixed-size rows hold.
 pub const MAX_SEGMENTS: usize = 48;
 const NONE: usize = usize::MAX;
 
-/// A rigid capsule: centre, angle, velocities, mass properties and shape.
+/// The rigid object: a slender box (a cuboid whose section in the plane is a rectangle), its
+/// centre, angle, velocities, mass properties and shape.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Rod {
     /// Centre of mass (m).
@@ -44,17 +45,20 @@ pub struct Rod {
     pub mass: f64,
     /// Moment of inertia about the centre (kg·m²).
     pub inertia: f64,
-    /// Half length of the centre segment (m); the capsule reaches half_length + radius.
+    /// Half length along the long axis, centre to end face (m).
     pub half_length: f64,
-    /// Radius (m).
-    pub radius: f64,
+    /// Half width across the long axis, centre to side face (m).
+    pub half_width: f64,
 }
 
 impl Rod {
-    /// End points of the centre segment.
-    pub fn segment(&self) -> (Vector2<f64>, Vector2<f64>) {
-        let e = Vector2::new(self.angle.cos(), self.angle.sin()) * self.half_length;
-        (self.pos - e, self.pos + e)
+    /// The box's rectangle in the plane.
+    pub fn rect(&self) -> Rect {
+        Rect::new(self.pos, self.angle, self.half_length, self.half_width)
+    }
+    /// Distance from the centre to a corner (m).
+    pub fn bounding_radius(&self) -> f64 {
+        self.half_length.hypot(self.half_width)
     }
     /// Kinetic energy (J).
     pub fn kinetic_energy(&self) -> f64 {
@@ -193,10 +197,11 @@ pub struct World {
     slot_base: Vec<usize>,
 }
 
-// Warm-start slots per finger: 4 per piece (rod normal, rod tangent, palm normal, palm tangent)
-// for the stub and N links, then 2 for the drive.
+// Warm-start slots per finger: 6 per piece (normal and tangent of each half of the rod contact,
+// palm normal, palm tangent) for the stub and N links, then 2 for the drive.
+const PIECE_SLOTS: usize = 6;
 fn slots_for(n: usize) -> usize {
-    4 * (n + 1) + 2
+    PIECE_SLOTS * (n + 1) + 2
 }
 
 impl World {
@@ -390,8 +395,13 @@ impl World {
     fn build_rows(&mut self) {
         self.n_rows = 0;
         let h = self.h;
-        let (ra, rb) = self.rod.segment();
-        let rr = self.rod.radius;
+        let rect = self.rod.rect();
+        let corners = rect.corners();
+        let (rlo0, rhi0) = corners[1..]
+            .iter()
+            .fold((corners[0], corners[0]), |(lo, hi), c| {
+                (lo.inf(c), hi.sup(c))
+            });
         for f in 0..self.fingers.len() {
             let sb = self.slot_base[f];
             let n = self.fingers[f].segments();
@@ -406,62 +416,67 @@ impl World {
                     row.bias = beta * (tip - d.target).dot(&e) / h - d.target_vel.dot(&e);
                     row.lo = -d.max_force * h;
                     row.hi = d.max_force * h;
-                    row.slot = sb + 4 * (n + 1) + axis;
+                    row.slot = sb + PIECE_SLOTS * (n + 1) + axis;
                     self.finish_row(ri);
                 }
             }
             let rf = self.radii[f];
-            // Broadphase: the finger lies within L + r_f of its base.
-            let reach = self.fingers[f].spec().length + rf + rr + self.contact.margin;
+            // Broadphase: the finger lies within L + r_f of its base, the box within its
+            // bounding radius of its centre.
+            let reach = self.fingers[f].spec().length
+                + rf
+                + self.rod.bounding_radius()
+                + self.contact.margin;
             let base = self.fingers[f].base();
-            if super::geom::point_segment_dist2(base, ra, rb) <= reach * reach {
-                let pad = rf + rr + self.contact.margin;
-                let (rlo, rhi) = (ra.inf(&rb).add_scalar(-pad), ra.sup(&rb).add_scalar(pad));
+            if (base - self.rod.pos).norm_squared() <= reach * reach {
+                let pad = rf + self.contact.margin;
+                let (rlo, rhi) = (rlo0.add_scalar(-pad), rhi0.add_scalar(pad));
                 for i in 0..=n {
                     let (p, q, link) = self.piece(f, i);
                     let (plo, phi) = (p.inf(&q), p.sup(&q));
                     if plo.x > rhi.x || plo.y > rhi.y || phi.x < rlo.x || phi.y < rlo.y {
                         continue;
                     }
-                    let (_, _, c1, c2) = closest_segment_segment(p, q, ra, rb);
-                    let dvec = c2 - c1;
-                    let dist = dvec.norm();
-                    let gap = dist - rf - rr;
+                    // The piece's centre segment against the box: its faces and its corners.
+                    let (dist, nrm, c1) = rect.segment_distance(p, q);
+                    let gap = dist - rf;
                     if gap > self.contact.margin {
                         continue;
                     }
-                    // Coincident centre lines: push along the rod normal, towards the link's side.
-                    let nrm = if dist > 1e-12 {
-                        dvec / dist
-                    } else {
-                        let e = Vector2::new(-self.rod.angle.sin(), self.rod.angle.cos());
-                        if e.dot(&(self.rod.pos - 0.5 * (p + q))) >= 0.0 {
-                            e
-                        } else {
-                            -e
-                        }
-                    };
                     let tan = Vector2::new(-nrm.y, nrm.x);
-                    let slot = sb + 4 * i;
-                    let normal = if gap > 0.0 {
+                    let slot = sb + PIECE_SLOTS * i;
+                    // Up to two rows per piece, one per half of its overlap along the piece: a
+                    // piece lying on a face then carries it at two points, so tilting the box
+                    // against it meets an implicit moment, not one acting a step late.
+                    let mut normals = [None; 2];
+                    if gap > 0.0 {
                         // Speculative: the closest points may meet within the step, no force.
-                        let at = c1 + nrm * rf;
-                        Some((at, gap, (0.0, 0.0)))
+                        normals[0] = Some((c1 + nrm * rf, gap, (0.0, 0.0)));
                     } else {
                         // Overlapping: the foam's force F = k_A·A(δ) acts at the overlap's
                         // centroid, linearised about this step's depth δ = −gap (Newton: F + k_t Δδ,
                         // with k_t = k_A dA/dδ by a difference over the rod moved by ε into the
                         // finger). Only the joints' round ends overlapping (no area) is no force.
                         let eps = DEPTH_STEP.max(-gap * 1e-3);
-                        let [(area, at), (deeper, _)] =
-                            self.rod_overlaps(f, i, [Vector2::zeros(), -nrm * eps]);
-                        (area > 0.0).then(|| {
-                            let (soft, offset) =
-                                self.foam_row(self.contact.rod_stiffness, area, deeper, eps, -gap);
-                            (at, offset, soft)
-                        })
-                    };
-                    if let Some((at, offset, soft)) = normal {
+                        let halves = self.rod_overlap_halves(f, i, &rect, -nrm * eps);
+                        for (k, [(area, at), (deeper, _)]) in halves.into_iter().enumerate() {
+                            normals[k] = (area > 0.0).then(|| {
+                                let (soft, offset) = self.foam_row(
+                                    self.contact.rod_stiffness,
+                                    area,
+                                    deeper,
+                                    eps,
+                                    -gap,
+                                );
+                                (at, offset, soft)
+                            });
+                        }
+                    }
+                    for (k, normal) in normals.into_iter().enumerate() {
+                        let Some((at, offset, soft)) = normal else {
+                            continue;
+                        };
+                        let slot = slot + 2 * k;
                         let ni = self.push_row();
                         self.set_finger_part(ni, f, link, at, nrm, -1.0);
                         self.set_rod_part(ni, at, nrm);
@@ -486,7 +501,7 @@ impl World {
                     if gap > self.contact.margin {
                         continue;
                     }
-                    let slot = sb + 4 * i + 2;
+                    let slot = sb + PIECE_SLOTS * i + 4;
                     let normal = if gap > 0.0 {
                         Some((low - Vector2::new(0.0, rf), gap, (0.0, 0.0)))
                     } else {
@@ -515,30 +530,30 @@ impl World {
         }
     }
 
-    /// Overlaps (area, centroid) of piece i of finger f with the rod moved by each of `shifts`
+    /// Overlaps (area, centroid) of piece i of finger f with the box `rect` moved by each of `shifts`
     /// (m², m), on one set of slices.
     fn rod_overlaps<const K: usize>(
         &self,
         f: usize,
         i: usize,
+        rect: &Rect,
         shifts: [Vector2<f64>; K],
     ) -> [(f64, Vector2<f64>); K] {
         let (p, q, _) = self.piece(f, i);
-        let (ra, rb) = self.rod.segment();
-        let (rf, rr) = (self.radii[f], self.rod.radius);
+        let rf = self.radii[f];
         let bend = self.piece_bend(f, i);
         // Turned slices reach w·|α| further along the piece than square ones.
         let pad = rf * bend.0.abs().max(bend.1.abs());
+        let rods = shifts.map(|d| rect.shifted(d));
         let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-        for d in &shifts {
-            if let Some((l, h)) = capsule_slice_range(p, q, rf, ra + d, rb + d, rr) {
+        for r in &rods {
+            if let Some((l, h)) = r.slice_range(p, q, rf) {
                 (lo, hi) = (lo.min(l), hi.max(h));
             }
         }
         if lo > hi {
             return [(0.0, Vector2::zeros()); K];
         }
-        let rods = shifts.map(|d| Capsule::new(ra + d, rb + d, rr));
         slice_overlaps(
             p,
             q,
@@ -548,6 +563,65 @@ impl World {
             (lo - pad, hi + pad),
             |c, nn, _| rods.map(|rod| rod.line_interval(c, nn)),
         )
+    }
+
+    /// [`World::rod_overlaps`] at the box's pose and moved by `shift`, split into the two halves
+    /// of the quadrature's range along the piece: [[(A, centroid) now, (A, centroid) moved]; 2],
+    /// the near half first. The halves share the slices (Fejér's nodes are symmetric, four in
+    /// each), so they sum to the whole overlap exactly and an even overlap splits evenly.
+    fn rod_overlap_halves(
+        &self,
+        f: usize,
+        i: usize,
+        rect: &Rect,
+        shift: Vector2<f64>,
+    ) -> [[(f64, Vector2<f64>); 2]; 2] {
+        let (p, q, _) = self.piece(f, i);
+        let rf = self.radii[f];
+        let bend = self.piece_bend(f, i);
+        let pad = rf * bend.0.abs().max(bend.1.abs());
+        let rods = [*rect, rect.shifted(shift)];
+        let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+        for r in &rods {
+            if let Some((l, h)) = r.slice_range(p, q, rf) {
+                (lo, hi) = (lo.min(l), hi.max(h));
+            }
+        }
+        if lo > hi {
+            return [[(0.0, Vector2::zeros()); 2]; 2];
+        }
+        let (lo, hi) = (lo - pad, hi + pad);
+        // The quadrature runs over [lo, hi] clipped to the piece; split at its middle.
+        let len = (q - p).norm();
+        let s_end = if i == self.fingers[f].segments() {
+            len + rf
+        } else {
+            len
+        };
+        let mid = 0.5 * (lo.max(0.0) + hi.min(s_end));
+        let t = if len > 1e-15 {
+            (q - p) / len
+        } else {
+            Vector2::x()
+        };
+        let [a0, a1, b0, b1] = slice_overlaps(
+            p,
+            q,
+            rf,
+            i == self.fingers[f].segments(),
+            bend,
+            (lo, hi),
+            |c, nn, _| {
+                let near = t.dot(&(c - p)) < mid;
+                let [x, y] = rods.map(|rod| rod.line_interval(c, nn));
+                if near {
+                    [x, y, None, None]
+                } else {
+                    [None, None, x, y]
+                }
+            },
+        );
+        [[a0, a1], [b0, b1]]
     }
 
     /// Overlaps (area, centroid) of piece i of finger f (with the fingertip's cap on the last
@@ -591,21 +665,19 @@ impl World {
         // nodes leave ~1e-4 of the energy.
         const NODES: usize = 64;
         let mid = |k: usize| (k as f64 + 0.5) / NODES as f64;
-        let (ra, rb) = self.rod.segment();
+        let rect = self.rod.rect();
         let mut e = 0.0;
         for f in 0..self.fingers.len() {
             let rf = self.radii[f];
             for i in 0..=self.fingers[f].segments() {
                 let (p, q, _) = self.piece(f, i);
-                let (_, _, c1, c2) = closest_segment_segment(p, q, ra, rb);
-                let d = c2 - c1;
-                let depth = rf + self.rod.radius - d.norm();
-                if depth > 0.0 && d.norm() > 1e-12 {
-                    let nrm = d / d.norm();
+                let (dist, nrm, _) = rect.segment_distance(p, q);
+                let depth = rf - dist;
+                if depth > 0.0 {
                     let bend = self.piece_bend(f, i);
                     let reach = depth + rf * bend.0.abs().max(bend.1.abs());
                     let shifts = std::array::from_fn::<_, NODES, _>(|k| nrm * (mid(k) * reach));
-                    let areas = self.rod_overlaps(f, i, shifts);
+                    let areas = self.rod_overlaps(f, i, &rect, shifts);
                     let sum: f64 = areas.iter().map(|a| a.0).sum();
                     e += self.contact.rod_stiffness * sum * reach / NODES as f64;
                 }
@@ -735,7 +807,7 @@ impl World {
             let r = &self.rows[ri];
             if r.normal_row == NONE && r.lo == 0.0 && r.hi == f64::INFINITY && r.lambda > 0.0 {
                 let f = r.finger;
-                let with_rod = (r.slot - self.slot_base[f]).is_multiple_of(4);
+                let with_rod = r.rod;
                 let point = r.point;
                 out.push(ContactPoint {
                     finger: f,
@@ -750,14 +822,13 @@ impl World {
 
     /// Smallest gap (m) between finger f and the rod (negative when overlapping).
     pub fn finger_rod_gap(&self, f: usize) -> f64 {
-        let (ra, rb) = self.rod.segment();
+        let rect = self.rod.rect();
         let mut best = f64::INFINITY;
         for i in 0..=self.fingers[f].segments() {
             let (p, q, _) = self.piece(f, i);
-            let (_, _, c1, c2) = closest_segment_segment(p, q, ra, rb);
-            best = best.min((c2 - c1).norm());
+            best = best.min(rect.segment_distance(p, q).0);
         }
-        best - self.radii[f] - self.rod.radius
+        best - self.radii[f]
     }
 
     /// Whether fingers a and b touch (their capsules overlap or are closer than `tol`).
@@ -809,13 +880,10 @@ impl World {
         false
     }
 
-    /// Whether the rod touches the palm plane.
+    /// Whether the rod touches the palm plane: its lowest corner reaches it.
     pub fn rod_on_palm(&self) -> bool {
         match self.palm {
-            Some(py) => {
-                let (a, b) = self.rod.segment();
-                a.y.min(b.y) - self.rod.radius <= py
-            }
+            Some(py) => self.rod.rect().corners().iter().any(|c| c.y <= py),
             None => false,
         }
     }
