@@ -40,10 +40,7 @@ fn space_of(task: &dyn Task) -> ParamSpace {
                 .split(',')
                 .map(|x| x.parse().expect("WS: x_min,x_max,y_min,y_max"))
                 .collect();
-            manifam_sim::tasks::Workspace {
-                left: [v[0], v[1], v[2], v[3]],
-            }
-            .space()
+            manifam_sim::tasks::Workspace::uniform([v[0], v[1], v[2], v[3]]).space()
         }
         Err(_) => task.space().clone(),
     }

@@ -28,10 +28,7 @@ fn main() {
     let mut space = tasks[0].space().clone();
     if let Ok(ws) = std::env::var("WS") {
         let v: Vec<f64> = ws.split(',').map(|x| x.parse().unwrap()).collect();
-        space = manifam_sim::tasks::Workspace {
-            left: [v[0], v[1], v[2], v[3]],
-        }
-        .space();
+        space = manifam_sim::tasks::Workspace::uniform([v[0], v[1], v[2], v[3]]).space();
     }
     println!(
         "left box {:?} {:?}",

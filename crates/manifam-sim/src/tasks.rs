@@ -2,9 +2,10 @@
 //! (A: 18–54°, B: 36–72°, C: 72–108°), with all three fingers on the rod at the end and no
 //! finger–finger contact during the action.
 //!
-//! Ω is a box of tip target positions: every control point of the left tip ranges over
-//! [`Workspace::left`], the right tip's over its mirror image. It covers where each tip can act
-//! on the rod: from beside its own finger's base across to beyond the middle of the hand, from
+//! Ω is a box of tip target positions: the left tip's first three control points range over
+//! [`Workspace::left`], its end point over [`Workspace::left_end`], the right tip's over their
+//! mirror images. It covers where each tip can act on the rod: from beside its own finger's base
+//! across to beyond the middle of the hand (the end point to the edge of the tip's reach), from
 //! low in the palm to above its own straight length (a finger cannot reach an unreachable target:
 //! it bends towards it with its drive saturated).
 
@@ -16,28 +17,43 @@ use std::sync::Arc;
 /// The tip-target box of the left tip (m); the right tip's is its mirror image about x = 0.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Workspace {
-    /// [x_min, x_max, y_min, y_max] of the left tip's control points (m).
+    /// [x_min, x_max, y_min, y_max] of the left tip's control points p_l1, p_l2, p_l3 (m).
     pub left: [f64; 4],
+    /// [x_min, x_max, y_min, y_max] of the left tip's end point p_l4 (m).
+    pub left_end: [f64; 4],
 }
 
 impl Workspace {
     /// The default workspace for a hand: x from 0.4 L outside the left base to 0.45 s past the
-    /// centre line; y from the palm to 1.1 L (s finger spacing, L side finger length).
+    /// centre line; y from the palm to 1.1 L (s finger spacing, L side finger length). The end
+    /// point's x reaches further, to −s + L, the edge of the tip's reach (its finger laid flat
+    /// towards the other side): with x_max = 0.45 s task A's successes crowded that bound (17% of
+    /// them in its outer 2.5%, docs/hand2d.md "Does Ω hold the successes?").
     pub fn for_hand(p: &HandParams) -> Self {
         let (s, l) = (p.finger_spacing, p.side_finger_length);
+        let left = [-s - 0.4 * l, 0.45 * s, 0.0, 1.1 * l];
         Workspace {
-            left: [-s - 0.4 * l, 0.45 * s, 0.0, 1.1 * l],
+            left,
+            left_end: [left[0], -s + l, left[2], left[3]],
+        }
+    }
+
+    /// The same box for all four control points.
+    pub fn uniform(left: [f64; 4]) -> Self {
+        Workspace {
+            left,
+            left_end: left,
         }
     }
 
     /// Ω as a [`ParamSpace`] with names `pl1x, pl1y, …, pr4y`.
     pub fn space(&self) -> ParamSpace {
-        let [x0, x1, y0, y1] = self.left;
         let mut lo = Vec::with_capacity(16);
         let mut hi = Vec::with_capacity(16);
         let mut names = Vec::with_capacity(16);
         for (side, mirror) in [("l", false), ("r", true)] {
             for k in 1..=4 {
+                let [x0, x1, y0, y1] = if k == 4 { self.left_end } else { self.left };
                 if mirror {
                     lo.extend([-x1, y0]);
                     hi.extend([-x0, y1]);
@@ -77,15 +93,14 @@ impl Rotate2d {
         range_deg: (f64, f64),
         workspace: Workspace,
     ) -> Result<Self> {
-        let [x0, x1, y0, y1] = workspace.left;
-        if !(x0 < x1 && y0 < y1 && workspace.left.iter().all(|v| v.is_finite())) {
-            return Err(SimError::InvalidParam {
-                field: "workspace",
-                message: format!(
-                    "{:?} must be [x_min, x_max, y_min, y_max] with min < max",
-                    workspace.left
-                ),
-            });
+        for b in [workspace.left, workspace.left_end] {
+            let [x0, x1, y0, y1] = b;
+            if !(x0 < x1 && y0 < y1 && b.iter().all(|v| v.is_finite())) {
+                return Err(SimError::InvalidParam {
+                    field: "workspace",
+                    message: format!("{b:?} must be [x_min, x_max, y_min, y_max] with min < max"),
+                });
+            }
         }
         if !(range_deg.0.is_finite() && range_deg.1.is_finite() && range_deg.0 < range_deg.1) {
             return Err(SimError::InvalidParam {
@@ -423,11 +438,12 @@ mod tests {
             "x",
             hand,
             (10.0, 30.0),
-            Workspace {
-                left: [0.0, -0.1, 0.0, 0.1]
-            }
+            Workspace::uniform([0.0, -0.1, 0.0, 0.1])
         )
         .is_err());
+        let mut end_empty = Workspace::for_hand(&HandParams::default());
+        end_empty.left_end[3] = end_empty.left_end[2];
+        assert!(Rotate2d::with_workspace("x", default_hand(), (10.0, 30.0), end_empty).is_err());
     }
 
     #[test]
