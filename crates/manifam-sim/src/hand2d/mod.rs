@@ -123,7 +123,8 @@ pub struct HandParams {
     /// Time step h (s). Default 0.001: halving 2 ms flipped 16% of the successes at N = 16
     /// (`docs/hand2d.md`, "Convergence").
     pub time_step: f64,
-    /// Gauss–Seidel sweeps per step. Default 8.
+    /// Gauss–Seidel sweeps per step. Default 16: with the box at 8, doubling N flipped 14% of the
+    /// successes and doubling the sweeps 4%; at 16 both flip 6% (`docs/hand2d.md`, "Convergence").
     pub solver_sweeps: usize,
     /// Time for the grasp to settle before the action (s). Default 0.4.
     pub settle_time: f64,
@@ -165,7 +166,7 @@ impl Default for HandParams {
             pinch_depth: 0.004,
             gravity: 9.81,
             time_step: 0.001,
-            solver_sweeps: 8,
+            solver_sweeps: 16,
             settle_time: 0.4,
             approach_time: 0.3,
             action_time: 1.0,
