@@ -888,7 +888,7 @@ mod tests {
     }
 
     #[test]
-    fn no_rod_fits_when_its_diameter_fills_the_gap() {
+    fn no_rod_fits_when_its_width_fills_the_gap() {
         let closed = HandParams {
             rod_width: 0.08,
             ..HandParams::default()

@@ -1,5 +1,5 @@
-//! The planar contact world: soft finger chains, one rigid rod, a palm plane, and a projected
-//! Gauss–Seidel solver for contacts, Coulomb friction and fingertip drives.
+//! The planar contact world: soft finger chains, one rigid rod (a box), a palm plane, and a
+//! projected Gauss–Seidel solver for contacts, Coulomb friction and fingertip drives.
 //!
 //! # Constraint rows
 //! Every interaction is one row with Jacobian J (relative velocity Ċ = J v), solved for an
