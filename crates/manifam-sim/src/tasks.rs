@@ -2,9 +2,10 @@
 //! (A: 18–54°, B: 36–72°, C: 72–108°), with all three fingers on the rod at the end and no
 //! finger–finger contact during the action.
 //!
-//! Ω is a box of tip target positions: every control point of the left tip ranges over
-//! [`Workspace::left`], the right tip's over its mirror image. It covers where each tip can act
-//! on the rod: from beside its own finger's base across to beyond the middle of the hand, from
+//! Ω is a box of tip target positions: the left tip's first three control points range over
+//! [`Workspace::left`], its end point over [`Workspace::left_end`], the right tip's over their
+//! mirror images. It covers where each tip can act on the rod: from beside its own finger's base
+//! across to beyond the middle of the hand (the end point to the edge of the tip's reach), from
 //! low in the palm to above its own straight length (a finger cannot reach an unreachable target:
 //! it bends towards it with its drive saturated).
 
@@ -16,28 +17,43 @@ use std::sync::Arc;
 /// The tip-target box of the left tip (m); the right tip's is its mirror image about x = 0.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Workspace {
-    /// [x_min, x_max, y_min, y_max] of the left tip's control points (m).
+    /// [x_min, x_max, y_min, y_max] of the left tip's control points p_l1, p_l2, p_l3 (m).
     pub left: [f64; 4],
+    /// [x_min, x_max, y_min, y_max] of the left tip's end point p_l4 (m).
+    pub left_end: [f64; 4],
 }
 
 impl Workspace {
     /// The default workspace for a hand: x from 0.4 L outside the left base to 0.45 s past the
-    /// centre line; y from the palm to 1.1 L (s finger spacing, L side finger length).
+    /// centre line; y from the palm to 1.1 L (s finger spacing, L side finger length). The end
+    /// point's x reaches further, to −s + L, the edge of the tip's reach (its finger laid flat
+    /// towards the other side): with x_max = 0.45 s task A's successes crowded that bound (17% of
+    /// them in its outer 2.5%, docs/hand2d.md "Does Ω hold the successes?").
     pub fn for_hand(p: &HandParams) -> Self {
         let (s, l) = (p.finger_spacing, p.side_finger_length);
+        let left = [-s - 0.4 * l, 0.45 * s, 0.0, 1.1 * l];
         Workspace {
-            left: [-s - 0.4 * l, 0.45 * s, 0.0, 1.1 * l],
+            left,
+            left_end: [left[0], -s + l, left[2], left[3]],
+        }
+    }
+
+    /// The same box for all four control points.
+    pub fn uniform(left: [f64; 4]) -> Self {
+        Workspace {
+            left,
+            left_end: left,
         }
     }
 
     /// Ω as a [`ParamSpace`] with names `pl1x, pl1y, …, pr4y`.
     pub fn space(&self) -> ParamSpace {
-        let [x0, x1, y0, y1] = self.left;
         let mut lo = Vec::with_capacity(16);
         let mut hi = Vec::with_capacity(16);
         let mut names = Vec::with_capacity(16);
         for (side, mirror) in [("l", false), ("r", true)] {
             for k in 1..=4 {
+                let [x0, x1, y0, y1] = if k == 4 { self.left_end } else { self.left };
                 if mirror {
                     lo.extend([-x1, y0]);
                     hi.extend([-x0, y1]);
@@ -77,15 +93,14 @@ impl Rotate2d {
         range_deg: (f64, f64),
         workspace: Workspace,
     ) -> Result<Self> {
-        let [x0, x1, y0, y1] = workspace.left;
-        if !(x0 < x1 && y0 < y1 && workspace.left.iter().all(|v| v.is_finite())) {
-            return Err(SimError::InvalidParam {
-                field: "workspace",
-                message: format!(
-                    "{:?} must be [x_min, x_max, y_min, y_max] with min < max",
-                    workspace.left
-                ),
-            });
+        for b in [workspace.left, workspace.left_end] {
+            let [x0, x1, y0, y1] = b;
+            if !(x0 < x1 && y0 < y1 && b.iter().all(|v| v.is_finite())) {
+                return Err(SimError::InvalidParam {
+                    field: "workspace",
+                    message: format!("{b:?} must be [x_min, x_max, y_min, y_max] with min < max"),
+                });
+            }
         }
         if !(range_deg.0.is_finite() && range_deg.1.is_finite() && range_deg.0 < range_deg.1) {
             return Err(SimError::InvalidParam {
@@ -290,6 +305,31 @@ pub fn builtin_tasks() -> Vec<Box<dyn Task>> {
     tasks
 }
 
+/// Width of the band at each end of a dimension's range that [`edge_shares`] counts, as a share
+/// of the range: successes spread uniformly put 2 × 2.5% = 5% of themselves in it.
+pub const EDGE_BAND: f64 = 0.025;
+
+/// Largest share of the successes Ω may hold in the outer bands of one dimension: three times
+/// the 5% of a uniform spread. More says a bound cuts the successful region off.
+pub const EDGE_SHARE_LIMIT: f64 = 0.15;
+
+/// For each dimension of `space`, the share of `points` that lie in the outer [`EDGE_BAND`] of its
+/// range on either side (0 for no points). Successes crowding a bound show as a share well above
+/// the 5% a uniform spread gives.
+pub fn edge_shares(space: &ParamSpace, points: &[Vec<f64>]) -> Vec<f64> {
+    let (lo, hi) = (space.lower(), space.upper());
+    (0..space.dim())
+        .map(|d| {
+            let band = EDGE_BAND * (hi[d] - lo[d]);
+            let k = points
+                .iter()
+                .filter(|t| t[d] < lo[d] + band || t[d] > hi[d] - band)
+                .count();
+            k as f64 / points.len().max(1) as f64
+        })
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -320,6 +360,21 @@ mod tests {
             &Workspace::for_hand(&HandParams::default()).space()
         );
         assert!(rotate2d("ring6", Some(&table)).unwrap().is_none());
+    }
+
+    #[test]
+    fn edge_shares_count_points_in_the_outer_bands() {
+        let space = ParamSpace::new(vec![0.0, 0.0], vec![1.0, 10.0], None).unwrap();
+        // Dimension 0: 0.01 and 0.99 are in its bands (below 0.025, above 0.975), 0.5 and 0.03
+        // not; dimension 1 (range 10): only 9.8 is in a band.
+        let points = vec![
+            vec![0.01, 5.0],
+            vec![0.99, 9.8],
+            vec![0.5, 0.3],
+            vec![0.03, 5.0],
+        ];
+        assert_eq!(edge_shares(&space, &points), vec![0.5, 0.25]);
+        assert_eq!(edge_shares(&space, &[]), vec![0.0, 0.0]);
     }
 
     #[test]
@@ -383,11 +438,12 @@ mod tests {
             "x",
             hand,
             (10.0, 30.0),
-            Workspace {
-                left: [0.0, -0.1, 0.0, 0.1]
-            }
+            Workspace::uniform([0.0, -0.1, 0.0, 0.1])
         )
         .is_err());
+        let mut end_empty = Workspace::for_hand(&HandParams::default());
+        end_empty.left_end[3] = end_empty.left_end[2];
+        assert!(Rotate2d::with_workspace("x", default_hand(), (10.0, 30.0), end_empty).is_err());
     }
 
     #[test]
