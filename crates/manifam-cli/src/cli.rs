@@ -176,4 +176,7 @@ pub struct ReportArgs {
     /// The two θ dimensions (0-based) of the scatter slices, e.g. `6,7`, the paper's dimensions 7 and 8 counted from 1 (default: the task's).
     #[arg(long, value_name = "I,J", value_delimiter = ',', num_args = 1)]
     pub slice: Option<Vec<usize>>,
+    /// Most fresh samples of the winner in each of Figure 3's model panels, rows 4 and 5 (default 1000; the paper draws 1000 in 2-D, 100 in 3-D).
+    #[arg(long, value_name = "N")]
+    pub model_samples: Option<usize>,
 }

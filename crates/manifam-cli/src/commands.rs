@@ -371,9 +371,17 @@ pub fn report(args: ReportArgs) -> Result<()> {
             }
         }
     }
+    let defaults = crate::report::ReportOptions::default();
+    let model_samples = args.model_samples.unwrap_or(defaults.model_samples);
+    if model_samples == 0 {
+        return Err(bad_input(
+            "--model-samples 0 leaves Figure 3's model panels empty: give at least 1",
+        ));
+    }
     let opts = crate::report::ReportOptions {
         slice,
-        ..Default::default()
+        model_samples,
+        ..defaults
     };
     let page = crate::report::write_report(&args.dir, &opts)?;
     println!("{}", page.display());

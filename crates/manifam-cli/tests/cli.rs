@@ -338,6 +338,38 @@ fn run_writes_every_output_and_refuses_to_overwrite() {
         .output()
         .unwrap();
     assert_eq!(bad.status.code(), Some(2));
+    // --model-samples caps Figure 3's model panels (the paper's 3-D column draws 100).
+    let html = || std::fs::read_to_string(dir.join("report.html")).unwrap();
+    let panel_counts = |page: &str| -> Vec<usize> {
+        page.match_indices(" fresh samples of GMM_")
+            .map(|(i, _)| {
+                let digits = page[..i]
+                    .chars()
+                    .rev()
+                    .take_while(char::is_ascii_digit)
+                    .count();
+                page[i - digits..i].parse().unwrap()
+            })
+            .collect()
+    };
+    let full = panel_counts(&html());
+    assert_eq!(full.len(), 2, "rows 4 and 5 of Figure 3");
+    assert!(full.iter().all(|&n| n > 3), "{full:?}");
+    run_ok(
+        manifam()
+            .arg("report")
+            .arg(&dir)
+            .args(["--model-samples", "3"]),
+    );
+    assert_eq!(panel_counts(&html()), [3, 3]);
+    let bad = manifam()
+        .arg("report")
+        .arg(&dir)
+        .args(["--model-samples", "0"])
+        .output()
+        .unwrap();
+    assert_eq!(bad.status.code(), Some(2));
+    assert!(text(&bad.stderr).contains("--model-samples"));
 }
 
 /// The (stage number, ordinal of its first batch, number of batches) of each stage, in run order,
