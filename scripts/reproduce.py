@@ -1,24 +1,35 @@
 #!/usr/bin/env python3
-"""Reproduces the paper's 2D experiments (Sun, King and Pollard 2021, §4.1 and Table 2) and writes
+"""Reproduces the paper's experiments (Sun, King and Pollard 2021, §4.1, §4.2 and Table 2) and writes
 REPRODUCTION.md, our results beside the paper's.
 
-For each of the tasks A, B and C (`rotate2d-a`, `-b`, `-c`: rotate the rod by 18–54°, 36–72° and
-72–108°) it runs
+The tasks are A, B and C of the 2-D hand (`rotate2d-a`, `-b`, `-c`: rotate the rod by 18–54°,
+36–72° and 72–108°) and the 3-D hand's `rotate3d` (twist the cuboid by 18–36° about the
+vertical). Each runs in both pipeline variants, one run directory per task and variant:
 
-    manifam run rotate2d-X --out DIR/rotate2d-X --seed N
-    manifam report DIR/rotate2d-X
+    manifam run TASK --out DIR/TASK --seed N                         # the default variant
+    manifam run DIR/configs/TASK-paper.toml --out DIR/TASK-paper --seed N
+    manifam report DIR/RUN --model-samples S
 
-with the default search plan, which is the paper's: a line search over m ∈ {3, 5, 7, 9, 11, 13} at
-k = 7, then over k at the best m, with a 97% success target. A task whose run directory already
-holds a finished run (summary.json) is not run again, so an interrupted reproduction resumes where
-it stopped; an interrupted run is continued from its run store; --force starts every run over.
+The config file selects the `paper` variant, Algorithms 1 and 2 as the paper writes them
+(`[pipeline] variant = "paper"`). On the 2-D tasks that variant follows the paper's search plan (a
+line over m ∈ {3, 5, 7, 9, 11, 13} at k = 7, then over k at the best m, 97% success target), and the
+default variant its own plan (docs/method.md); `rotate3d` runs its own defaults in both, which are
+the paper's 3-D plan (a line over m ∈ {3, 5} at k = 5, then k = 3 at the best m, 90% target). S is
+the number of fresh samples the paper's Figure 3 draws in its model rows: 1,000 in 2-D, 100 in 3-D.
+A run directory that already holds a finished run (summary.json) is not run again, so an
+interrupted reproduction resumes where it stopped; an interrupted run is continued from its run
+store; --force starts every run over. A finished run of another seed or variant (summary.json),
+or one made with --quick when this call has none or the other way round (`reproduce.json`, where
+this script records the seed, variant and quick of each run it makes), is refused, not reported.
 
-The markdown holds, per task: Table 2 as ours beside the paper's, rows in the paper's order (a row
-only one side has shows a dash); the winners; whether the best model has fewer than 13 dimensions
-(§5.1); the successful samples of the initial stages and of the whole run beside the paper's; the
-wall time beside the paper's; a few figures copied from the run's report (Figure 3 panels and one
-filmstrip, downscaled in pure Python when a file exceeds about 300 KB); then a Discussion section
-listing the differences found, with a `<!-- discussion -->` marker for the hand-written analysis.
+The markdown holds a summary (a row per task and variant), then per task and variant: Table 2 as
+ours beside the paper's, rows in the paper's order (a row only one side has shows a dash); the
+winners; for the 2-D tasks whether the best model has fewer than 13 dimensions (§5.1); the
+successful samples of the initial stages and of the whole run beside the paper's; the wall time
+beside the paper's; figures copied from the run's report (the Figure 3 panels, the last column of
+the paper's Figure 3 for 3-D, and one filmstrip, downscaled in pure Python when a file exceeds
+about 300 KB); then a Discussion section listing the differences found, with a
+`<!-- discussion -->` marker for the hand-written analysis.
 
 The paper's squared distances SS are sums over its test set, whose size it does not state, so
 absolute values cannot be compared; the tables show SS relative to the best row of each side.
@@ -28,9 +39,9 @@ Usage (standard library only, Python ≥ 3.11):
     cargo build --release -p manifam-cli
     python3 scripts/reproduce.py --out runs/reproduction --manifam target/release/manifam
 
-`--quick` passes `--quick` to `manifam run` (a small configuration for smoke tests; its numbers are
-not a reproduction). `--variant paper` runs Algorithms 1 and 2 as the paper writes them
-(`[pipeline] variant = "paper"` through a config file) instead of manifam's default variant.
+`--tasks a,3d` picks tasks (default a,b,c,3d), `--variant manifam|paper` one variant (default both).
+`--quick` passes `--quick` to `manifam run` (a small configuration for smoke tests; its numbers
+are not a reproduction).
 """
 from __future__ import annotations
 
@@ -48,17 +59,19 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 PAPER_TABLE = HERE / "paper_table2.json"
-TASK_LETTERS = ("a", "b", "c")
+# --tasks keys and the tasks they name, in the document's order.
+TASKS = {"a": "rotate2d-a", "b": "rotate2d-b", "c": "rotate2d-c", "3d": "rotate3d"}
+# Pipeline variants in the document's order: the paper's own algorithm first, beside its table.
+VARIANTS = ("paper", "manifam")
+DEFAULT_VARIANT = "manifam"
+VARIANT_TITLES = {"paper": "`paper` variant", "manifam": "default variant"}
 # Stages of step 1 (Algorithm 1, initial sampling) and of building one candidate (m, k).
 INITIAL_STAGES = ("stratified", "relaxed")
 MODEL_STAGES = ("refine", "variance_search", "validate")
-FULL_DIM_M = 13  # the "almost full-dimensional" model of §5.1
-PAPER_K_FIRST = 7  # k of the paper's line search over m
 MAX_FIGURE_BYTES = 300_000
 # Figure 3 panels show five across the page, so a fifth of its width each: halving costs nothing.
 MAX_PANEL_BYTES = 120_000
 MARKER = "reproduce.json"  # how this script last ran the directory: seed, variant, quick
-
 
 # ---------------------------------------------------------------------------------------------
 # PNG: decode (8-bit, non-interlaced), 2×2 box downscale, encode. Enough for the report's plots.
@@ -186,35 +199,36 @@ class Options:
     threads: int | None
     quick: bool
     force: bool
-    tasks: list[str]
-    variant: str
+    tasks: list[str]  # task names, in TASKS order
+    variants: list[str]  # in VARIANTS order
     markdown: Path
     figures_dir: Path
 
 
 def parse_args(argv: list[str]) -> Options:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--out", required=True, type=Path, help="directory of the runs (one sub-directory per task)")
+    ap.add_argument("--out", required=True, type=Path, help="directory of the runs (one sub-directory per task and variant)")
     ap.add_argument("--manifam", default="manifam", help="the manifam binary (default: manifam on PATH)")
     ap.add_argument("--seed", type=int, default=0, help="run seed of every task (default 0)")
     ap.add_argument("--threads", type=int, help="worker threads per run (default: all cores)")
     ap.add_argument("--quick", action="store_true", help="pass --quick to manifam run (smoke test, not a reproduction)")
     ap.add_argument("--force", action="store_true", help="start every run over, even finished ones")
-    ap.add_argument("--tasks", default="a,b,c", help="comma-separated subset of a,b,c (default a,b,c)")
-    ap.add_argument("--variant", choices=("manifam", "paper"), default="manifam", help="pipeline variant (default manifam)")
+    ap.add_argument("--tasks", default=",".join(TASKS), help=f"comma-separated subset of {','.join(TASKS)} (default all)")
+    ap.add_argument("--variant", choices=VARIANTS, help="run this pipeline variant only (default: both, paper and manifam)")
     ap.add_argument("--markdown", type=Path, default=Path("REPRODUCTION.md"), help="markdown file to write (default REPRODUCTION.md)")
     ap.add_argument("--figures-dir", type=Path, default=Path("docs/reproduction"), help="where the figures go (default docs/reproduction)")
     a = ap.parse_args(argv)
-    tasks = [t.strip().lower() for t in a.tasks.split(",") if t.strip()]
-    bad = [t for t in tasks if t not in TASK_LETTERS]
-    if bad or not tasks:
-        ap.error(f"--tasks {a.tasks!r}: give a comma-separated subset of a,b,c")
+    keys = [t.strip().lower() for t in a.tasks.split(",") if t.strip()]
+    bad = [t for t in keys if t not in TASKS]
+    if bad or not keys:
+        ap.error(f"--tasks {a.tasks!r}: give a comma-separated subset of {','.join(TASKS)}")
     if a.seed < 0:
         ap.error("--seed must be a whole number ≥ 0")
     if a.threads is not None and a.threads < 1:
         ap.error("--threads must be at least 1")
-    tasks = [t for t in TASK_LETTERS if t in tasks]
-    return Options(a.out, a.manifam, a.seed, a.threads, a.quick, a.force, tasks, a.variant, a.markdown, a.figures_dir)
+    tasks = [name for key, name in TASKS.items() if key in keys]
+    variants = [a.variant] if a.variant else list(VARIANTS)
+    return Options(a.out, a.manifam, a.seed, a.threads, a.quick, a.force, tasks, variants, a.markdown, a.figures_dir)
 
 
 def read_json(path: Path):
@@ -222,40 +236,50 @@ def read_json(path: Path):
         return json.load(f)
 
 
-def run_target(opts: Options, task: str) -> str:
-    """What `manifam run` gets: the task name, or a config file selecting the paper variant."""
-    if opts.variant == "manifam":
+def run_name(task: str, variant: str) -> str:
+    """The run directory's name under --out (and the stem of its figures' files)."""
+    return task if variant == DEFAULT_VARIANT else f"{task}-{variant}"
+
+
+def run_target(opts: Options, task: str, variant: str) -> str:
+    """What `manifam run` gets: the task name, or a config file selecting another variant."""
+    if variant == DEFAULT_VARIANT:
         return task
-    cfg = opts.out / "configs" / f"{task}-paper.toml"
+    cfg = opts.out / "configs" / f"{run_name(task, variant)}.toml"
     cfg.parent.mkdir(parents=True, exist_ok=True)
-    cfg.write_text(f'[evaluator]\nbuiltin = "{task}"\n[pipeline]\nvariant = "paper"\n', encoding="utf-8")
+    cfg.write_text(f'[evaluator]\nbuiltin = "{task}"\n[pipeline]\nvariant = "{variant}"\n', encoding="utf-8")
     return str(cfg)
 
 
-def check_finished_run(opts: Options, run_dir: Path) -> str | None:
+def check_finished_run(opts: Options, run_dir: Path, task: str, variant: str) -> str | None:
     """Why the finished run in run_dir is not the one asked for, or None if it is."""
     summary = read_json(run_dir / "summary.json")
-    variant = summary.get("config", {}).get("pipeline", {}).get("variant", "manifam")
-    if summary.get("seed") != opts.seed or variant != opts.variant:
-        return f"it holds a finished run with seed {summary.get('seed')} and variant {variant}"
+    found = summary.get("config", {}).get("pipeline", {}).get("variant", DEFAULT_VARIANT)
+    if summary.get("seed") != opts.seed or found != variant:
+        why = f"it holds a finished run with seed {summary.get('seed')} and variant {found}, not seed {opts.seed} and variant {variant}"
+        if found in VARIANTS and found != variant:
+            why += f" (this script keeps the {found} variant's run of {task} in {run_name(task, found)})"
+        return why
     marker = run_dir / MARKER
     if marker.is_file() and bool(read_json(marker).get("quick")) != opts.quick:
         return "it holds a finished run made " + ("with" if not opts.quick else "without") + " --quick"
     return None
 
 
-def run_task(opts: Options, task: str) -> tuple[Path, str | None]:
-    """Runs (or resumes, or skips) one task and writes its report. Returns the run directory and
-    an error message when the run left no summary."""
-    run_dir = opts.out / task
+def run_task(opts: Options, task: str, variant: str, model_samples: int) -> tuple[Path, str | None]:
+    """Runs (or resumes, or skips) one task in one variant and writes its report, with at most
+    model_samples fresh samples in Figure 3's model panels. Returns the run directory and an
+    error message when the run left no summary."""
+    name = run_name(task, variant)
+    run_dir = opts.out / name
     summary = run_dir / "summary.json"
     if summary.is_file() and not opts.force:
-        why = check_finished_run(opts, run_dir)
+        why = check_finished_run(opts, run_dir, task, variant)
         if why:
-            return run_dir, f"the run directory {task} under --out is not this reproduction's run: {why}; pass --force to replace it, or choose another --out"
-        print(f"[reproduce] {task}: finished run found, not run again", file=sys.stderr)
+            return run_dir, f"the run directory {name} under --out is not this reproduction's run: {why}; pass --force to replace it, or choose another --out"
+        print(f"[reproduce] {name}: finished run found, not run again", file=sys.stderr)
     else:
-        cmd = [opts.manifam, "run", run_target(opts, task), "--out", str(run_dir), "--seed", str(opts.seed)]
+        cmd = [opts.manifam, "run", run_target(opts, task, variant), "--out", str(run_dir), "--seed", str(opts.seed)]
         if opts.threads:
             cmd += ["--threads", str(opts.threads)]
         if opts.quick:
@@ -266,14 +290,14 @@ def run_task(opts: Options, task: str) -> tuple[Path, str | None]:
         status = subprocess.run(cmd, stdout=sys.stderr).returncode
         # `manifam run` fails when no candidate reached the target, yet writes the summary.
         if not summary.is_file():
-            return run_dir, f"manifam run {task} exited with status {status} and wrote no summary.json (see the run's run.log; rerunning the script continues it)"
-        (run_dir / MARKER).write_text(json.dumps({"seed": opts.seed, "variant": opts.variant, "quick": opts.quick}) + "\n", encoding="utf-8")
+            return run_dir, f"manifam run {name} exited with status {status} and wrote no summary.json (see the run's run.log; rerunning the script continues it)"
+        (run_dir / MARKER).write_text(json.dumps({"seed": opts.seed, "variant": variant, "quick": opts.quick}) + "\n", encoding="utf-8")
     report = run_dir / "report.html"
     if opts.force or not report.is_file() or report.stat().st_mtime < summary.stat().st_mtime:
-        cmd = [opts.manifam, "report", str(run_dir)]
+        cmd = [opts.manifam, "report", str(run_dir), "--model-samples", str(model_samples)]
         print(f"[reproduce] {' '.join(cmd)}", file=sys.stderr, flush=True)
         if subprocess.run(cmd, stdout=sys.stderr).returncode != 0:
-            print(f"[reproduce] {task}: manifam report failed; the markdown goes on without its figures", file=sys.stderr)
+            print(f"[reproduce] {name}: manifam report failed; the markdown goes on without its figures", file=sys.stderr)
     return run_dir, None
 
 
@@ -284,6 +308,7 @@ def run_task(opts: Options, task: str) -> tuple[Path, str | None]:
 @dataclass
 class Run:
     task: str
+    variant: str
     dir: Path
     error: str | None = None
     summary: dict = field(default_factory=dict)
@@ -331,8 +356,8 @@ class Run:
         return min(kept) if kept else None
 
 
-def load_run(task: str, run_dir: Path, error: str | None) -> Run:
-    run = Run(task, run_dir, error)
+def load_run(task: str, variant: str, run_dir: Path, error: str | None) -> Run:
+    run = Run(task, variant, run_dir, error)
     if error is None:
         run.summary = read_json(run_dir / "summary.json")
         log = run_dir / "run.log"
@@ -350,9 +375,10 @@ def strongest_strategy(run_dir: Path) -> int | None:
 
 
 def collect_figures(run: Run, figures_dir: Path) -> None:
-    # Figures of an earlier run of this task would linger beside the markdown without a link.
-    for old in figures_dir.glob(f"{run.task}-*.png"):
-        old.unlink()
+    stem = run.dir.name
+    # Figures of an earlier run would linger beside the markdown without a link.
+    for old in [*figures_dir.glob(f"{stem}-figure3-*.png"), figures_dir / f"{stem}-filmstrip.png"]:
+        old.unlink(missing_ok=True)
     assets = run.dir / "report_files"
     if not assets.is_dir():
         return
@@ -360,16 +386,15 @@ def collect_figures(run: Run, figures_dir: Path) -> None:
     for i, title in enumerate(titles, start=1):
         src = assets / f"figure3-{i}.png"
         if src.is_file():
-            dst = figures_dir / f"{run.task}-figure3-{i}.png"
+            dst = figures_dir / f"{stem}-figure3-{i}.png"
             run.figures.append((f"{i} · {title}", dst, copy_figure(src, dst, MAX_PANEL_BYTES)))
     strips = sorted(assets.glob("strategy-*-filmstrip.png"), key=lambda p: int(p.name.split("-")[1]))
     if strips:
         best = strongest_strategy(run.dir)
         chosen = next((p for p in strips if p.name == f"strategy-{best}-filmstrip.png"), strips[0])
-        dst = figures_dir / f"{run.task}-filmstrip.png"
+        dst = figures_dir / f"{stem}-filmstrip.png"
         n = chosen.name.split("-")[1]
         run.figures.append((f"filmstrip of a successful rollout of strategy {n}", dst, copy_figure(chosen, dst)))
-
 
 # ---------------------------------------------------------------------------------------------
 # Formatting.
@@ -384,8 +409,10 @@ def num(x, digits=1) -> str:
 
 
 def paper_num(x) -> str:
-    """A paper value as printed there (the JSON keeps its digits)."""
-    return "–" if x is None else repr(float(x))
+    """A paper value as printed there (the JSON keeps its digits: 4 stays 4, 1.0 stays 1.0)."""
+    if x is None:
+        return "–"
+    return str(x) if isinstance(x, int) else repr(float(x))
 
 
 def duration(seconds: float | None) -> str:
@@ -454,8 +481,29 @@ def table_rows(paper: dict, run: Run) -> list[Row]:
     return rows
 
 
+
+
 # ---------------------------------------------------------------------------------------------
 # The markdown.
+
+# What each of the paper's simulations is, for the reader (paper_table2.json holds its numbers).
+SIMULATION_INTROS = {
+    "2-D": "**2-D** (§4.1): a three-finger soft hand (two fingers driven, one passive) rotates a rod by 18–54° (test A), 36–72° (B) "
+    "and 72–108° (C); θ ∈ ℝ¹⁶ are the control points of two cubic Bézier fingertip paths; success target 97%.",
+    "3-D": "**3-D** (§4.2): three cylindrical foam fingers on a roof-shaped palm, bent by nine tendons (θ ∈ ℝ⁹, their final shortenings), "
+    "twist a long thin cuboid on a platform by 18–36° about an axis within 0.2 of vertical; success target 90% (docs/hand3d.md).",
+}
+VARIANT_INTROS = {
+    "paper": "the **`paper` variant**: Algorithms 1 and 2 as the paper writes them, on the paper's search plan (2-D: a line over "
+    "m ∈ {3, 5, 7, 9, 11, 13} at k = 7, then over k at the best m), so that its rows line up with the paper's",
+    "manifam": "the **default variant**: manifam's own (docs/method.md says where it departs from the paper and why; on the 2-D tasks it builds "
+    "its models at m = d = 16, a line over k, each Gaussian's variance scaled down on its own until the model's samples succeed at the target rate)",
+}
+
+
+def paper_tasks(paper_all: dict) -> dict[str, tuple[dict, dict]]:
+    """Task name -> (the paper's simulation, the paper's task) from paper_table2.json."""
+    return {t["task"]: (sim, t) for sim in paper_all["simulations"] for t in sim["tasks"]}
 
 
 def command_line(opts: Options) -> str:
@@ -464,35 +512,45 @@ def command_line(opts: Options) -> str:
         parts.append(f"--threads {opts.threads}")
     if opts.quick:
         parts.append("--quick")
-    if opts.tasks != list(TASK_LETTERS):
-        parts.append("--tasks " + ",".join(opts.tasks))
-    if opts.variant != "manifam":
-        parts.append(f"--variant {opts.variant}")
+    if opts.tasks != list(TASKS.values()):
+        parts.append("--tasks " + ",".join(key for key, name in TASKS.items() if name in opts.tasks))
+    if opts.variants != list(VARIANTS):
+        parts.append(f"--variant {opts.variants[0]}")
     return " ".join(parts)
 
 
-def task_section(paper: dict, run: Run, meta: dict, opts: Options, facts: list[str]) -> list[str]:
-    letter = paper["test"]
-    lo, hi = paper["rotation_deg"]
-    out = [f"## Task {letter}: `{run.task}`, rotation by {lo}–{hi}°", ""]
-    if not run.ok:
-        out += [f"**This task's run failed**: {run.error or 'no summary'}.", ""]
-        facts.append(f"Task {letter}: the run failed, so nothing of it can be compared.")
-    paper_full = next((r for r in paper["rows"] if r["m"] == FULL_DIM_M), None)
-    n_test = run.summary.get("test_set_size")
+def run_meta(run: Run) -> dict:
+    """Configuration facts of one run, the pipeline's defaults filled in for unset keys."""
+    p = run.summary.get("config", {}).get("pipeline", {})
+    meta = {k: p.get(k) for k in ("c_succ_rate", "n_initial", "max_initial_evaluations")}
+    meta["variant"] = p.get("variant") or run.variant
+    meta["distance"] = p.get("distance") or "std"  # the pipeline's default reading of Σ_lost
+    # Unset keys mean the pipeline's defaults (PipelineParams::n_initial, k_values and first_k
+    # in crates/manifam/src/pipeline/params.rs).
+    if meta["n_initial"] is None:
+        meta["n_initial"] = 1_000 if meta["variant"] == "paper" else 2_000
+    ks = p.get("k_set") or [5, 7, 9, 11]
+    meta["k_values"] = ks
+    meta["k_first"] = p.get("k_first") or (7 if 7 in ks else ks[(len(ks) - 1) // 2])
+    return meta
+
+
+def who(paper: dict, run: Run) -> str:
+    """How the document names one run: "Task A, default variant"."""
+    return f"{paper['label']}, {VARIANT_TITLES[run.variant]}"
+
+
+def comparison_table(paper: dict, run: Run) -> list[str]:
+    """Table 2's rows beside this run's candidates."""
     ref_ours = run.ss_reference()
     ref_paper = min(r["ss"] for r in paper["rows"])
-    best = run.best
-    pbest = paper["best"]
-
-    out += [
-        f"| m | k | paper r | paper SS | paper SS / best | our r | our SS (test set of {count(n_test)}) | our SS / best | our success rate | our evaluations |",
+    best, pbest = run.best, paper["best"]
+    out = [
+        f"| m | k | paper r | paper SS | paper SS / best | our r | our SS (test set of {count(run.summary.get('test_set_size'))}) | our SS / best | our success rate | our evaluations |",
         "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for row in table_rows(paper, run):
         p, o = row.paper, row.ours
-        pw = p is not None and (row.m, row.k) == (pbest["m"], pbest["k"])
-        ow = o is not None and best is not None and (row.m, row.k) == (best["m"], best["k"])
         cells = [str(row.m), str(row.k)]
         if p:
             cells += [paper_num(p["r"]), paper_num(p["ss"]), num(ratio(p["ss"], ref_paper), 2)]
@@ -505,20 +563,20 @@ def task_section(paper: dict, run: Run, meta: dict, opts: Options, facts: list[s
             cells += [num(o["r"], 3), num(ss, 1), num(ratio(ss, ref_ours), 2), (num(100 * rate, 1) + "%" if rate is not None else "–") + note, count(o.get("evaluations"))]
         else:
             cells += ["–", "–", "–", "–", "–"]
-        if pw:
+        if p is not None and (row.m, row.k) == (pbest["m"], pbest["k"]):
             cells[3] = f"**{cells[3]}**"
-        if ow:
+        if o is not None and best is not None and (row.m, row.k) == (best["m"], best["k"]):
             cells[6] = f"**{cells[6]}**"
         out.append("| " + " | ".join(cells) + " |")
-    out += ["", "Bold: each side's winner. A dash: a model that side did not build (or, for SS, discarded)."]
-    out.append("")
-    if not run.ok:
-        out.append(f"- Winner, paper: {mk(pbest)}; ours: no run to compare.")
-        out.append("")
-        return out
+    return out + ["", "Bold: each side's winner. A dash: a model that side did not build (or, for SS, discarded).", ""]
 
-    # Winners and the fewer-than-13-dimensions check of §5.1.
-    out.append(f"- Winner, paper: {mk(pbest)} (SS {paper_num(next(r['ss'] for r in paper['rows'] if (r['m'], r['k']) == (pbest['m'], pbest['k'])))}).")
+
+def winner_lines(sim: dict, paper: dict, run: Run, meta: dict, facts: list[str]) -> list[str]:
+    """The two winners and, where the paper asks it (§5.1), whether ours has fewer dimensions
+    than the almost full-dimensional model."""
+    pbest, best = paper["best"], run.best
+    pbest_ss = next(r["ss"] for r in paper["rows"] if (r["m"], r["k"]) == (pbest["m"], pbest["k"]))
+    out = [f"- Winner, paper: {mk(pbest)} (SS {paper_num(pbest_ss)})."]
     if best:
         out.append(f"- Winner, ours: {mk(best)}, r = {best['r']:.3f}, success rate {100 * best['success_rate']:.1f}%, SS {num(best.get('squared_distance'))}.")
     else:
@@ -530,167 +588,206 @@ def task_section(paper: dict, run: Run, meta: dict, opts: Options, facts: list[s
             + (f" (the best rate seen was {100 * rate_seen:.1f}%)" if rate_seen is not None else "")
             + ". The table still lists every candidate built."
         )
-        facts.append(f"Task {letter}: no candidate of ours reached the target success rate, so there is no winner to compare.")
-    full = next((c for c in run.candidates if c["m"] == FULL_DIM_M and c.get("squared_distance") is not None), None)
-    if best:
-        fewer = best["m"] < FULL_DIM_M
-        pbest_ss = next(r["ss"] for r in paper["rows"] if (r["m"], r["k"]) == (pbest["m"], pbest["k"]))
+        facts.append(f"{who(paper, run)}: no candidate of ours reached the target success rate, so there is no winner to compare.")
+    full_m = sim.get("full_dim_m")
+    if best and full_m:
+        paper_full = next((r for r in paper["rows"] if r["m"] == full_m), None)
         if paper_full:
-            paper_side = f"paper: yes, m = {pbest['m']}, its SS {ratio(pbest_ss, paper_full['ss']):.2f} of its m = {FULL_DIM_M}, k = {paper_full['k']} model's"
+            paper_side = f"paper: yes, m = {pbest['m']}, its SS {ratio(pbest_ss, paper_full['ss']):.2f} of its m = {full_m}, k = {paper_full['k']} model's"
         else:
-            paper_side = f"paper: yes, m = {pbest['m']}, though its Table 2 has no m = {FULL_DIM_M} row for this test"
-        line = f"- Fewer than {FULL_DIM_M} dimensions ({paper_side}): ours **{'yes' if fewer else 'no'}**, m = {best['m']}"
+            paper_side = f"paper: yes, m = {pbest['m']}, though its Table 2 has no m = {full_m} row for this test"
+        line = f"- Fewer than {full_m} dimensions ({paper_side}): ours **{'yes' if best['m'] < full_m else 'no'}**, m = {best['m']}"
+        full = next((c for c in run.candidates if c["m"] == full_m and c.get("squared_distance") is not None), None)
         if full and full is not best and best.get("squared_distance") is not None:
-            line += f", its SS {num(ratio(best['squared_distance'], full['squared_distance']), 2)} of our m = {FULL_DIM_M}, k = {full['k']} model's"
+            line += f", its SS {num(ratio(best['squared_distance'], full['squared_distance']), 2)} of our m = {full_m}, k = {full['k']} model's"
         out.append(line + ".")
-    out.append("")
+    return out + [""]
 
-    # Successful samples.
-    init_succ = run.initial("successes") if run.ok else None
-    init_eval = run.initial("evaluations") if run.ok else None
-    final_succ = run.summary.get("successes")
-    evals = run.summary.get("evaluations")
-    showcase = run.stage("showcase")["successes"] if run.ok else None
-    out += [
+
+def samples_tables(paper: dict, run: Run) -> list[str]:
+    """Successful samples beside the paper's, then every stage of the run."""
+    out = [
         "| successful samples | paper | ours | our evaluations |",
         "|---|---:|---:|---:|",
-        f"| initial (stratified + relaxed) | {count(paper['initial_successes'])} | {count(init_succ)} | {count(init_eval)} |",
+        f"| initial (stratified + relaxed) | {count(paper['initial_successes'])} | {count(run.initial('successes'))} | {count(run.initial('evaluations'))} |",
     ]
-    if run.ok and run.segment["evaluations"]:
+    if run.segment["evaluations"]:
         out.append(f"| segment test (grouping the initial successes) | – | {count(run.segment['successes'])} | {count(run.segment['evaluations'])} |")
-    out += [
-        f"| final (whole run) | {count(paper['final_successes'])} | {count(final_succ)} | {count(evals)} |",
-        "",
-    ]
-    if run.ok and showcase:
+    out += [f"| final (whole run) | {count(paper['final_successes'])} | {count(run.summary.get('successes'))} | {count(run.summary.get('evaluations'))} |", ""]
+    showcase = run.stage("showcase")["successes"]
+    if showcase:
         out += [f"Our final count includes {count(showcase)} successes of the `showcase` stage (samples of the winner at r = 1, drawn for the figures).", ""]
-    if run.ok:
-        stages = [s for s in run.summary.get("stages", [])]
-        if stages:
-            timed = all("evaluator_seconds" in s and "store_seconds" in s for s in stages)
-            if timed:
-                out += ["| stage | evaluations | successes | wall time | in the simulator | in the run store | the rest (PCA, EM, downsampling, sampling) |",
-                        "|---|---:|---:|---:|---:|---:|---:|"]
-                out += [f"| {s['stage']} | {count(s['evaluations'])} | {count(s['successes'])} | {duration(s['seconds'])} "
-                        f"| {duration(s['evaluator_seconds'])} | {duration(s['store_seconds'])} "
-                        f"| {duration(max(0.0, s['seconds'] - s['evaluator_seconds'] - s['store_seconds']))} |" for s in stages]
-            else:
-                out += ["| stage | evaluations | successes | wall time |", "|---|---:|---:|---:|"]
-                out += [f"| {s['stage']} | {count(s['evaluations'])} | {count(s['successes'])} | {duration(s['seconds'])} |" for s in stages]
-            out.append("")
+    stages = run.summary.get("stages", [])
+    if not stages:
+        return out
+    if all("evaluator_seconds" in s and "store_seconds" in s for s in stages):
+        out += ["| stage | evaluations | successes | wall time | in the simulator | in the run store | the rest (PCA, EM, downsampling, sampling) |",
+                "|---|---:|---:|---:|---:|---:|---:|"]
+        out += [f"| {s['stage']} | {count(s['evaluations'])} | {count(s['successes'])} | {duration(s['seconds'])} "
+                f"| {duration(s['evaluator_seconds'])} | {duration(s['store_seconds'])} "
+                f"| {duration(max(0.0, s['seconds'] - s['evaluator_seconds'] - s['store_seconds']))} |" for s in stages]
+    else:
+        out += ["| stage | evaluations | successes | wall time |", "|---|---:|---:|---:|"]
+        out += [f"| {s['stage']} | {count(s['evaluations'])} | {count(s['successes'])} | {duration(s['seconds'])} |" for s in stages]
+    return out + [""]
 
-    # Wall time.
-    init_s = run.total(INITIAL_STAGES, "seconds") if run.ok else None
+
+def wall_time_lines(sim: dict, paper: dict, run: Run, facts: list[str]) -> list[str]:
+    init_s = run.total(INITIAL_STAGES, "seconds")
     n_cand = len(run.candidates)
-    per_model = run.total(MODEL_STAGES, "seconds") / n_cand if run.ok and n_cand else None
-    threads = run.summary.get("threads")
-    out += [
+    per_model = run.total(MODEL_STAGES, "seconds") / n_cand if n_cand else None
+    evals = run.summary.get("evaluations")
+    out = [
         "| wall time | paper | ours |",
         "|---|---:|---:|",
-        f"| initial sampling | about {paper_num(meta['paper_hours_initial'])} h | {duration(init_s)} |",
-        f"| one model (m, k): build, refine, reduce variance | about {paper_num(meta['paper_hours_per_model'])} h | {duration(per_model)} (mean of {n_cand}) |",
+        f"| initial sampling | about {paper_num(sim['hours_initial'])} h | {duration(init_s)} |",
+        f"| one model (m, k): build, refine, reduce variance | about {paper_num(sim['hours_per_model'])} h | {duration(per_model)} (mean of {n_cand}) |",
         f"| whole run | – | {duration(run.summary.get('seconds'))} |",
         "",
-        f"Paper: {meta['paper_machine']}. Ours: {count(threads)} threads"
-        + (f", {1000 * run.summary['seconds'] / evals:.2f} ms of wall time per evaluation over the run" if run.ok and evals else "")
+        f"Paper: {sim['machine']}. Ours: {count(run.summary.get('threads'))} threads"
+        + (f", {1000 * run.summary['seconds'] / evals:.2f} ms of wall time per evaluation over the run" if evals else "")
         + ".",
         "",
     ]
     stage_sum = sum(st.get("seconds", 0.0) for st in run.summary.get("stages", []))
-    if run.ok and stage_sum > 1.02 * run.summary.get("seconds", 0.0) + 1.0:
+    if stage_sum > 1.02 * run.summary.get("seconds", 0.0) + 1.0:
         warn = (f"the stage wall times sum to {duration(stage_sum)}, more than the run's {duration(run.summary['seconds'])}: "
                 "some stage time is counted twice in summary.json, so the stage times above are upper bounds")
         out += [f"Note: {warn}.", ""]
-        facts.append(f"Task {letter}: {warn}.")
+        facts.append(f"{who(paper, run)}: {warn}.")
     if run.resumed:
         out += ["This run was interrupted and continued; batches replayed from its store take no time, so its wall times understate a run from scratch.", ""]
-
-    # Figures.
-    if run.figures:
-        dims = run.summary.get("slice_dims") or []
-        where = (f"θ dimensions {', '.join(map(str, dims))} counted from 0 ({', '.join(str(d + 1) for d in dims)} counted from 1, as the paper counts)"
-                 if dims else "the task's slice of θ")
-        out.append(f"Figures from the run's report (`manifam report`); the Figure 3 panels show {where}:")
-        out.append("")
-        panels = [f for f in run.figures if "figure3" in f[1].name]
-        if panels:
-            out += ["| " + " | ".join(c for c, _, _ in panels) + " |", "|" + "---|" * len(panels)]
-            out.append("| " + " | ".join(f"![Task {letter}, Figure 3 row {c}]({rel_link(p, opts.markdown)})" for c, p, _ in panels) + " |")
-            out.append("")
-        for c, p, _ in (f for f in run.figures if "filmstrip" in f[1].name):
-            out += [f"![Task {letter}, {c}]({rel_link(p, opts.markdown)})", "", f"Task {letter}, {c} of the winning family, left to right (the paper's Figure 5).", ""]
-    elif run.ok:
-        out += ["No figures: the run's report has none (run `manifam report` on it).", ""]
-
-    # Differences, for the Discussion.
-    if run.ok:
-        task_facts(paper, run, meta, facts, init_succ, final_succ, init_s, per_model)
     return out
 
 
-def task_facts(paper, run, meta, facts, init_succ, final_succ, init_s, per_model):
-    letter = paper["test"]
+def figure_lines(sim: dict, paper: dict, run: Run, opts: Options) -> list[str]:
+    if not run.figures:
+        return ["No figures: the run's report has none (run `manifam report` on it).", ""]
+    name = who(paper, run)
+    dims = run.summary.get("slice_dims") or []
+    where = (f"θ dimensions {', '.join(map(str, dims))} counted from 0 ({', '.join(str(d + 1) for d in dims)} counted from 1, as the paper counts)"
+             if dims else "the task's slice of θ")
+    n = sim["figure3_model_samples"]
+    out = [
+        f"Figures from the run's report (`manifam report DIR --model-samples {n}`): Figure 3 as the {paper['figure3_column']} column of the paper's, "
+        f"on {where}, with at most {count(n)} fresh samples of the winner in rows 4 and 5, as the paper draws them:",
+        "",
+    ]
+    panels = [f for f in run.figures if "figure3" in f[1].name]
+    if panels:
+        out += ["| " + " | ".join(c for c, _, _ in panels) + " |", "|" + "---|" * len(panels)]
+        out.append("| " + " | ".join(f"![{name}, Figure 3 row {c}]({rel_link(p, opts.markdown)})" for c, p, _ in panels) + " |")
+        out.append("")
+    for c, p, _ in (f for f in run.figures if "filmstrip" in f[1].name):
+        out += [f"![{name}, {c}]({rel_link(p, opts.markdown)})", "", f"{name}, {c} of the winning family, left to right (the paper's Figure 5).", ""]
+    return out
+
+
+def variant_section(sim: dict, paper: dict, run: Run, opts: Options, facts: list[str]) -> list[str]:
+    """One run's part of its task's section: its table beside the paper's, winners, samples,
+    wall time and figures."""
+    meta = run_meta(run)
+    target = meta.get("c_succ_rate")
+    out = [
+        f"### {who(paper, run)}",
+        "",
+        f"Run `{run.dir.name}` (under `--out`), pipeline variant `{run.variant}`"
+        + (f", target success rate {num(100 * target, 0)}%" if target is not None else "")
+        + (f", test set of {count(run.summary.get('test_set_size'))} points, Σ_lost of SS read as `{meta['distance']}`" if run.ok else "")
+        + ".",
+        "",
+    ]
+    if not run.ok:
+        out += [f"**This task's run failed**: {run.error or 'no summary'}.", ""]
+        facts.append(f"{who(paper, run)}: the run failed, so nothing of it can be compared.")
+    out += comparison_table(paper, run)
+    if not run.ok:
+        return out + [f"- Winner, paper: {mk(paper['best'])}; ours: no run to compare.", ""]
+    out += winner_lines(sim, paper, run, meta, facts)
+    out += samples_tables(paper, run)
+    out += wall_time_lines(sim, paper, run, facts)
+    out += figure_lines(sim, paper, run, opts)
+    task_facts(sim, paper, run, meta, facts)
+    return out
+
+
+def task_section(sim: dict, paper: dict, runs: list[Run], opts: Options, facts: list[str]) -> list[str]:
+    lo, hi = paper["rotation_deg"]
+    out = [f"## {paper['label']}: `{paper['task']}`, rotation by {lo}–{hi}° (§{sim['section']}, Table 2)", ""]
+    for run in runs:
+        out += variant_section(sim, paper, run, opts, facts)
+    return out
+
+
+def task_facts(sim: dict, paper: dict, run: Run, meta: dict, facts: list[str]) -> None:
+    """Differences between this run and the paper, for the Discussion."""
+    name = who(paper, run)
     best, pbest = run.best, paper["best"]
     ours = {(c["m"], c["k"]): c for c in run.candidates}
     if best:
-        same = (best["m"], best["k"]) == (pbest["m"], pbest["k"])
-        if same:
-            facts.append(f"Task {letter}: the same winner as the paper, {mk(best)}.")
+        if (best["m"], best["k"]) == (pbest["m"], pbest["k"]):
+            facts.append(f"{name}: the same winner as the paper, {mk(best)}.")
         else:
             kept = sorted((c for c in run.candidates if c.get("squared_distance") is not None), key=lambda c: c["squared_distance"])
             rank = next((i + 1 for i, c in enumerate(kept) if (c["m"], c["k"]) == (pbest["m"], pbest["k"])), None)
             prow = next((r for r in paper["rows"] if (r["m"], r["k"]) == (best["m"], best["k"])), None)
             prank = sorted(r["ss"] for r in paper["rows"]).index(prow["ss"]) + 1 if prow else None
             facts.append(
-                f"Task {letter}: our winner is {mk(best)}, the paper's {mk(pbest)}; "
+                f"{name}: our winner is {mk(best)}, the paper's {mk(pbest)}; "
                 + (f"the paper's winner ranks {rank} of our {len(kept)} kept models" if rank else "we did not build or keep the paper's winner")
                 + (f", ours ranks {prank} of the paper's {len(paper['rows'])}" if prank else ", and the paper has no row for ours")
                 + "."
             )
+    paper_mk = {(r["m"], r["k"]) for r in paper["rows"]}
     missing = [f"({r['m']}, {r['k']})" for r in paper["rows"] if (r["m"], r["k"]) not in ours]
-    extra = [f"({c['m']}, {c['k']})" for c in run.candidates if (c["m"], c["k"]) not in {(r["m"], r["k"]) for r in paper["rows"]}]
+    extra = [f"({c['m']}, {c['k']})" for c in run.candidates if (c["m"], c["k"]) not in paper_mk]
     if missing or extra:
-        k1 = meta.get("k_first")
-        our_k = sorted({(c["m"], c["k"]) for c in run.candidates if c["k"] != k1})
-        paper_k = [(r["m"], r["k"]) for r in paper["rows"] if r["k"] != PAPER_K_FIRST]
+        paper_k1 = sim["k_first"]
+        our_k = sorted({(c["m"], c["k"]) for c in run.candidates if c["k"] != meta["k_first"]})
+        paper_k = [(r["m"], r["k"]) for r in paper["rows"] if r["k"] != paper_k1]
+
         def ksearch(pairs):
             if not pairs:
                 return "no search over k"
             ms = sorted({m for m, _ in pairs})
             return f"k ∈ {{{', '.join(str(k) for _, k in pairs)}}} at m = {', '.join(map(str, ms))}"
+
         facts.append(
-            f"Task {letter}: (m, k) only in the paper: {', '.join(missing) or 'none'}; only in ours: {', '.join(extra) or 'none'}. "
-            f"Besides the line over m at k = {PAPER_K_FIRST}, the paper's table has {ksearch(paper_k)}; ours tried {ksearch(our_k)}"
-            f" (K = {{{', '.join(str(k) for k in meta['k_values'])}}})."
+            f"{name}: (m, k) only in the paper: {', '.join(missing) or 'none'}; only in ours: {', '.join(extra) or 'none'}. "
+            f"Besides the line over m at k = {paper_k1}, the paper's table has {ksearch(paper_k)}; "
+            f"ours (line over m at k = {meta['k_first']}) tried {ksearch(our_k)} (K = {{{', '.join(str(k) for k in meta['k_values'])}}})."
         )
-    discarded = [c for c in run.candidates if c.get("discarded")]
-    for c in discarded:
-        facts.append(f"Task {letter}: our (m, k) = ({c['m']}, {c['k']}) was discarded: {c['discarded']}.")
+    for c in run.candidates:
+        if c.get("discarded"):
+            facts.append(f"{name}: our (m, k) = ({c['m']}, {c['k']}) was discarded: {c['discarded']}.")
     common = [(r, ours[(r["m"], r["k"])]) for r in paper["rows"] if (r["m"], r["k"]) in ours and ours[(r["m"], r["k"])].get("squared_distance") is not None]
     rho = spearman([r["ss"] for r, _ in common], [o["squared_distance"] for _, o in common])
     if rho is not None:
-        facts.append(f"Task {letter}: over the {len(common)} models both sides built, the rank correlation (Spearman) of SS is {rho:.2f}.")
+        facts.append(f"{name}: over the {len(common)} models both sides built, the rank correlation (Spearman) of SS is {rho:.2f}.")
     if common:
         mean_r_p = sum(r["r"] for r, _ in common) / len(common)
         mean_r_o = sum(o["r"] for _, o in common) / len(common)
-        facts.append(f"Task {letter}: mean variance scale r over those models: ours {mean_r_o:.3f}, the paper's {mean_r_p:.3f}.")
+        facts.append(f"{name}: mean variance scale r over those models: ours {mean_r_o:.3f}, the paper's {mean_r_p:.3f}.")
+    init_succ, final_succ = run.initial("successes"), run.summary.get("successes")
     facts.append(
-        f"Task {letter}: initial successes ours {count(init_succ)} against the paper's {count(paper['initial_successes'])} "
-        f"({num(ratio(init_succ, paper['initial_successes']), 2)}×); our step 1 stops once n_initial = {count(meta.get('n_initial'))} successes are known "
+        f"{name}: initial successes ours {count(init_succ)} against the paper's {count(paper['initial_successes'])} "
+        f"({num(ratio(init_succ, paper['initial_successes']), 2)}×); our step 1 stops once n_initial = {count(meta['n_initial'])} successes are known "
         f"(or its budget of {count(meta.get('max_initial_evaluations'))} evaluations is spent)."
     )
     facts.append(
-        f"Task {letter}: final successes ours {count(final_succ)} against the paper's {count(paper['final_successes'])} "
-        f"({num(ratio(final_succ, paper['final_successes']), 2)}×), from {len(run.candidates)} models (the paper's table has {len(paper['rows'])}); "
+        f"{name}: final successes ours {count(final_succ)} against the paper's {count(paper['final_successes'])} "
+        f"({num(ratio(final_succ, paper['final_successes']), 2)}×), from {len(run.candidates)} model{'s' if len(run.candidates) != 1 else ''} (the paper's table has {len(paper['rows'])}); "
         f"successes added per model: ours {count(per_model_gain(final_succ, init_succ, len(run.candidates)))}, "
         f"the paper's {count(per_model_gain(paper['final_successes'], paper['initial_successes'], len(paper['rows'])))}."
     )
-    if init_s is not None and per_model is not None:
+    init_s = run.total(INITIAL_STAGES, "seconds")
+    per_model = run.total(MODEL_STAGES, "seconds") / len(run.candidates) if run.candidates else None
+    if per_model is not None:
         facts.append(
-            f"Task {letter}: wall time of initial sampling {duration(init_s)} against about {paper_num(meta['paper_hours_initial'])} h "
-            f"(the paper's took {num(ratio(meta['paper_hours_initial'] * 3600, init_s), 0)}× as long), per model {duration(per_model)} against about "
-            f"{paper_num(meta['paper_hours_per_model'])} h ({num(ratio(meta['paper_hours_per_model'] * 3600, per_model), 0)}× as long); "
-            f"the simulators differ (the paper's 2D simulator is unnamed), as do the machines ({meta['paper_machine']} against {count(run.summary.get('threads'))} threads here)."
+            f"{name}: wall time of initial sampling {duration(init_s)} against about {paper_num(sim['hours_initial'])} h "
+            f"(the paper's took {num(ratio(sim['hours_initial'] * 3600, init_s), 0)}× as long), per model {duration(per_model)} against about "
+            f"{paper_num(sim['hours_per_model'])} h ({num(ratio(sim['hours_per_model'] * 3600, per_model), 0)}× as long); "
+            f"the simulators differ (the paper's is {sim['simulator']}), as do the machines ({sim['machine']} against {count(run.summary.get('threads'))} threads here)."
         )
 
 
@@ -698,61 +795,63 @@ def per_model_gain(final, initial, models):
     return None if final is None or initial is None or not models else round((final - initial) / models)
 
 
-def config_meta(runs: list[Run], paper_all: dict) -> dict:
-    """Configuration facts shared by the runs (taken from the first finished one)."""
-    meta = {
-        "paper_hours_initial": paper_all["hours_initial"],
-        "paper_hours_per_model": paper_all["hours_per_model"],
-        "paper_machine": paper_all["machine"],
-        "k_values": [],
-    }
+def summary_table(runs: list[Run], papers: dict[str, tuple[dict, dict]]) -> list[str]:
+    out = [
+        "| task | variant | paper winner | our winner | ours < 13 dims (2-D, §5.1) | initial successes (paper / ours) | final successes (paper / ours) | our evaluations | our wall time |",
+        "|---|---|---|---|---|---:|---:|---:|---:|",
+    ]
     for run in runs:
-        if run.ok:
-            p = run.summary.get("config", {}).get("pipeline", {})
-            meta.update({k: p.get(k) for k in ("variant", "c_succ_rate", "n_initial", "max_initial_evaluations", "n_test", "search")})
-            meta["distance"] = p.get("distance") or "std"  # the pipeline's default reading of Σ_lost
-            # Unset n_initial means the variant's default (PipelineParams::n_initial).
-            if meta.get("n_initial") is None:
-                meta["n_initial"] = 1_000 if meta.get("variant") == "paper" else 3_000
-            # Empty sets and an unset k_first mean the pipeline's defaults (crates/manifam/src/pipeline/params.rs).
-            meta["k_values"] = p.get("k_set") or [5, 7, 9, 11]
-            meta["k_first"] = p.get("k_first") or (7 if 7 in meta["k_values"] else meta["k_values"][len(meta["k_values"]) // 2])
-            meta["version"] = run.summary.get("manifam_version")
-            break
-    return meta
+        sim, p = papers[run.task]
+        b = run.best
+        full_m = sim.get("full_dim_m")
+        fewer = ("yes" if b["m"] < full_m else "no") if b and full_m else "–"
+        init = run.initial("successes") if run.ok else None
+        out.append(
+            f"| {p['label']} (`{run.task}`) | {VARIANT_TITLES[run.variant]} | {mk(p['best'])} | {mk(b) if run.ok else 'run failed'} | {fewer} | "
+            f"{count(p['initial_successes'])} / {count(init)} | {count(p['final_successes'])} / {count(run.summary.get('successes'))} | "
+            f"{count(run.summary.get('evaluations'))} | {duration(run.summary.get('seconds'))} |"
+        )
+    return out + [""]
 
 
 def markdown(opts: Options, runs: list[Run], paper_all: dict) -> str:
-    meta = config_meta(runs, paper_all)
-    papers = {t["task"]: t for t in paper_all["tasks"]}
+    papers = paper_tasks(paper_all)
+    sims = []  # the simulations the runs belong to, in the document's order
+    for run in runs:
+        if papers[run.task][0] not in sims:
+            sims.append(papers[run.task][0])
+    version = next((r.summary.get("manifam_version") for r in runs if r.ok), None)
     facts: list[str] = []
     out = [
-        "# Reproducing the paper's 2D experiments",
+        "# Reproducing the paper's experiments",
         "",
-        "Sun, King and Pollard (2021), §4.1 and Table 2: a three-finger soft hand (two fingers driven, one passive) rotates a rod by 18–54° (test A), 36–72° (B) "
-        "and 72–108° (C); θ ∈ ℝ¹⁶ are the control points of two cubic Bézier fingertip paths. Each task runs manifam's pipeline "
-        + (
-            "with the paper's search plan: a line search over m ∈ {3, 5, 7, 9, 11, 13} at k = 7, then over k at the best m, "
-            "each model's variance scaled down until its samples succeed at the target rate (97% in the paper)."
-            if (meta.get("variant") or opts.variant) == "paper"
-            else "in its default variant: models at m = d = 16 only, a line over k, each Gaussian's variance scaled down on "
-            "its own until the model's samples succeed at the target rate (97% in the paper); docs/method.md says why. "
-            "`--variant paper` runs the paper's search plan (a line over m ∈ {3, 5, 7, 9, 11, 13} at k = 7, then over k)."
-        ),
+        "Sun, King and Pollard (2021), §4 and Table 2, on manifam's simulated hands:",
         "",
+        *[f"- {SIMULATION_INTROS[s['name']]}" for s in sims],
+        "",
+        "Each task runs in " + ("these variants of manifam's pipeline:" if len(opts.variants) > 1 else "one variant of manifam's pipeline:"),
+        "",
+        *[f"- {VARIANT_INTROS[v]}." for v in opts.variants],
+        "",
+    ]
+    if any(s["name"] == "3-D" for s in sims):
+        out += [
+            "The 3-D task runs on its own defaults in every variant, which are the paper's 3-D plan: a line over m ∈ {3, 5} at k = 5, "
+            "then k = 3 at the best m (docs/hand3d.md, \"Runs\").",
+            "",
+        ]
+    out += [
         "Generated by `" + command_line(opts) + "` (`scripts/reproduce.py`; the paper's numbers are in `scripts/paper_table2.json`).",
         "",
-        f"- manifam {meta.get('version') or '–'}, pipeline variant `{meta.get('variant') or opts.variant}`, seed {opts.seed}, "
-        f"target success rate {num(100 * meta['c_succ_rate'], 0) + '%' if meta.get('c_succ_rate') is not None else '–'}, "
-        f"test set of {count(meta.get('n_test'))} points, Σ_lost of SS read as `{meta.get('distance', '–')}`.",
+        f"- manifam {version or '–'}, seed {opts.seed}; each run's variant, target and test set are at the head of its section.",
     ]
     if opts.quick:
         out += [
             "- **Quick configuration** (`--quick`): few samples and few candidates, to check the pipeline end to end. "
             "These numbers are not a reproduction of the paper; run the script without `--quick` for that.",
         ]
-    out.append("")
     out += [
+        "",
         "## How to read the comparison",
         "",
         "- **SS** is the squared distance of a model to the test set (§3.5.1): a sum over the test points of their in-model and "
@@ -767,57 +866,39 @@ def markdown(opts: Options, runs: list[Run], paper_all: dict) -> str:
         "",
         "## Summary",
         "",
-        "| task | paper winner | our winner | ours < 13 dims | initial successes (paper / ours) | final successes (paper / ours) | our evaluations | our wall time |",
-        "|---|---|---|---|---:|---:|---:|---:|",
+        *summary_table(runs, papers),
     ]
-    for run in runs:
-        p = papers[run.task]
-        b = run.best
-        init = run.initial("successes") if run.ok else None
-        out.append(
-            f"| {p['test']} (`{run.task}`) | {mk(p['best'])} | {mk(b) if run.ok else 'run failed'} | {('yes' if b['m'] < FULL_DIM_M else 'no') if b else '–'} | "
-            f"{count(p['initial_successes'])} / {count(init)} | {count(p['final_successes'])} / {count(run.summary.get('successes'))} | "
-            f"{count(run.summary.get('evaluations'))} | {duration(run.summary.get('seconds'))} |"
-        )
-    out.append("")
-    for run in runs:
-        out += task_section(papers[run.task], run, meta, opts, facts)
-    out += [
-        "## Discussion",
-        "",
-        "### Differences found by the script",
-        "",
-    ]
+    for task in opts.tasks:
+        sim, paper = papers[task]
+        out += task_section(sim, paper, [r for r in runs if r.task == task], opts, facts)
+    out += ["## Discussion", "", "### Differences found by the script", ""]
     if opts.quick:
         facts.insert(0, "These runs used the quick configuration, so every difference below may come from its small sample counts alone.")
     out += [f"- {f}" for f in facts] or ["- None."]
-    out += [
-        "",
-        "### Why they differ",
-        "",
-        "<!-- discussion -->",
-        "",
-    ]
+    out += ["", "### Why they differ", "", "<!-- discussion -->", ""]
     return "\n".join(out)
 
 
 def main(argv: list[str]) -> int:
     opts = parse_args(argv)
     paper_all = read_json(PAPER_TABLE)
+    papers = paper_tasks(paper_all)
     opts.out.mkdir(parents=True, exist_ok=True)
     runs = []
-    for letter in opts.tasks:
-        task = f"rotate2d-{letter}"
-        try:
-            run_dir, error = run_task(opts, task)
-        except OSError as e:
-            run_dir, error = opts.out / task, f"could not start the manifam binary given by --manifam ({e.strerror})"
-        if error:
-            print(f"[reproduce] {task}: {error}", file=sys.stderr)
-        run = load_run(task, run_dir, error)
-        if run.ok:
-            collect_figures(run, opts.figures_dir)
-        runs.append(run)
+    for task in opts.tasks:
+        model_samples = papers[task][0]["figure3_model_samples"]
+        for variant in opts.variants:
+            name = run_name(task, variant)
+            try:
+                run_dir, error = run_task(opts, task, variant, model_samples)
+            except OSError as e:
+                run_dir, error = opts.out / name, f"could not start the manifam binary given by --manifam ({e.strerror})"
+            if error:
+                print(f"[reproduce] {name}: {error}", file=sys.stderr)
+            run = load_run(task, variant, run_dir, error)
+            if run.ok:
+                collect_figures(run, opts.figures_dir)
+            runs.append(run)
     opts.markdown.parent.mkdir(parents=True, exist_ok=True)
     opts.markdown.write_text(markdown(opts, runs, paper_all), encoding="utf-8")
     print(f"[reproduce] wrote {opts.markdown}", file=sys.stderr)
