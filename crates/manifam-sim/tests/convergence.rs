@@ -54,9 +54,9 @@ fn compare(a: &[Rollout], b: &[Rollout], ranges: &[(f64, f64)]) -> (usize, usize
     )
 }
 
-#[test]
-#[ignore = "fails with the box at h/2: 6 of 49 successes flip (12%), most at the end's touch test (docs/hand2d.md, Known limitations)"]
-fn success_labels_and_angles_converge_at_production_settings() {
+/// Checks the refinements named in `names` against the production settings; panics with every
+/// one that flips more than 10 % of the successes or moves the median angle by 0.5° or more.
+fn check_refinements(names: &[&str]) {
     let thetas = thetas();
     let base = HandParams::default();
     let ranges: Vec<(f64, f64)> = Rotate2d::paper_tasks(default_hand())
@@ -65,8 +65,14 @@ fn success_labels_and_angles_converge_at_production_settings() {
         .collect();
     let reference = rollouts(&base, &thetas);
     let refinements = base.refinements();
+    assert!(
+        names
+            .iter()
+            .all(|n| refinements.iter().any(|(r, _)| r == n)),
+        "every name is a refinement"
+    );
     let mut failures = Vec::new();
-    for (name, p) in &refinements {
+    for (name, p) in refinements.iter().filter(|(n, _)| names.contains(n)) {
         let other = rollouts(p, &thetas);
         let (flips, either, median) = compare(&reference, &other, &ranges);
         let share = flips as f64 / either.max(1) as f64;
@@ -83,4 +89,15 @@ fn success_labels_and_angles_converge_at_production_settings() {
         }
     }
     assert!(failures.is_empty(), "not converged: {failures:?}");
+}
+
+#[test]
+fn labels_and_angles_converge_when_the_joints_or_the_sweeps_double() {
+    check_refinements(&["2N", "2 sweeps"]);
+}
+
+#[test]
+#[ignore = "fails with the box at h/2: 6 of 49 successes flip (12%), most at the end's touch test (docs/hand2d.md, Known limitations)"]
+fn labels_and_angles_converge_when_the_step_halves() {
+    check_refinements(&["h/2"]);
 }
