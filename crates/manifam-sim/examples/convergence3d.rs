@@ -68,30 +68,7 @@ fn main() {
         steps as f64 / n as f64,
         t0.elapsed().as_secs_f64()
     );
-    let variants = [
-        (
-            "h/2",
-            SceneParams {
-                dt: base.dt / 2.0,
-                ..base.clone()
-            },
-        ),
-        (
-            "2N",
-            SceneParams {
-                segments: 2 * base.segments,
-                ..base.clone()
-            },
-        ),
-        (
-            "2 sweeps",
-            SceneParams {
-                sweeps: 2 * base.sweeps,
-                solver_tolerance: base.solver_tolerance / 10.0,
-                ..base.clone()
-            },
-        ),
-    ];
+    let variants = base.refinements();
     for (name, p) in variants {
         let other = run(&p, &thetas);
         let lost = succ.iter().filter(|&&i| !other[i].0).count();

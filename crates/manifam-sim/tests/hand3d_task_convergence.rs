@@ -38,32 +38,7 @@ fn halving_h_doubling_n_and_doubling_sweeps_keep_the_successes() {
         "the θ set must hold successes to flip, found {}",
         succ.len()
     );
-    let variants = [
-        (
-            "h/2",
-            SceneParams {
-                dt: base.dt / 2.0,
-                ..base.clone()
-            },
-        ),
-        (
-            "2N",
-            SceneParams {
-                segments: 2 * base.segments,
-                ..base.clone()
-            },
-        ),
-        (
-            // The sweep count is a cap under a stopping tolerance: doubling the sweeps means
-            // doubling the cap and tightening the tolerance tenfold.
-            "2 sweeps",
-            SceneParams {
-                sweeps: 2 * base.sweeps,
-                solver_tolerance: base.solver_tolerance / 10.0,
-                ..base.clone()
-            },
-        ),
-    ];
+    let variants = base.refinements();
     for (name, p) in variants {
         let other = run(&task(p), &ts);
         let flips = succ.iter().filter(|&&i| !other[i].0).count()

@@ -192,6 +192,39 @@ impl Default for SceneParams {
     }
 }
 
+impl SceneParams {
+    /// The three refinements a convergence check compares these settings against, by name:
+    /// half the time step ("h/2"), twice the links ("2N") and twice the solver sweeps ("2
+    /// sweeps"). The sweep count is a cap under a stopping tolerance, so doubling the sweeps
+    /// doubles the cap and tightens the tolerance tenfold.
+    pub fn refinements(&self) -> [(&'static str, SceneParams); 3] {
+        [
+            (
+                "h/2",
+                SceneParams {
+                    dt: self.dt / 2.0,
+                    ..self.clone()
+                },
+            ),
+            (
+                "2N",
+                SceneParams {
+                    segments: 2 * self.segments,
+                    ..self.clone()
+                },
+            ),
+            (
+                "2 sweeps",
+                SceneParams {
+                    sweeps: 2 * self.sweeps,
+                    solver_tolerance: self.solver_tolerance / 10.0,
+                    ..self.clone()
+                },
+            ),
+        ]
+    }
+}
+
 /// What became of one rollout.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Rollout3d {
